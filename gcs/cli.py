@@ -1,0 +1,144 @@
+"""``fm2gcs``: the command line, a thin layer over the library.
+
+Bad input ends in one line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path as FsPath
+
+from gcs.errors import GcsError
+from planner.errors import PlanningError
+
+EXIT_BAD_INPUT = 2
+
+
+def _triple(text: str) -> tuple[int, int, int]:
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected i,j,k (three integers), got {text!r}")
+    try:
+        return tuple(int(p) for p in parts)  # type: ignore[return-value]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected i,j,k (three integers), got {text!r}") from None
+
+
+def _add_fm2_options(p: argparse.ArgumentParser) -> None:
+    from planner.fm2 import DEFAULT_SATURATION_M, FlightLevel
+
+    d = FlightLevel(7)
+    p.add_argument("--flight-level", type=int, default=None, metavar="CELLS", help="Algorithm 1: hold CELLS above ground")
+    p.add_argument("--p1", type=float, default=d.p1, help=f"exponent of the level cells (default {d.p1})")
+    p.add_argument("--p2", type=float, default=d.p2, help=f"exponent of the other cells (default {d.p2})")
+    p.add_argument("--band", type=int, default=d.band_cells, help=f"level band half-width in cells (default {d.band_cells})")
+    p.add_argument("--w-max", type=float, default=d.w_max, help=f"headroom: W scaled into [0, w_max] (default {d.w_max})")
+    p.add_argument("--paper-literal", action="store_true", help="Algorithm 1 exactly as printed: p1=1, p2=0.5, one layer, no headroom")
+    p.add_argument("--alpha", type=float, default=1.0, help="adjustment exponent of W (default 1)")
+    p.add_argument("--saturation-m", type=float, default=DEFAULT_SATURATION_M,
+                   help=f"distance beyond which the speed is full (default {DEFAULT_SATURATION_M:g} m; 0 for none)")
+
+
+def _fm2_params(a: argparse.Namespace):
+    from planner.fm2 import FlightLevel, FM2Params
+
+    level = None
+    if a.flight_level is not None:
+        level = FlightLevel.paper_literal(a.flight_level) if a.paper_literal else FlightLevel(a.flight_level, a.p1, a.p2, a.band, a.w_max)
+    if a.saturation_m is not None and a.saturation_m == 0:
+        sat = None
+    else:
+        sat = a.saturation_m
+    return FM2Params(alpha=a.alpha, saturation_m=sat, flight_level=level)
+
+
+def cmd_plan(a: argparse.Namespace) -> int:
+    """``fm2gcs plan``."""
+    from gcs.planning import run_plan_job, scenario_by_name
+
+    from gcs.planning import scenario_from_files
+
+    params = _fm2_params(a)
+    params.validate()
+    if a.grid or a.heightmap:
+        scenario = scenario_from_files(a.grid, a.heightmap, a.cell_m, a.nz, a.start, a.goal)
+    else:
+        scenario = scenario_by_name(a.scenario)
+    res = run_plan_job(scenario, params, FsPath(a.out), a.start, a.goal)
+    m = res.metrics
+    print(f"path {m.length_m:.0f} m, {m.points} points; least clearance {m.min_clearance_m:.1f} m; "
+          f"largest turn {m.max_turn_rad_per_m * 1000:.1f} mrad/m")
+    if m.level:
+        lv = m.level
+        print(f"flight level {lv.level_cells}: mean {lv.mean_cells:.2f} cells above ground, worst {lv.worst_cells:.2f} cells off, "
+              f"{lv.share_within_1 * 100:.0f}% within +-1 cell (transitions excluded; {lv.share_within_1_whole * 100:.0f}% of the whole path)")
+    print(f"wrote {len(res.files)} files to {a.out}")
+    return 0
+
+
+def cmd_bench(a: argparse.Namespace) -> int:
+    """``fm2gcs bench``."""
+    from gcs import bench
+
+    runner = bench.BENCHES[a.what]
+    result = runner(a)
+    if a.json:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every sub-command."""
+    ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
+
+    p = sub.add_parser("plan", help="plan an FM² path and write path, metrics, grid and figures")
+    p.add_argument("--scenario", default="paper", help="built-in scenario: paper or paper-x2")
+    p.add_argument("--start", type=_triple, default=None, metavar="I,J,K")
+    p.add_argument("--goal", type=_triple, default=None, metavar="I,J,K")
+    p.add_argument("--grid", default=None, metavar="FILE.npz", help="replan over a grid.npz written by an earlier plan")
+    p.add_argument("--heightmap", default=None, metavar="FILE.npy", help="ground heights in metres, float (nx, ny)")
+    p.add_argument("--cell-m", type=float, default=None, help="cell size for --heightmap")
+    p.add_argument("--nz", type=int, default=None, help="layers for --heightmap")
+    p.add_argument("--out", required=True, metavar="DIR")
+    _add_fm2_options(p)
+    p.set_defaults(func=cmd_plan)
+
+    from gcs import bench
+
+    b = sub.add_parser("bench", help="benchmarks that print ratios measured side by side")
+    b.add_argument("what", choices=sorted(bench.BENCHES))
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument("--repeat", type=int, default=3, help="runs per measure; the best is kept")
+    b.set_defaults(func=cmd_bench)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``fm2gcs`` console script."""
+    ap = build_parser()
+    try:
+        a = ap.parse_args(argv)
+    except SystemExit as e:  # --help, or a usage error already printed on one line
+        return int(e.code or 0)
+    try:
+        return a.func(a)
+    except (PlanningError, GcsError) as e:
+        print(f"fm2gcs: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("fm2gcs: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,292 @@
+"""Fast Marching Square (FM²): velocity map, adjustment exponent, flight level, arrival time, descent.
+
+Paper-notes, "FM²": ``W`` is the distance to the nearest obstacle, saturated at a distance in
+metres and rescaled into ``[0, 1]``, raised to ``alpha``; ``T`` is the arrival time of a wave
+from the goal over ``W`` with obstacles masked; the path is a gradient descent on ``T`` from the
+start.
+
+Paper-notes, "Flight-level constraint": Algorithm 1 is implemented as the general operation
+(level cells ``W ** p1``, the rest ``W ** p2``). The paper's literal ``(p1, p2) = (1, 0.5)``
+lightens the off-level cells and so cannot hold the level; our reading scales ``W`` into
+``[0, w_max]`` first (headroom, so that cells at full speed can be darkened too), treats the
+level as a band of ``+-band_cells`` around ``L_w + Surface(i, j)``, and defaults to ``p1 < p2``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.eikonal import distance_to_obstacles_m, travel_time
+from planner.errors import PlanningError
+from planner.grid import Grid
+from planner.path import Path
+
+#: Default saturation distance: beyond 10 cells of 15 m from terrain the speed is full. Without
+#: saturation the farthest corner of the map sets the scale and the path is drawn to the sky.
+DEFAULT_SATURATION_M = 150.0
+
+#: Least speed of a free cell (see :func:`velocity_map`).
+MIN_SPEED = 1e-6
+
+
+@dataclass(frozen=True)
+class FlightLevel:
+    """Algorithm 1's flight level, as this project reads it (see the module docstring).
+
+    Attributes:
+        level_cells: ``L_w``, cells above ``Surface(i, j)``.
+        p1: exponent of the level cells.
+        p2: exponent of every other free cell.
+        band_cells: half-width of the level band in cells (0 is the paper's single layer).
+        w_max: ``W`` is scaled into ``[0, w_max]`` before the exponents (1 is the paper's literal).
+    """
+
+    level_cells: int
+    p1: float = 1.0
+    p2: float = 6.0
+    band_cells: int = 1
+    w_max: float = 0.5
+
+    @classmethod
+    def paper_literal(cls, level_cells: int) -> "FlightLevel":
+        """The paper's Case 2 as printed: ``(p1, p2) = (1, 0.5)``, one layer, no headroom."""
+        return cls(level_cells, p1=1.0, p2=0.5, band_cells=0, w_max=1.0)
+
+    def validate(self) -> None:
+        """Raise :class:`PlanningError` on exponents or values that make no sense."""
+        if not (self.p1 > 0 and self.p2 > 0 and np.isfinite(self.p1) and np.isfinite(self.p2)):
+            raise PlanningError(f"flight-level exponents must be > 0, got p1={self.p1}, p2={self.p2}")
+        if self.level_cells < 1:
+            raise PlanningError(f"flight level must be at least 1 cell above ground, got {self.level_cells}")
+        if self.band_cells < 0:
+            raise PlanningError(f"flight-level band must be >= 0 cells, got {self.band_cells}")
+        if not 0 < self.w_max <= 1:
+            raise PlanningError(f"w_max must lie in (0, 1], got {self.w_max}")
+
+
+@dataclass(frozen=True)
+class FM2Params:
+    """Parameters of one FM² plan.
+
+    Attributes:
+        alpha: adjustment exponent of ``W`` (> 1 keeps further from obstacles, < 1 smoother).
+        saturation_m: distance in metres beyond which the speed is full; None for the paper's
+            unsaturated rescale (the largest distance in the map is speed 1).
+        flight_level: Algorithm 1's constraint, or None.
+        order: finite-difference order of the arrival-time march (1 or 2).
+    """
+
+    alpha: float = 1.0
+    saturation_m: float | None = DEFAULT_SATURATION_M
+    flight_level: FlightLevel | None = None
+    order: int = 2
+
+    def validate(self) -> None:
+        """Raise :class:`PlanningError` on bad values."""
+        if not (np.isfinite(self.alpha) and self.alpha > 0):
+            raise PlanningError(f"adjustment exponent alpha must be > 0, got {self.alpha}")
+        if self.saturation_m is not None and not (np.isfinite(self.saturation_m) and self.saturation_m > 0):
+            raise PlanningError(f"saturation distance must be > 0 m, got {self.saturation_m}")
+        if self.order not in (1, 2):
+            raise PlanningError(f"march order must be 1 or 2, got {self.order}")
+        if self.flight_level is not None:
+            self.flight_level.validate()
+
+
+def velocity_map(grid: Grid, params: FM2Params = FM2Params(), distance_m: np.ndarray | None = None) -> np.ndarray:
+    """``W``: float array shape ``(nx, ny, nz)``, 0 at obstacles, up to 1 (or ``w_max``) in free space.
+
+    ``distance_m`` may pass a distance map already computed for ``grid.occupied``.
+    """
+    d = distance_to_obstacles_m(grid.occupied, grid.cell_m) if distance_m is None else distance_m
+    scale = params.saturation_m
+    if scale is None:
+        finite = d[np.isfinite(d)]
+        scale = float(finite.max()) if finite.size else 1.0
+    w = np.minimum(d, scale)
+    w /= scale
+    if params.alpha != 1.0:
+        np.power(w, params.alpha, out=w)
+    if params.flight_level is not None:
+        w = apply_flight_level(w, grid, params.flight_level)
+    # scikit-fmm loses its way below ~1e-7 (NaN times, or "no zero contour"), and a contrast
+    # beyond a million says nothing more, so free cells keep at least MIN_SPEED.
+    np.maximum(w, MIN_SPEED, out=w, where=~grid.occupied)
+    return w
+
+
+def flight_level_mask(grid: Grid, level: FlightLevel) -> np.ndarray:
+    """Bool array shape ``(nx, ny, nz)``: cells with ``|k - (L_w + Surface(i, j))| <= band_cells``."""
+    k = np.arange(grid.shape[2])[None, None, :]
+    target = grid.surface[:, :, None] + level.level_cells
+    return np.abs(k - target) <= level.band_cells
+
+
+def apply_flight_level(w: np.ndarray, grid: Grid, level: FlightLevel) -> np.ndarray:
+    """Algorithm 1 on ``w`` (values in [0, 1]): level cells to ``p1``, the others to ``p2``."""
+    band = flight_level_mask(grid, level)
+    scaled = w * level.w_max if level.w_max != 1.0 else w
+    out = np.power(scaled, level.p2)
+    out[band] = np.power(scaled[band], level.p1)
+    return out
+
+
+def arrival_time(w: np.ndarray, grid: Grid, goal_ijk, order: int = 2) -> np.ndarray:
+    """``T`` from the goal over speed ``w``; float shape ``(nx, ny, nz)``, inf where unreachable."""
+    return travel_time(w, tuple(int(v) for v in goal_ijk), grid.cell_m, w <= 0, order=order)
+
+
+_NEIGHBOURS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) != (0, 0, 0)])
+
+
+def _local_gradient(t: np.ndarray, p: np.ndarray) -> np.ndarray | None:
+    """Descent direction (up to scale) of ``t`` at index-space point ``p``: unit central-difference
+    gradients at the 8 corners of the cell around ``p``, trilinearly interpolated. None where the neighbourhood holds no finite value."""
+    base = np.floor(p).astype(int)
+    idx = [np.clip(np.arange(b - 1, b + 3), 0, n - 1) for b, n in zip(base, t.shape)]
+    block = t[np.ix_(*idx)]
+    finite = np.isfinite(block)
+    if not finite.all():
+        if not finite.any():
+            return None
+        # Obstacles and unreached cells read as the block's highest time: they repel, never attract.
+        block = np.where(finite, block, block[finite].max())
+    gx = (block[2:4, 1:3, 1:3] - block[0:2, 1:3, 1:3]) * 0.5
+    gy = (block[1:3, 2:4, 1:3] - block[1:3, 0:2, 1:3]) * 0.5
+    gz = (block[1:3, 1:3, 2:4] - block[1:3, 1:3, 0:2]) * 0.5
+    # Interpolate directions, not raw gradients: |grad T| = 1 / W, so one slow corner (a darkened
+    # cell next to the flight level, or one next to rock) would otherwise outweigh the seven
+    # others and make the descent zig-zag across a narrow fast band.
+    norm = np.sqrt(gx * gx + gy * gy + gz * gz)
+    norm[norm == 0] = 1.0
+    f = p - base
+    wx = np.array([1 - f[0], f[0]])[:, None, None]
+    wy = np.array([1 - f[1], f[1]])[None, :, None]
+    wz = np.array([1 - f[2], f[2]])[None, None, :]
+    wts = wx * wy * wz / norm
+    return np.array([(gx * wts).sum(), (gy * wts).sum(), (gz * wts).sum()])
+
+
+def _discrete_step(t: np.ndarray, cell: np.ndarray) -> np.ndarray | None:
+    """The 26-neighbour of ``cell`` with the lowest arrival time, if lower than the cell's own."""
+    nb = cell + _NEIGHBOURS
+    ok = np.all((nb >= 0) & (nb < np.array(t.shape)), axis=1)
+    nb = nb[ok]
+    vals = t[nb[:, 0], nb[:, 1], nb[:, 2]]
+    best = int(np.argmin(vals))
+    if not vals[best] < t[tuple(cell)]:
+        return None
+    return nb[best]
+
+
+class DescentStuck(PlanningError):
+    """The descent found no way down: the time map is not monotone (a second-order march can do that)."""
+
+
+def descend(t: np.ndarray, grid: Grid, start_ijk, goal_ijk, step_cells: float = 0.5) -> np.ndarray:
+    """Gradient descent on ``t`` from the start to the goal; float ``(N, 3)`` index-space points.
+
+    Sub-cell steps of ``step_cells`` (<= 0.5) along the trilinearly interpolated gradient. Guards:
+    a step that would enter an obstacle or leave the grid, or a run of steps that does not lower
+    the arrival time of the cell, is replaced by a discrete step to the lowest 26-neighbour, which
+    always exists on a fast-marching time map and so always reaches the goal.
+    """
+    if not 0 < step_cells <= 0.5:
+        raise PlanningError(f"descent step must lie in (0, 0.5] cells, got {step_cells}")
+    goal = np.asarray(goal_ijk, dtype=float)
+    p = np.asarray(start_ijk, dtype=float)
+    points = [p.copy()]
+    shape = np.array(t.shape)
+    best_t = t[tuple(np.rint(p).astype(int))]
+    stalled = 0
+    max_steps = int(20 * t.size ** (1 / 3) / step_cells) + 10 * int(shape.sum())
+    for _ in range(max_steps):
+        if np.linalg.norm(p - goal) <= 1.0:
+            break
+        g = _local_gradient(t, p)
+        nxt = None
+        if g is not None and stalled < 8:
+            norm = np.linalg.norm(g)
+            if norm > 0 and np.isfinite(norm):
+                cand = p - step_cells * g / norm
+                cell = np.rint(cand).astype(int)
+                if np.all(cell >= 0) and np.all(cell < shape) and not grid.occupied[tuple(cell)] and np.isfinite(t[tuple(cell)]):
+                    nxt = cand
+        if nxt is None:
+            here = np.rint(p)
+            if not np.array_equal(here, p):
+                points.append(here.copy())  # to the cell's centre first: every step stays short
+                p = here
+            if np.abs(here - goal).max() <= 1:
+                break  # beside the goal (whose face neighbours share its start-up time)
+            cell = _discrete_step(t, here.astype(int))
+            if cell is None:
+                raise DescentStuck(f"gradient descent stuck at cell {tuple(np.rint(p).astype(int))}: no lower neighbour")
+            nxt = cell.astype(float)
+        p = nxt
+        points.append(p.copy())
+        tc = t[tuple(np.rint(p).astype(int))]
+        if tc < best_t:
+            best_t, stalled = tc, 0
+        else:
+            stalled += 1
+    else:
+        raise DescentStuck(f"gradient descent did not reach the goal in {max_steps} steps")
+    if not np.array_equal(points[-1], goal):
+        points.append(goal.copy())
+    return np.array(points)
+
+
+def check_endpoints(grid: Grid, start_ijk, goal_ijk) -> None:
+    """Raise :class:`PlanningError` unless start and goal are distinct free cells inside the grid."""
+    for name, ijk in (("start", start_ijk), ("goal", goal_ijk)):
+        if len(ijk) != 3:
+            raise PlanningError(f"{name} must have three indices i,j,k, got {ijk}")
+        if not grid.contains(ijk):
+            raise PlanningError(f"{name} {tuple(ijk)} is outside the grid of {grid.shape} cells")
+        if grid.occupied[tuple(int(v) for v in ijk)]:
+            i, j, _ = ijk
+            raise PlanningError(
+                f"{name} {tuple(ijk)} is inside terrain (ground at this column reaches k={grid.surface_at(i, j)})"
+            )
+    if tuple(start_ijk) == tuple(goal_ijk):
+        raise PlanningError(f"start and goal are the same cell {tuple(start_ijk)}")
+
+
+@dataclass(frozen=True)
+class FM2Result:
+    """One FM² plan: the path with the maps that made it.
+
+    Attributes:
+        path: the planned path.
+        w: velocity map, float ``(nx, ny, nz)``.
+        t: arrival time from the goal, float ``(nx, ny, nz)``, inf where unreachable.
+        params: the parameters used.
+    """
+
+    path: Path
+    w: np.ndarray
+    t: np.ndarray
+    params: FM2Params
+
+
+def plan(grid: Grid, start_ijk, goal_ijk, params: FM2Params = FM2Params()) -> FM2Result:
+    """Plan the FM² path from ``start_ijk`` to ``goal_ijk`` (integer cells) over ``grid``."""
+    params.validate()
+    check_endpoints(grid, start_ijk, goal_ijk)
+    w = velocity_map(grid, params)
+    t = arrival_time(w, grid, goal_ijk, params.order)
+    if not np.isfinite(t[tuple(start_ijk)]):
+        raise PlanningError(f"goal {tuple(goal_ijk)} cannot be reached from start {tuple(start_ijk)}: it is enclosed")
+    try:
+        points = descend(t, grid, start_ijk, goal_ijk)
+    except DescentStuck:
+        if params.order == 1:
+            raise
+        # A second-order march can leave a cell with no lower neighbour under extreme contrast;
+        # a first-order march cannot (each update exceeds the neighbours it used), so replan on it.
+        t = arrival_time(w, grid, goal_ijk, order=1)
+        points = descend(t, grid, start_ijk, goal_ijk)
+    return FM2Result(Path(points, grid), w, t, params)
