@@ -1,0 +1,416 @@
+"""A PX4-like autopilot: arming, modes, takeoff, landing, return, offboard, missions, failsafes.
+
+Pure logic driven by the caller's clock (``now_s``): no sockets. The MAVLink endpoint
+(:mod:`sim.endpoint`) turns messages into these calls and this state into telemetry. Behaviour
+follows what PX4 SITL answered (``shared/notes/px4-behaviour.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from gcs.geo import GeoPoint, NedFrame
+from gcs.px4 import PX4_PARAMS, FlightMode, LandedState, OffboardLossAction, SystemStatus, TypeMask
+from gcs.px4 import MAVLINK as M
+from sim.kinematics import Battery, KinematicLimits, KinematicState, MotionTarget, step
+
+ACCEPTED = M.MAV_RESULT_ACCEPTED
+TEMPORARILY_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
+DENIED = M.MAV_RESULT_DENIED
+UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
+FAILED = M.MAV_RESULT_FAILED
+
+FORCE_MAGIC = 21196
+OFFBOARD_STREAM_RECENT_S = 0.5   # a setpoint this recent lets offboard start
+TAKEOFF_DETECT_M = 0.5
+SEVERITY_INFO = M.MAV_SEVERITY_INFO
+SEVERITY_WARNING = M.MAV_SEVERITY_WARNING
+SEVERITY_CRITICAL = M.MAV_SEVERITY_CRITICAL
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One mission item as uploaded (MISSION_ITEM_INT fields; x, y as degrees * 1e7)."""
+
+    seq: int
+    frame: int
+    command: int
+    params: tuple[float, float, float, float]
+    x: int
+    y: int
+    z: float
+    autocontinue: int = 1
+
+
+@dataclass
+class OffboardSetpoint:
+    """The latest valid offboard setpoint in the vehicle's NED frame."""
+
+    position_ned_m: tuple[float, float, float] | None
+    velocity_ned_mps: tuple[float, float, float] | None
+    yaw_rad: float | None
+    time_s: float
+
+
+class Autopilot:
+    """One simulated PX4 vehicle's flight logic and state."""
+
+    def __init__(self, system_id: int, home: GeoPoint, now_s: float = 0.0, *, preflight_s: float = 3.0,
+                 limits: KinematicLimits = KinematicLimits()) -> None:
+        self.system_id = system_id
+        self.home = home
+        self.frame = NedFrame(home)
+        self.boot_s = now_s
+        self.preflight_s = preflight_s
+        self.limits = limits
+        self.params: dict[str, tuple[float, int]] = dict(PX4_PARAMS)
+        self.kin = KinematicState()
+        self.battery = Battery()
+        self.armed = False
+        self.mode = FlightMode.HOLD
+        self.user_mode = FlightMode.HOLD  # the last mode a user asked for (PX4 returns to it after landing)
+        self.landed_state = LandedState.ON_GROUND
+        self.failsafe = False
+        self.texts: list[tuple[int, str]] = []
+        self.missions: dict[int, list[MissionItem]] = {M.MAV_MISSION_TYPE_MISSION: [], M.MAV_MISSION_TYPE_FENCE: [],
+                                                       M.MAV_MISSION_TYPE_RALLY: []}
+        self.mission_id = 0
+        self.mission_seq = 0
+        self.mission_finished = False
+        self.reached: list[int] = []  # MISSION_ITEM_REACHED to send
+        self.setpoint: OffboardSetpoint | None = None
+        self._hold_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._takeoff_down_m = -self.param("MIS_TAKEOFF_ALT")
+        self._armed_at_s: float | None = None
+        self._landed_at_s: float | None = None
+        self._took_off = False
+        self._rtl_phase = 0
+        self._reposition: tuple[float, float, float] | None = None
+
+    # ----- helpers -------------------------------------------------------------------------
+    def param(self, name: str) -> float:
+        """A parameter's value."""
+        return self.params[name][0]
+
+    def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
+        """Queue a STATUSTEXT."""
+        self.texts.append((severity, text))
+
+    def checks_pass(self, now_s: float) -> bool:
+        """Pre-arm checks pass once the estimator has settled after boot."""
+        return now_s - self.boot_s >= self.preflight_s
+
+    def system_status(self, now_s: float) -> SystemStatus:
+        """HEARTBEAT.system_status."""
+        if self.failsafe and self.armed:
+            return SystemStatus.CRITICAL
+        if self.armed:
+            return SystemStatus.ACTIVE
+        return SystemStatus.STANDBY if self.checks_pass(now_s) else SystemStatus.UNINIT
+
+    @property
+    def position_ned(self) -> tuple[float, float, float]:
+        """NED metres about home."""
+        return (self.kin.n_m, self.kin.e_m, self.kin.d_m)
+
+    def _set_mode(self, mode: FlightMode, user: bool = False) -> None:
+        if mode is FlightMode.HOLD or mode is FlightMode.POSITION:
+            self._hold_ned = self.position_ned
+            self._reposition = None
+        if mode is FlightMode.RETURN:
+            self._rtl_phase = 0
+        if mode is FlightMode.MISSION and self.mission_finished:
+            self.mission_seq, self.mission_finished = 0, False
+        self.mode = mode
+        if user:
+            self.user_mode = mode
+            self.failsafe = False
+
+    def _arm(self, now_s: float, by: str) -> None:
+        self.armed = True
+        self._armed_at_s = now_s
+        self._took_off = False
+        self.say(f"Armed by {by}")
+        if self.mode is FlightMode.HOLD:
+            self._hold_ned = self.position_ned
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self._armed_at_s = None
+        self.failsafe = False
+        self.say(f"Disarmed by {why}")
+
+    # ----- commands ------------------------------------------------------------------------
+    def command(self, command: int, p: tuple[float, ...], now_s: float, frame: int | None = None) -> list[int]:
+        """Execute a COMMAND_LONG / COMMAND_INT (``frame`` set); the COMMAND_ACK results to send."""
+        if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            return [self._cmd_arm(p, now_s)]
+        if command == M.MAV_CMD_NAV_TAKEOFF:
+            alt_amsl = p[6]
+            rel = self.param("MIS_TAKEOFF_ALT") if math.isnan(alt_amsl) else alt_amsl - self.home.alt_amsl_m
+            if math.isnan(alt_amsl):
+                self.say(f"Using default takeoff altitude: {rel:.2f} m")
+            self._takeoff_down_m = -max(1.0, rel)
+            self._hold_ned = (self.kin.n_m, self.kin.e_m, self._takeoff_down_m)
+            self._set_mode(FlightMode.TAKEOFF, user=True)
+            return [ACCEPTED]
+        if command == M.MAV_CMD_NAV_LAND:
+            if not self.armed:
+                return [DENIED]
+            self._set_mode(FlightMode.LAND, user=True)
+            return [ACCEPTED]
+        if command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            if not self.armed:
+                return [DENIED]
+            self._set_mode(FlightMode.RETURN, user=True)
+            return [ACCEPTED]
+        if command == M.MAV_CMD_DO_SET_MODE:
+            return [ACCEPTED, self._cmd_set_mode(int(p[1]), int(p[2]), now_s)]
+        if command == M.MAV_CMD_DO_REPOSITION:
+            return [self._cmd_reposition(p, frame)]
+        if command == M.MAV_CMD_MISSION_START:
+            if not self.missions[M.MAV_MISSION_TYPE_MISSION]:
+                self.say("Mission start denied! No valid mission", SEVERITY_CRITICAL)
+                return [DENIED]
+            if not self.armed:
+                if not self.checks_pass(now_s):
+                    return [TEMPORARILY_REJECTED]
+                self._arm(now_s, "mission start")
+            self.mission_seq, self.mission_finished = int(p[0]) if p[0] > 0 else 0, False
+            self._set_mode(FlightMode.MISSION, user=True)
+            self.say("Executing Mission")
+            return [ACCEPTED]
+        return [UNSUPPORTED]
+
+    def _cmd_arm(self, p, now_s: float) -> int:
+        force = int(p[1]) == FORCE_MAGIC
+        if p[0] >= 0.5:
+            if self.armed:
+                return ACCEPTED
+            if not self.checks_pass(now_s) and not force:
+                self.say("Arming denied: Resolve system health failures first", SEVERITY_CRITICAL)
+                return TEMPORARILY_REJECTED
+            if self.mode is FlightMode.OFFBOARD and not self._stream_recent(now_s) and not force:
+                self.say("Arming denied: offboard setpoints missing", SEVERITY_CRITICAL)
+                return TEMPORARILY_REJECTED
+            self._arm(now_s, "external command")
+            return ACCEPTED
+        if not self.armed:
+            return ACCEPTED
+        if not self.kin.on_ground and not force:
+            self.say("Disarming denied: not landed", SEVERITY_CRITICAL)
+            return TEMPORARILY_REJECTED
+        self._disarm("external command")
+        return ACCEPTED
+
+    def _stream_recent(self, now_s: float) -> bool:
+        return self.setpoint is not None and now_s - self.setpoint.time_s <= OFFBOARD_STREAM_RECENT_S
+
+    def _cmd_set_mode(self, main: int, sub: int, now_s: float) -> int:
+        mode = FlightMode.from_main_sub(main, sub)
+        if mode is None:
+            self.say("Unsupported main mode", SEVERITY_CRITICAL)
+            return TEMPORARILY_REJECTED
+        if mode is FlightMode.OFFBOARD and self.armed and not self._stream_recent(now_s):
+            self.say("Switching to Offboard is currently not available", SEVERITY_CRITICAL)
+            return TEMPORARILY_REJECTED
+        if mode is FlightMode.MISSION and not self.missions[M.MAV_MISSION_TYPE_MISSION]:
+            self.say("Switching to Mission is currently not available", SEVERITY_CRITICAL)
+            return TEMPORARILY_REJECTED
+        if mode in (FlightMode.LAND, FlightMode.RETURN) and not self.armed:
+            return TEMPORARILY_REJECTED
+        if mode is FlightMode.TAKEOFF:
+            self._takeoff_down_m = -self.param("MIS_TAKEOFF_ALT")
+            self._hold_ned = (self.kin.n_m, self.kin.e_m, self._takeoff_down_m)
+        self._set_mode(mode, user=True)
+        return ACCEPTED
+
+    def _cmd_reposition(self, p, frame: int | None) -> int:
+        if frame is not None and frame != M.MAV_FRAME_GLOBAL_INT:
+            return M.MAV_RESULT_UNSUPPORTED_MAV_FRAME
+        lat, lon = (p[4] / 1e7, p[5] / 1e7) if frame is not None else (p[4], p[5])
+        if not all(map(math.isfinite, (lat, lon))) or abs(lat) > 90 or abs(lon) > 180:
+            return DENIED
+        if not self.armed or self.kin.on_ground:
+            return ACCEPTED  # PX4: accepted, nothing happens on the ground
+        alt = p[6] if math.isfinite(p[6]) else self.home.alt_amsl_m - self.kin.d_m
+        n, e, d = self.frame.from_geodetic((lat, lon, alt))
+        self._set_mode(FlightMode.HOLD, user=True)
+        self._reposition = (float(n), float(e), float(d))
+        self._hold_ned = self._reposition
+        return ACCEPTED
+
+    # ----- offboard ------------------------------------------------------------------------
+    def offboard_local(self, type_mask: int, pos, vel, yaw: float, now_s: float) -> bool:
+        """SET_POSITION_TARGET_LOCAL_NED (NED frame); False when the setpoint is refused."""
+        use_pos = not (type_mask & TypeMask.IGNORE_POSITION)
+        use_vel = not (type_mask & TypeMask.IGNORE_VELOCITY)
+        values = (list(pos) if use_pos else []) + (list(vel) if use_vel else [])
+        if not (use_pos or use_vel) or not all(math.isfinite(v) and abs(v) < 1e6 for v in values):
+            return False
+        y = None if (type_mask & TypeMask.IGNORE_YAW) or not math.isfinite(yaw) else float(yaw)
+        self.setpoint = OffboardSetpoint(tuple(map(float, pos)) if use_pos else None,
+                                         tuple(map(float, vel)) if use_vel else None, y, now_s)
+        if self.failsafe and self.user_mode is FlightMode.OFFBOARD and self.armed:
+            self.failsafe = False
+            self._set_mode(FlightMode.OFFBOARD)
+        return True
+
+    def offboard_global(self, frame: int, type_mask: int, lat_e7: int, lon_e7: int, alt_m: float, vel, yaw: float,
+                        now_s: float) -> bool:
+        """SET_POSITION_TARGET_GLOBAL_INT, frames 5 (AMSL) and 6 (above home, PX4's sign quirk kept out)."""
+        if frame not in (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            self.say(f"SET_POSITION_TARGET_GLOBAL_INT invalid coordinate frame {frame}", SEVERITY_WARNING)
+            return False
+        if type_mask & TypeMask.IGNORE_POSITION:
+            return self.offboard_local(type_mask, (0.0, 0.0, 0.0), vel, yaw, now_s)
+        lat, lon = lat_e7 / 1e7, lon_e7 / 1e7
+        if not (math.isfinite(alt_m) and abs(lat) <= 90 and abs(lon) <= 180):
+            return False
+        alt_amsl = alt_m if frame == M.MAV_FRAME_GLOBAL_INT else self.home.alt_amsl_m + alt_m
+        ned = self.frame.from_geodetic((lat, lon, alt_amsl))
+        return self.offboard_local(type_mask, tuple(float(v) for v in ned), vel, yaw, now_s)
+
+    # ----- the clock -----------------------------------------------------------------------
+    def tick(self, now_s: float, dt_s: float) -> None:
+        """Advance the vehicle by ``dt_s`` to ``now_s``: mode logic, then kinematics."""
+        self._mode_logic(now_s)
+        target = self._target(now_s)
+        ground = 0.0
+        if not self.armed:
+            target = MotionTarget(velocity_ned_mps=(0.0, 0.0, self.limits.max_down_mps))
+        before = self.kin
+        self.kin = step(self.kin, target, self.limits, dt_s, ground)
+        self.battery = self.battery.drain(dt_s, self.armed)
+        self._landing_logic(before, now_s)
+
+    def _mode_logic(self, now_s: float) -> None:
+        if self.mode is FlightMode.OFFBOARD and self.armed and not self.failsafe:
+            last = self.setpoint.time_s if self.setpoint else -math.inf
+            if now_s - last > self.param("COM_OF_LOSS_T"):
+                self._offboard_lost()
+        if self.armed and not self._took_off and self.kin.on_ground and self._armed_at_s is not None:
+            if self.mode not in (FlightMode.TAKEOFF, FlightMode.MISSION, FlightMode.OFFBOARD) and \
+                    now_s - self._armed_at_s > self.param("COM_DISARM_PRFLT"):
+                self._disarm("auto preflight disarming")
+
+    def _offboard_lost(self) -> None:
+        self.failsafe = True
+        self.say("Failsafe activated", SEVERITY_CRITICAL)
+        action = int(self.param("COM_OBL_RC_ACT"))
+        # Without RC (COM_RC_IN_MODE=1) PX4 cannot fly position, altitude or manual: it returns.
+        if action in (OffboardLossAction.LAND,):
+            self._set_mode(FlightMode.LAND)
+        elif action == OffboardLossAction.HOLD:
+            self._set_mode(FlightMode.HOLD)
+        else:
+            self._set_mode(FlightMode.RETURN)
+            self.say(f"RTL: start return at {self.home.alt_amsl_m - self.kin.d_m:.0f} m")
+
+    def _target(self, now_s: float) -> MotionTarget:
+        m = self.mode
+        cruise = self.param("MPC_XY_CRUISE")
+        if m is FlightMode.TAKEOFF:
+            return MotionTarget(position_ned_m=self._hold_ned, max_up_mps=self.param("MPC_TKO_SPEED"))
+        if m is FlightMode.LAND:
+            return MotionTarget(position_ned_m=(self.kin.n_m, self.kin.e_m, 0.0),
+                                velocity_ned_mps=(0.0, 0.0, self.param("MPC_LAND_SPEED")),
+                                max_down_mps=self.param("MPC_LAND_SPEED"))
+        if m is FlightMode.RETURN:
+            return self._rtl_target()
+        if m is FlightMode.OFFBOARD and self.setpoint is not None:
+            sp = self.setpoint
+            return MotionTarget(sp.position_ned_m, sp.velocity_ned_mps, sp.yaw_rad)
+        if m is FlightMode.MISSION:
+            return self._mission_target(now_s, cruise)
+        return MotionTarget(position_ned_m=self._hold_ned, max_h_speed_mps=cruise)
+
+    def _rtl_target(self) -> MotionTarget:
+        cruise = self.param("MPC_XY_CRUISE")
+        rtl_down = -self.param("RTL_RETURN_ALT")
+        horiz = math.hypot(self.kin.n_m, self.kin.e_m)
+        if self._rtl_phase == 0:
+            if self.kin.d_m <= rtl_down + 0.5 or horiz < self.param("NAV_ACC_RAD"):
+                self._rtl_phase = 1
+            return MotionTarget(position_ned_m=(self.kin.n_m, self.kin.e_m, min(self.kin.d_m, rtl_down)))
+        if self._rtl_phase == 1:
+            if horiz < 0.5:
+                self._rtl_phase = 2
+            return MotionTarget(position_ned_m=(0.0, 0.0, min(self.kin.d_m, rtl_down)), max_h_speed_mps=cruise)
+        return MotionTarget(position_ned_m=(0.0, 0.0, 0.0), velocity_ned_mps=(0.0, 0.0, self.param("MPC_LAND_SPEED")),
+                            max_down_mps=self.param("MPC_LAND_SPEED"))
+
+    def _item_ned(self, it: MissionItem) -> tuple[float, float, float]:
+        if it.x == 0 and it.y == 0:
+            lat, lon = self.frame.to_geodetic(self.position_ned)[:2]
+        else:
+            lat, lon = it.x / 1e7, it.y / 1e7
+        relative = it.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+        alt = self.home.alt_amsl_m + it.z if relative else it.z
+        return tuple(float(v) for v in self.frame.from_geodetic((lat, lon, alt)))  # type: ignore[return-value]
+
+    def _mission_target(self, now_s: float, cruise: float) -> MotionTarget:
+        items = self.missions[M.MAV_MISSION_TYPE_MISSION]
+        if self.mission_finished or self.mission_seq >= len(items):
+            return MotionTarget(position_ned_m=self._hold_ned)
+        it = items[self.mission_seq]
+        if it.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            self._advance_mission()
+            self._set_mode(FlightMode.RETURN)
+            return self._rtl_target()
+        if it.command == M.MAV_CMD_NAV_LAND:
+            n, e, _ = self._item_ned(it)
+            if math.hypot(n - self.kin.n_m, e - self.kin.e_m) > 1.0:
+                return MotionTarget(position_ned_m=(n, e, self.kin.d_m), max_h_speed_mps=cruise)
+            self._advance_mission()
+            self._set_mode(FlightMode.LAND)
+            return MotionTarget(velocity_ned_mps=(0.0, 0.0, self.param("MPC_LAND_SPEED")))
+        target = self._item_ned(it)
+        if it.command == M.MAV_CMD_NAV_TAKEOFF:
+            target = (self.kin.n_m, self.kin.e_m, target[2]) if not self._took_off or self.kin.d_m > target[2] + 1 else target
+        accept = max(self.param("NAV_ACC_RAD"), it.params[1] if it.command == M.MAV_CMD_NAV_WAYPOINT else 0.0)
+        if math.dist(target, self.position_ned) <= accept:
+            self._advance_mission()
+        return MotionTarget(position_ned_m=target, max_h_speed_mps=cruise)
+
+    def _advance_mission(self) -> None:
+        items = self.missions[M.MAV_MISSION_TYPE_MISSION]
+        self.reached.append(self.mission_seq)
+        if self.mission_seq + 1 >= len(items):
+            self.mission_finished = True
+            self.say("Mission finished, loitering")
+            self._set_mode(FlightMode.HOLD)
+        else:
+            self.mission_seq += 1
+
+    def _landing_logic(self, before: KinematicState, now_s: float) -> None:
+        k = self.kin
+        if not self.armed:
+            self.landed_state = LandedState.ON_GROUND if k.on_ground else LandedState.IN_AIR
+            return
+        if k.on_ground:
+            if self.landed_state in (LandedState.LANDING, LandedState.IN_AIR) and self._took_off:
+                if self._landed_at_s is None:
+                    self._landed_at_s = now_s
+                    self.landed_state = LandedState.ON_GROUND
+                    self.say("Landing detected")
+                elif now_s - self._landed_at_s >= self.param("COM_DISARM_LAND"):
+                    self._landed_at_s = None
+                    self._disarm("landing")
+                    self._set_mode(FlightMode.OFFBOARD if self.user_mode is FlightMode.OFFBOARD else FlightMode.HOLD)
+            return
+        self._landed_at_s = None
+        if not self._took_off and -k.d_m > TAKEOFF_DETECT_M:
+            self._took_off = True
+            self.landed_state = LandedState.TAKEOFF
+            self.say("Takeoff detected")
+        if self.mode is FlightMode.TAKEOFF and k.d_m <= self._takeoff_down_m + 0.3:
+            self.landed_state = LandedState.IN_AIR
+            self._set_mode(FlightMode.HOLD)
+            self._hold_ned = (k.n_m, k.e_m, self._takeoff_down_m)
+        elif self.mode is FlightMode.LAND or (self.mode is FlightMode.RETURN and self._rtl_phase == 2):
+            self.landed_state = LandedState.LANDING
+        elif self.landed_state is not LandedState.TAKEOFF or self.mode is not FlightMode.TAKEOFF:
+            if self.landed_state is not LandedState.TAKEOFF or -k.d_m > 2.0:
+                self.landed_state = LandedState.IN_AIR

@@ -1,0 +1,135 @@
+"""Many simulated vehicles in one asyncio process, on PX4 SITL's ports (or any ports)."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from dataclasses import dataclass
+
+from gcs.geo import EnuFrame, GeoPoint
+from gcs.px4 import (SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE, SITL_GCS_LOCAL_PORT_BASE,
+                     SITL_GCS_REMOTE_PORT)
+from sim.autopilot import Autopilot
+from sim.endpoint import LinkFaults, SimVehicle
+
+#: PX4 SITL's default home.
+DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)
+
+
+@dataclass(frozen=True)
+class VehiclePorts:
+    """UDP ports of one vehicle (0 = let the OS choose a free one)."""
+
+    gcs_local: int
+    gcs_remote: int
+    api_local: int | None
+    api_remote: int | None
+
+
+def sitl_ports(instance: int) -> VehiclePorts:
+    """PX4 SITL's convention for instance ``i``."""
+    return VehiclePorts(SITL_GCS_LOCAL_PORT_BASE + instance, SITL_GCS_REMOTE_PORT,
+                        SITL_API_LOCAL_PORT_BASE + instance, SITL_API_REMOTE_PORT_BASE + instance)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How to run the simulator.
+
+    Attributes:
+        homes: each vehicle's home (its own local frame's origin).
+        ports: each vehicle's ports.
+        physics_hz: physics and stream tick rate.
+        speed: simulated seconds per wall second (PX4 SITL's speed factor).
+        preflight_s: seconds after boot before pre-arm checks pass (PX4: about 3-4 s).
+        host: address the sockets bind to and send to.
+    """
+
+    homes: tuple[GeoPoint, ...]
+    ports: tuple[VehiclePorts, ...]
+    physics_hz: float = 50.0
+    speed: float = 1.0
+    preflight_s: float = 3.0
+    host: str = "127.0.0.1"
+
+
+def line_of_homes(n: int, first: GeoPoint = DEFAULT_HOME, spacing_m: float = 5.0) -> tuple[GeoPoint, ...]:
+    """``n`` homes in a line east of ``first``, ``spacing_m`` apart (as PX4 SITL's multi-vehicle script)."""
+    f = EnuFrame(first)
+    return tuple(GeoPoint(*map(float, f.to_geodetic([i * spacing_m, 0.0, 0.0]))) for i in range(n))
+
+
+class Simulator:
+    """N vehicles and their physics loop; ``async with Simulator(cfg) as sim:`` opens the sockets."""
+
+    def __init__(self, config: SimConfig) -> None:
+        if len(config.homes) != len(config.ports) or not config.homes:
+            raise ValueError("the simulator needs at least one vehicle, with one home and one set of ports each")
+        if config.speed <= 0 or config.physics_hz <= 0:
+            raise ValueError("speed and physics rate must be > 0")
+        self.config = config
+        self._t0 = time.monotonic()
+        self.vehicles: list[SimVehicle] = []
+        h = config.host
+        for i, (home, ports) in enumerate(zip(config.homes, config.ports)):
+            ap = Autopilot(i + 1, home, self.now(), preflight_s=config.preflight_s)
+            api_local = (h, ports.api_local) if ports.api_local is not None else None
+            api_remote = (h, ports.api_remote) if ports.api_remote is not None else None
+            self.vehicles.append(SimVehicle(ap, (h, ports.gcs_local), (h, ports.gcs_remote), api_local, api_remote, self.now))
+        self.ticks = 0
+        self.late_ticks = 0
+        self.tick_errors = 0
+        self._task: asyncio.Task | None = None
+
+    def now(self) -> float:
+        """Simulated seconds since the simulator started."""
+        return (time.monotonic() - self._t0) * self.config.speed
+
+    async def __aenter__(self) -> "Simulator":
+        for v in self.vehicles:
+            await v.open()
+        self._task = asyncio.create_task(self.run(), name="sim-physics")
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            try:
+                await self._task
+            except asyncio.CancelledError:
+                pass
+        for v in self.vehicles:
+            v.close()
+
+    def set_faults(self, vehicle_index: int, link: str = "gcs", **faults) -> None:
+        """Change a link's faults (loss, delay_s, duplicate, cut) of one vehicle."""
+        current = self.vehicles[vehicle_index].links[link].faults
+        for k, v in faults.items():
+            if not hasattr(current, k):
+                raise ValueError(f"unknown fault {k!r}: choose from {', '.join(LinkFaults.__dataclass_fields__)}")
+            setattr(current, k, v)
+
+    async def run(self) -> None:
+        """The physics loop: every vehicle ticks at ``physics_hz`` of simulated time."""
+        dt = 1.0 / self.config.physics_hz
+        period = dt / self.config.speed
+        next_wall = time.monotonic()
+        while True:
+            now = self.now()
+            for v in self.vehicles:
+                try:
+                    v.tick(now, dt)
+                except Exception as e:  # one vehicle's fault must not stop the others
+                    self.tick_errors += 1
+                    if self.tick_errors == 1:
+                        import sys
+                        print(f"sim: vehicle {v.ap.system_id} tick failed: {type(e).__name__}: {e}", file=sys.stderr)
+            self.ticks += 1
+            next_wall += period
+            delay = next_wall - time.monotonic()
+            if delay < 0:
+                self.late_ticks += 1
+                if delay < -1.0:  # far behind: do not try to catch up in a burst
+                    next_wall = time.monotonic()
+                delay = 0
+            await asyncio.sleep(delay)
