@@ -29,6 +29,11 @@ SEVERITY_WARNING = M.MAV_SEVERITY_WARNING
 SEVERITY_CRITICAL = M.MAV_SEVERITY_CRITICAL
 
 
+def _int(value: float, default: int = 0) -> int:
+    """A command parameter as an integer; NaN (unused, as MAVSDK sends) reads as ``default``."""
+    return int(value) if math.isfinite(value) else default
+
+
 @dataclass(frozen=True)
 class MissionItem:
     """One mission item as uploaded (MISSION_ITEM_INT fields; x, y as degrees * 1e7)."""
@@ -166,7 +171,7 @@ class Autopilot:
             self._set_mode(FlightMode.RETURN, user=True)
             return [ACCEPTED]
         if command == M.MAV_CMD_DO_SET_MODE:
-            return [ACCEPTED, self._cmd_set_mode(int(p[1]), int(p[2]), now_s)]
+            return [ACCEPTED, self._cmd_set_mode(_int(p[1]), _int(p[2]), now_s)]
         if command == M.MAV_CMD_DO_REPOSITION:
             return [self._cmd_reposition(p, frame)]
         if command == M.MAV_CMD_MISSION_START:
@@ -177,14 +182,14 @@ class Autopilot:
                 if not self.checks_pass(now_s):
                     return [TEMPORARILY_REJECTED]
                 self._arm(now_s, "mission start")
-            self.mission_seq, self.mission_finished = int(p[0]) if p[0] > 0 else 0, False
+            self.mission_seq, self.mission_finished = max(0, _int(p[0])), False
             self._set_mode(FlightMode.MISSION, user=True)
             self.say("Executing Mission")
             return [ACCEPTED]
         return [UNSUPPORTED]
 
     def _cmd_arm(self, p, now_s: float) -> int:
-        force = int(p[1]) == FORCE_MAGIC
+        force = p[1] == FORCE_MAGIC
         if p[0] >= 0.5:
             if self.armed:
                 return ACCEPTED
@@ -390,7 +395,7 @@ class Autopilot:
             self.landed_state = LandedState.ON_GROUND if k.on_ground else LandedState.IN_AIR
             return
         if k.on_ground:
-            if self.landed_state in (LandedState.LANDING, LandedState.IN_AIR) and self._took_off:
+            if self._took_off:
                 if self._landed_at_s is None:
                     self._landed_at_s = now_s
                     self.landed_state = LandedState.ON_GROUND

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from gcs.px4 import (AUTOPILOT_COMPONENT_ID, PX4_CAPABILITIES, PX4_FLIGHT_SW_VERSION, SENSORS_OK, FlightMode,
                      base_mode, param_float_to_value, param_value_to_float)
 from gcs.px4 import MAVLINK as M
-from sim.autopilot import ACCEPTED, DENIED, FAILED, Autopilot, MissionItem
+from sim.autopilot import ACCEPTED, DENIED, FAILED, Autopilot, MissionItem, _int
 
 RE_REQUEST_S = 0.26
 TRANSFER_TIMEOUT_S = 5.0
@@ -207,6 +207,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         self.transfer: _Transfer | None = None
         self.last_command: tuple | None = None
         self.legacy_items = False
+        self.peer = (255, 190)  # system and component of whoever spoke last (acks go to them)
 
     # transport
     def connection_made(self, transport) -> None:
@@ -326,6 +327,7 @@ class SimVehicle:
             link.counters.ignored += 1
             return
         now = self.clock()
+        link.peer = (msg.get_srcSystem(), msg.get_srcComponent())
         fn = getattr(self, f"_on_{t.lower()}", None)
         if fn is not None:
             fn(link, msg, now)
@@ -335,7 +337,7 @@ class SimVehicle:
                     other.send(msg)
 
     def _ack(self, link, command: int, result: int) -> None:
-        link.send(M.MAVLink_command_ack_message(command, result, 0, 0, 255, 0))
+        link.send(M.MAVLink_command_ack_message(command, result, 0, 0, *link.peer))
 
     def _on_command_long(self, link, msg, now) -> None:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
@@ -349,7 +351,7 @@ class SimVehicle:
         self._command(link, msg.command, p, now, msg.frame)
 
     def _command(self, link, command: int, p, now: float, frame) -> None:
-        key = (command, tuple(p), frame)
+        key = (command, tuple(map(repr, p)), frame)  # repr: NaN parameters compare equal
         if link.last_command and link.last_command[0] == key and now - link.last_command[1] < DUPLICATE_WINDOW_S:
             for r in link.last_command[2]:
                 self._ack(link, command, r)  # a retry: same answer, not executed twice
@@ -362,13 +364,13 @@ class SimVehicle:
     def _execute(self, link, command: int, p, now: float, frame) -> list[int]:
         ap = self.ap
         if command in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
-            mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else int(p[0])
+            mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else _int(p[0], -1)
             if mid not in REQUESTABLE:
                 return [DENIED]
             link.send(BUILDERS[mid](ap, now))
             return [ACCEPTED]
         if command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            mid, us = int(p[0]), p[1]
+            mid, us = _int(p[0], -1), p[1]
             if mid not in BUILDERS or mid == M.MAVLINK_MSG_ID_HEARTBEAT or mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
                 return [FAILED]
             if us < 0:
@@ -378,7 +380,7 @@ class SimVehicle:
             link.next_due_s.setdefault(mid, now)
             return [ACCEPTED]
         if command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
-            mid = int(p[0])
+            mid = _int(p[0], -1)
             iv = link.intervals_s.get(mid, 0.0)
             link.send(M.MAVLink_message_interval_message(mid, int(iv * 1e6) if iv > 0 else -1))
             return [ACCEPTED]
@@ -438,14 +440,14 @@ class SimVehicle:
         return any(l.transfer is not None for l in self.links.values())
 
     def _mission_ack(self, link, result: int, mission_type: int) -> None:
-        link.send(M.MAVLink_mission_ack_message(0, 0, result, mission_type))
+        link.send(M.MAVLink_mission_ack_message(*link.peer, result, mission_type))
 
     def _request_item(self, link, tr: _Transfer, now: float) -> None:
         tr.last_request_s = now
         if link.legacy_items:
-            link.send(M.MAVLink_mission_request_message(0, 0, tr.expected, tr.mission_type))
+            link.send(M.MAVLink_mission_request_message(*link.peer, tr.expected, tr.mission_type))
         else:
-            link.send(M.MAVLink_mission_request_int_message(0, 0, tr.expected, tr.mission_type))
+            link.send(M.MAVLink_mission_request_int_message(*link.peer, tr.expected, tr.mission_type))
 
     def _on_mission_count(self, link, msg, now) -> None:
         mtype = msg.mission_type
@@ -503,7 +505,7 @@ class SimVehicle:
             self._mission_ack(link, M.MAV_MISSION_ERROR, msg.mission_type)
             return
         items = self.ap.missions.get(msg.mission_type, [])
-        link.send(M.MAVLink_mission_count_message(0, 0, len(items), msg.mission_type))
+        link.send(M.MAVLink_mission_count_message(*link.peer, len(items), msg.mission_type))
         if items:
             link.transfer = _Transfer("down", msg.mission_type, len(items), list(items), last_progress_s=now)
 
@@ -524,11 +526,11 @@ class SimVehicle:
         tr.last_progress_s = now
         cur = 1 if msg.seq == 0 else 0
         if legacy:
-            link.send(M.MAVLink_mission_item_message(0, 0, it.seq, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, it.command, cur,
+            link.send(M.MAVLink_mission_item_message(*link.peer, it.seq, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, it.command, cur,
                                                      it.autocontinue, *it.params, it.x / 1e7, it.y / 1e7, it.z,
                                                      tr.mission_type))
         else:
-            link.send(M.MAVLink_mission_item_int_message(0, 0, it.seq, it.frame, it.command, cur, it.autocontinue,
+            link.send(M.MAVLink_mission_item_int_message(*link.peer, it.seq, it.frame, it.command, cur, it.autocontinue,
                                                          *it.params, it.x, it.y, it.z, tr.mission_type))
 
     def _on_mission_ack(self, link, msg, now) -> None:
