@@ -96,6 +96,67 @@ class _OneLineParser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
+def _latlonalt(text: str):
+    from gcs.geo import GeoPoint
+
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT_AMSL_M, got {text!r}") from None
+    if not (abs(lat) <= 90 and abs(lon) <= 180):
+        raise argparse.ArgumentTypeError(f"latitude or longitude out of range in {text!r}")
+    return GeoPoint(lat, lon, alt)
+
+
+def cmd_sim(a: argparse.Namespace) -> int:
+    """``fm2gcs sim``: run N PX4-like vehicles on PX4 SITL's ports until Ctrl-C."""
+    import asyncio
+
+    from sim.server import DEFAULT_HOME, SimConfig, Simulator, VehiclePorts, line_of_homes, sitl_ports
+
+    if a.vehicles < 1:
+        raise GcsError(f"--vehicles must be at least 1, got {a.vehicles}")
+    home = a.home or DEFAULT_HOME
+    ports = []
+    for i in range(a.vehicles):
+        p = sitl_ports(i)
+        ports.append(VehiclePorts(a.gcs_port_base + i if a.gcs_port_base else p.gcs_local, a.gcs_remote or p.gcs_remote,
+                                  a.api_port_base + i if a.api_port_base else p.api_local,
+                                  a.api_remote_base + i if a.api_remote_base else p.api_remote))
+    cfg = SimConfig(line_of_homes(a.vehicles, home, a.spacing), tuple(ports), speed=a.speed, preflight_s=a.preflight_s)
+
+    async def run():
+        async with Simulator(cfg) as sim:
+            for spec in a.fault or []:
+                idx, link, kv = _fault_spec(spec)
+                sim.set_faults(idx, link, **kv)
+            for v, p in zip(sim.vehicles, cfg.ports):
+                print(f"vehicle {v.ap.system_id}: GCS link udp {p.gcs_local} -> {p.gcs_remote}, API link udp "
+                      f"{p.api_local} -> {p.api_remote}, home {v.ap.home.lat_deg:.6f},{v.ap.home.lon_deg:.6f},"
+                      f"{v.ap.home.alt_amsl_m:.1f}", flush=True)
+            print(f"{len(sim.vehicles)} vehicles running at {a.speed:g}x; Ctrl-C stops", flush=True)
+            await asyncio.Event().wait()
+
+    try:
+        asyncio.run(run())
+    except OSError as e:
+        raise GcsError(f"cannot open the simulator's sockets: {e}") from None
+    return 0
+
+
+def _fault_spec(spec: str):
+    """``I:LINK:key=value,...`` (vehicle index from 0, link gcs or api)."""
+    try:
+        idx, link, kvs = spec.split(":", 2)
+        kv = {}
+        for item in kvs.split(","):
+            k, v = item.split("=")
+            kv[k] = (v.lower() in ("1", "true", "yes")) if k == "cut" else float(v)
+        return int(idx), link, kv
+    except ValueError:
+        raise GcsError(f"bad --fault {spec!r}: expected I:LINK:loss=0.1,delay_s=0.2,duplicate=0.05,cut=0") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
     ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.")
@@ -112,6 +173,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR")
     _add_fm2_options(p)
     p.set_defaults(func=cmd_plan)
+
+    s = sub.add_parser("sim", help="run PX4-like simulated vehicles on PX4 SITL's UDP ports")
+    s.add_argument("--vehicles", type=int, default=1)
+    s.add_argument("--home", type=_latlonalt, default=None, metavar="LAT,LON,ALT", help="first vehicle's home (AMSL)")
+    s.add_argument("--spacing", type=float, default=5.0, metavar="M", help="homes this far apart, eastward")
+    s.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
+    s.add_argument("--preflight-s", type=float, default=3.0, help="seconds before pre-arm checks pass")
+    s.add_argument("--gcs-port-base", type=int, default=0, help="GCS link listen port of vehicle 0 (default 18570)")
+    s.add_argument("--gcs-remote", type=int, default=0, help="GCS link destination port (default 14550)")
+    s.add_argument("--api-port-base", type=int, default=0, help="API link listen port of vehicle 0 (default 14580)")
+    s.add_argument("--api-remote-base", type=int, default=0, help="API link destination port of vehicle 0 (default 14540)")
+    s.add_argument("--fault", action="append", metavar="I:LINK:k=v,...", help="inject faults, e.g. 0:gcs:loss=0.2,delay_s=0.1")
+    s.set_defaults(func=cmd_sim)
 
     from gcs import bench
 

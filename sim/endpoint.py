@@ -225,6 +225,10 @@ class VehicleLink(asyncio.DatagramProtocol):
 
     def _receive(self, data: bytes, addr) -> None:
         self.remote = addr  # PX4 answers whoever talks to it
+        p = self.parser
+        if p.buf_len() > 0:  # a frame never spans datagrams: a truncated one must not eat the next
+            self.counters.bad_frames += 1
+        p.buf, p.buf_index, p.expected_length, p.have_prefix_error = bytearray(), 0, M.HEADER_LEN_V1 + 2, False
         try:
             msgs = self.parser.parse_buffer(data) or []
         except Exception:  # pymavlink raises on some malformed frames even when robust
