@@ -94,4 +94,71 @@ def bench_planner(args) -> dict:
     return out
 
 
-BENCHES = {"planner": bench_planner}
+class _Sink:
+    """A UDP socket that receives and counts every vehicle's telemetry (the ground's side)."""
+
+    def __init__(self):
+        self.packets = 0
+        self.bytes = 0
+
+    def connection_made(self, transport):
+        self.transport = transport
+
+    def datagram_received(self, data, addr):
+        self.packets += 1
+        self.bytes += len(data)
+
+    def error_received(self, exc):
+        pass
+
+    def connection_lost(self, exc):
+        pass
+
+
+async def _run_sim_fleet(n: int, seconds: float) -> dict:
+    import asyncio
+
+    from sim.server import DEFAULT_HOME, SimConfig, Simulator, VehiclePorts, line_of_homes
+
+    loop = asyncio.get_running_loop()
+    transport, sink = await loop.create_datagram_endpoint(_Sink, local_addr=("127.0.0.1", 0))
+    port = transport.get_extra_info("sockname")[1]
+    cfg = SimConfig(line_of_homes(n, DEFAULT_HOME, 5.0), tuple(VehiclePorts(0, port, 0, port) for _ in range(n)),
+                    physics_hz=50.0, preflight_s=0.0)
+    try:
+        async with Simulator(cfg) as sim:
+            await asyncio.sleep(0.5)  # settle
+            sent = lambda: sum(l.counters.tx_packets for v in sim.vehicles for l in v.links.values())  # noqa: E731
+            t0, c0, k0, l0, p0, x0 = time.perf_counter(), time.process_time(), sim.ticks, sim.late_ticks, sink.packets, sent()
+            s0 = sim.now()
+            await asyncio.sleep(seconds)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            ticks, late = sim.ticks - k0, sim.late_ticks - l0
+            sim_s = sim.now() - s0
+            tx = sent() - x0
+    finally:
+        transport.close()
+    return {"vehicles": n, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "cpu_share_of_one_core": round(cpu / wall, 3),
+            "ticks": ticks, "expected_ticks": int(round(sim_s * 50)), "late_ticks": late,
+            "tick_rate_hz": round(ticks / wall, 2), "real_time": ticks >= 0.98 * sim_s * 50,
+            "telemetry_sent_per_s": round(tx / wall, 1), "received_by_sink_per_s": round((sink.packets - p0) / wall, 1)}
+
+
+def bench_sim(args) -> dict:
+    """1, 10, 50 and 100 vehicles at 50 Hz physics with their telemetry on both links."""
+    import asyncio
+
+    seconds = 5.0
+    out = {"benchmark": "sim", "physics_hz": 50.0, "seconds_each": seconds, "fleets": []}
+    quiet = getattr(args, "json", False)
+    for n in (1, 10, 50, 100):
+        row = asyncio.run(_run_sim_fleet(n, seconds))
+        out["fleets"].append(row)
+        if not quiet:
+            print(f"{n:>4} vehicles: {row['tick_rate_hz']:6.2f} ticks/s of 50, CPU {row['cpu_share_of_one_core'] * 100:5.1f}% "
+                  f"of one core, {row['telemetry_sent_per_s']:8.0f} packets/s sent, real time: {'yes' if row['real_time'] else 'NO'}")
+    out["target_100_in_real_time_on_one_core"] = bool(out["fleets"][-1]["real_time"])
+    return out
+
+
+BENCHES = {"planner": bench_planner, "sim": bench_sim}
