@@ -157,6 +157,17 @@ def _fault_spec(spec: str):
         raise GcsError(f"bad --fault {spec!r}: expected I:LINK:loss=0.1,delay_s=0.2,duplicate=0.05,cut=0") from None
 
 
+def cmd_replay(a: argparse.Namespace) -> int:
+    """``fm2gcs replay``: summary and PNG plots of a tlog."""
+    from gcs.replay_report import write_replay_report
+
+    out = FsPath(a.out) if a.out else FsPath(a.file).with_suffix("")
+    for line in write_replay_report(FsPath(a.file), out):
+        print(line)
+    print(f"plots in {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
     ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.")
@@ -186,6 +197,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--api-remote-base", type=int, default=0, help="API link destination port of vehicle 0 (default 14540)")
     s.add_argument("--fault", action="append", metavar="I:LINK:k=v,...", help="inject faults, e.g. 0:gcs:loss=0.2,delay_s=0.1")
     s.set_defaults(func=cmd_sim)
+
+    r = sub.add_parser("replay", help="summary and plots (track, altitude, modes) of a .tlog")
+    r.add_argument("file", metavar="FILE.tlog")
+    r.add_argument("--out", default=None, metavar="DIR", help="where the PNGs go (default: beside the log)")
+    r.set_defaults(func=cmd_replay)
 
     from gcs import bench
 
