@@ -58,3 +58,42 @@ async def test_mavsdk_health_home_arm_takeoff_offboard_land_disarm():
             await action.land()
             assert await first(tel.subscribe_armed(), lambda a: not a, timeout=40) is False
             assert sim.vehicles[0].ap.kin.on_ground
+
+
+async def test_mavsdk_uploads_downloads_and_flies_a_mission():
+    cfg = sim_config(speed=2.0)
+    async with Simulator(cfg) as sim:
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.mission import MissionAsync
+        from mavsdk.component_type import ComponentType
+        from mavsdk.plugins.mission import MissionItem, MissionPlan
+
+        home = sim.vehicles[0].ap.home
+        async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as mav:
+            await mav.add_any_connection(f"udpin://127.0.0.1:{cfg.ports[0].api_remote}")
+            system = await mav.first_autopilot(timeout_s=10.0)
+            mission, action = MissionAsync(system), ActionAsync(system)
+            dlat = 12.0 / 111_200
+            items = [MissionItem(latitude_deg=home.lat_deg + f * dlat, longitude_deg=home.lon_deg, relative_altitude_m=6.0,
+                                 is_fly_through=True, acceptance_radius_m=1.0) for f in (0.5, 1.0, 1.5)]
+            await mission.upload_mission(MissionPlan(items))
+            back = await mission.download_mission()
+            assert len(back.mission_items) == 3
+            assert back.mission_items[2].latitude_deg == pytest.approx(home.lat_deg + 1.5 * dlat, abs=1e-6)
+            await asyncio.sleep(0.5)
+            await action.arm()
+            await mission.start_mission()
+
+            async def finished():
+                while not await mission.is_mission_finished():
+                    await asyncio.sleep(0.2)
+            await asyncio.wait_for(finished(), 40)
+            n = sim.vehicles[0].ap.kin.n_m
+            assert n == pytest.approx(18.0, abs=1.5)
+            await action.land()
+            await asyncio.wait_for(_until(lambda: not sim.vehicles[0].ap.armed), 40)
+
+
+async def _until(pred):
+    while not pred():
+        await asyncio.sleep(0.1)

@@ -116,7 +116,10 @@ async def test_offboard_stream_loss_returns_home(flying):
     # stop streaming: after COM_OF_LOSS_T (1 s simulated) PX4 returns (no RC), failsafe status.
     hb = await c.wait("HEARTBEAT", lambda m: m.custom_mode == 84148224, timeout=3)
     assert hb is not None and hb.system_status == M.MAV_STATE_CRITICAL
-    assert await c.wait("STATUSTEXT", lambda m: "Failsafe" in m.text, timeout=2) is not None or True
+    assert sim.vehicles[0].ap.failsafe
+    # the stream resumes: back to offboard, no failsafe
+    await stream(0.5)
+    assert sim.vehicles[0].ap.mode.name == "OFFBOARD" and not sim.vehicles[0].ap.failsafe
 
 
 async def test_mission_upload_download_and_flight(flying):
@@ -209,3 +212,22 @@ async def test_faults_cut_and_restore(flying):
     assert await c.wait("HEARTBEAT", timeout=1.5) is None
     sim.set_faults(0, "gcs", cut=False)
     assert await c.wait("HEARTBEAT", timeout=2.5) is not None
+
+
+async def test_faults_loss_duplication_delay(flying):
+    sim, c = flying
+    base = len(await c.collect("GLOBAL_POSITION_INT", 1.0))
+    sim.set_faults(0, "gcs", loss=0.5)
+    lossy = len(await c.collect("GLOBAL_POSITION_INT", 1.0))
+    assert 0.2 * base < lossy < 0.8 * base
+    sim.set_faults(0, "gcs", loss=0.0, duplicate=1.0)
+    dup = await c.collect("GLOBAL_POSITION_INT", 1.0)
+    seqs = [m.get_seq() for m in dup]
+    assert len(seqs) > 1.6 * base and len(set(seqs)) < 0.6 * len(seqs)
+    sim.set_faults(0, "gcs", duplicate=0.0, delay_s=0.4)
+    c.cmd(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    t0 = time.monotonic()
+    assert await c.wait("AUTOPILOT_VERSION", timeout=3) is not None
+    assert time.monotonic() - t0 >= 0.7  # delayed both ways
+    with pytest.raises(ValueError, match="unknown fault"):
+        sim.set_faults(0, "gcs", jitter=1)
