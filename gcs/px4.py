@@ -188,13 +188,17 @@ class OffboardLossAction(IntEnum):
     HOLD = 5
 
 
+_INT_PARAM_TYPES = frozenset({
+    mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT8,
+    mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT16,
+})
+
+
 def param_value_to_float(value: float | int, param_type: int) -> float:
     """PARAM_VALUE.param_value for a value: INT32 travels bytewise in the float (as PX4 does)."""
     import struct
 
-    if param_type in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32,
-                      mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8,
-                      mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT16):
+    if param_type in _INT_PARAM_TYPES:
         return struct.unpack("<f", struct.pack("<i", int(value)))[0]
     return float(value)
 
@@ -203,8 +207,6 @@ def param_float_to_value(wire: float, param_type: int) -> float | int:
     """Inverse of :func:`param_value_to_float`."""
     import struct
 
-    if param_type in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32,
-                      mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8,
-                      mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT16):
+    if param_type in _INT_PARAM_TYPES:
         return struct.unpack("<i", struct.pack("<f", float(wire)))[0]
     return float(wire)
