@@ -282,13 +282,11 @@ class Autopilot:
         """Advance the vehicle by ``dt_s`` to ``now_s``: mode logic, then kinematics."""
         self._mode_logic(now_s)
         target = self._target(now_s)
-        ground = 0.0
         if not self.armed:
             target = MotionTarget(velocity_ned_mps=(0.0, 0.0, self.limits.max_down_mps))
-        before = self.kin
-        self.kin = step(self.kin, target, self.limits, dt_s, ground)
+        self.kin = step(self.kin, target, self.limits, dt_s)
         self.battery = self.battery.drain(dt_s, self.armed)
-        self._landing_logic(before, now_s)
+        self._landing_logic(now_s)
 
     def _mode_logic(self, now_s: float) -> None:
         if self.mode is FlightMode.OFFBOARD and self.armed and not self.failsafe:
@@ -389,7 +387,7 @@ class Autopilot:
         else:
             self.mission_seq += 1
 
-    def _landing_logic(self, before: KinematicState, now_s: float) -> None:
+    def _landing_logic(self, now_s: float) -> None:
         k = self.kin
         if not self.armed:
             self.landed_state = LandedState.ON_GROUND if k.on_ground else LandedState.IN_AIR

@@ -24,8 +24,6 @@ async def test_mavsdk_health_home_arm_takeoff_offboard_land_disarm():
     cfg = sim_config(speed=1.0)
     async with Simulator(cfg) as sim:
         api_remote = cfg.ports[0].api_remote
-        config = Configuration.create_with_component_type(mavsdk_asyncio.ComponentType.GROUND_STATION) \
-            if hasattr(mavsdk_asyncio, "ComponentType") else None
         from mavsdk.component_type import ComponentType
         config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
         async with Mavsdk(config) as mav:
