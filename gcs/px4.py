@@ -117,6 +117,29 @@ class SystemStatus(IntEnum):
     CRITICAL = mavlink.MAV_STATE_CRITICAL      # failsafe
 
 
+class CommandResult(IntEnum):
+    """COMMAND_ACK.result (MAV_RESULT); 9 is newer than pymavlink's generated dialect."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+    IN_PROGRESS = 5
+    CANCELLED = 6
+    COMMAND_LONG_ONLY = 7
+    COMMAND_INT_ONLY = 8
+    UNSUPPORTED_MAV_FRAME = 9
+
+    @classmethod
+    def name_of(cls, result: int) -> str:
+        """The result's name, or its number if unknown."""
+        try:
+            return cls(result).name
+        except ValueError:
+            return f"result {result}"
+
+
 class LandedState(IntEnum):
     """EXTENDED_SYS_STATE.landed_state."""
 

@@ -52,6 +52,7 @@ class VehicleTelemetry:
     statustexts: list[tuple[float, int, str]] = field(default_factory=list)
     mode_changes: list[ModeChange] = field(default_factory=list)
     messages: int = 0
+    _text_chunks: dict[int, dict[int, str]] = field(default_factory=dict, repr=False)
 
     @property
     def mode(self) -> FlightMode | None:
@@ -106,8 +107,18 @@ class VehicleTelemetry:
         elif kind == "GPS_RAW_INT":
             self.gps_fix, self.gps_satellites = msg.fix_type, msg.satellites_visible
         elif kind == "STATUSTEXT":
-            text = msg.text if isinstance(msg.text, str) else msg.text.decode("ascii", "ignore")
-            self.statustexts.append((t_s, msg.severity, text.rstrip("\x00")))
+            text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "ignore")
+            text = text.rstrip("\x00")
+            text_id = getattr(msg, "id", 0)
+            if not text_id:
+                self.statustexts.append((t_s, msg.severity, text))
+                return
+            # a long text in 50-byte chunks sharing an id; a chunk shorter than 50 ends it
+            parts = self._text_chunks.setdefault(text_id, {})
+            parts[msg.chunk_seq] = text
+            if len(text.encode("utf-8")) < 50:
+                del self._text_chunks[text_id]
+                self.statustexts.append((t_s, msg.severity, "".join(parts[k] for k in sorted(parts))))
 
 
 class FleetTelemetry:

@@ -13,7 +13,7 @@ import random
 import time
 from dataclasses import dataclass, field
 
-from gcs.px4 import (AUTOPILOT_COMPONENT_ID, PX4_CAPABILITIES, PX4_FLIGHT_SW_VERSION, SENSORS_OK, FlightMode,
+from gcs.px4 import (AUTOPILOT_COMPONENT_ID, PX4_CAPABILITIES, PX4_FLIGHT_SW_VERSION, SENSORS_OK, CommandResult, FlightMode,
                      base_mode, param_float_to_value, param_value_to_float)
 from gcs.px4 import MAVLINK as M
 from sim.autopilot import ACCEPTED, DENIED, FAILED, Autopilot, MissionItem, _int
@@ -140,6 +140,20 @@ def build_vfr_hud(ap: Autopilot, now_s: float):
     gs = math.hypot(k.vn_mps, k.ve_mps)
     return M.MAVLink_vfr_hud_message(gs, gs, int(math.degrees(k.yaw_rad) % 360), 50 if ap.armed else 0,
                                      ap.home.alt_amsl_m - k.d_m, -k.vd_mps)
+
+
+STATUSTEXT_CHUNK = 50
+
+
+def build_statustext_chunks(severity: int, text: str, text_id: int) -> list:
+    """STATUSTEXT messages for one text: one with id 0 if it fits, else 50-byte chunks sharing ``text_id``."""
+    raw = text.encode("utf-8", "replace")
+    if len(raw) <= STATUSTEXT_CHUNK:
+        return [M.MAVLink_statustext_message(severity, raw, 0, 0)]
+    parts = [raw[i:i + STATUSTEXT_CHUNK] for i in range(0, len(raw), STATUSTEXT_CHUNK)]
+    if len(parts[-1]) == STATUSTEXT_CHUNK:
+        parts.append(b"")  # a full last chunk has no terminator: an empty one ends the text
+    return [M.MAVLink_statustext_message(severity, p, text_id, i) for i, p in enumerate(parts)]
 
 
 def build_autopilot_version(ap: Autopilot, now_s: float):
@@ -282,6 +296,7 @@ class SimVehicle:
     def __init__(self, ap: Autopilot, gcs_local: tuple[str, int], gcs_remote: tuple[str, int],
                  api_local: tuple[str, int] | None, api_remote: tuple[str, int] | None, clock) -> None:
         self.ap = ap
+        self._text_id = 0  # STATUSTEXT.id of the last chunked text
         self.clock = clock
         self.local = {"gcs": gcs_local, "api": api_local}
         self.links: dict[str, VehicleLink] = {"gcs": VehicleLink(self, "gcs", gcs_remote, GCS_STREAMS_HZ)}
@@ -311,7 +326,9 @@ class SimVehicle:
         ap.tick(now_s, dt_s)
         while ap.texts:
             sev, text = ap.texts.pop(0)
-            self._broadcast(M.MAVLink_statustext_message(sev, text[:50].encode(), 0, 0))
+            self._text_id = self._text_id % 65535 + 1
+            for msg in build_statustext_chunks(sev, text, self._text_id):
+                self._broadcast(msg)
         while ap.reached:
             self._broadcast(M.MAVLink_mission_item_reached_message(ap.reached.pop(0)))
         for link in self.links.values():
@@ -350,7 +367,7 @@ class SimVehicle:
     def _on_command_int(self, link, msg, now) -> None:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
         if msg.frame != M.MAV_FRAME_GLOBAL_INT:
-            self._ack(link, msg.command, M.MAV_RESULT_UNSUPPORTED_MAV_FRAME)
+            self._ack(link, msg.command, CommandResult.UNSUPPORTED_MAV_FRAME)
             return
         self._command(link, msg.command, p, now, msg.frame)
 

@@ -1,0 +1,135 @@
+"""Simulator answers measured on PX4 SITL: reposition, message intervals, global setpoints, mission edge cases."""
+
+import asyncio
+import math
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as M
+
+from gcs.geo import NedFrame
+from gcs.px4 import CommandResult
+from gcs.telemetry import VehicleTelemetry
+from tests.sim.test_pymavlink_client import flying  # noqa: F401  (fixture)
+
+
+@pytest.fixture
+async def airborne(flying):
+    sim, c = flying
+    c.cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    c.cmd(M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, 488.0 + 10.0)
+    assert await c.wait("EXTENDED_SYS_STATE", lambda m: m.landed_state == M.MAV_LANDED_STATE_IN_AIR, timeout=10)
+    return sim, c
+
+
+def _home_frame(sim):
+    return NedFrame(sim.vehicles[0].ap.home)
+
+
+async def test_do_reposition_flies_there_in_hold(airborne):
+    sim, c = airborne
+    lat, lon, _ = _home_frame(sim).to_geodetic([20.0, 0.0, 0.0])
+    c.mav.command_int_send(1, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, math.nan,
+                           int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), 488.0 + 12.0)
+    ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_REPOSITION)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    # frames other than GLOBAL_INT are refused as PX4 does (ACK 9)
+    c.mav.command_int_send(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0,
+                           math.nan, 0, 0, 12.0)
+    ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_REPOSITION)
+    assert ack.result == CommandResult.UNSUPPORTED_MAV_FRAME
+    pos = await c.wait("LOCAL_POSITION_NED", lambda m: abs(m.x - 20.0) < 1.0 and abs(m.z + 12.0) < 1.0, timeout=10)
+    assert pos is not None
+    hb = await c.wait("HEARTBEAT", lambda m: m.get_srcSystem() == 1)
+    assert hb.custom_mode == 50593792  # AUTO.LOITER
+    # invalid coordinates (NaN as int32) are denied
+    c.mav.command_int_send(1, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, math.nan,
+                           0x7FF80000, 0x7FF80000, 500.0)
+    ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_REPOSITION)
+    assert ack.result == M.MAV_RESULT_DENIED
+
+
+async def test_set_message_interval_sets_the_rate(airborne):
+    sim, c = airborne
+    c.cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 200000)
+    ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_SET_MESSAGE_INTERVAL)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    await c.collect("GLOBAL_POSITION_INT", 0.3)  # let the new rate settle
+    got = await c.collect("GLOBAL_POSITION_INT", 2.0)
+    # 5 Hz of simulated time at speed 4 = 20 per wall second
+    assert 34 <= len(got) <= 46, len(got)
+    c.cmd(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    iv = await c.wait("MESSAGE_INTERVAL", lambda m: m.message_id == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    assert iv.interval_us == 200000
+    c.cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -1)
+    await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_SET_MESSAGE_INTERVAL)
+    await c.collect("GLOBAL_POSITION_INT", 0.2)
+    assert await c.collect("GLOBAL_POSITION_INT", 1.0) == []
+    c.cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_HEARTBEAT, 100000)
+    ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_SET_MESSAGE_INTERVAL)
+    assert ack.result == M.MAV_RESULT_FAILED
+
+
+async def _stream_global(c, frame, lat, lon, alt, seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        c.mav.set_position_target_global_int_send(0, 1, 1, frame, 0x0FF8, lat, lon, alt, 0, 0, 0, 0, 0, 0, 0, 0)
+        await asyncio.sleep(0.05)
+
+
+async def test_global_int_setpoints_frames_5_and_6_fly_and_frame_3_is_refused(airborne):
+    sim, c = airborne
+    lat, lon, _ = _home_frame(sim).to_geodetic([0.0, 15.0, 0.0])
+    lat_i, lon_i = int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7))
+    await _stream_global(c, M.MAV_FRAME_GLOBAL_INT, lat_i, lon_i, 488.0 + 8.0, 0.3)
+    c.cmd(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
+    await _stream_global(c, M.MAV_FRAME_GLOBAL_INT, lat_i, lon_i, 488.0 + 8.0, 3.0)
+    ap = sim.vehicles[0].ap
+    assert ap.mode.name == "OFFBOARD"
+    n, e, d = ap.position_ned
+    assert abs(e - 15.0) < 0.5 and abs(n) < 0.5 and abs(-d - 8.0) < 0.5
+    # frame 6: altitude above home (PX4 SITL flew 12 m to 11.1-11.4 m; the simulator flies it exactly)
+    await _stream_global(c, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, lat_i, lon_i, 12.0, 3.0)
+    n, e, d = ap.position_ned
+    assert abs(e - 15.0) < 0.5 and abs(-d - 12.0) < 1.0
+    # frame 3 is refused with a STATUSTEXT for every message and counts as no stream: failsafe follows
+    refused0 = sim.vehicles[0].links["gcs"].counters.refused_setpoints
+    await c.collect(None, 0.3)  # drain what queued up while the test only sent (the socket buffer is finite)
+    await _stream_global(c, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, lat_i, lon_i, 20.0, 0.3)
+    # the text is longer than one STATUSTEXT: PX4 sends it in chunks that the GCS reassembles
+    state = VehicleTelemetry(1)
+    for m in await c.collect("STATUSTEXT", 0.5):
+        state.update(m, 0.0)
+    assert "SET_POSITION_TARGET_GLOBAL_INT invalid coordinate frame 3" in [t for _, _, t in state.statustexts]
+    assert sim.vehicles[0].links["gcs"].counters.refused_setpoints > refused0
+    hb = await c.wait("HEARTBEAT", lambda m: m.custom_mode == 84148224, timeout=3)
+    assert hb is not None
+
+
+async def test_mission_upload_timeout_keeps_the_old_mission(airborne):
+    sim, c = airborne
+    c.mav.mission_count_send(1, 1, 3, M.MAV_MISSION_TYPE_MISSION)
+    reqs = await c.collect("MISSION_REQUEST_INT", 0.5)
+    assert len(reqs) >= 3 and all(r.seq == 0 for r in reqs)  # re-requested every 0.26 s simulated
+    text = await c.wait("STATUSTEXT", lambda m: m.text == "Operation timeout", timeout=3)
+    assert text is not None and text.severity == M.MAV_SEVERITY_CRITICAL
+    assert sim.vehicles[0].ap.missions[M.MAV_MISSION_TYPE_MISSION] == []
+
+
+async def test_legacy_mission_item_switches_to_mission_request(airborne):
+    sim, c = airborne
+    c.mav.mission_count_send(1, 1, 2, M.MAV_MISSION_TYPE_MISSION)
+    assert (await c.wait("MISSION_REQUEST_INT", lambda m: m.seq == 0)) is not None
+    home = sim.vehicles[0].ap.home
+    c.mav.mission_item_send(1, 1, 0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_CMD_NAV_WAYPOINT, 1, 1, 0, 2, 0,
+                            math.nan, home.lat_deg, home.lon_deg, 10.0)
+    req = await c.wait("MISSION_REQUEST", lambda m: m.seq == 1)
+    assert req is not None  # legacy answer -> legacy request
+    c.mav.mission_item_send(1, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_CMD_NAV_LAND, 0, 1, 0, 0, 0,
+                            math.nan, home.lat_deg + 1e-4, home.lon_deg, 0.0)
+    ack = await c.wait("MISSION_ACK", lambda m: True)
+    assert ack.type == M.MAV_MISSION_ACCEPTED
+    items = sim.vehicles[0].ap.missions[M.MAV_MISSION_TYPE_MISSION]
+    assert [i.command for i in items] == [M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LAND]
+    # MISSION_ITEM carries degrees in a float32: one ulp at 47 deg is 3.8e-6 deg (38 units of 1e-7)
+    assert abs(items[1].x - round((home.lat_deg + 1e-4) * 1e7)) <= 38
