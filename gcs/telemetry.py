@@ -47,6 +47,7 @@ class VehicleTelemetry:
     battery_t_s: float | None = None
     home: GeoPoint | None = None
     home_t_s: float | None = None
+    ekf_origin: GeoPoint | None = None
     gps_fix: int | None = None
     gps_satellites: int | None = None
     statustexts: list[tuple[float, int, str]] = field(default_factory=list)
@@ -60,6 +61,11 @@ class VehicleTelemetry:
         if self.custom_mode is None or self.autopilot != M.MAV_AUTOPILOT_PX4:
             return None
         return FlightMode.from_custom_mode(self.custom_mode)
+
+    @property
+    def local_origin(self) -> GeoPoint | None:
+        """The origin of the vehicle's LOCAL_POSITION_NED frame: the EKF origin if reported, else home."""
+        return self.ekf_origin if self.ekf_origin is not None else self.home
 
     def age_s(self, field_t_s: float | None, now_s: float) -> float:
         """Age of a value whose update time is ``field_t_s`` (inf if never set)."""
@@ -104,6 +110,8 @@ class VehicleTelemetry:
         elif kind == "HOME_POSITION":
             self.home = GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000)
             self.home_t_s = t_s
+        elif kind == "GPS_GLOBAL_ORIGIN":
+            self.ekf_origin = GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000)
         elif kind == "GPS_RAW_INT":
             self.gps_fix, self.gps_satellites = msg.fix_type, msg.satellites_visible
         elif kind == "STATUSTEXT":

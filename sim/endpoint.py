@@ -221,6 +221,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         self.transfer: _Transfer | None = None
         self.last_command: tuple | None = None
         self.legacy_items = False
+        self.last_upload: tuple[int, int] | None = None  # (mission type, count) of the last completed upload
         self.peer = (255, 190)  # system and component of whoever spoke last (acks go to them)
 
     # transport
@@ -324,16 +325,20 @@ class SimVehicle:
         """Physics, events, then streams."""
         ap = self.ap
         ap.tick(now_s, dt_s)
-        while ap.texts:
-            sev, text = ap.texts.pop(0)
-            self._text_id = self._text_id % 65535 + 1
-            for msg in build_statustext_chunks(sev, text, self._text_id):
-                self._broadcast(msg)
+        self._send_texts()
         while ap.reached:
             self._broadcast(M.MAVLink_mission_item_reached_message(ap.reached.pop(0)))
         for link in self.links.values():
             link.stream(now_s)
             self._transfer_timers(link, now_s)
+
+    def _send_texts(self) -> None:
+        ap = self.ap
+        while ap.texts:
+            sev, text = ap.texts.pop(0)
+            self._text_id = self._text_id % 65535 + 1
+            for msg in build_statustext_chunks(sev, text, self._text_id):
+                self._broadcast(msg)
 
     def _broadcast(self, msg) -> None:
         for link in self.links.values():
@@ -379,7 +384,11 @@ class SimVehicle:
             return
         results = self._execute(link, command, p, now, frame)
         link.last_command = (key, now, results)
-        for r in results:
+        # PX4's texts come before the answer they explain (DO_SET_MODE: after the first of its two acks)
+        if len(results) > 1:
+            self._ack(link, command, results[0])
+        self._send_texts()
+        for r in results[1:] if len(results) > 1 else results:
             self._ack(link, command, r)
 
     def _execute(self, link, command: int, p, now: float, frame) -> list[int]:
@@ -497,7 +506,16 @@ class SimVehicle:
 
     def _item(self, link, msg, now, x: int, y: int) -> None:
         tr = link.transfer
-        if tr is None or tr.direction != "up" or msg.seq != tr.expected:
+        if tr is None:
+            last = link.last_upload
+            if last is not None and last[0] == msg.mission_type and msg.seq == last[1] - 1:
+                # PX4: the GCS missed the final ack and sent the last item again
+                self._mission_ack(link, M.MAV_MISSION_ACCEPTED, msg.mission_type)
+            else:
+                self.ap.say("IGN MISSION_ITEM: No transfer", M.MAV_SEVERITY_CRITICAL)
+                self._mission_ack(link, M.MAV_MISSION_ERROR, msg.mission_type)
+            return
+        if tr.direction != "up" or msg.seq != tr.expected:
             return  # out of order: ignored, re-requested by the timer
         if msg.frame == M.MAV_FRAME_LOCAL_NED or (msg.command not in _KNOWN_ITEMS):
             self._mission_ack(link, M.MAV_MISSION_UNSUPPORTED if msg.command not in _KNOWN_ITEMS else M.MAV_MISSION_UNSUPPORTED_FRAME, tr.mission_type)
@@ -509,6 +527,7 @@ class SimVehicle:
         tr.last_progress_s = now
         if tr.expected == tr.count:
             link.transfer = None
+            link.last_upload = (tr.mission_type, tr.count)
             self._commit(tr.mission_type, tr.items)
             self._mission_ack(link, M.MAV_MISSION_ACCEPTED, tr.mission_type)
         else:

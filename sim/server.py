@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from gcs.geo import EnuFrame, GeoPoint
 from gcs.px4 import (SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE, SITL_GCS_LOCAL_PORT_BASE,
                      SITL_GCS_REMOTE_PORT)
+from gcs.tasks import cancel_and_wait
 from sim.autopilot import Autopilot
 from sim.endpoint import LinkFaults, SimVehicle
 
@@ -92,12 +93,7 @@ class Simulator:
         return self
 
     async def __aexit__(self, *exc) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            try:
-                await self._task
-            except asyncio.CancelledError:
-                pass
+        await cancel_and_wait(self._task)
         for v in self.vehicles:
             v.close()
 
