@@ -161,4 +161,85 @@ def bench_sim(args) -> dict:
     return out
 
 
-BENCHES = {"planner": bench_planner, "sim": bench_sim}
+def _sim_child(n: int, gcs_port: int, ready, stop) -> None:
+    """A simulator process: ``n`` vehicles on OS-chosen ports, GCS links sending to ``gcs_port``."""
+    import asyncio
+
+    from sim.server import DEFAULT_HOME, SimConfig, Simulator, VehiclePorts, line_of_homes
+
+    async def run():
+        cfg = SimConfig(line_of_homes(n, DEFAULT_HOME, 5.0), tuple(VehiclePorts(0, gcs_port, None, None) for _ in range(n)),
+                        preflight_s=0.0)
+        async with Simulator(cfg):
+            ready.set()
+            while not stop.is_set():
+                await asyncio.sleep(0.1)
+
+    asyncio.run(run())
+
+
+async def _stream_to_fleet(n: int, seconds: float, rate_hz: float) -> dict:
+    import asyncio
+
+    from gcs.link import MavlinkSocket
+    from gcs.offboard import Hold, OffboardStreamer, jitter_ms
+
+    async with MavlinkSocket("udpin://127.0.0.1:0") as sock:
+        ctx = mp.get_context("spawn")
+        ready, stop = ctx.Event(), ctx.Event()
+        child = ctx.Process(target=_sim_child, args=(n, sock.local_port, ready, stop), daemon=True)
+        child.start()
+        try:
+            links = await sock.wait_vehicles(n, timeout_s=60.0)
+            for link in links:
+                await link.wait_until(lambda t: t.local_ned_m is not None, 10.0, "reporting a position")
+            async with OffboardStreamer(rate_hz=rate_hz, keep_times=True) as streamer:
+                for link in links:
+                    streamer.set_source(link, Hold(link.telemetry.local_ned_m))
+                await asyncio.sleep(1.0)  # settle
+                streamer.send_times_s.clear()
+                t0, c0, rx0 = time.perf_counter(), time.process_time(), sock.counters.rx_packets
+                await asyncio.sleep(seconds)
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+                rx = sock.counters.rx_packets - rx0
+            j = np.concatenate([jitter_ms(t, 1.0 / rate_hz) for t in streamer.send_times_s.values()])
+            sent = sum(len(t) for t in streamer.send_times_s.values())
+        finally:
+            stop.set()
+            child.join(timeout=10)
+            if child.is_alive():
+                child.kill()
+    return {"vehicles": n, "rate_hz": rate_hz, "seconds": round(wall, 2), "setpoints_sent": sent,
+            "setpoint_rate_per_vehicle_hz": round(sent / n / wall, 2),
+            "jitter_p50_ms": round(float(np.percentile(j, 50)), 3), "jitter_p99_ms": round(float(np.percentile(j, 99)), 3),
+            "jitter_max_ms": round(float(j.max()), 3), "gcs_cpu_share_of_one_core": round(cpu / wall, 3),
+            "telemetry_received_per_s": round(rx / wall, 1)}
+
+
+def bench_link(args) -> dict:
+    """One GCS process streaming 20 Hz setpoints to 10 and 50 simulated vehicles (the simulator in another
+    process), while it also takes in all their telemetry: the period's jitter and the GCS's CPU."""
+    import asyncio
+
+    seconds, rate = 10.0, 20.0
+    out = {"benchmark": "link", "rate_hz": rate, "seconds_each": seconds, "fleets": []}
+    quiet = getattr(args, "json", False)
+    for n in (10, 50):
+        row = asyncio.run(_stream_to_fleet(n, seconds, rate))
+        out["fleets"].append(row)
+        if not quiet:
+            print(f"{n:>3} vehicles at {rate:g} Hz: {row['setpoint_rate_per_vehicle_hz']:5.2f} setpoints/s each, "
+                  f"jitter p50 {row['jitter_p50_ms']:.2f} ms, p99 {row['jitter_p99_ms']:.2f} ms "
+                  f"(max {row['jitter_max_ms']:.1f}), GCS CPU {row['gcs_cpu_share_of_one_core'] * 100:.1f}% of one core, "
+                  f"{row['telemetry_received_per_s']:.0f} telemetry packets/s in")
+    p99 = out["fleets"][-1]["jitter_p99_ms"]
+    out["target_p99_ms"] = 10.0
+    out["p99_over_target_at_50"] = round(p99 / 10.0, 3)
+    out["target_met"] = p99 <= 10.0
+    if not quiet:
+        print(f"p99 at 50 vehicles / target 10 ms = {out['p99_over_target_at_50']:.2f}: "
+              f"{'met' if out['target_met'] else 'NOT met'}")
+    return out
+
+
+BENCHES = {"planner": bench_planner, "sim": bench_sim, "link": bench_link}

@@ -168,6 +168,26 @@ def cmd_replay(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_status(a: argparse.Namespace) -> int:
+    """``fm2gcs status URL``."""
+    from gcs.vehicle_cli import status
+
+    return status(a.url, a.sysid, a.duration, connect_timeout_s=a.connect_timeout)
+
+
+def cmd_mission(a: argparse.Namespace) -> int:
+    """``fm2gcs mission upload|download``."""
+    from gcs.vehicle_cli import download_plan, upload_plan
+
+    if a.action == "upload":
+        lines = upload_plan(FsPath(a.file), a.to, a.sysid, a.connect_timeout)
+    else:
+        lines = download_plan(getattr(a, "from"), FsPath(a.file), a.sysid, a.connect_timeout)
+    for line in lines:
+        print(line)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
     ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.")
@@ -202,6 +222,26 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("file", metavar="FILE.tlog")
     r.add_argument("--out", default=None, metavar="DIR", help="where the PNGs go (default: beside the log)")
     r.set_defaults(func=cmd_replay)
+
+    st = sub.add_parser("status", help="live one-screen view of a vehicle")
+    st.add_argument("url", help="connection: udpin://0.0.0.0:14550 (listen) or udpout://127.0.0.1:18570 (send to)")
+    st.add_argument("--sysid", type=int, default=None, help="which vehicle (default: the first heard)")
+    st.add_argument("--connect-timeout", type=float, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
+    st.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    st.set_defaults(func=cmd_status)
+
+    m = sub.add_parser("mission", help="upload or download a QGroundControl .plan (mission, fence, rally)")
+    msub = m.add_subparsers(dest="action", required=True, parser_class=_OneLineParser)
+    up = msub.add_parser("upload", help="upload FILE.plan, each part verified by a download")
+    up.add_argument("file", metavar="FILE.plan")
+    up.add_argument("--to", required=True, metavar="URL")
+    down = msub.add_parser("download", help="download a vehicle's plan into FILE.plan")
+    down.add_argument("file", metavar="FILE.plan")
+    down.add_argument("--from", required=True, metavar="URL")
+    for q in (up, down):
+        q.add_argument("--sysid", type=int, default=None, help="which vehicle (default: the first heard)")
+        q.add_argument("--connect-timeout", type=float, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
+    m.set_defaults(func=cmd_mission)
 
     from gcs import bench
 
