@@ -242,4 +242,49 @@ def bench_link(args) -> dict:
     return out
 
 
-BENCHES = {"planner": bench_planner, "sim": bench_sim, "link": bench_link}
+def bench_formation(args) -> dict:
+    """Per-cycle time with a leader and 2..32 followers (fast; faithful up to 4, same run), the whole
+    Case 1 and Case 2, and the ratios against the paper's MATLAB figures."""
+    from gcs.formation_report import PAPER_PER_CYCLE_S, PAPER_TOTAL_S, run_case
+    from planner.formation import Engine
+
+    quiet = getattr(args, "json", False)
+    timed_cycles = 6
+    out: dict = {"benchmark": "formation", "timed_cycles": timed_cycles, "per_cycle": [], "cases": {}}
+    for nf in (2, 3, 4, 8, 16, 32):
+        fast = run_case("case1", nf, Engine.FAST, only_cycles=timed_cycles)
+        row = {"followers": nf, "fast_s": round(fast.per_cycle_seconds, 5)}
+        if nf <= 4:
+            slow = run_case("case1", nf, Engine.FAITHFUL, only_cycles=3)
+            row["faithful_s"] = round(slow.per_cycle_seconds, 4)
+            row["fast_speedup_over_faithful"] = round(slow.per_cycle_seconds / fast.per_cycle_seconds, 1)
+            row["paper_s"] = PAPER_PER_CYCLE_S[nf]
+            row["paper_over_fast"] = round(PAPER_PER_CYCLE_S[nf] / fast.per_cycle_seconds, 1)
+        out["per_cycle"].append(row)
+        if not quiet:
+            extra = (f", faithful {row['faithful_s'] * 1000:.0f} ms ({row['fast_speedup_over_faithful']:.0f}x), paper "
+                     f"{row['paper_s']:.2f} s ({row['paper_over_fast']:.0f}x)" if nf <= 4 else "")
+            print(f"leader + {nf:>2} followers: fast {row['fast_s'] * 1000:7.2f} ms per cycle{extra}", flush=True)
+    for case in ("case1", "case2"):
+        t0 = time.perf_counter()
+        fp = run_case(case)
+        wall = time.perf_counter() - t0
+        out["cases"][case] = {"wall_s": round(wall, 3), "cycles": len(fp.cycles), "paper_s": PAPER_TOTAL_S[case],
+                              "paper_over_ours": round(PAPER_TOTAL_S[case] / wall, 1)}
+        if not quiet:
+            print(f"whole {case}: {wall:.2f} s ({len(fp.cycles)} cycles); paper {PAPER_TOTAL_S[case]} s: "
+                  f"{PAPER_TOTAL_S[case] / wall:.0f}x faster", flush=True)
+    rows = {r["followers"]: r for r in out["per_cycle"]}
+    per_follower = [rows[n]["fast_s"] / (n + 1) for n in (2, 4, 8, 16, 32)]
+    out["targets"] = {
+        "fast_per_cycle_4_followers_le_20ms": rows[4]["fast_s"] <= 0.020,
+        "whole_case_le_3s": all(c["wall_s"] <= 3.0 for c in out["cases"].values()),
+        "fast_ge_50x_faithful": all(rows[n]["fast_speedup_over_faithful"] >= 50 for n in (2, 3, 4)),
+        "per_vehicle_cycle_ms_2_to_32": [round(x * 1000, 3) for x in per_follower],
+    }
+    if not quiet:
+        print("targets: " + ", ".join(f"{k} {v}" for k, v in out["targets"].items()))
+    return out
+
+
+BENCHES = {"planner": bench_planner, "sim": bench_sim, "link": bench_link, "formation": bench_formation}

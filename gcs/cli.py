@@ -188,6 +188,18 @@ def cmd_mission(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(a: argparse.Namespace) -> int:
+    """``fm2gcs reproduce case1|case2 --out DIR``."""
+    from gcs.formation_report import reproduce
+
+    out = FsPath(a.out)
+    rep = reproduce(a.case, out, progress=lambda m: print(f"... {m}", file=sys.stderr, flush=True))
+    for line in rep.lines:
+        print(line)
+    print(f"figures, table.md, metrics.json and trajectories.csv in {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
     ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.")
@@ -222,6 +234,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("file", metavar="FILE.tlog")
     r.add_argument("--out", default=None, metavar="DIR", help="where the PNGs go (default: beside the log)")
     r.set_defaults(func=cmd_replay)
+
+    rp = sub.add_parser("reproduce", help="the paper's formation cases: figures 8-11 and Table 1, both engines")
+    rp.add_argument("case", choices=["case1", "case2"])
+    rp.add_argument("--out", required=True, metavar="DIR")
+    rp.set_defaults(func=cmd_reproduce)
 
     st = sub.add_parser("status", help="live one-screen view of a vehicle")
     st.add_argument("url", help="connection: udpin://0.0.0.0:14550 (listen) or udpout://127.0.0.1:18570 (send to)")

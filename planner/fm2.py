@@ -105,15 +105,26 @@ def velocity_map(grid: Grid, params: FM2Params = FM2Params(), distance_m: np.nda
     if scale is None:
         finite = d[np.isfinite(d)]
         scale = float(finite.max()) if finite.size else 1.0
-    w = np.minimum(d, scale)
-    w /= scale
+    band = flight_level_mask(grid, params.flight_level) if params.flight_level is not None else None
+    return speed_from_distance(d, grid.occupied, params, scale, band)
+
+
+def speed_from_distance(distance_m: np.ndarray, occupied: np.ndarray, params: FM2Params, scale_m: float,
+                        level_band: np.ndarray | None = None) -> np.ndarray:
+    """``W`` of any box of cells from its distances to obstacles: ``min(d, scale) / scale``, then
+    ``alpha``, then Algorithm 1 where ``level_band`` (bool, same shape) marks the level cells.
+
+    The one formula for ``W``: whole maps (``velocity_map``) and the formation's windows share it.
+    """
+    w = np.minimum(distance_m, scale_m)
+    w /= scale_m
     if params.alpha != 1.0:
         np.power(w, params.alpha, out=w)
     if params.flight_level is not None:
-        w = apply_flight_level(w, grid, params.flight_level)
+        w = _level_exponents(w, level_band, params.flight_level)
     # scikit-fmm loses its way below ~1e-7 (NaN times, or "no zero contour"), and a contrast
     # beyond a million says nothing more, so free cells keep at least MIN_SPEED.
-    np.maximum(w, MIN_SPEED, out=w, where=~grid.occupied)
+    np.maximum(w, MIN_SPEED, out=w, where=~occupied)
     return w
 
 
@@ -126,7 +137,10 @@ def flight_level_mask(grid: Grid, level: FlightLevel) -> np.ndarray:
 
 def apply_flight_level(w: np.ndarray, grid: Grid, level: FlightLevel) -> np.ndarray:
     """Algorithm 1 on ``w`` (values in [0, 1]): level cells to ``p1``, the others to ``p2``."""
-    band = flight_level_mask(grid, level)
+    return _level_exponents(w, flight_level_mask(grid, level), level)
+
+
+def _level_exponents(w: np.ndarray, band: np.ndarray, level: FlightLevel) -> np.ndarray:
     scaled = w * level.w_max if level.w_max != 1.0 else w
     out = np.power(scaled, level.p2)
     out[band] = np.power(scaled[band], level.p1)

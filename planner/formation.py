@@ -1,0 +1,511 @@
+"""Leader-followers formation planning with FM², as the paper's "UAVs formation algorithm" (pure).
+
+The leader's route is an FM² path. Then a loop of cycles: in each, every vehicle ``i`` gets its own
+``W_i`` (terrain plus every other vehicle as an obstacle), a partial goal (the leader's: its route a
+cycle ahead; a follower's: the shape's offsets about the leader, the lateral one scaled by
+``B = 2 - W_i`` at its own position), ``T_i`` from that goal, a gradient descent from where it is,
+and an advance along that partial path bounded by its speed, acceleration and climb limits.
+
+Two engines give the same answer:
+- ``faithful`` recomputes the whole-map distance map and FMM per vehicle per cycle, as the paper;
+- ``fast`` takes ``min(terrain distance, distance to the other vehicles)`` (the exact distance to
+  their union, which is what the faithful map is: the authors' "minimum" trick) and marches only a
+  window around the vehicle and its partial goal, widened whenever the window cuts the way off.
+
+Readings (paper-notes "Formation"): every vehicle is one cell; a partial goal inside terrain, on
+another vehicle or off the map moves to the nearest free cell; without a flight level followers
+fly at the leader's height, with one at the terrain under them plus the level; heights are in
+index space (integers = cell centres).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+from scipy import ndimage
+
+from planner.eikonal import distance_to_obstacles_m, travel_time
+from planner.errors import PlanningError
+from planner.fm2 import DescentStuck, FM2Params, descend, flight_level_mask, plan, speed_from_distance
+from planner.grid import Grid
+from planner.shapes import Shape
+from planner.trajectory import Trajectory
+
+
+class Engine(Enum):
+    """How each cycle's maps are computed."""
+
+    FAITHFUL = "faithful"
+    FAST = "fast"
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    """Kinematic limits of the formation's vehicles (the leader keeps ``leader_speed_mps``)."""
+
+    max_speed_mps: float = 8.0
+    max_accel_mps2: float = 2.0
+    max_climb_mps: float = 3.0
+
+
+@dataclass(frozen=True)
+class FormationParams:
+    """A formation plan's settings.
+
+    Attributes:
+        shape: the followers' offsets (and whether the leader is a vehicle).
+        fm2: the FM² settings for the leader's route and every ``W_i`` (flight level included).
+        leader_speed_mps: speed of the leader's partial goal along its route.
+        cycle_s: time between cycles (the leader's goal moves ``leader_speed * cycle_s`` a cycle).
+        limits: vehicle limits bounding each advance.
+        safe_distance_cells: least distance allowed between any two vehicles.
+        min_clearance_cells: least height above the terrain top allowed (cells).
+        engine: faithful or fast.
+        window_margin_cells: the fast engine's margin around a vehicle and its partial goal.
+        max_cycles: bound of the loop (an error when the route is not finished by then).
+    """
+
+    shape: Shape
+    fm2: FM2Params = FM2Params()
+    leader_speed_mps: float = 5.0
+    cycle_s: float = 4.0
+    limits: VehicleLimits = VehicleLimits()
+    safe_distance_cells: float = 2.0
+    min_clearance_cells: float = 1.0
+    engine: Engine = Engine.FAST
+    window_margin_cells: int = 6
+    max_cycles: int = 2000
+
+    def validate(self) -> None:
+        """PlanningError naming the first bad setting."""
+        if not self.leader_speed_mps > 0:
+            raise PlanningError(f"leader speed must be > 0 m/s, got {self.leader_speed_mps}")
+        if not self.cycle_s > 0:
+            raise PlanningError(f"cycle time must be > 0 s, got {self.cycle_s}")
+        lim = self.limits
+        if not (lim.max_speed_mps > 0 and lim.max_accel_mps2 > 0 and lim.max_climb_mps > 0):
+            raise PlanningError("vehicle speed, acceleration and climb limits must be > 0")
+        if lim.max_speed_mps < self.leader_speed_mps:
+            raise PlanningError(f"vehicles ({lim.max_speed_mps} m/s) cannot keep up with the leader's "
+                                f"{self.leader_speed_mps} m/s")
+        if self.fm2.saturation_m is None:
+            raise PlanningError("formation planning needs a saturation distance (W must be local)")
+        self.fm2.validate()
+
+
+@dataclass(frozen=True)
+class CycleRecord:
+    """One cycle: positions ``(n_vehicles, 3)`` (index space, float), partial goals, metrics."""
+
+    t_s: float
+    positions: np.ndarray
+    partial_goals: np.ndarray
+    b: np.ndarray
+    formation_error_cells: float
+    min_separation_cells: float
+    min_clearance_cells: float
+    height_above_ground_cells: np.ndarray
+    seconds: float
+
+
+@dataclass(frozen=True)
+class FormationPlan:
+    """The result: the leader's route, every cycle, and time-stamped trajectories per vehicle.
+
+    ``vehicle_names[k]`` says which vehicle row ``k`` of the arrays is ("leader", "follower 1", ...).
+    """
+
+    grid: Grid
+    params: FormationParams
+    leader_route: np.ndarray
+    initial_positions: np.ndarray
+    cycles: list[CycleRecord]
+    vehicle_names: list[str]
+    trajectories: list[Trajectory] = field(default_factory=list)
+    route_seconds: float = 0.0
+
+    @property
+    def positions(self) -> np.ndarray:
+        """``(n_cycles, n_vehicles, 3)`` index-space positions."""
+        return np.stack([c.positions for c in self.cycles])
+
+    @property
+    def per_cycle_seconds(self) -> float:
+        """Mean computing time of a cycle (the first one excluded when there are more)."""
+        s = [c.seconds for c in self.cycles[1:]] or [c.seconds for c in self.cycles]
+        return float(np.mean(s))
+
+    @property
+    def total_seconds(self) -> float:
+        """Route plus every cycle's computing time."""
+        return self.route_seconds + sum(c.seconds for c in self.cycles)
+
+
+class FormationError(PlanningError):
+    """The formation cannot be planned safely; the message says when, where and which vehicles."""
+
+
+def clearance_grid(grid: Grid, min_clearance_cells: float) -> Grid:
+    """``grid`` with the layers up to ``ceil(min_clearance)`` above the ground blocked too: a descent may
+    pass half a cell from a blocked cell, so a free cell at ``Surface + c + 1`` keeps every point of
+    a path at least ``c`` cells above the ground (heights as ``k - Surface``)."""
+    c = int(np.ceil(min_clearance_cells))
+    if c <= 0:
+        return grid
+    k = np.arange(grid.shape[2])[None, None, :]
+    near = (k <= grid.surface[:, :, None] + c) & (grid.surface[:, :, None] >= 0)
+    return grid.with_obstacles(near)
+
+
+def _arc_length(points: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+
+
+def _point_at(points: np.ndarray, s: np.ndarray, at: float) -> np.ndarray:
+    at = float(np.clip(at, 0.0, s[-1]))
+    i = int(np.searchsorted(s, at, side="right")) - 1
+    if i >= len(points) - 1:
+        return points[-1].copy()
+    w = (at - s[i]) / max(s[i + 1] - s[i], 1e-12)
+    return (1 - w) * points[i] + w * points[i + 1]
+
+
+def _direction_xy(points: np.ndarray, s: np.ndarray, at: float, span: float = 2.0) -> np.ndarray:
+    a, b = _point_at(points, s, at - span), _point_at(points, s, at + span)
+    d = (b - a)[:2]
+    n = np.linalg.norm(d)
+    return d / n if n > 1e-9 else np.array([1.0, 0.0])
+
+
+class _Maps:
+    """What every cycle reuses: the terrain distance map, the free-cell lookup, the level band."""
+
+    def __init__(self, grid: Grid, params: FormationParams, terrain: Grid) -> None:
+        self.grid = grid          # terrain plus the clearance layers: what the vehicles plan in
+        self.terrain = terrain    # the terrain itself: heights above ground are measured on it
+        self.params = params
+        self.terrain_d_m = distance_to_obstacles_m(grid.occupied, grid.cell_m)
+        self.band = flight_level_mask(grid, params.fm2.flight_level) if params.fm2.flight_level is not None else None
+        self.shape = np.array(grid.shape)
+        self.idx = np.indices(grid.shape, dtype=np.float32)
+
+    def speed(self, d_m: np.ndarray, occupied: np.ndarray, window) -> np.ndarray:
+        band = self.band[window] if self.band is not None else None
+        return speed_from_distance(d_m, occupied, self.params.fm2, float(self.params.fm2.saturation_m), band)
+
+    def nearest_free(self, cell: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+        """``cell`` clamped into the map, then moved to the nearest cell not ``blocked``."""
+        c = np.clip(np.rint(cell).astype(int), 0, self.shape - 1)
+        if not blocked[tuple(c)]:
+            return c
+        r = 1
+        while r < int(self.shape.max()):
+            lo, hi = np.maximum(c - r, 0), np.minimum(c + r + 1, self.shape)
+            box = blocked[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+            free = np.argwhere(~box)
+            if len(free):
+                cand = free + lo
+                return cand[np.argmin(np.linalg.norm(cand - c, axis=1))]
+            r += 1
+        raise FormationError(f"no free cell near {tuple(c)}")
+
+
+def _window(lo_pts: np.ndarray, margin: int, shape: np.ndarray) -> tuple[slice, slice, slice]:
+    lo = np.maximum(np.floor(lo_pts.min(axis=0)).astype(int) - margin, 0)
+    hi = np.minimum(np.ceil(lo_pts.max(axis=0)).astype(int) + margin + 1, shape)
+    return tuple(slice(int(a), int(b)) for a, b in zip(lo, hi))  # type: ignore[return-value]
+
+
+def _touches_edge(pts_local: np.ndarray, lo: np.ndarray, win_shape, map_shape: np.ndarray) -> bool:
+    """True when a path comes within a cell of a window face that is not the map's own edge."""
+    hi = np.array(win_shape) - 1
+    for axis in range(3):
+        if lo[axis] > 0 and pts_local[:, axis].min() <= 1.0:
+            return True
+        if lo[axis] + hi[axis] < map_shape[axis] - 1 and pts_local[:, axis].max() >= hi[axis] - 1.0:
+            return True
+    return False
+
+
+def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, goal: np.ndarray,
+                  engine: Engine, margin: int) -> np.ndarray:
+    """Gradient descent from ``start`` to ``goal`` (index space) on ``T_me`` with the others as obstacles."""
+    grid = maps.grid
+    others = np.delete(cells, me, axis=0)
+    full = tuple(slice(0, int(n)) for n in maps.shape)
+    while True:
+        if engine is Engine.FAITHFUL:
+            win = full
+        else:
+            win = _window(np.vstack([start, goal]), margin, maps.shape)
+        lo = np.array([s.start for s in win])
+        occ = grid.occupied[win].copy()
+        inside = [o for o in others if np.all(o >= lo) and np.all(o < lo + np.array(occ.shape))]
+        for o in inside:
+            occ[tuple(o - lo)] = True
+        if engine is Engine.FAITHFUL:
+            d = distance_to_obstacles_m(occ, grid.cell_m)
+        else:
+            d = maps.terrain_d_m[win].copy()
+            if len(others):
+                # distance to the nearest other vehicle: exact, as the EDT of their cells would give
+                pts = maps.idx[(slice(None),) + win]
+                best = np.full(occ.shape, np.inf, dtype=np.float64)
+                for o in others:
+                    dd = (pts[0] - o[0]) ** 2 + (pts[1] - o[1]) ** 2 + (pts[2] - o[2]) ** 2
+                    np.minimum(best, dd, out=best)
+                np.minimum(d, np.sqrt(best) * grid.cell_m, out=d)
+        w = maps.speed(d, occ, win)
+        g_local = tuple(int(v) for v in np.rint(goal).astype(int) - lo)
+        t = travel_time(w, g_local, grid.cell_m, w <= 0, order=1)
+        s_local = start - lo
+        if np.isfinite(t[tuple(np.rint(s_local).astype(int))]):
+            try:
+                pts_local = descend(t, Grid(occ, grid.cell_m), s_local, np.rint(goal) - lo)
+                if win == full or not _touches_edge(pts_local, lo, occ.shape, maps.shape):
+                    return pts_local + lo
+                # the path runs along the window's edge: a better way may lie outside, widen
+            except DescentStuck:
+                if win == full:
+                    raise
+        elif win == full:
+            raise FormationError(f"vehicle {me} at {tuple(np.round(start, 1))} cannot reach its partial goal "
+                                 f"{tuple(np.rint(goal).astype(int))}")
+        margin *= 2  # the window cut the way off: widen it
+
+
+def _segment_free(occupied: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
+    n = max(2, int(np.ceil(np.linalg.norm(b - a) / 0.25)) + 1)
+    pts = np.rint(a[None, :] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None, :]).astype(int)
+    pts = np.clip(pts, 0, np.array(occupied.shape) - 1)
+    return not occupied[pts[:, 0], pts[:, 1], pts[:, 2]].any()
+
+
+def _advance(path: np.ndarray, max_step: float, max_climb: float, occupied: np.ndarray) -> np.ndarray:
+    """Where a vehicle gets along its partial path in one cycle: the farthest point of the path that
+    lies within ``max_step`` of the start in a straight free line (a descent may wiggle on a plateau
+    before it finds its way: its arc length is not progress), height change bounded by ``max_climb``."""
+    start = path[0]
+    dist = np.linalg.norm(path - start[None, :], axis=1)
+    p = None
+    for i in np.flatnonzero(dist <= max_step)[::-1]:
+        if _segment_free(occupied, start, path[i]):
+            p = path[i].copy()
+            break
+    if p is None or np.array_equal(p, start):
+        p = _point_at(path, _arc_length(path), max_step)
+    beyond = np.flatnonzero(dist > max_step)
+    if len(beyond) and np.linalg.norm(p - start) < max_step - 1e-9:
+        # the path leaves the step's reach here: go to the edge of the reach on the way to the next point
+        nxt = path[beyond[0]]
+        cand = start + (nxt - start) * (max_step / np.linalg.norm(nxt - start))
+        if _segment_free(occupied, start, cand) and np.linalg.norm(nxt - cand) < np.linalg.norm(nxt - p):
+            p = cand
+    dz = p[2] - start[2]
+    if abs(dz) > max_climb:
+        p[2] = start[2] + np.sign(dz) * max_climb
+    return p
+
+
+def _names(shape: Shape) -> list[str]:
+    names = ["leader"] if shape.has_leader else []
+    return names + [f"{'vehicle' if not shape.has_leader else 'follower'} {k + 1}" for k in range(shape.n_followers)]
+
+
+def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, progress=None,
+                   only_cycles: int | None = None) -> FormationPlan:
+    """Plan the whole formation flight from the leader's start to its goal.
+
+    The followers start at their nominal places about the leader's start (snapped to free cells).
+    ``progress(cycle, fraction_done)`` is called after each cycle when given. ``only_cycles`` stops
+    after that many cycles (to time them) and returns the plan so far, without trajectories.
+    Raises FormationError (when, where, which vehicles) instead of returning an unsafe plan.
+    """
+    params.validate()
+    shape = params.shape
+    terrain = grid
+    grid = clearance_grid(grid, params.min_clearance_cells)
+    for name, p in (("start", start_ijk), ("goal", goal_ijk)):
+        if terrain.contains(p) and terrain.is_free(p) and not grid.is_free(p):
+            raise FormationError(f"{name} {tuple(p)} is closer to the terrain than the "
+                                 f"{params.min_clearance_cells:g}-cell clearance")
+    t0 = time.perf_counter()
+    route = plan(grid, start_ijk, goal_ijk, params.fm2).path.points_ijk
+    route_s = time.perf_counter() - t0
+    _check_fits(grid, shape, route)
+    maps = _Maps(grid, params, terrain)
+    s = _arc_length(route)
+    cell = grid.cell_m
+    step_leader = params.leader_speed_mps * params.cycle_s / cell
+    lim = params.limits
+    max_step = lim.max_speed_mps * params.cycle_s / cell
+    max_climb = lim.max_climb_mps * params.cycle_s / cell
+    max_dstep = lim.max_accel_mps2 * params.cycle_s ** 2 / cell  # change of a cycle's advance
+    names = _names(shape)
+    n = shape.n_vehicles
+    lead = 0 if shape.has_leader else None
+    fol = np.arange(1, n) if shape.has_leader else np.arange(n)
+
+    def goals_for(leader_pos: np.ndarray, at: float, b: np.ndarray, blocked: np.ndarray, taken: list,
+                  current: np.ndarray) -> np.ndarray:
+        v = _direction_xy(route, s, at)
+        xy = shape.partial_goals_xy(leader_pos[:2], v, b)
+        out = np.empty((len(fol), 3))
+        for k in range(len(fol)):
+            x, y = xy[k]
+            if params.fm2.flight_level is not None:
+                ci = np.clip(np.rint([x, y]).astype(int), 0, maps.shape[:2] - 1)
+                z = terrain.surface[ci[0], ci[1]] + params.fm2.flight_level.level_cells
+            else:
+                z = leader_pos[2]
+            z += shape.offsets_cells[k, 2]
+            bl = blocked.copy()
+            for c in taken:
+                bl[tuple(c)] = True
+            for j, c in enumerate(current):  # never a goal on another vehicle's cell
+                if j != fol[k]:
+                    bl[tuple(c)] = True
+            out[k] = maps.nearest_free(np.array([x, y, z]), bl)
+            taken.append(out[k].astype(int))
+        return out
+
+    # initial positions: leader at its start, followers at their nominal places
+    positions = np.zeros((n, 3))
+    at = 0.0
+    leader_pos = route[0].copy()
+    if lead is not None:
+        positions[lead] = leader_pos
+    taken = [np.rint(leader_pos).astype(int)] if lead is not None else []
+    positions[fol] = goals_for(leader_pos, at, np.ones(len(fol)), grid.occupied, taken, np.zeros((0, 3), int))
+    initial = positions.copy()
+    cycles: list[CycleRecord] = []
+    last_step = np.zeros(n)
+    virtual = leader_pos.copy()
+    for c in range(params.max_cycles):
+        tc = time.perf_counter()
+        at = min(at + step_leader, s[-1])
+        route_goal = _point_at(route, s, at)
+        cells = np.rint(positions).astype(int)
+        # B at each follower's own position, from its W_i (terrain and the other vehicles)
+        b = np.empty(len(fol))
+        for k, i in enumerate(fol):
+            d = maps.terrain_d_m[tuple(cells[i])]
+            others = np.delete(cells, i, axis=0)
+            if len(others):
+                d = min(d, float(np.min(np.linalg.norm(others - cells[i], axis=1))) * cell)
+            b[k] = 2.0 - min(d, params.fm2.saturation_m) / params.fm2.saturation_m
+        ref = positions[lead] if lead is not None else virtual
+        blocked = grid.occupied.copy()
+        taken = [cells[lead]] if lead is not None else []
+        goals = np.zeros((n, 3))
+        if lead is not None:
+            bl = blocked.copy()
+            for fc in cells[fol]:
+                bl[tuple(fc)] = True
+            goals[lead] = maps.nearest_free(route_goal, bl)
+        virtual = route_goal.copy()
+        goals[fol] = goals_for(route_goal if lead is None else ref, at, b, blocked, taken, cells)
+        new = positions.copy()
+        for i in range(n):
+            if np.linalg.norm(goals[i] - positions[i]) < 0.5:
+                new[i] = goals[i]
+                last_step[i] = 0.0
+                continue
+            path = _partial_path(maps, i, cells, positions[i], goals[i], params.engine, params.window_margin_cells)
+            step = min(max_step, last_step[i] + max_dstep)
+            new[i] = _advance(path, step, max_climb, grid.occupied)
+            last_step[i] = float(np.linalg.norm(new[i] - positions[i]))
+        positions = new
+        rec = _record(maps, params, c + 1, positions, goals, b, route_goal, at, route, s, fol, lead,
+                      time.perf_counter() - tc, names)
+        cycles.append(rec)
+        if progress is not None:
+            progress(c + 1, at / s[-1] if s[-1] > 0 else 1.0)
+        if at >= s[-1] and np.all(np.linalg.norm(positions - goals, axis=1) < 1.0):
+            break
+        if only_cycles is not None and len(cycles) >= only_cycles:
+            return FormationPlan(terrain, params, route, initial, cycles, names, route_seconds=route_s)
+    else:
+        raise FormationError(f"the formation did not reach the goal in {params.max_cycles} cycles")
+    result = FormationPlan(terrain, params, route, initial, cycles, names, route_seconds=route_s)
+    return FormationPlan(terrain, params, route, initial, cycles, names, trajectories_from_cycles(result), route_s)
+
+
+def vehicle_speed_map(fp: FormationPlan, cycle_index: int, vehicle: int) -> np.ndarray:
+    """``W_i`` of ``vehicle`` at the start of cycle ``cycle_index`` (whole map; for figures)."""
+    from planner.fm2 import velocity_map
+
+    params = fp.params
+    grid = clearance_grid(fp.grid, params.min_clearance_cells)
+    before = fp.initial_positions if cycle_index == 0 else fp.cycles[cycle_index - 1].positions
+    extra = np.zeros(grid.shape, dtype=bool)
+    for k, p in enumerate(np.rint(before).astype(int)):
+        if k != vehicle:
+            extra[tuple(p)] = True
+    return velocity_map(grid.with_obstacles(extra), params.fm2)
+
+
+def _record(maps: _Maps, params: FormationParams, cycle: int, positions, goals, b, route_goal, at, route, s,
+            fol, lead, seconds: float, names) -> CycleRecord:
+    grid = maps.grid
+    n = len(positions)
+    t = cycle * params.cycle_s
+    # separation
+    min_sep, pair = np.inf, None
+    for a in range(n):
+        for c in range(a + 1, n):
+            d = float(np.linalg.norm(positions[a] - positions[c]))
+            if d < min_sep:
+                min_sep, pair = d, (a, c)
+    if pair is not None and min_sep < params.safe_distance_cells:
+        a, c = pair
+        raise FormationError(f"cycle {cycle} (t = {t:.0f} s): {names[a]} and {names[c]} only {min_sep:.2f} cells "
+                             f"apart at {tuple(np.round(positions[a], 1))} and {tuple(np.round(positions[c], 1))} "
+                             f"(safe distance {params.safe_distance_cells:g} cells)")
+    cells = np.clip(np.rint(positions).astype(int), 0, np.array(grid.shape) - 1)
+    hag = positions[:, 2] - maps.terrain.surface[cells[:, 0], cells[:, 1]]
+    clear = [float(maps.terrain_d_m[tuple(c)]) / grid.cell_m for c in cells]
+    worst = int(np.argmin(hag))
+    if hag[worst] < params.min_clearance_cells - 1e-6:
+        raise FormationError(f"cycle {cycle} (t = {t:.0f} s): {names[worst]} only {hag[worst]:.2f} cells above the "
+                             f"terrain at {tuple(np.round(positions[worst], 1))} (need "
+                             f"{params.min_clearance_cells:g})")
+    # formation error: followers against the ideal shape (B = 1) about the leader (or virtual leader)
+    ref = positions[lead] if lead is not None else route_goal
+    v = _direction_xy(route, s, at)
+    ideal = params.shape.partial_goals_xy(ref[:2], v, np.ones(len(fol)))
+    err = float(np.mean(np.linalg.norm(positions[fol, :2] - ideal, axis=1))) if len(fol) else 0.0
+    return CycleRecord(t, positions.copy(), goals.copy(), b.copy(), err, float(min_sep) if pair else np.inf,
+                       float(min(clear)), hag, seconds)
+
+
+def _check_fits(grid: Grid, shape: Shape, route: np.ndarray) -> None:
+    width = shape.width_cells()
+    span = min(grid.shape[0], grid.shape[1])
+    if width >= span:
+        raise FormationError(f"the formation ({width:.1f} cells across with B up to 2) is wider than the map "
+                             f"({grid.shape[0]} x {grid.shape[1]} cells)")
+
+
+def trajectories_from_cycles(fp: FormationPlan, sample_s: float = 0.1) -> list[Trajectory]:
+    """Time-stamped samples per vehicle: positions at the cycle times (t = 0 the initial places),
+    joined by cubic Hermite segments with central-difference velocities, zero at both ends; ENU metres."""
+    grid = fp.grid
+    dt = fp.params.cycle_s
+    pos = np.concatenate([[fp.initial_positions], fp.positions])  # (C + 1, n, 3)
+    times = np.arange(len(pos)) * dt
+    enu = grid.index_to_enu(pos.reshape(-1, 3)).reshape(pos.shape)
+    vel = np.zeros_like(enu)
+    vel[1:-1] = (enu[2:] - enu[:-2]) / (2 * dt)
+    ts = np.arange(0.0, times[-1] + 1e-9, sample_s)
+    k = np.minimum((ts // dt).astype(int), len(times) - 2)
+    u = ((ts - times[k]) / dt)[:, None, None]
+    h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+    p = h00 * enu[k] + h10 * dt * vel[k] + h01 * enu[k + 1] + h11 * dt * vel[k + 1]
+    dh00, dh10, dh01, dh11 = 6 * u**2 - 6 * u, 3 * u**2 - 4 * u + 1, -6 * u**2 + 6 * u, 3 * u**2 - 2 * u
+    v = (dh00 * enu[k] + dh10 * dt * vel[k] + dh01 * enu[k + 1] + dh11 * dt * vel[k + 1]) / dt
+    return [Trajectory(ts, p[:, i], v[:, i]) for i in range(pos.shape[1])]
+

@@ -1,0 +1,123 @@
+"""Formation planning: shapes, the cycle loop, both engines, safety and bad input."""
+
+import numpy as np
+import pytest
+
+from planner.errors import PlanningError
+from planner.fm2 import FM2Params
+from planner.formation import Engine, FormationError, FormationParams, plan_formation
+from planner.grid import Grid, grid_from_heightmap
+from planner.shapes import offsets_m, polygon, swarm, triangle
+
+
+def test_triangle_is_equation_1_with_b_scaling_the_lateral():
+    sh = triangle(4, 8)
+    g = sh.partial_goals_xy([50, 40], [1.0, 0.0], [1.0, 1.5])
+    assert np.allclose(g, [[42, 48], [42, 40 - 12]])  # P - 2 d1 v +- B d2 u (u = v turned left)
+    g = sh.partial_goals_xy([0, 0], [0.0, 1.0], [2.0, 2.0])  # flying north: left is west
+    assert np.allclose(g, [[-16, -8], [16, -8]])
+
+
+def test_polygon_has_leader_on_first_vertex_and_equal_sides():
+    sh = polygon(5, 10.0)
+    pts = np.vstack([[0, 0], sh.offsets_cells[:, :2]])
+    d = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    assert sh.n_followers == 4 and np.allclose(d, d[0])
+    assert np.allclose(np.linalg.norm(pts - [-10, 0], axis=1), 10)  # centre r behind the leader
+    sw = swarm(6, 5.0)
+    assert not sw.has_leader and sw.n_vehicles == 6
+    o = offsets_m([[-30, 15, 0], [-30, -15, 3]], 15.0)
+    assert np.allclose(o.offsets_cells, [[-2, 1, 0], [-2, -1, 0.2]])
+
+
+@pytest.mark.parametrize("make, why", [
+    (lambda: triangle(0, 8), "> 0"), (lambda: triangle(4, -1), "> 0"), (lambda: polygon(2, 5), "3 sides"),
+    (lambda: swarm(0, 5), "at least one"), (lambda: offsets_m(np.zeros((0, 3)), 15), "n >= 1"),
+])
+def test_bad_shapes(make, why):
+    with pytest.raises(PlanningError, match=why):
+        make()
+
+
+def _valley(nx=60, ny=40, nz=20) -> Grid:
+    """A valley running east between two ridges."""
+    x, y = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    ground = 2 + 6 * np.exp(-((y - 6) / 4.0) ** 2) + 6 * np.exp(-((y - 34) / 4.0) ** 2) + 0.03 * x
+    return grid_from_heightmap(ground * 15.0, 15.0, nz)
+
+
+@pytest.fixture(scope="module")
+def valley_plans():
+    g = _valley()
+    out = {}
+    for eng in Engine:
+        out[eng] = plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(triangle(2, 4), engine=eng,
+                                                                                    cycle_s=3.0))
+    return g, out
+
+
+def test_cycle_loop_reaches_the_goal_safely(valley_plans):
+    g, plans = valley_plans
+    fp = plans[Engine.FAST]
+    assert np.linalg.norm(fp.cycles[-1].positions[0] - [54, 20, 10]) < 1.0
+    assert min(c.min_separation_cells for c in fp.cycles) >= 2.0
+    assert min(c.height_above_ground_cells.min() for c in fp.cycles) >= 1.0
+    assert all(len(t.t_s) > 10 for t in fp.trajectories) and len(fp.trajectories) == 3
+    # the advance is bounded by the vehicles' speed (8 m/s for 3 s = 1.6 cells per cycle)
+    steps = np.linalg.norm(np.diff(np.concatenate([[fp.initial_positions], fp.positions]), axis=0), axis=2)
+    assert steps.max() <= 8.0 * 3.0 / 15.0 + 1e-6
+    # without a flight level the followers fly at the leader's height
+    z = fp.positions[5:-5, :, 2]
+    assert np.abs(z[:, 1:] - z[:, :1]).max() <= 1.5
+
+
+def test_engines_agree_within_one_cell(valley_plans):
+    g, plans = valley_plans
+    a, b = plans[Engine.FAST], plans[Engine.FAITHFUL]
+    assert len(a.cycles) == len(b.cycles)
+    assert np.linalg.norm(a.positions - b.positions, axis=2).max() <= 1.0
+
+
+def test_b_grows_near_obstacles(valley_plans):
+    g, plans = valley_plans
+    b = np.array([c.b for c in plans[Engine.FAST].cycles])
+    assert b.min() >= 1.0 and b.max() <= 2.0
+    assert b.max() > 1.05  # the ridges push the followers out
+
+
+def test_trajectory_samples_keep_the_limits(valley_plans):
+    g, plans = valley_plans
+    for tr in plans[Engine.FAST].trajectories:
+        speed = np.linalg.norm(tr.velocity_enu_mps[:, :2], axis=1)
+        assert speed.max() <= 8.0 * 1.3  # Hermite joins overshoot the cycle average a little
+        assert np.all(np.diff(tr.t_s) > 0)
+
+
+def test_unsafe_plans_fail_with_when_where_who():
+    g = _valley()
+    with pytest.raises(FormationError, match=r"cycle \d+ \(t = \d+ s\): .* and .* apart"):
+        plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(triangle(0.5, 1.0), safe_distance_cells=3.0))
+
+
+@pytest.mark.parametrize("kw, why", [
+    (dict(leader_speed_mps=0), "leader speed"), (dict(cycle_s=-1), "cycle time"),
+    (dict(fm2=FM2Params(saturation_m=None)), "saturation"),
+])
+def test_bad_params(kw, why):
+    g = _valley()
+    with pytest.raises(PlanningError, match=why):
+        plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(triangle(2, 4), **kw))
+
+
+def test_formation_wider_than_the_map():
+    g = _valley()
+    with pytest.raises(FormationError, match="wider than the map"):
+        plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(polygon(4, 40.0)))
+
+
+def test_swarm_follows_a_virtual_leader():
+    g = _valley()
+    fp = plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(swarm(3, 3.0)))
+    assert fp.vehicle_names == ["vehicle 1", "vehicle 2", "vehicle 3"]
+    centre = fp.cycles[-1].positions.mean(axis=0)
+    assert np.linalg.norm(centre[:2] - [54, 20]) < 2.0
