@@ -200,6 +200,43 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
     return 0
 
 
+def _say(msg: str) -> None:
+    print(f"[{__import__('time').strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def cmd_demo(a: argparse.Namespace) -> int:
+    """``fm2gcs demo``: the main job."""
+    from gcs.demo import run_demo
+
+    summary, lines = run_demo(FsPath(a.out), a.speed, a.goal or (112, 40, 30), _say)
+    for line in lines:
+        print(line)
+    ok = summary.aborted is None and summary.all_landed_disarmed
+    return 0 if ok else 1
+
+
+def cmd_fly(a: argparse.Namespace) -> int:
+    """``fm2gcs fly``: fly a planned formation on any MAVLink vehicles."""
+    import asyncio
+
+    from gcs.demo import DEFAULT_ORIGIN, fly_and_record, plan_case, summarize, write_flight_report, write_plan_files
+    from gcs.flight import AbortAction, FlightOptions, FlyMode
+
+    plan = plan_case(a.case, a.goal or (112, 40, 30))
+    origin = a.origin or DEFAULT_ORIGIN
+    out = FsPath(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_plan_files(out, plan, origin)
+    opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, plan.params.safe_distance_cells * plan.grid.cell_m,
+                         abort_action=AbortAction(a.on_abort))
+    log = asyncio.run(fly_and_record(a.connect, len(plan.vehicle_names), plan, origin, opts, out, _say))
+    summary = summarize(log, plan)
+    write_flight_report(out, log, plan, opts.safe_distance_m)
+    for line in summary.lines(plan.grid.cell_m, opts.safe_distance_m):
+        print(line)
+    return 0 if summary.aborted is None and summary.all_landed_disarmed else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
     ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.")
@@ -234,6 +271,26 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("file", metavar="FILE.tlog")
     r.add_argument("--out", default=None, metavar="DIR", help="where the PNGs go (default: beside the log)")
     r.set_defaults(func=cmd_replay)
+
+    dm = sub.add_parser("demo", help="the main job: plan Case 2 and fly it on 3 simulated vehicles, with a report")
+    dm.add_argument("--out", default="runs/demo", metavar="DIR")
+    dm.add_argument("--speed", type=float, default=8.0, help="simulator speed-up (default 8x)")
+    dm.add_argument("--goal", type=_triple, default=None, metavar="I,J,K", help="a nearer goal for a shorter flight")
+    dm.set_defaults(func=cmd_demo)
+
+    fl = sub.add_parser("fly", help="fly a planned formation on MAVLink vehicles (simulator or PX4 SITL)")
+    fl.add_argument("--connect", action="append", required=True, metavar="URL",
+                    help="connection string; repeat per socket (udpin://0.0.0.0:14550 hears every SITL instance)")
+    fl.add_argument("--case", choices=["case1", "case2"], default="case2", help="scenario and flight level")
+    fl.add_argument("--goal", type=_triple, default=None, metavar="I,J,K")
+    fl.add_argument("--origin", type=_latlonalt, default=None, metavar="LAT,LON,ALT",
+                    help="where the grid's corner cell (0,0,0) is (default: the demo's)")
+    fl.add_argument("--mode", choices=["offboard", "mission"], default="offboard")
+    fl.add_argument("--rate", type=float, default=20.0, help="setpoint rate in Hz (offboard)")
+    fl.add_argument("--speed", type=float, default=1.0, help="the vehicles' time scale (SITL speed factor)")
+    fl.add_argument("--on-abort", choices=["land", "return"], default="land")
+    fl.add_argument("--out", default="runs/fly", metavar="DIR")
+    fl.set_defaults(func=cmd_fly)
 
     rp = sub.add_parser("reproduce", help="the paper's formation cases: figures 8-11 and Table 1, both engines")
     rp.add_argument("case", choices=["case1", "case2"])

@@ -198,7 +198,7 @@ def write_trajectories(out: FsPath, fp: FormationPlan) -> FsPath:
     return f
 
 
-def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3) -> CaseReport:
+def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, timed_cycles: int = 20) -> CaseReport:
     """Run a case with both engines, write the figures, the table and the metrics; report lines."""
     out = FsPath(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -215,7 +215,7 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3) -> C
     per_cycle = {}
     for nf in (2, 3, 4):
         say(f"{case}: timing cycles with {nf} followers")
-        f = fast if nf == 2 else run_case(case, nf)
+        f = fast if nf == 2 else run_case(case, nf, only_cycles=timed_cycles)
         slow = faithful if nf == 2 else run_case(case, nf, Engine.FAITHFUL, only_cycles=table_cycles)
         per_cycle[nf] = {"fast_s": f.per_cycle_seconds, "faithful_s": slow.per_cycle_seconds,
                          "paper_s": PAPER_PER_CYCLE_S[nf]}
@@ -229,7 +229,8 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3) -> C
     plot_altitudes(out / "altitude.png", fast, f"{name}: altitude against the ideal path and the terrain")
     plot_metrics(out / "metrics.png", fast, f"{name}: per-cycle metrics")
     write_trajectories(out, fast)
-    table = ["| followers | fast per cycle (s) | faithful per cycle (s) | paper per cycle (s) | paper / fast |",
+    table = [f"(3 and 4 followers: fast timed over {timed_cycles} cycles, faithful over {table_cycles})",
+             "| followers | fast per cycle (s) | faithful per cycle (s) | paper per cycle (s) | paper / fast |",
              "|---|---|---|---|---|"]
     for nf, row in per_cycle.items():
         table.append(f"| {nf} | {row['fast_s']:.4f} | {row['faithful_s']:.3f} | {row['paper_s']:.2f} | "

@@ -47,8 +47,9 @@ class VehicleLimits:
     """Kinematic limits of the formation's vehicles (the leader keeps ``leader_speed_mps``)."""
 
     max_speed_mps: float = 8.0
-    max_accel_mps2: float = 2.0
-    max_climb_mps: float = 3.0
+    max_accel_mps2: float = 1.5
+    max_climb_mps: float = 3.0      # PX4's MPC_Z_VEL_MAX_UP
+    max_descent_mps: float = 1.5    # PX4's MPC_Z_VEL_MAX_DN
 
 
 @dataclass(frozen=True)
@@ -86,8 +87,8 @@ class FormationParams:
         if not self.cycle_s > 0:
             raise PlanningError(f"cycle time must be > 0 s, got {self.cycle_s}")
         lim = self.limits
-        if not (lim.max_speed_mps > 0 and lim.max_accel_mps2 > 0 and lim.max_climb_mps > 0):
-            raise PlanningError("vehicle speed, acceleration and climb limits must be > 0")
+        if not (lim.max_speed_mps > 0 and lim.max_accel_mps2 > 0 and lim.max_climb_mps > 0 and lim.max_descent_mps > 0):
+            raise PlanningError("vehicle speed, acceleration, climb and descent limits must be > 0")
         if lim.max_speed_mps < self.leader_speed_mps:
             raise PlanningError(f"vehicles ({lim.max_speed_mps} m/s) cannot keep up with the leader's "
                                 f"{self.leader_speed_mps} m/s")
@@ -284,7 +285,7 @@ def _segment_free(occupied: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
     return not occupied[pts[:, 0], pts[:, 1], pts[:, 2]].any()
 
 
-def _advance(path: np.ndarray, max_step: float, max_climb: float, occupied: np.ndarray) -> np.ndarray:
+def _advance(path: np.ndarray, max_step: float, max_climb: float, max_descent: float, occupied: np.ndarray) -> np.ndarray:
     """Where a vehicle gets along its partial path in one cycle: the farthest point of the path that
     lies within ``max_step`` of the start in a straight free line (a descent may wiggle on a plateau
     before it finds its way: its arc length is not progress), height change bounded by ``max_climb``."""
@@ -305,8 +306,11 @@ def _advance(path: np.ndarray, max_step: float, max_climb: float, occupied: np.n
         if _segment_free(occupied, start, cand) and np.linalg.norm(nxt - cand) < np.linalg.norm(nxt - p):
             p = cand
     dz = p[2] - start[2]
-    if abs(dz) > max_climb:
-        p[2] = start[2] + np.sign(dz) * max_climb
+    if dz > max_climb:
+        p[2] = start[2] + max_climb
+    elif dz < -max_descent:
+        # a lower point would have to be reached faster than the vehicle descends: stay higher
+        p[2] = start[2] - max_descent
     return p
 
 
@@ -343,6 +347,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     lim = params.limits
     max_step = lim.max_speed_mps * params.cycle_s / cell
     max_climb = lim.max_climb_mps * params.cycle_s / cell
+    max_descent = lim.max_descent_mps * params.cycle_s / cell
     max_dstep = lim.max_accel_mps2 * params.cycle_s ** 2 / cell  # change of a cycle's advance
     names = _names(shape)
     n = shape.n_vehicles
@@ -416,7 +421,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
                 continue
             path = _partial_path(maps, i, cells, positions[i], goals[i], params.engine, params.window_margin_cells)
             step = min(max_step, last_step[i] + max_dstep)
-            new[i] = _advance(path, step, max_climb, grid.occupied)
+            new[i] = _advance(path, step, max_climb, max_descent, grid.occupied)
             last_step[i] = float(np.linalg.norm(new[i] - positions[i]))
         positions = new
         rec = _record(maps, params, c + 1, positions, goals, b, route_goal, at, route, s, fol, lead,
@@ -491,21 +496,28 @@ def _check_fits(grid: Grid, shape: Shape, route: np.ndarray) -> None:
 
 
 def trajectories_from_cycles(fp: FormationPlan, sample_s: float = 0.1) -> list[Trajectory]:
-    """Time-stamped samples per vehicle: positions at the cycle times (t = 0 the initial places),
-    joined by cubic Hermite segments with central-difference velocities, zero at both ends; ENU metres."""
+    """Time-stamped samples per vehicle in ENU metres: the positions at the cycle times (t = 0 the
+    initial places) joined by straight segments, then smoothed twice by a moving average one cycle
+    long, so that velocity is continuous and each cycle's change of speed is spread over a cycle
+    (acceleration about ``max_accel``); the vehicle starts and ends at rest. Velocities are the
+    derivative of the smoothed positions."""
     grid = fp.grid
     dt = fp.params.cycle_s
-    pos = np.concatenate([[fp.initial_positions], fp.positions])  # (C + 1, n, 3)
-    times = np.arange(len(pos)) * dt
+    pos = np.concatenate([[fp.initial_positions], fp.positions])  # (C + 1, n, 3) index space
     enu = grid.index_to_enu(pos.reshape(-1, 3)).reshape(pos.shape)
-    vel = np.zeros_like(enu)
-    vel[1:-1] = (enu[2:] - enu[:-2]) / (2 * dt)
-    ts = np.arange(0.0, times[-1] + 1e-9, sample_s)
-    k = np.minimum((ts // dt).astype(int), len(times) - 2)
-    u = ((ts - times[k]) / dt)[:, None, None]
-    h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
-    p = h00 * enu[k] + h10 * dt * vel[k] + h01 * enu[k + 1] + h11 * dt * vel[k + 1]
-    dh00, dh10, dh01, dh11 = 6 * u**2 - 6 * u, 3 * u**2 - 4 * u + 1, -6 * u**2 + 6 * u, 3 * u**2 - 2 * u
-    v = (dh00 * enu[k] + dh10 * dt * vel[k] + dh01 * enu[k + 1] + dh11 * dt * vel[k + 1]) / dt
-    return [Trajectory(ts, p[:, i], v[:, i]) for i in range(pos.shape[1])]
-
+    times = np.arange(len(pos)) * dt
+    width = max(1, int(round(dt / sample_s)))
+    pad = 2 * width
+    ts = np.arange(-pad * sample_s, times[-1] + pad * sample_s + 1e-9, sample_s)
+    lin = np.stack([np.stack([np.interp(ts, times, enu[:, i, a]) for a in range(3)], axis=1)
+                    for i in range(pos.shape[1])])  # (n, T, 3), held at the ends
+    kernel = np.ones(width) / width
+    smooth = lin
+    for _ in range(2):
+        padded = np.concatenate([np.repeat(smooth[:, :1], width, axis=1), smooth,
+                                 np.repeat(smooth[:, -1:], width, axis=1)], axis=1)
+        smooth = np.stack([np.stack([np.convolve(padded[i, :, a], kernel, mode="same")[width:-width]
+                                     for a in range(3)], axis=1) for i in range(len(padded))])
+    vel = np.gradient(smooth, sample_s, axis=1)
+    t = ts - ts[0]
+    return [Trajectory(t, smooth[i], vel[i]) for i in range(len(smooth))]
