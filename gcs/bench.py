@@ -245,21 +245,21 @@ def bench_link(args) -> dict:
 def bench_formation(args) -> dict:
     """Per-cycle time with a leader and 2..32 followers (fast; faithful up to 4, same run), the whole
     Case 1 and Case 2, and the ratios against the paper's MATLAB figures."""
-    from gcs.formation_report import PAPER_PER_CYCLE_S, PAPER_TOTAL_S, run_case
+    from gcs.formation_report import PAPER_PER_CYCLE_S, PAPER_TOTAL_S, run_case, time_cycles
     from planner.formation import Engine
 
     quiet = getattr(args, "json", False)
     timed_cycles = 6
     out: dict = {"benchmark": "formation", "timed_cycles": timed_cycles, "per_cycle": [], "cases": {}}
     for nf in (2, 3, 4, 8, 16, 32):
-        fast = run_case("case1", nf, Engine.FAST, only_cycles=timed_cycles)
-        row = {"followers": nf, "fast_s": round(fast.per_cycle_seconds, 5)}
+        fast_s, why = time_cycles("case1", nf, Engine.FAST, timed_cycles)
+        row = {"followers": nf, "fast_s": round(fast_s, 5), "plan_refused": why}
         if nf <= 4:
-            slow = run_case("case1", nf, Engine.FAITHFUL, only_cycles=3)
-            row["faithful_s"] = round(slow.per_cycle_seconds, 4)
-            row["fast_speedup_over_faithful"] = round(slow.per_cycle_seconds / fast.per_cycle_seconds, 1)
+            slow_s, _ = time_cycles("case1", nf, Engine.FAITHFUL, 3)
+            row["faithful_s"] = round(slow_s, 4)
+            row["fast_speedup_over_faithful"] = round(slow_s / fast_s, 1)
             row["paper_s"] = PAPER_PER_CYCLE_S[nf]
-            row["paper_over_fast"] = round(PAPER_PER_CYCLE_S[nf] / fast.per_cycle_seconds, 1)
+            row["paper_over_fast"] = round(PAPER_PER_CYCLE_S[nf] / fast_s, 1)
         out["per_cycle"].append(row)
         if not quiet:
             extra = (f", faithful {row['faithful_s'] * 1000:.0f} ms ({row['fast_speedup_over_faithful']:.0f}x), paper "

@@ -123,8 +123,8 @@ async def set_mode(link: VehicleLink, mode: FlightMode, timeout_s: float = MODE_
     """Switch to a PX4 mode and wait until the vehicle confirms it.
 
     PX4 acks DO_SET_MODE twice: ACCEPTED from its MAVLink module, then the commander's real answer
-    (e.g. TEMPORARILY_REJECTED for offboard without a setpoint stream). Done at a second ACCEPTED
-    or a heartbeat in the new mode; a refusal raises CommandRefused, silence LinkTimeout.
+    (e.g. TEMPORARILY_REJECTED for offboard without a setpoint stream). Done when a heartbeat shows
+    the new mode (so the telemetry agrees); a refusal raises CommandRefused, silence LinkTimeout.
     """
     main, sub = mode.value
     queue: asyncio.Queue = asyncio.Queue()
@@ -169,9 +169,7 @@ async def set_mode(link: VehicleLink, mode: FlightMode, timeout_s: float = MODE_
                 raise CommandRefused(f"vehicle {link.system_id}: DO_SET_MODE {mode.name} refused: "
                                      f"{CommandResult.name_of(m.result)}{_recent_text(link, sent_s)}")
             else:
-                accepted += 1
-                if accepted >= 2:
-                    return
+                accepted += 1  # done only when a heartbeat shows the mode: telemetry then agrees
                 deadline = link.now() + timeout_s
     finally:
         stop()

@@ -143,7 +143,8 @@ def _check(links, flown: np.ndarray, planned: np.ndarray, opts: FlightOptions, i
     for l in links:
         if not l.connected:
             return f"link to vehicle {l.system_id} lost"
-        if offboard and l.telemetry.mode is not FlightMode.OFFBOARD:
+        if offboard and l.telemetry.mode is not FlightMode.OFFBOARD and any(
+                c.mode is FlightMode.OFFBOARD for c in l.telemetry.mode_changes):
             mode = l.telemetry.mode.name if l.telemetry.mode else "unknown"
             return f"vehicle {l.system_id} left offboard (now {mode})"
     n = len(links)

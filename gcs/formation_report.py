@@ -52,6 +52,23 @@ def run_case(case: str, followers: int = 2, engine: Engine = Engine.FAST, progre
                           progress, only_cycles)
 
 
+def time_cycles(case: str, followers: int, engine: Engine, cycles: int) -> tuple[float, str | None]:
+    """Mean seconds per cycle over the first ``cycles`` cycles, and why the plan itself was refused
+    (None if it was not): a refused plan is timed again with the separation check off, which
+    changes no computation, only the refusal."""
+    from dataclasses import replace
+
+    from planner.formation import FormationError
+
+    try:
+        return run_case(case, followers, engine, only_cycles=cycles).per_cycle_seconds, None
+    except FormationError as e:
+        sc = paper_scenario()
+        params = replace(case_params(case, followers, engine), safe_distance_cells=0.0)
+        fp = plan_formation(sc.grid, PAPER_START_IJK, PAPER_GOAL_IJK, params, only_cycles=cycles)
+        return fp.per_cycle_seconds, str(e)
+
+
 def engines_worst_difference_cells(a: FormationPlan, b: FormationPlan) -> tuple[float, int]:
     """Worst distance between the two plans' vehicles at the same cycle, and that cycle (1-based);
     inf if they do not have the same number of cycles."""
@@ -212,13 +229,17 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
     faithful = run_case(case, engine=Engine.FAITHFUL)
     faithful_s = time.perf_counter() - t0
     worst, at = engines_worst_difference_cells(fast, faithful)
-    per_cycle = {}
+    per_cycle, refusals = {}, []
     for nf in (2, 3, 4):
         say(f"{case}: timing cycles with {nf} followers")
-        f = fast if nf == 2 else run_case(case, nf, only_cycles=timed_cycles)
-        slow = faithful if nf == 2 else run_case(case, nf, Engine.FAITHFUL, only_cycles=table_cycles)
-        per_cycle[nf] = {"fast_s": f.per_cycle_seconds, "faithful_s": slow.per_cycle_seconds,
-                         "paper_s": PAPER_PER_CYCLE_S[nf]}
+        if nf == 2:
+            f_s, s_s = fast.per_cycle_seconds, faithful.per_cycle_seconds
+        else:
+            f_s, why = time_cycles(case, nf, Engine.FAST, timed_cycles)
+            s_s, _ = time_cycles(case, nf, Engine.FAITHFUL, table_cycles)
+            if why:
+                refusals.append(f"{nf} followers: the planner refuses this plan ({why}); timed with the check off")
+        per_cycle[nf] = {"fast_s": f_s, "faithful_s": s_s, "paper_s": PAPER_PER_CYCLE_S[nf]}
     name = "Case 1 (no flight level)" if case == "case1" else f"Case 2 (flight level {PAPER_FLIGHT_LEVEL_CELLS})"
     n = len(fast.cycles)
     frames = sorted(set(int(round(x)) for x in np.linspace(0, n - 1, 6)))
@@ -238,7 +259,7 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
     totals = (f"whole {case}: fast {fast.total_seconds:.2f} s of planning ({fast_s:.2f} s wall), faithful "
               f"{faithful.total_seconds:.1f} s; paper {PAPER_TOTAL_S[case]} s")
     agree = f"fast vs faithful: worst difference {worst:.2e} cells (cycle {at} of {n}); tolerance 1 cell"
-    (out / "table.md").write_text("\n".join([f"# {name}", "", *table, "", totals, "", agree, ""]))
+    (out / "table.md").write_text("\n".join([f"# {name}", "", *table, "", *refusals, "", totals, "", agree, ""]))
     metrics = {
         "case": case, "cycles": n, "cycle_s": fast.params.cycle_s,
         "flight_time_s": fast.cycles[-1].t_s,
@@ -251,7 +272,7 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
         "mean_formation_error_cells": float(np.mean([c.formation_error_cells for c in fast.cycles])),
     }
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    lines = [f"{name}: {n} cycles of {fast.params.cycle_s:g} s, flight {fast.cycles[-1].t_s:.0f} s", *table, totals,
+    lines = [f"{name}: {n} cycles of {fast.params.cycle_s:g} s, flight {fast.cycles[-1].t_s:.0f} s", *table, *refusals, totals,
              agree, f"least separation {metrics['min_separation_cells']:.2f} cells, least height above ground "
              f"{metrics['min_height_above_ground_cells']:.2f} cells, formation error mean "
              f"{metrics['mean_formation_error_cells']:.2f} / max {metrics['max_formation_error_cells']:.2f} cells"]

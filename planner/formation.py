@@ -149,6 +149,29 @@ class FormationError(PlanningError):
     """The formation cannot be planned safely; the message says when, where and which vehicles."""
 
 
+def _fmt(p) -> str:
+    return "(" + ", ".join(f"{float(v):.1f}" for v in p) + ")"
+
+
+class _Unreachable(Exception):
+    """A partial goal no way reaches (the caller adds when and which vehicle)."""
+
+
+def _check_separation(positions: np.ndarray, names: list[str], cycle: int, t: float, safe: float) -> float:
+    n = len(positions)
+    min_sep, pair = np.inf, None
+    for a in range(n):
+        for c in range(a + 1, n):
+            d = float(np.linalg.norm(positions[a] - positions[c]))
+            if d < min_sep:
+                min_sep, pair = d, (a, c)
+    if pair is not None and min_sep < safe:
+        a, c = pair
+        raise FormationError(f"cycle {cycle} (t = {t:.0f} s): {names[a]} and {names[c]} only {min_sep:.2f} cells "
+                             f"apart at {_fmt(positions[a])} and {_fmt(positions[c])} (safe distance {safe:g} cells)")
+    return min_sep
+
+
 def clearance_grid(grid: Grid, min_clearance_cells: float) -> Grid:
     """``grid`` with the layers up to ``ceil(min_clearance)`` above the ground blocked too: a descent may
     pass half a cell from a blocked cell, so a free cell at ``Surface + c + 1`` keeps every point of
@@ -214,6 +237,15 @@ class _Maps:
         raise FormationError(f"no free cell near {tuple(c)}")
 
 
+def _block_ball(mask: np.ndarray, centre: np.ndarray, radius: float) -> None:
+    """Set the cells of ``mask`` closer than ``radius`` to ``centre`` (in place)."""
+    c = np.asarray(centre, dtype=int)
+    r = int(np.ceil(radius))
+    lo, hi = np.maximum(c - r, 0), np.minimum(c + r + 1, mask.shape)
+    ii, jj, kk = np.ogrid[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+    mask[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] |= (ii - c[0]) ** 2 + (jj - c[1]) ** 2 + (kk - c[2]) ** 2 < radius ** 2
+
+
 def _window(lo_pts: np.ndarray, margin: int, shape: np.ndarray) -> tuple[slice, slice, slice]:
     lo = np.maximum(np.floor(lo_pts.min(axis=0)).astype(int) - margin, 0)
     hi = np.minimum(np.ceil(lo_pts.max(axis=0)).astype(int) + margin + 1, shape)
@@ -231,9 +263,25 @@ def _touches_edge(pts_local: np.ndarray, lo: np.ndarray, win_shape, map_shape: n
     return False
 
 
+def _keep_out(maps: _Maps, win, others: np.ndarray, start: np.ndarray, radius: float) -> np.ndarray:
+    """Bool mask of the window: cells closer than ``radius`` to another vehicle (except those within a
+    cell of ``start``, so that a vehicle already too close can still move away)."""
+    pts = maps.idx[(slice(None),) + win]
+    mask = np.zeros(pts.shape[1:], dtype=bool)
+    if radius <= 0:
+        return mask
+    r2 = radius * radius
+    for o in others:
+        mask |= (pts[0] - o[0]) ** 2 + (pts[1] - o[1]) ** 2 + (pts[2] - o[2]) ** 2 < r2
+    near = (pts[0] - start[0]) ** 2 + (pts[1] - start[1]) ** 2 + (pts[2] - start[2]) ** 2 <= 1.0
+    return mask & ~near
+
+
 def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, goal: np.ndarray,
-                  engine: Engine, margin: int) -> np.ndarray:
-    """Gradient descent from ``start`` to ``goal`` (index space) on ``T_me`` with the others as obstacles."""
+                  engine: Engine, margin: int, keep_out_cells: float = 0.0) -> np.ndarray:
+    """Gradient descent from ``start`` to ``goal`` (index space) on ``T_me``: ``W_me`` has the other
+    vehicles as point obstacles (as the paper), and the march and the descent also keep out of the
+    cells closer than ``keep_out_cells`` to them (the safe distance, kept by construction)."""
     grid = maps.grid
     others = np.delete(cells, me, axis=0)
     full = tuple(slice(0, int(n)) for n in maps.shape)
@@ -247,6 +295,7 @@ def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, go
         inside = [o for o in others if np.all(o >= lo) and np.all(o < lo + np.array(occ.shape))]
         for o in inside:
             occ[tuple(o - lo)] = True
+        keep_out = _keep_out(maps, win, others, start, keep_out_cells)
         if engine is Engine.FAITHFUL:
             d = distance_to_obstacles_m(occ, grid.cell_m)
         else:
@@ -260,12 +309,15 @@ def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, go
                     np.minimum(best, dd, out=best)
                 np.minimum(d, np.sqrt(best) * grid.cell_m, out=d)
         w = maps.speed(d, occ, win)
+        blocked = occ | keep_out
         g_local = tuple(int(v) for v in np.rint(goal).astype(int) - lo)
-        t = travel_time(w, g_local, grid.cell_m, w <= 0, order=1)
+        if blocked[g_local]:
+            blocked[g_local] = False  # goals are chosen outside the keep-out; never mask the source
+        t = travel_time(w, g_local, grid.cell_m, blocked, order=1)
         s_local = start - lo
         if np.isfinite(t[tuple(np.rint(s_local).astype(int))]):
             try:
-                pts_local = descend(t, Grid(occ, grid.cell_m), s_local, np.rint(goal) - lo)
+                pts_local = descend(t, Grid(blocked, grid.cell_m), s_local, np.rint(goal) - lo)
                 if win == full or not _touches_edge(pts_local, lo, occ.shape, maps.shape):
                     return pts_local + lo
                 # the path runs along the window's edge: a better way may lie outside, widen
@@ -273,8 +325,7 @@ def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, go
                 if win == full:
                     raise
         elif win == full:
-            raise FormationError(f"vehicle {me} at {tuple(np.round(start, 1))} cannot reach its partial goal "
-                                 f"{tuple(np.rint(goal).astype(int))}")
+            raise _Unreachable(f"at {_fmt(start)} cannot reach its partial goal {_fmt(np.rint(goal))}")
         margin *= 2  # the window cut the way off: widen it
 
 
@@ -286,32 +337,21 @@ def _segment_free(occupied: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _advance(path: np.ndarray, max_step: float, max_climb: float, max_descent: float, occupied: np.ndarray) -> np.ndarray:
-    """Where a vehicle gets along its partial path in one cycle: the farthest point of the path that
-    lies within ``max_step`` of the start in a straight free line (a descent may wiggle on a plateau
-    before it finds its way: its arc length is not progress), height change bounded by ``max_climb``."""
+    """Where a vehicle gets along its partial path in one cycle: the farthest point of the path within
+    ``max_step`` horizontally, its height change held within the climb and descent limits, reached in
+    a straight free line from the start. (A descent may wiggle on a plateau, and a flight-level path
+    may drop faster than a vehicle can descend: arc length is not progress, height is clamped.)"""
     start = path[0]
-    dist = np.linalg.norm(path - start[None, :], axis=1)
-    p = None
-    for i in np.flatnonzero(dist <= max_step)[::-1]:
-        if _segment_free(occupied, start, path[i]):
-            p = path[i].copy()
-            break
-    if p is None or np.array_equal(p, start):
-        p = _point_at(path, _arc_length(path), max_step)
-    beyond = np.flatnonzero(dist > max_step)
-    if len(beyond) and np.linalg.norm(p - start) < max_step - 1e-9:
-        # the path leaves the step's reach here: go to the edge of the reach on the way to the next point
-        nxt = path[beyond[0]]
-        cand = start + (nxt - start) * (max_step / np.linalg.norm(nxt - start))
-        if _segment_free(occupied, start, cand) and np.linalg.norm(nxt - cand) < np.linalg.norm(nxt - p):
-            p = cand
-    dz = p[2] - start[2]
-    if dz > max_climb:
-        p[2] = start[2] + max_climb
-    elif dz < -max_descent:
-        # a lower point would have to be reached faster than the vehicle descends: stay higher
-        p[2] = start[2] - max_descent
-    return p
+    horiz = np.linalg.norm(path[:, :2] - start[None, :2], axis=1)
+    for i in np.flatnonzero(horiz <= max_step)[::-1]:
+        cand = path[i].copy()
+        cand[2] = np.clip(cand[2], start[2] - max_descent, start[2] + max_climb)
+        if i > 0 and _segment_free(occupied, start, cand):
+            return cand
+    # nothing straight and free: along the path, by arc length
+    p = _point_at(path, _arc_length(path), max_step)
+    p[2] = np.clip(p[2], start[2] - max_descent, start[2] + max_climb)
+    return p if _segment_free(occupied, start, p) else start.copy()
 
 
 def _names(shape: Shape) -> list[str]:
@@ -370,9 +410,9 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
             bl = blocked.copy()
             for c in taken:
                 bl[tuple(c)] = True
-            for j, c in enumerate(current):  # never a goal on another vehicle's cell
+            for j, c in enumerate(current):  # never a goal within the safe distance of another vehicle
                 if j != fol[k]:
-                    bl[tuple(c)] = True
+                    _block_ball(bl, c, params.safe_distance_cells + 1.0)
             out[k] = maps.nearest_free(np.array([x, y, z]), bl)
             taken.append(out[k].astype(int))
         return out
@@ -386,6 +426,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     taken = [np.rint(leader_pos).astype(int)] if lead is not None else []
     positions[fol] = goals_for(leader_pos, at, np.ones(len(fol)), grid.occupied, taken, np.zeros((0, 3), int))
     initial = positions.copy()
+    _check_separation(initial, names, 0, 0.0, params.safe_distance_cells)
     cycles: list[CycleRecord] = []
     last_step = np.zeros(n)
     virtual = leader_pos.copy()
@@ -409,7 +450,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
         if lead is not None:
             bl = blocked.copy()
             for fc in cells[fol]:
-                bl[tuple(fc)] = True
+                _block_ball(bl, fc, params.safe_distance_cells + 1.0)
             goals[lead] = maps.nearest_free(route_goal, bl)
         virtual = route_goal.copy()
         goals[fol] = goals_for(route_goal if lead is None else ref, at, b, blocked, taken, cells)
@@ -419,7 +460,12 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
                 new[i] = goals[i]
                 last_step[i] = 0.0
                 continue
-            path = _partial_path(maps, i, cells, positions[i], goals[i], params.engine, params.window_margin_cells)
+            try:
+                path = _partial_path(maps, i, cells, positions[i], goals[i], params.engine,
+                                     params.window_margin_cells, params.safe_distance_cells + 1.0)
+            except _Unreachable as e:
+                raise FormationError(f"cycle {c + 1} (t = {(c + 1) * params.cycle_s:.0f} s): {names[i]} {e} "
+                                     f"(terrain and the other vehicles' safe distance close the way)") from None
             step = min(max_step, last_step[i] + max_dstep)
             new[i] = _advance(path, step, max_climb, max_descent, grid.occupied)
             last_step[i] = float(np.linalg.norm(new[i] - positions[i]))
@@ -458,32 +504,21 @@ def _record(maps: _Maps, params: FormationParams, cycle: int, positions, goals, 
     grid = maps.grid
     n = len(positions)
     t = cycle * params.cycle_s
-    # separation
-    min_sep, pair = np.inf, None
-    for a in range(n):
-        for c in range(a + 1, n):
-            d = float(np.linalg.norm(positions[a] - positions[c]))
-            if d < min_sep:
-                min_sep, pair = d, (a, c)
-    if pair is not None and min_sep < params.safe_distance_cells:
-        a, c = pair
-        raise FormationError(f"cycle {cycle} (t = {t:.0f} s): {names[a]} and {names[c]} only {min_sep:.2f} cells "
-                             f"apart at {tuple(np.round(positions[a], 1))} and {tuple(np.round(positions[c], 1))} "
-                             f"(safe distance {params.safe_distance_cells:g} cells)")
+    min_sep = _check_separation(positions, names, cycle, t, params.safe_distance_cells)
     cells = np.clip(np.rint(positions).astype(int), 0, np.array(grid.shape) - 1)
     hag = positions[:, 2] - maps.terrain.surface[cells[:, 0], cells[:, 1]]
     clear = [float(maps.terrain_d_m[tuple(c)]) / grid.cell_m for c in cells]
     worst = int(np.argmin(hag))
     if hag[worst] < params.min_clearance_cells - 1e-6:
         raise FormationError(f"cycle {cycle} (t = {t:.0f} s): {names[worst]} only {hag[worst]:.2f} cells above the "
-                             f"terrain at {tuple(np.round(positions[worst], 1))} (need "
+                             f"terrain at {_fmt(positions[worst])} (need "
                              f"{params.min_clearance_cells:g})")
     # formation error: followers against the ideal shape (B = 1) about the leader (or virtual leader)
     ref = positions[lead] if lead is not None else route_goal
     v = _direction_xy(route, s, at)
     ideal = params.shape.partial_goals_xy(ref[:2], v, np.ones(len(fol)))
     err = float(np.mean(np.linalg.norm(positions[fol, :2] - ideal, axis=1))) if len(fol) else 0.0
-    return CycleRecord(t, positions.copy(), goals.copy(), b.copy(), err, float(min_sep) if pair else np.inf,
+    return CycleRecord(t, positions.copy(), goals.copy(), b.copy(), err, float(min_sep),
                        float(min(clear)), hag, seconds)
 
 
