@@ -35,6 +35,21 @@ def plan_case(case: str = "case2", goal_ijk=PAPER_GOAL_IJK, start_ijk=PAPER_STAR
     return plan_formation(sc.grid, tuple(start_ijk), tuple(goal_ijk), case_params(case))
 
 
+def terrain_function(plan: FormationPlan, origin: GeoPoint):
+    """``(lat, lon) -> ground AMSL m`` of the plan's grid placed at ``origin`` (for the simulator)."""
+    frame = EnuFrame(origin)
+    g = plan.grid
+    top = g.origin_enu_m[2] + (g.surface.astype(float) + 1.0) * g.cell_m  # (nx, ny): top of the ground cell
+
+    def ground(lat_deg: float, lon_deg: float) -> float:
+        e, n, _ = frame.from_geodetic([lat_deg, lon_deg, 0.0])
+        i = int(np.clip((e - g.origin_enu_m[0]) // g.cell_m, 0, g.shape[0] - 1))
+        j = int(np.clip((n - g.origin_enu_m[1]) // g.cell_m, 0, g.shape[1] - 1))
+        return float(top[i, j])
+
+    return ground
+
+
 def homes_under_start(plan: FormationPlan, origin: GeoPoint) -> tuple[GeoPoint, ...]:
     """A home on the ground under each vehicle's first position."""
     frame = EnuFrame(origin)
@@ -217,9 +232,10 @@ def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, pr
         await probe.__aenter__()
         port = probe.local_port
         await probe.close()
-        cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=speed, preflight_s=2.0)
+        cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=speed, preflight_s=2.0,
+                        terrain=terrain_function(plan, DEFAULT_ORIGIN))
         async with Simulator(cfg):
-            say(f"simulator: {len(homes)} vehicles at {speed:g}x on the ground under the start")
+            say(f"simulator: {len(homes)} vehicles at {speed:g}x on the paper's terrain, under the start")
             return await fly_and_record([f"udpin://127.0.0.1:{port}"], len(homes), plan, DEFAULT_ORIGIN, opts, out, say)
 
     log = asyncio.run(run())

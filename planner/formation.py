@@ -77,7 +77,7 @@ class FormationParams:
     safe_distance_cells: float = 2.0
     min_clearance_cells: float = 1.0
     engine: Engine = Engine.FAST
-    window_margin_cells: int = 6
+    window_margin_cells: int = 10
     max_cycles: int = 2000
 
     def validate(self) -> None:
@@ -247,8 +247,10 @@ def _block_ball(mask: np.ndarray, centre: np.ndarray, radius: float) -> None:
 
 
 def _window(lo_pts: np.ndarray, margin: int, shape: np.ndarray) -> tuple[slice, slice, slice]:
-    lo = np.maximum(np.floor(lo_pts.min(axis=0)).astype(int) - margin, 0)
-    hi = np.minimum(np.ceil(lo_pts.max(axis=0)).astype(int) + margin + 1, shape)
+    # half the margin vertically: partial paths are short in height (climb and descent limits)
+    m = np.array([margin, margin, max(2, (margin + 1) // 2)])
+    lo = np.maximum(np.floor(lo_pts.min(axis=0)).astype(int) - m, 0)
+    hi = np.minimum(np.ceil(lo_pts.max(axis=0)).astype(int) + m + 1, shape)
     return tuple(slice(int(a), int(b)) for a, b in zip(lo, hi))  # type: ignore[return-value]
 
 

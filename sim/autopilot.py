@@ -62,8 +62,10 @@ class Autopilot:
     """One simulated PX4 vehicle's flight logic and state."""
 
     def __init__(self, system_id: int, home: GeoPoint, now_s: float = 0.0, *, preflight_s: float = 3.0,
-                 limits: KinematicLimits = KinematicLimits()) -> None:
+                 limits: KinematicLimits = KinematicLimits(), terrain=None) -> None:
+        """``terrain(lat_deg, lon_deg) -> ground AMSL m`` gives the world a ground (flat at home if None)."""
         self.system_id = system_id
+        self.terrain = terrain
         self.home = home
         self.frame = NedFrame(home)
         self.boot_s = now_s
@@ -101,6 +103,13 @@ class Autopilot:
     def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
         """Queue a STATUSTEXT."""
         self.texts.append((severity, text))
+
+    def ground_down_m(self) -> float:
+        """NED down of the ground under the vehicle (0 at home on a flat world)."""
+        if self.terrain is None:
+            return 0.0
+        lat, lon, _ = self.frame.to_geodetic(self.position_ned)
+        return self.home.alt_amsl_m - float(self.terrain(float(lat), float(lon)))
 
     def checks_pass(self, now_s: float) -> bool:
         """Pre-arm checks pass once the estimator has settled after boot."""
@@ -284,7 +293,7 @@ class Autopilot:
         target = self._target(now_s)
         if not self.armed:
             target = MotionTarget(velocity_ned_mps=(0.0, 0.0, self.limits.max_down_mps))
-        self.kin = step(self.kin, target, self.limits, dt_s)
+        self.kin = step(self.kin, target, self.limits, dt_s, self.ground_down_m())
         self.battery = self.battery.drain(dt_s, self.armed)
         self._landing_logic(now_s)
 
@@ -317,7 +326,8 @@ class Autopilot:
         if m is FlightMode.TAKEOFF:
             return MotionTarget(position_ned_m=self._hold_ned, max_up_mps=self.param("MPC_TKO_SPEED"))
         if m is FlightMode.LAND:
-            return MotionTarget(position_ned_m=(self.kin.n_m, self.kin.e_m, 0.0),
+            # aim a metre below the ground under it: the step stops at contact, wherever the ground is
+            return MotionTarget(position_ned_m=(self.kin.n_m, self.kin.e_m, self.ground_down_m() + 1.0),
                                 velocity_ned_mps=(0.0, 0.0, self.param("MPC_LAND_SPEED")),
                                 max_down_mps=self.param("MPC_LAND_SPEED"))
         if m is FlightMode.RETURN:
@@ -341,7 +351,8 @@ class Autopilot:
             if horiz < 0.5:
                 self._rtl_phase = 2
             return MotionTarget(position_ned_m=(0.0, 0.0, min(self.kin.d_m, rtl_down)), max_h_speed_mps=cruise)
-        return MotionTarget(position_ned_m=(0.0, 0.0, 0.0), velocity_ned_mps=(0.0, 0.0, self.param("MPC_LAND_SPEED")),
+        return MotionTarget(position_ned_m=(0.0, 0.0, self.ground_down_m() + 1.0),
+                            velocity_ned_mps=(0.0, 0.0, self.param("MPC_LAND_SPEED")),
                             max_down_mps=self.param("MPC_LAND_SPEED"))
 
     def _item_ned(self, it: MissionItem) -> tuple[float, float, float]:

@@ -44,6 +44,7 @@ class SimConfig:
         speed: simulated seconds per wall second (PX4 SITL's speed factor).
         preflight_s: seconds after boot before pre-arm checks pass (PX4: about 3-4 s).
         host: address the sockets bind to and send to.
+        terrain: ``(lat_deg, lon_deg) -> ground AMSL m`` under the vehicles (None: flat, at each home).
     """
 
     homes: tuple[GeoPoint, ...]
@@ -52,6 +53,7 @@ class SimConfig:
     speed: float = 1.0
     preflight_s: float = 3.0
     host: str = "127.0.0.1"
+    terrain: object = None
 
 
 def line_of_homes(n: int, first: GeoPoint = DEFAULT_HOME, spacing_m: float = 5.0) -> tuple[GeoPoint, ...]:
@@ -73,7 +75,7 @@ class Simulator:
         self.vehicles: list[SimVehicle] = []
         h = config.host
         for i, (home, ports) in enumerate(zip(config.homes, config.ports)):
-            ap = Autopilot(i + 1, home, self.now(), preflight_s=config.preflight_s)
+            ap = Autopilot(i + 1, home, self.now(), preflight_s=config.preflight_s, terrain=config.terrain)
             api_local = (h, ports.api_local) if ports.api_local is not None else None
             api_remote = (h, ports.api_remote) if ports.api_remote is not None else None
             self.vehicles.append(SimVehicle(ap, (h, ports.gcs_local), (h, ports.gcs_remote), api_local, api_remote, self.now))
