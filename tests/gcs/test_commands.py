@@ -69,3 +69,39 @@ async def test_mission_start_arms_and_flies(gcs_and_sim):
     await commands.start_mission(link)
     await link.wait_until(lambda t: t.armed, 3.0, "armed by mission start")
     await commands.wait_landed_disarmed(link, 60.0)
+
+
+async def test_in_progress_waits_for_the_final_answer():
+    """A vehicle that answers IN_PROGRESS first (as PX4 does for long commands), then ACCEPTED."""
+    import socket as so
+
+    from gcs.link import MavlinkSocket
+    from gcs.px4 import MAVLINK as M
+    from tests.sim.conftest import free_udp_port
+
+    port = free_udp_port()
+    async with MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
+        veh = so.socket(so.AF_INET, so.SOCK_DGRAM)
+        veh.bind(("127.0.0.1", 0))
+        veh.setblocking(False)
+        mav = M.MAVLink(None, 7, 1)
+        veh.sendto(M.MAVLink_heartbeat_message(2, 12, 29, 50593792, 3, 3).pack(mav), ("127.0.0.1", port))
+        link = await sock.vehicle(7, timeout_s=2.0)
+        loop = asyncio.get_running_loop()
+
+        async def vehicle():
+            parser = M.MAVLink(None)
+            while True:
+                data, addr = await loop.sock_recvfrom(veh, 2048)
+                for m in parser.parse_buffer(data) or []:
+                    if m.get_type() == "COMMAND_LONG":
+                        veh.sendto(M.MAVLink_command_ack_message(m.command, 5, 30, 0, 255, 190).pack(mav), addr)
+                        await asyncio.sleep(0.6)  # longer than the ack time-out: IN_PROGRESS must hold it
+                        veh.sendto(M.MAVLink_command_ack_message(m.command, 0, 100, 0, 255, 190).pack(mav), addr)
+                        return m
+
+        task = asyncio.create_task(vehicle())
+        ack = await commands.send_command(link, 241, (1,), timeout_s=0.3, retries=0)  # PREFLIGHT_CALIBRATION
+        assert ack.result == 0 and ack.progress == 100
+        await task
+        veh.close()

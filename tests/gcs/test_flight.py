@@ -12,6 +12,7 @@ from gcs.demo import DEFAULT_ORIGIN, homes_under_start, plan_case, run_demo, sum
 from gcs.flight import FlightOptions, fly_formation
 from gcs.geo import EnuFrame
 from gcs.link import MavlinkSocket
+from gcs.px4 import FlightMode
 from sim.server import SimConfig, Simulator, VehiclePorts
 from tests.sim.conftest import free_udp_port
 
@@ -45,7 +46,8 @@ def test_demo_writes_the_run_folder(demo_run):
     assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG", "COMMAND_ACK"} <= kinds
 
 
-async def test_lost_link_holds_and_lands_everyone():
+@pytest.mark.parametrize("fault, why", [("cut", "link to vehicle 3 lost"), ("hold", "vehicle 2 left offboard")])
+async def test_a_fault_holds_and_lands_everyone(fault, why):
     plan = plan_case("case2", SHORT_GOAL)
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
     port = free_udp_port()
@@ -56,10 +58,13 @@ async def test_lost_link_holds_and_lands_everyone():
         task = asyncio.create_task(fly_formation(links, plan, EnuFrame(DEFAULT_ORIGIN), opts))
         await links[0].wait_until(lambda t: t.mode is not None and t.mode.name == "OFFBOARD", 30.0, "offboard")
         await asyncio.sleep(2.0)
-        sim.set_faults(2, "gcs", cut=True)  # vehicle 3 goes silent
-        await asyncio.sleep(3.5)
-        sim.set_faults(2, "gcs", cut=False)
+        if fault == "cut":
+            sim.set_faults(2, "gcs", cut=True)  # vehicle 3 goes silent
+            await asyncio.sleep(3.5)
+            sim.set_faults(2, "gcs", cut=False)
+        else:
+            sim.vehicles[1].ap._set_mode(FlightMode.HOLD, user=True)  # as a pilot's switch would
         log = await asyncio.wait_for(task, 120)
-    assert log.aborted is not None and "link to vehicle 3 lost" in log.aborted
+    assert log.aborted is not None and why in log.aborted
     assert all(log.landed_disarmed)
     assert not any(v.ap.armed for v in sim.vehicles)
