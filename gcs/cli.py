@@ -207,34 +207,26 @@ def _say(msg: str) -> None:
 def cmd_demo(a: argparse.Namespace) -> int:
     """``fm2gcs demo``: the main job."""
     from gcs.demo import run_demo
+    from planner.scenarios import PAPER_GOAL_IJK
 
-    summary, lines = run_demo(FsPath(a.out), a.speed, a.goal or (112, 40, 30), _say)
+    summary, lines = run_demo(FsPath(a.out), a.speed, a.goal or PAPER_GOAL_IJK, _say)
     for line in lines:
         print(line)
-    ok = summary.aborted is None and summary.all_landed_disarmed
-    return 0 if ok else 1
+    return 0 if summary.ok else 1
 
 
 def cmd_fly(a: argparse.Namespace) -> int:
     """``fm2gcs fly``: fly a planned formation on any MAVLink vehicles."""
-    import asyncio
-
-    from gcs.demo import DEFAULT_ORIGIN, fly_and_record, plan_case, summarize, write_flight_report, write_plan_files
+    from gcs.demo import DEFAULT_ORIGIN, run_fly
     from gcs.flight import AbortAction, FlightOptions, FlyMode
+    from planner.scenarios import PAPER_GOAL_IJK
 
-    plan = plan_case(a.case, a.goal or (112, 40, 30))
-    origin = a.origin or DEFAULT_ORIGIN
-    out = FsPath(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_plan_files(out, plan, origin)
-    opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, plan.params.safe_distance_cells * plan.grid.cell_m,
-                         abort_action=AbortAction(a.on_abort))
-    log = asyncio.run(fly_and_record(a.connect, len(plan.vehicle_names), plan, origin, opts, out, _say))
-    summary = summarize(log, plan)
-    write_flight_report(out, log, plan, opts.safe_distance_m)
-    for line in summary.lines(plan.grid.cell_m, opts.safe_distance_m):
+    opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, abort_action=AbortAction(a.on_abort))
+    summary, lines = run_fly(a.connect, FsPath(a.out), a.case, a.goal or PAPER_GOAL_IJK, a.origin or DEFAULT_ORIGIN,
+                             opts, _say)
+    for line in lines:
         print(line)
-    return 0 if summary.aborted is None and summary.all_landed_disarmed else 1
+    return 0 if summary.ok else 1
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -11,7 +11,7 @@ import asyncio
 import math
 
 from gcs.errors import CommandRefused, LinkTimeout
-from gcs.geo import GeoPoint
+from gcs.geo import GeoPoint, deg_to_e7
 from gcs.link import VehicleLink
 from gcs.px4 import MAVLINK as M
 from gcs.px4 import CommandResult, FlightMode, LandedState, SystemStatus
@@ -40,7 +40,7 @@ def build_command_int(link: VehicleLink, command: int, params, lat_deg: float, l
     """COMMAND_INT to the link's vehicle with a geodetic position (PX4 takes only frame 5)."""
     p = [float(x) for x in params] + [0.0] * (4 - len(params))
     return M.MAVLink_command_int_message(link.system_id, link.component_id, frame, command, 0, 0, *p,
-                                         int(round(lat_deg * 1e7)), int(round(lon_deg * 1e7)), float(alt_m))
+                                         deg_to_e7(lat_deg), deg_to_e7(lon_deg), float(alt_m))
 
 
 def _recent_text(link: VehicleLink, since_s: float) -> str:
@@ -50,13 +50,14 @@ def _recent_text(link: VehicleLink, since_s: float) -> str:
 
 async def send_command(link: VehicleLink, command: int, params=(), *, position: GeoPoint | None = None,
                        timeout_s: float = ACK_TIMEOUT_S, retries: int = RETRIES,
-                       in_progress_timeout_s: float = IN_PROGRESS_TIMEOUT_S):
+                       in_progress_timeout_s: float = IN_PROGRESS_TIMEOUT_S, label: str | None = None):
     """Send a command until its COMMAND_ACK arrives; returns the ACCEPTED ack.
 
     With ``position`` the command goes as COMMAND_INT in frame GLOBAL_INT (altitude AMSL).
-    Raises CommandRefused for any other result, LinkTimeout when no ack came after the retries.
+    Raises CommandRefused for any other result, LinkTimeout when no ack came after the retries;
+    both name the command (or ``label``).
     """
-    name = command_name(command)
+    name = label or command_name(command)
     sent_s = link.now()
     for attempt in range(retries + 1):
         if position is None:
@@ -127,52 +128,25 @@ async def set_mode(link: VehicleLink, mode: FlightMode, timeout_s: float = MODE_
     the new mode (so the telemetry agrees); a refusal raises CommandRefused, silence LinkTimeout.
     """
     main, sub = mode.value
-    queue: asyncio.Queue = asyncio.Queue()
-
-    def relevant(m) -> None:
-        if (m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_DO_SET_MODE) or \
-                (m.get_type() == "HEARTBEAT" and m.custom_mode == mode.custom_mode):
-            queue.put_nowait(m)
-
-    stop = link.on_message(relevant)
+    label = f"DO_SET_MODE {mode.name}"
     sent_s = link.now()
-    attempt, accepted = 0, 0
-
-    def send() -> float:
-        link.send(build_command_long(link, M.MAV_CMD_DO_SET_MODE,
-                                     (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(main), int(sub)), attempt))
-        return link.now() + ACK_TIMEOUT_S
-
+    # listen before sending: the heartbeat in the new mode, or a later ack that refuses
+    outcome = link.expect(lambda m: (m.get_type() == "HEARTBEAT" and m.custom_mode == mode.custom_mode)
+                          or (m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_DO_SET_MODE
+                              and m.result not in (CommandResult.ACCEPTED, CommandResult.IN_PROGRESS)))
     try:
-        deadline = send()
-        while True:
-            left = deadline - link.now()
-            if left <= 0:
-                if accepted:
-                    raise LinkTimeout(f"vehicle {link.system_id}: DO_SET_MODE {mode.name} accepted but the "
-                                      f"vehicle did not switch within {timeout_s:g} s")
-                if attempt >= RETRIES:
-                    raise LinkTimeout(f"vehicle {link.system_id}: no answer to DO_SET_MODE {mode.name} after "
-                                      f"{RETRIES + 1} tries of {ACK_TIMEOUT_S:g} s")
-                attempt += 1
-                deadline = send()
-                continue
-            try:
-                m = await asyncio.wait_for(queue.get(), left)
-            except TimeoutError:
-                continue
-            if m.get_type() == "HEARTBEAT":
-                return
-            if m.result == CommandResult.IN_PROGRESS:
-                deadline = link.now() + IN_PROGRESS_TIMEOUT_S
-            elif m.result != CommandResult.ACCEPTED:
-                raise CommandRefused(f"vehicle {link.system_id}: DO_SET_MODE {mode.name} refused: "
-                                     f"{CommandResult.name_of(m.result)}{_recent_text(link, sent_s)}")
-            else:
-                accepted += 1  # done only when a heartbeat shows the mode: telemetry then agrees
-                deadline = link.now() + timeout_s
+        await send_command(link, M.MAV_CMD_DO_SET_MODE, (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(main), int(sub)),
+                           label=label)
+        try:
+            msg = await asyncio.wait_for(outcome, timeout_s)
+        except TimeoutError:
+            raise LinkTimeout(f"vehicle {link.system_id}: {label} accepted but the vehicle did not switch "
+                              f"within {timeout_s:g} s") from None
     finally:
-        stop()
+        outcome.cancel()
+    if msg.get_type() == "COMMAND_ACK":
+        raise CommandRefused(f"vehicle {link.system_id}: {label} refused: "
+                             f"{CommandResult.name_of(msg.result)}{_recent_text(link, sent_s)}")
 
 
 async def hold(link: VehicleLink) -> None:

@@ -9,14 +9,16 @@ from __future__ import annotations
 import asyncio
 import json
 import time
-from dataclasses import dataclass
+from contextlib import AsyncExitStack
+from dataclasses import dataclass, replace
 from pathlib import Path as FsPath
 
 import numpy as np
 
-from gcs.figures import plot_top_view, plt
-from gcs.flight import FlightLog, FlightOptions, fly_formation
+from gcs.figures import draw_ground_and_level, plot_top_view, plt
+from gcs.flight import FlightLog, FlightOptions, fly_formation, geodetic_waypoints
 from gcs.formation_report import case_params, write_trajectories
+from gcs.errors import LinkTimeout
 from gcs.geo import EnuFrame, GeoPoint
 from gcs.link import MavlinkSocket
 from gcs.mission import waypoint_mission
@@ -75,6 +77,11 @@ class FlightSummary:
     aborted: str | None
     samples: int
 
+    @property
+    def ok(self) -> bool:
+        """The flight completed and every vehicle is down and disarmed."""
+        return self.aborted is None and self.all_landed_disarmed
+
     def lines(self, cell_m: float, safe_m: float) -> list[str]:
         """The one-screen summary."""
         ok = lambda b: "ok" if b else "FAILED"  # noqa: E731
@@ -132,12 +139,8 @@ def write_flight_report(out: FsPath, log: FlightLog, plan: FormationPlan, safe_m
     fig, axes = plt.subplots(len(log.names), 1, figsize=(10, 3 * len(log.names)), squeeze=False)
     for ax, i, n in zip(axes[:, 0], range(len(log.names)), log.names):
         idx = np.clip(np.rint(g.enu_to_index(flown[:, i])), 0, np.array(g.shape) - 1)
-        ground = g.ground_top_m(idx)
-        ax.fill_between(t, g.origin_enu_m[2], ground, color="tab:brown", alpha=0.5, label="terrain under it")
-        if level is not None:
-            lvl = ground + (level.level_cells - 0.5) * g.cell_m
-            ax.fill_between(t, lvl - level.band_cells * g.cell_m, lvl + level.band_cells * g.cell_m, color="tab:green",
-                            alpha=0.25, label=f"flight level {level.level_cells} cells")
+        draw_ground_and_level(ax, t, g.ground_top_m(idx), g, level.level_cells if level else None,
+                              level.band_cells if level else 1)
         ax.plot(t, planned[:, i, 2], "--", color="k", lw=1, label="planned")
         ax.plot(t, flown[:, i, 2], color="tab:blue", lw=2, label=f"{n} flown")
         ax.set_xlabel("plan time (s; < 0: going to the start)")
@@ -173,8 +176,7 @@ def write_plan_files(out: FsPath, plan: FormationPlan, origin: GeoPoint) -> None
     write_trajectories(out, plan)
     frame = EnuFrame(origin)
     for name, tr in zip(plan.vehicle_names, plan.trajectories):
-        idx = np.linspace(0, len(tr.t_s) - 1, min(len(tr.t_s), 60)).astype(int)
-        pts = [GeoPoint(*map(float, p)) for p in frame.to_geodetic(tr.position_enu_m[idx])]
+        pts = geodetic_waypoints(tr, frame)
         save_plan(Plan(waypoint_mission(pts, land=True)), out / f"waypoints_{name.replace(' ', '_')}.plan")
     (out / "origin.json").write_text(json.dumps({"grid_corner_lat_deg": origin.lat_deg,
                                                  "grid_corner_lon_deg": origin.lon_deg,
@@ -182,31 +184,29 @@ def write_plan_files(out: FsPath, plan: FormationPlan, origin: GeoPoint) -> None
                                                  "cell_m": plan.grid.cell_m}))
 
 
+async def fly_on_sockets(socks: list[MavlinkSocket], n_vehicles: int, plan: FormationPlan, origin: GeoPoint,
+                         opts: FlightOptions, progress=None) -> FlightLog:
+    """Wait until ``n_vehicles`` are heard on the open sockets (by system id), then fly the plan."""
+    say = progress or (lambda m: None)
+    end = time.monotonic() + 30.0
+    while sum(len(s.vehicles) for s in socks) < n_vehicles:
+        if time.monotonic() > end:
+            raise LinkTimeout(f"heard {sum(len(s.vehicles) for s in socks)} of {n_vehicles} vehicles on "
+                              f"{', '.join(str(s.spec) for s in socks)} within 30 s")
+        await asyncio.sleep(0.1)
+    links = sorted((v for s in socks for v in s.vehicles.values()), key=lambda v: v.system_id)[:n_vehicles]
+    say(f"{len(links)} vehicles connected: system ids {[l.system_id for l in links]}")
+    return await fly_formation(links, plan, EnuFrame(origin), opts, progress)
+
+
 async def fly_and_record(urls: list[str], n_vehicles: int, plan: FormationPlan, origin: GeoPoint, opts: FlightOptions,
                          out: FsPath, progress=None) -> FlightLog:
     """Connect to ``n_vehicles`` over ``urls`` (one socket each; a listening one may carry several),
     fly, and record every packet to ``out/flight.tlog``."""
-    say = progress or (lambda m: None)
     with TlogWriter(out / "flight.tlog") as tlog:
-        socks = [MavlinkSocket(u, tlog=tlog) for u in urls]
-        for s in socks:
-            await s.__aenter__()
-        try:
-            end = time.monotonic() + 30.0
-            while sum(len(s.vehicles) for s in socks) < n_vehicles:
-                if time.monotonic() > end:
-                    raise TimeoutError
-                await asyncio.sleep(0.1)
-            links = sorted((v for s in socks for v in s.vehicles.values()), key=lambda v: v.system_id)[:n_vehicles]
-            say(f"{len(links)} vehicles connected: system ids {[l.system_id for l in links]}")
-            return await fly_formation(links, plan, EnuFrame(origin), opts, progress)
-        except TimeoutError:
-            from gcs.errors import LinkTimeout
-            raise LinkTimeout(f"heard {sum(len(s.vehicles) for s in socks)} of {n_vehicles} vehicles on "
-                              f"{', '.join(urls)} within 30 s") from None
-        finally:
-            for s in socks:
-                await s.close()
+        async with AsyncExitStack() as stack:
+            socks = [await stack.enter_async_context(MavlinkSocket(u, tlog=tlog)) for u in urls]
+            return await fly_on_sockets(socks, n_vehicles, plan, origin, opts, progress)
 
 
 def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, progress=None,
@@ -228,23 +228,40 @@ def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, pr
                                  safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
 
     async def run() -> FlightLog:
-        probe = MavlinkSocket("udpin://127.0.0.1:0")
-        await probe.__aenter__()
-        port = probe.local_port
-        await probe.close()
-        cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=speed, preflight_s=2.0,
-                        terrain=terrain_function(plan, DEFAULT_ORIGIN))
-        async with Simulator(cfg):
-            say(f"simulator: {len(homes)} vehicles at {speed:g}x on the paper's terrain, under the start")
-            return await fly_and_record([f"udpin://127.0.0.1:{port}"], len(homes), plan, DEFAULT_ORIGIN, opts, out, say)
+        with TlogWriter(out / "flight.tlog") as tlog:
+            # the GCS socket first, on a port the OS picks; the simulated vehicles send to it
+            async with MavlinkSocket("udpin://127.0.0.1:0", tlog=tlog) as sock:
+                cfg = SimConfig(homes, tuple(VehiclePorts(0, sock.local_port, None, None) for _ in homes), speed=speed,
+                                preflight_s=2.0, terrain=terrain_function(plan, DEFAULT_ORIGIN))
+                async with Simulator(cfg):
+                    say(f"simulator: {len(homes)} vehicles at {speed:g}x on the paper's terrain, under the start")
+                    return await fly_on_sockets([sock], len(homes), plan, DEFAULT_ORIGIN, opts, say)
 
     log = asyncio.run(run())
+    return report_flight(out, log, plan, opts, [f"wall time {time.monotonic() - t0:.0f} s (simulator at {speed:g}x)"])
+
+
+def report_flight(out: FsPath, log: FlightLog, plan: FormationPlan, opts: FlightOptions,
+                  extra_lines: list[str] = ()) -> tuple[FlightSummary, list[str]]:
+    """Measure a flight, write its figures and ``summary.txt/json`` into ``out``; (summary, lines)."""
     summary = summarize(log, plan)
     write_flight_report(out, log, plan, opts.safe_distance_m)
     lines = [f"run folder {out}: flight.tlog, trajectories.csv, waypoints_*.plan, tracks.png, altitude.png, "
              f"separation_tracking.png, summary.json",
-             *summary.lines(plan.grid.cell_m, opts.safe_distance_m),
-             f"wall time {time.monotonic() - t0:.0f} s (simulator at {speed:g}x)"]
+             *summary.lines(plan.grid.cell_m, opts.safe_distance_m), *extra_lines]
     (out / "summary.json").write_text(json.dumps({**summary.__dict__, "events": log.events}, indent=2, default=str))
     (out / "summary.txt").write_text("\n".join(lines) + "\n")
     return summary, lines
+
+
+def run_fly(urls: list[str], out: FsPath, case: str = "case2", goal_ijk=PAPER_GOAL_IJK, origin: GeoPoint = DEFAULT_ORIGIN,
+            opts: FlightOptions = FlightOptions(), progress=None) -> tuple[FlightSummary, list[str]]:
+    """``fm2gcs fly``: plan ``case`` with the grid's corner at ``origin``, fly it on the vehicles heard
+    on ``urls``, write the run folder."""
+    out = FsPath(out)
+    out.mkdir(parents=True, exist_ok=True)
+    plan = plan_case(case, goal_ijk)
+    write_plan_files(out, plan, origin)
+    opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
+    log = asyncio.run(fly_and_record(urls, len(plan.vehicle_names), plan, origin, opts, out, progress))
+    return report_flight(out, log, plan, opts)

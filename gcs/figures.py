@@ -70,6 +70,18 @@ def along_track_m(points_m: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(step)])
 
 
+def draw_ground_and_level(ax, x: np.ndarray, ground_m: np.ndarray, grid: Grid, level_cells: int | None = None,
+                          band_cells: int = 1) -> None:
+    """The terrain under a track (``ground_m`` against ``x``) and, with a flight level, its band
+    (layer ``Surface + L`` +- ``band_cells``) on an altitude plot."""
+    ax.fill_between(x, grid.origin_enu_m[2], ground_m, color="tab:brown", alpha=0.5, label="terrain under it")
+    if level_cells is not None:
+        lvl = ground_m + (level_cells - 0.5) * grid.cell_m  # centre of layer Surface + L
+        ax.fill_between(x, lvl - band_cells * grid.cell_m, lvl + band_cells * grid.cell_m, color="tab:green",
+                        alpha=0.25, label=f"flight level {level_cells} cells +-{band_cells}")
+        ax.plot(x, lvl, color="tab:green", lw=1, ls="--")
+
+
 def plot_profile(file: FsPath, grid: Grid, tracks: dict[str, np.ndarray], title: str,
                  level_cells: int | None = None, band_cells: int = 1) -> None:
     """Altitude of each ENU track against the terrain under it along the track, with the level band.
@@ -80,13 +92,7 @@ def plot_profile(file: FsPath, grid: Grid, tracks: dict[str, np.ndarray], title:
     fig, axes = plt.subplots(n, 1, figsize=(10, 3.2 * n), squeeze=False)
     for ax, (name, pts) in zip(axes[:, 0], tracks.items()):
         s = along_track_m(pts)
-        ground = grid.ground_top_m(grid.enu_to_index(pts))
-        ax.fill_between(s, grid.origin_enu_m[2], ground, color="tab:brown", alpha=0.5, label="terrain under the track")
-        if level_cells is not None:
-            lvl = ground + (level_cells - 0.5) * grid.cell_m  # centre of layer Surface + L
-            ax.fill_between(s, lvl - band_cells * grid.cell_m, lvl + band_cells * grid.cell_m, color="tab:green",
-                            alpha=0.25, label=f"flight level {level_cells} cells +-{band_cells}")
-            ax.plot(s, lvl, color="tab:green", lw=1, ls="--")
+        draw_ground_and_level(ax, s, grid.ground_top_m(grid.enu_to_index(pts)), grid, level_cells, band_cells)
         ax.plot(s, pts[:, 2], color="tab:blue", lw=2, label=name)
         ax.set_xlabel("along track (m)")
         ax.set_ylabel("altitude (m)")

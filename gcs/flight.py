@@ -17,10 +17,10 @@ import numpy as np
 
 from gcs import commands
 from gcs.errors import GcsError
-from gcs.geo import EnuFrame, GeoPoint, NedFrame, enu_to_ned, ned_to_enu
+from gcs.geo import EnuFrame, GeoPoint, NedFrame, ned_to_enu
 from gcs.link import VehicleLink
 from gcs.offboard import Follow, NedTrajectory, OffboardStreamer, start_offboard, trajectory_to_vehicle_ned
-from gcs.px4 import FlightMode
+from gcs.px4 import FlightMode, LandedState
 from planner.formation import FormationPlan
 from planner.trajectory import Trajectory
 
@@ -78,24 +78,24 @@ class FlightLog:
                 np.array(self.in_formation))
 
 
-def transfer_trajectory(start_ned: np.ndarray, end_ned: np.ndarray, speed_mps: float, climb_mps: float,
-                        duration_s: float | None = None) -> NedTrajectory:
+def transfer_duration_s(start_ned: np.ndarray, end_ned: np.ndarray, speed_mps: float = TRANSFER_SPEED_MPS,
+                        climb_mps: float = TRANSFER_CLIMB_MPS) -> float:
+    """Time a smoothstep transfer needs within the speed and climb limits (its peak is 1.5x the mean)."""
+    d = end_ned - start_ned
+    return max(np.linalg.norm(d[:2]) / speed_mps, abs(d[2]) / climb_mps, 1.0) * 1.5
+
+
+def transfer_trajectory(start_ned: np.ndarray, end_ned: np.ndarray, speed_mps: float = TRANSFER_SPEED_MPS,
+                        climb_mps: float = TRANSFER_CLIMB_MPS, duration_s: float | None = None) -> NedTrajectory:
     """Straight from ``start`` to ``end`` (NED) within the speed and climb limits, smoothstep in time;
     stretched to ``duration_s`` when given (so every vehicle arrives together)."""
     d = end_ned - start_ned
-    need = max(np.linalg.norm(d[:2]) / speed_mps, abs(d[2]) / climb_mps, 1.0) * 1.5  # smoothstep peaks at 1.5x
-    dur = max(need, duration_s or 0.0)
+    dur = max(transfer_duration_s(start_ned, end_ned, speed_mps, climb_mps), duration_s or 0.0)
     t = np.linspace(0.0, dur, max(2, int(dur * 10) + 1))
     u = t / dur
     s = 3 * u**2 - 2 * u**3
     ds = (6 * u - 6 * u**2) / dur
     return NedTrajectory(t, start_ned[None, :] + s[:, None] * d[None, :], ds[:, None] * d[None, :])
-
-
-def transfer_duration_s(start_ned: np.ndarray, end_ned: np.ndarray) -> float:
-    """Time :func:`transfer_trajectory` needs without stretching."""
-    d = end_ned - start_ned
-    return max(np.linalg.norm(d[:2]) / TRANSFER_SPEED_MPS, abs(d[2]) / TRANSFER_CLIMB_MPS, 1.0) * 1.5
 
 
 def _chain(a: NedTrajectory, b: NedTrajectory) -> NedTrajectory:
@@ -105,15 +105,11 @@ def _chain(a: NedTrajectory, b: NedTrajectory) -> NedTrajectory:
                          np.vstack([a.velocity_ned_mps, b.velocity_ned_mps]))
 
 
-def _enu_of(link: VehicleLink, grid_frame: EnuFrame) -> np.ndarray | None:
-    t = link.telemetry
-    if t.local_ned_m is None or t.local_origin is None:
+def _enu_of(link: VehicleLink, grid_frame: EnuFrame, frame: NedFrame) -> np.ndarray | None:
+    """The vehicle's last local position in the grid's ENU frame (``frame``: the vehicle's own)."""
+    if link.telemetry.local_ned_m is None:
         return None
-    return ned_to_enu(grid_frame, NedFrame(t.local_origin), np.asarray(t.local_ned_m))
-
-
-async def _all(*aws):
-    return await asyncio.gather(*aws)
+    return ned_to_enu(grid_frame, frame, np.asarray(link.telemetry.local_ned_m))
 
 
 async def _safe_end(links: list[VehicleLink], action: AbortAction, log: FlightLog, timeout_s: float,
@@ -176,23 +172,23 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
     log = FlightLog(plan.vehicle_names)
     flying = False
     try:
-        await _all(*(commands.wait_ready(l, 30.0) for l in links))
-        trajs_ned = [trajectory_to_vehicle_ned(tr, grid_frame, l.telemetry.local_origin)
-                     for tr, l in zip(plan.trajectories, links)]
+        await asyncio.gather(*(commands.wait_ready(l, 30.0) for l in links))
+        frames = [NedFrame(l.telemetry.local_origin) for l in links]  # each vehicle's own, built once
+        trajs_ned = [trajectory_to_vehicle_ned(tr, grid_frame, f) for tr, f in zip(plan.trajectories, frames)]
         say("arming and taking off")
-        await _all(*(commands.arm(l) for l in links))
+        await asyncio.gather(*(commands.arm(l) for l in links))
         flying = True
-        await _all(*(commands.takeoff(l, TAKEOFF_ALT_M) for l in links))
-        await _all(*(l.wait_until(lambda t: t.alt_rel_m is not None and t.alt_rel_m > TAKEOFF_ALT_M - 1.5,
+        await asyncio.gather(*(commands.takeoff(l, TAKEOFF_ALT_M) for l in links))
+        await asyncio.gather(*(l.wait_until(lambda t: t.alt_rel_m is not None and t.alt_rel_m > TAKEOFF_ALT_M - 1.5,
                                   60.0 / opts.time_scale + 30.0, "at take-off height") for l in links))
         if opts.mode is FlyMode.MISSION:
-            await _fly_missions(links, plan, grid_frame, opts, log, say)
+            await _fly_missions(links, frames, plan, grid_frame, opts, log, say)
         else:
-            await _fly_offboard(links, trajs_ned, plan, grid_frame, opts, log, say)
+            await _fly_offboard(links, frames, trajs_ned, plan, grid_frame, opts, log, say)
         say("landing at the goal")
         await _safe_end(links, AbortAction.LAND, log, opts.landing_timeout_s, hold_first=False)
     except (Exception, asyncio.CancelledError) as e:
-        log.aborted = log.aborted or (f"cancelled" if isinstance(e, asyncio.CancelledError) else str(e))
+        log.aborted = "cancelled" if isinstance(e, asyncio.CancelledError) else str(e)
         say(f"ABORT: {log.aborted}: holding, then {opts.abort_action.value}")
         if flying:
             await asyncio.shield(_safe_end(links, opts.abort_action, log, opts.landing_timeout_s, hold_first=True))
@@ -205,15 +201,15 @@ class _Abort(GcsError):
     pass
 
 
-async def _fly_offboard(links, trajs_ned, plan, grid_frame, opts, log, say) -> None:
+async def _fly_offboard(links, frames, trajs_ned, plan, grid_frame, opts, log, say) -> None:
     starts = [np.asarray(l.telemetry.local_ned_m, dtype=float) for l in links]
     transfer_s = max(transfer_duration_s(s, tr.position_ned_m[0]) for s, tr in zip(starts, trajs_ned))
-    full = [_chain(transfer_trajectory(s, tr.position_ned_m[0], TRANSFER_SPEED_MPS, TRANSFER_CLIMB_MPS, transfer_s), tr)
+    full = [_chain(transfer_trajectory(s, tr.position_ned_m[0], duration_s=transfer_s), tr)
             for s, tr in zip(starts, trajs_ned)]
     formation_t0 = full[0].t_s[len(full[0].t_s) - len(trajs_ned[0].t_s)]
     async with OffboardStreamer(rate_hz=opts.rate_hz) as streamer:
         say("streaming, switching to offboard")
-        await _all(*(start_offboard(streamer, l) for l in links))
+        await asyncio.gather(*(start_offboard(streamer, l) for l in links))
         t0 = time.monotonic()
         follows = [Follow(tr, t0, opts.time_scale) for tr in full]
         for l, f in zip(links, follows):
@@ -224,12 +220,11 @@ async def _fly_offboard(links, trajs_ned, plan, grid_frame, opts, log, say) -> N
             await asyncio.sleep(0.2 / max(1.0, opts.time_scale ** 0.5))
             now = time.monotonic()
             tp = follows[0].plan_time_s(now)
-            flown = [_enu_of(l, grid_frame) for l in links]
+            flown = [_enu_of(l, grid_frame, fr) for l, fr in zip(links, frames)]
             if any(f is None for f in flown):
                 continue
             flown = np.array(flown)
-            planned = np.array([ned_to_enu(grid_frame, NedFrame(l.telemetry.local_origin), f.at(now)[0])
-                                for l, f in zip(links, follows)])
+            planned = np.array([ned_to_enu(grid_frame, fr, f.at(now)[0]) for fr, f in zip(frames, follows)])
             in_form = tp >= formation_t0
             log.t_s.append(tp - formation_t0)
             log.flown_enu_m.append(flown)
@@ -237,7 +232,6 @@ async def _fly_offboard(links, trajs_ned, plan, grid_frame, opts, log, say) -> N
             log.in_formation.append(bool(in_form))
             why = _check(links, flown, planned, opts, in_form, offboard=True)
             if why is not None:
-                log.aborted = why
                 raise _Abort(why)
             pct = int(100 * tp / full[0].t_s[-1])
             if pct // 10 != last_report:
@@ -247,21 +241,24 @@ async def _fly_offboard(links, trajs_ned, plan, grid_frame, opts, log, say) -> N
         await asyncio.sleep(1.0 / opts.time_scale)
 
 
-async def _fly_missions(links, plan, grid_frame, opts, log, say) -> None:
+def geodetic_waypoints(traj: Trajectory, grid_frame: EnuFrame, max_points: int = 60) -> list[GeoPoint]:
+    """Up to ``max_points`` samples of a planner trajectory, evenly spread, as geodetic points (AMSL)."""
+    idx = np.linspace(0, len(traj.t_s) - 1, min(len(traj.t_s), max_points)).astype(int)
+    return [GeoPoint(float(a), float(b), float(c)) for a, b, c in grid_frame.to_geodetic(traj.position_enu_m[idx])]
+
+
+async def _fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
     from gcs import mission
 
     for l, tr in zip(links, plan.trajectories):
-        idx = np.linspace(0, len(tr.t_s) - 1, min(len(tr.t_s), 60)).astype(int)
-        lla = grid_frame.to_geodetic(tr.position_enu_m[idx])
-        pts = [GeoPoint(float(a), float(b), float(c)) for a, b, c in lla]
+        pts = geodetic_waypoints(tr, grid_frame)
         await mission.upload_verified(l, mission.waypoint_mission(pts, land=True, acceptance_radius_m=5.0))
     say("missions uploaded and verified; starting all together")
-    await _all(*(commands.set_mode(l, FlightMode.MISSION) for l in links))
+    await asyncio.gather(*(commands.set_mode(l, FlightMode.MISSION) for l in links))
     t0 = time.monotonic()
-    while not all(l.telemetry.landed_state is not None and l.telemetry.landed_state.name == "ON_GROUND"
-                  for l in links):
+    while not all(l.telemetry.landed_state is LandedState.ON_GROUND for l in links):
         await asyncio.sleep(0.5)
-        flown = [_enu_of(l, grid_frame) for l in links]
+        flown = [_enu_of(l, grid_frame, fr) for l, fr in zip(links, frames)]
         if any(f is None for f in flown):
             continue
         flown = np.array(flown)
@@ -271,7 +268,6 @@ async def _fly_missions(links, plan, grid_frame, opts, log, say) -> None:
         log.in_formation.append(False)
         why = _check(links, flown, flown, opts, False, offboard=False)
         if why is not None:
-            log.aborted = why
             raise _Abort(why)
         if (time.monotonic() - t0) * opts.time_scale > plan.trajectories[0].duration_s * 4 + 600:
             raise _Abort("the missions did not end in time")

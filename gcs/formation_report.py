@@ -9,9 +9,10 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from gcs.figures import along_track_m, plot_top_view, plt
+from gcs.figures import along_track_m, draw_ground_and_level, plot_top_view, plt
 from planner.fm2 import FlightLevel, FM2Params
-from planner.formation import Engine, FormationParams, FormationPlan, plan_formation, vehicle_speed_map
+from planner.formation import (Engine, FormationParams, FormationPlan, arc_length, direction_xy, plan_formation,
+                               vehicle_speed_map)
 from planner.scenarios import (PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_INTER_UAV_CELLS, PAPER_START_IJK,
                                paper_scenario)
 from planner.shapes import Shape, polygon, triangle
@@ -135,17 +136,15 @@ def plot_frames(file: FsPath, fp: FormationPlan, frames: list[int], title: str, 
 def ideal_tracks(fp: FormationPlan) -> list[np.ndarray]:
     """Each vehicle's ideal path (index space): the leader's FM² route, and for followers the route
     shifted by their nominal offsets (B = 1), at the leader's height or the terrain plus the level."""
-    from planner.formation import _arc_length, _direction_xy
-
     route = fp.leader_route
-    s = _arc_length(route)
+    s = arc_length(route)
     shape = fp.params.shape
     out = [route.copy()] if shape.has_leader else []
     level = fp.params.fm2.flight_level
     for k in range(shape.n_followers):
         pts = []
         for at, p in zip(s, route):
-            xy = shape.partial_goals_xy(p[:2], _direction_xy(route, s, at), np.ones(shape.n_followers))[k]
+            xy = shape.partial_goals_xy(p[:2], direction_xy(route, s, at), np.ones(shape.n_followers))[k]
             ci = np.clip(np.rint(xy).astype(int), 0, np.array(fp.grid.shape[:2]) - 1)
             z = fp.grid.surface[ci[0], ci[1]] + level.level_cells if level is not None else p[2]
             pts.append([xy[0], xy[1], z + shape.offsets_cells[k, 2]])
@@ -164,12 +163,8 @@ def plot_altitudes(file: FsPath, fp: FormationPlan, title: str) -> None:
         e = _enu(fp, flown[:, i])
         ie = _enu(fp, ideal)
         s, si = along_track_m(e), along_track_m(ie)
-        ground = grid.ground_top_m(grid.enu_to_index(e))
-        ax.fill_between(s, grid.origin_enu_m[2], ground, color="tab:brown", alpha=0.5, label="terrain under the vehicle")
-        if level is not None:
-            lvl = ground + (level.level_cells - 0.5) * grid.cell_m
-            ax.fill_between(s, lvl - level.band_cells * grid.cell_m, lvl + level.band_cells * grid.cell_m,
-                            color="tab:green", alpha=0.25, label=f"flight level {level.level_cells} cells")
+        draw_ground_and_level(ax, s, grid.ground_top_m(grid.enu_to_index(e)), grid,
+                              level.level_cells if level else None, level.band_cells if level else 1)
         ax.plot(si, ie[:, 2], "--", color="k", lw=1.2, label="ideal path")
         ax.plot(s, e[:, 2], color="tab:blue", lw=2, label=f"{fp.vehicle_names[i]} (planned)")
         ax.set_ylabel("altitude (m)")
@@ -225,9 +220,7 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
     fast = run_case(case)
     fast_s = time.perf_counter() - t0
     say(f"{case}: faithful engine, 2 followers (whole-map FMMs, as the paper; about a minute)")
-    t0 = time.perf_counter()
     faithful = run_case(case, engine=Engine.FAITHFUL)
-    faithful_s = time.perf_counter() - t0
     worst, at = engines_worst_difference_cells(fast, faithful)
     per_cycle, refusals = {}, []
     for nf in (2, 3, 4):

@@ -91,6 +91,11 @@ class NedFrame:
         return np.stack([np.asarray(lat), np.asarray(lon), self.origin.alt_amsl_m - p[..., 2]], axis=-1)
 
 
+def deg_to_e7(deg: float) -> int:
+    """Degrees as MAVLink's integer degrees * 1e7 (x, y of MISSION_ITEM_INT, COMMAND_INT, ...)."""
+    return int(round(float(deg) * 1e7))
+
+
 def enu_to_ned(grid_frame: EnuFrame, vehicle_frame: NedFrame, enu_m) -> np.ndarray:
     """Points in the planner's ENU frame ``(..., 3)`` -> the same points in a vehicle's NED frame."""
     return vehicle_frame.from_geodetic(grid_frame.to_geodetic(enu_m))

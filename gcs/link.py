@@ -13,12 +13,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
-from pymavlink.dialects.v20 import common as mavlink
-
+from gcs.datagram import encode, new_parser, parse_datagram
 from gcs.errors import GcsError, LinkTimeout
 from gcs.px4 import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.px4 import MAVLINK as M
-from gcs.telemetry import VehicleTelemetry
+from gcs.telemetry import VehicleTelemetry, is_vehicle_heartbeat
 from gcs.tlog import TlogWriter
 from gcs.tasks import cancel_and_wait
 
@@ -96,13 +95,6 @@ class LinkCounters:
     foreign: int = 0  # packets from systems that are not vehicles (other GCSs) or not yet heard
 
 
-class _Waiter:
-    __slots__ = ("predicate", "future")
-
-    def __init__(self, predicate, future) -> None:
-        self.predicate, self.future = predicate, future
-
-
 class VehicleLink:
     """The ground station's link to one vehicle (one system id): its telemetry, sending, and waiting."""
 
@@ -115,7 +107,6 @@ class VehicleLink:
         self.connected = True
         self.losses = 0          # times the link was lost
         self.recoveries = 0      # times it came back
-        self._waiters: list[_Waiter] = []
         self._listeners: list[Callable] = []
 
     def now(self) -> float:
@@ -146,33 +137,38 @@ class VehicleLink:
         if not condition(self.telemetry):
             await self.wait_for_any(lambda m: condition(self.telemetry), timeout_s, what)
 
+    def expect(self, predicate) -> asyncio.Future:
+        """A future for the next message for which ``predicate(msg)`` holds, listening from now on
+        (so an answer that arrives before the caller awaits is not missed). Cancel it to stop."""
+        fut = asyncio.get_running_loop().create_future()
+
+        def check(msg) -> None:
+            if fut.done():
+                return
+            try:
+                ok = predicate(msg)
+            except Exception as e:  # a predicate that cannot read this message fails its waiter only
+                fut.set_exception(e)
+                return
+            if ok:
+                fut.set_result(msg)
+
+        stop = self.on_message(check)
+        fut.add_done_callback(lambda _: stop())
+        return fut
+
     async def wait_for_any(self, predicate, timeout_s: float, what: str = "matching message"):
         """The next message of any type for which ``predicate(msg)`` holds; LinkTimeout naming ``what``."""
-        fut = asyncio.get_running_loop().create_future()
-        w = _Waiter(predicate, fut)
-        self._waiters.append(w)
         try:
-            return await asyncio.wait_for(fut, timeout_s)
+            return await asyncio.wait_for(self.expect(predicate), timeout_s)
         except TimeoutError:
             raise LinkTimeout(f"vehicle {self.system_id}: no {what} within {timeout_s:g} s") from None
-        finally:
-            if w in self._waiters:
-                self._waiters.remove(w)
 
     def _deliver(self, msg, t_s: float) -> None:
         self.telemetry.update(msg, t_s)
         if msg.get_type() == "HEARTBEAT" and not self.connected:
             self.connected = True
             self.recoveries += 1
-        for w in list(self._waiters):
-            if not w.future.done():
-                try:
-                    ok = w.predicate(msg)
-                except Exception as e:  # a predicate that cannot read this message fails its waiter only
-                    w.future.set_exception(e)
-                    continue
-                if ok:
-                    w.future.set_result(msg)
         for cb in list(self._listeners):
             cb(msg)
 
@@ -204,8 +200,8 @@ class MavlinkSocket:
         self.vehicles: dict[int, VehicleLink] = {}
         self.counters = LinkCounters()
         self.send_errors = 0
-        self._mav = mavlink.MAVLink(None, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
-        self._parsers: dict[tuple[str, int], mavlink.MAVLink] = {}
+        self._mav = new_parser(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+        self._parsers: dict[tuple[str, int], M.MAVLink] = {}
         self._transport = None
         self._tasks: list[asyncio.Task] = []
         self._new_vehicle = asyncio.Event()
@@ -253,8 +249,7 @@ class MavlinkSocket:
         """Encode ``msg`` as the GCS and send it to ``remote`` (recorded in the tlog)."""
         if self._transport is None:
             raise GcsError("the link is closed")
-        buf = msg.pack(self._mav)
-        self._mav.seq = (self._mav.seq + 1) % 256
+        buf = encode(self._mav, msg)
         self._transport.sendto(buf, remote)
         self.counters.tx_packets += 1
         if self.tlog is not None:
@@ -286,30 +281,17 @@ class MavlinkSocket:
         t = self.now()
         parser = self._parsers.get(addr)
         if parser is None:
-            parser = self._parsers[addr] = mavlink.MAVLink(None)
-            parser.robust_parsing = True
-        # a datagram holds whole frames: a truncated one must not swallow the next datagram
-        if parser.buf_len() > 0:
-            self.counters.bad_frames += 1
-        parser.buf, parser.buf_index, parser.expected_length, parser.have_prefix_error = \
-            bytearray(), 0, M.HEADER_LEN_V1 + 2, False
-        try:
-            msgs = parser.parse_buffer(data) or []
-        except Exception:  # pymavlink raises on some malformed frames even when robust
-            self.counters.bad_frames += 1
-            return
+            parser = self._parsers[addr] = new_parser()
+        msgs, bad = parse_datagram(parser, data)
+        self.counters.bad_frames += bad
         if self.tlog is not None:
             self.tlog.write(data)
         for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                self.counters.bad_frames += 1
-                continue
             self.counters.rx_packets += 1
             sysid = msg.get_srcSystem()
             v = self.vehicles.get(sysid)
             if v is None:
-                if msg.get_type() != "HEARTBEAT" or msg.type == M.MAV_TYPE_GCS \
-                        or msg.autopilot == M.MAV_AUTOPILOT_INVALID:
+                if not is_vehicle_heartbeat(msg):
                     self.counters.foreign += 1
                     continue
                 v = self.vehicles[sysid] = VehicleLink(self, sysid, addr)

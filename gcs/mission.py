@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from gcs.errors import GcsError, LinkTimeout
-from gcs.geo import GeoPoint
+from gcs.geo import GeoPoint, deg_to_e7
 from gcs.link import VehicleLink
 from gcs.px4 import MAVLINK as M
 
@@ -73,10 +73,6 @@ def build_item_message(link: VehicleLink, seq: int, item: MissionItem, mission_t
                                               int(mission_type))
 
 
-def _e7(deg: float) -> int:
-    return int(round(deg * 1e7))
-
-
 def waypoint_mission(points: Sequence[GeoPoint], *, takeoff_alt_rel_m: float | None = None, land: bool = True,
                      acceptance_radius_m: float = 2.0, speed_mps: float | None = None) -> list[MissionItem]:
     """A mission through geodetic waypoints (altitudes AMSL): optional takeoff first, optional land at the last.
@@ -89,16 +85,16 @@ def waypoint_mission(points: Sequence[GeoPoint], *, takeoff_alt_rel_m: float | N
     first = points[0]
     if takeoff_alt_rel_m is not None:
         items.append(MissionItem(M.MAV_CMD_NAV_TAKEOFF, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, math.nan),
-                                 _e7(first.lat_deg), _e7(first.lon_deg), float(takeoff_alt_rel_m)))
+                                 deg_to_e7(first.lat_deg), deg_to_e7(first.lon_deg), float(takeoff_alt_rel_m)))
     if speed_mps is not None:
         items.append(MissionItem(M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_FRAME_MISSION, (1.0, float(speed_mps), -1.0, 0.0)))
     for p in points:
         items.append(MissionItem(M.MAV_CMD_NAV_WAYPOINT, M.MAV_FRAME_GLOBAL, (0.0, acceptance_radius_m, 0.0, math.nan),
-                                 _e7(p.lat_deg), _e7(p.lon_deg), float(p.alt_amsl_m)))
+                                 deg_to_e7(p.lat_deg), deg_to_e7(p.lon_deg), float(p.alt_amsl_m)))
     if land:
         last = points[-1]
         items.append(MissionItem(M.MAV_CMD_NAV_LAND, M.MAV_FRAME_GLOBAL, (0.0, 0.0, 0.0, math.nan),
-                                 _e7(last.lat_deg), _e7(last.lon_deg), float(last.alt_amsl_m)))
+                                 deg_to_e7(last.lat_deg), deg_to_e7(last.lon_deg), float(last.alt_amsl_m)))
     return items
 
 
@@ -116,7 +112,8 @@ async def upload(link: VehicleLink, items: Sequence[MissionItem], mission_type: 
     kind = mission_type.name.lower()
     queue: asyncio.Queue = asyncio.Queue()
     wanted = {"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"}
-    stop = link.on_message(lambda m: queue.put_nowait(m) if m.get_type() in wanted and _is(mission_type)(m) else None)
+    is_type = _is(mission_type)
+    stop = link.on_message(lambda m: queue.put_nowait(m) if m.get_type() in wanted and is_type(m) else None)
     count = M.MAVLink_mission_count_message(link.system_id, link.component_id, len(items), int(mission_type))
     try:
         link.send(count)

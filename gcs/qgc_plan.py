@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gcs.errors import GcsError
-from gcs.geo import GeoPoint
+from gcs.geo import GeoPoint, deg_to_e7
 from gcs.mission import MissionItem
 from gcs.px4 import MAVLINK as M
 
@@ -45,20 +45,13 @@ def _json_num(v: float):
     return None if math.isnan(v) else (int(v) if float(v).is_integer() and abs(v) < 2**31 else v)
 
 
-def _e7(deg: float) -> int:
-    return int(round(deg * 1e7))
-
-
 def _item_from_simple(d: dict) -> MissionItem:
     params = [_num(p) for p in d["params"]]
     if len(params) != 7:
         raise ValueError(f"an item needs 7 params, this one has {len(params)}")
     frame, command = int(d["frame"]), int(d["command"])
-    if frame in _GLOBAL_FRAMES:
-        x, y = _e7(params[4]) if not math.isnan(params[4]) else 0, _e7(params[5]) if not math.isnan(params[5]) else 0
-    else:
-        x, y = int(0 if math.isnan(params[4]) else params[4]), int(0 if math.isnan(params[5]) else params[5])
-    z = 0.0 if math.isnan(params[6]) else params[6]
+    p5, p6, z = (0.0 if math.isnan(v) else v for v in params[4:7])  # null: not used by the command
+    x, y = (deg_to_e7(p5), deg_to_e7(p6)) if frame in _GLOBAL_FRAMES else (int(p5), int(p6))
     return MissionItem(command, frame, tuple(params[:4]), x, y, z, bool(d.get("autoContinue", True)))
 
 
@@ -101,17 +94,17 @@ def parse_plan(text: str, source: str = "plan") -> Plan:
                    else M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
             for lat, lon in verts:
                 fence.append(MissionItem(cmd, M.MAV_FRAME_GLOBAL, (float(len(verts)), 0.0, 0.0, 0.0),
-                                         _e7(_num(lat)), _e7(_num(lon)), 0.0))
+                                         deg_to_e7(_num(lat)), deg_to_e7(_num(lon)), 0.0))
         for c in g.get("circles", []):
             circle = c["circle"]
             cmd = M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION if c.get("inclusion", True) else M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
             lat, lon = circle["center"]
             fence.append(MissionItem(cmd, M.MAV_FRAME_GLOBAL, (_num(circle["radius"]), 0.0, 0.0, 0.0),
-                                     _e7(_num(lat)), _e7(_num(lon)), 0.0))
+                                     deg_to_e7(_num(lat)), deg_to_e7(_num(lon)), 0.0))
         rally = []
         for lat, lon, alt in (doc.get("rallyPoints") or {}).get("points", []):
             rally.append(MissionItem(M.MAV_CMD_NAV_RALLY_POINT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, 0.0),
-                                     _e7(_num(lat)), _e7(_num(lon)), _num(alt)))
+                                     deg_to_e7(_num(lat)), deg_to_e7(_num(lon)), _num(alt)))
     except (KeyError, TypeError, ValueError) as e:
         what = f"missing {e}" if isinstance(e, KeyError) else str(e)
         raise GcsError(f"{source}: bad plan: {what}") from None

@@ -12,6 +12,11 @@ from gcs.px4 import MAVLINK as M
 from gcs.px4 import FlightMode, LandedState, is_armed
 
 
+def is_vehicle_heartbeat(msg) -> bool:
+    """A HEARTBEAT from a vehicle, not from a ground station or another non-autopilot."""
+    return msg.get_type() == "HEARTBEAT" and msg.type != M.MAV_TYPE_GCS and msg.autopilot != M.MAV_AUTOPILOT_INVALID
+
+
 @dataclass(frozen=True)
 class ModeChange:
     """A change of mode or arming seen in HEARTBEATs."""
@@ -76,7 +81,7 @@ class VehicleTelemetry:
         self.messages += 1
         kind = msg.get_type()
         if kind == "HEARTBEAT":
-            if msg.type == M.MAV_TYPE_GCS or msg.autopilot == M.MAV_AUTOPILOT_INVALID:
+            if not is_vehicle_heartbeat(msg):
                 return
             armed = is_armed(msg.base_mode)
             if armed != self.armed or msg.custom_mode != self.custom_mode or not self.mode_changes:
@@ -142,7 +147,7 @@ class FleetTelemetry:
             self.bad_frames += 1
             return None
         sysid = msg.get_srcSystem()
-        if msg.get_type() == "HEARTBEAT" and (msg.type == M.MAV_TYPE_GCS or msg.autopilot == M.MAV_AUTOPILOT_INVALID):
+        if msg.get_type() == "HEARTBEAT" and not is_vehicle_heartbeat(msg):
             return None
         if sysid not in self.vehicles:
             if msg.get_type() != "HEARTBEAT":

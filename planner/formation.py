@@ -21,11 +21,10 @@ index space (integers = cell centres).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import numpy as np
-from scipy import ndimage
 
 from planner.eikonal import distance_to_obstacles_m, travel_time
 from planner.errors import PlanningError
@@ -184,7 +183,8 @@ def clearance_grid(grid: Grid, min_clearance_cells: float) -> Grid:
     return grid.with_obstacles(near)
 
 
-def _arc_length(points: np.ndarray) -> np.ndarray:
+def arc_length(points: np.ndarray) -> np.ndarray:
+    """Cumulative length ``(N,)`` along points ``(N, 3)``, 0 first."""
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
 
 
@@ -197,7 +197,8 @@ def _point_at(points: np.ndarray, s: np.ndarray, at: float) -> np.ndarray:
     return (1 - w) * points[i] + w * points[i + 1]
 
 
-def _direction_xy(points: np.ndarray, s: np.ndarray, at: float, span: float = 2.0) -> np.ndarray:
+def direction_xy(points: np.ndarray, s: np.ndarray, at: float, span: float = 2.0) -> np.ndarray:
+    """Unit x-y direction of travel along ``points`` (arc lengths ``s``) at ``at``, over +-``span``."""
     a, b = _point_at(points, s, at - span), _point_at(points, s, at + span)
     d = (b - a)[:2]
     n = np.linalg.norm(d)
@@ -265,18 +266,25 @@ def _touches_edge(pts_local: np.ndarray, lo: np.ndarray, win_shape, map_shape: n
     return False
 
 
-def _keep_out(maps: _Maps, win, others: np.ndarray, start: np.ndarray, radius: float) -> np.ndarray:
-    """Bool mask of the window: cells closer than ``radius`` to another vehicle (except those within a
-    cell of ``start``, so that a vehicle already too close can still move away)."""
+def _nearest_other_sq(maps: _Maps, win, others: np.ndarray) -> np.ndarray:
+    """Squared distance in cells from each cell of the window to the nearest other vehicle's cell
+    (inf without others): exact, as the EDT of their cells gives it."""
     pts = maps.idx[(slice(None),) + win]
-    mask = np.zeros(pts.shape[1:], dtype=bool)
-    if radius <= 0:
-        return mask
-    r2 = radius * radius
+    best = np.full(pts.shape[1:], np.inf, dtype=np.float64)
     for o in others:
-        mask |= (pts[0] - o[0]) ** 2 + (pts[1] - o[1]) ** 2 + (pts[2] - o[2]) ** 2 < r2
-    near = (pts[0] - start[0]) ** 2 + (pts[1] - start[1]) ** 2 + (pts[2] - start[2]) ** 2 <= 1.0
-    return mask & ~near
+        np.minimum(best, (pts[0] - o[0]) ** 2 + (pts[1] - o[1]) ** 2 + (pts[2] - o[2]) ** 2, out=best)
+    return best
+
+
+def _keep_out(maps: _Maps, win, near_sq: np.ndarray, start: np.ndarray, radius: float) -> np.ndarray:
+    """Bool mask of the window: cells closer than ``radius`` to another vehicle (``near_sq`` from
+    :func:`_nearest_other_sq`), except those within a cell of ``start`` so that a vehicle already too
+    close can still move away."""
+    if radius <= 0:
+        return np.zeros(near_sq.shape, dtype=bool)
+    pts = maps.idx[(slice(None),) + win]
+    near_start = (pts[0] - start[0]) ** 2 + (pts[1] - start[1]) ** 2 + (pts[2] - start[2]) ** 2 <= 1.0
+    return (near_sq < radius * radius) & ~near_start
 
 
 def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, goal: np.ndarray,
@@ -297,19 +305,13 @@ def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, go
         inside = [o for o in others if np.all(o >= lo) and np.all(o < lo + np.array(occ.shape))]
         for o in inside:
             occ[tuple(o - lo)] = True
-        keep_out = _keep_out(maps, win, others, start, keep_out_cells)
+        near_sq = _nearest_other_sq(maps, win, others)
+        keep_out = _keep_out(maps, win, near_sq, start, keep_out_cells)
         if engine is Engine.FAITHFUL:
             d = distance_to_obstacles_m(occ, grid.cell_m)
         else:
-            d = maps.terrain_d_m[win].copy()
-            if len(others):
-                # distance to the nearest other vehicle: exact, as the EDT of their cells would give
-                pts = maps.idx[(slice(None),) + win]
-                best = np.full(occ.shape, np.inf, dtype=np.float64)
-                for o in others:
-                    dd = (pts[0] - o[0]) ** 2 + (pts[1] - o[1]) ** 2 + (pts[2] - o[2]) ** 2
-                    np.minimum(best, dd, out=best)
-                np.minimum(d, np.sqrt(best) * grid.cell_m, out=d)
+            # the distance to terrain and vehicles is the smaller of the two (the authors' minimum)
+            d = np.minimum(maps.terrain_d_m[win], np.sqrt(near_sq) * grid.cell_m)
         w = maps.speed(d, occ, win)
         blocked = occ | keep_out
         g_local = tuple(int(v) for v in np.rint(goal).astype(int) - lo)
@@ -351,7 +353,7 @@ def _advance(path: np.ndarray, max_step: float, max_climb: float, max_descent: f
         if i > 0 and _segment_free(occupied, start, cand):
             return cand
     # nothing straight and free: along the path, by arc length
-    p = _point_at(path, _arc_length(path), max_step)
+    p = _point_at(path, arc_length(path), max_step)
     p[2] = np.clip(p[2], start[2] - max_descent, start[2] + max_climb)
     return p if _segment_free(occupied, start, p) else start.copy()
 
@@ -381,9 +383,9 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     t0 = time.perf_counter()
     route = plan(grid, start_ijk, goal_ijk, params.fm2).path.points_ijk
     route_s = time.perf_counter() - t0
-    _check_fits(grid, shape, route)
+    _check_fits(grid, shape)
     maps = _Maps(grid, params, terrain)
-    s = _arc_length(route)
+    s = arc_length(route)
     cell = grid.cell_m
     step_leader = params.leader_speed_mps * params.cycle_s / cell
     lim = params.limits
@@ -398,7 +400,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
 
     def goals_for(leader_pos: np.ndarray, at: float, b: np.ndarray, blocked: np.ndarray, taken: list,
                   current: np.ndarray) -> np.ndarray:
-        v = _direction_xy(route, s, at)
+        v = direction_xy(route, s, at)
         xy = shape.partial_goals_xy(leader_pos[:2], v, b)
         out = np.empty((len(fol), 3))
         for k in range(len(fol)):
@@ -431,7 +433,6 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     _check_separation(initial, names, 0, 0.0, params.safe_distance_cells)
     cycles: list[CycleRecord] = []
     last_step = np.zeros(n)
-    virtual = leader_pos.copy()
     for c in range(params.max_cycles):
         tc = time.perf_counter()
         at = min(at + step_leader, s[-1])
@@ -445,8 +446,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
             if len(others):
                 d = min(d, float(np.min(np.linalg.norm(others - cells[i], axis=1))) * cell)
             b[k] = 2.0 - min(d, params.fm2.saturation_m) / params.fm2.saturation_m
-        ref = positions[lead] if lead is not None else virtual
-        blocked = grid.occupied.copy()
+        blocked = grid.occupied  # read only: each use below copies it before marking
         taken = [cells[lead]] if lead is not None else []
         goals = np.zeros((n, 3))
         if lead is not None:
@@ -454,8 +454,8 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
             for fc in cells[fol]:
                 _block_ball(bl, fc, params.safe_distance_cells + 1.0)
             goals[lead] = maps.nearest_free(route_goal, bl)
-        virtual = route_goal.copy()
-        goals[fol] = goals_for(route_goal if lead is None else ref, at, b, blocked, taken, cells)
+        # a swarm's virtual leader is its route goal
+        goals[fol] = goals_for(route_goal if lead is None else positions[lead], at, b, blocked, taken, cells)
         new = positions.copy()
         for i in range(n):
             if np.linalg.norm(goals[i] - positions[i]) < 0.5:
@@ -484,7 +484,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     else:
         raise FormationError(f"the formation did not reach the goal in {params.max_cycles} cycles")
     result = FormationPlan(terrain, params, route, initial, cycles, names, route_seconds=route_s)
-    return FormationPlan(terrain, params, route, initial, cycles, names, trajectories_from_cycles(result), route_s)
+    return replace(result, trajectories=trajectories_from_cycles(result))
 
 
 def vehicle_speed_map(fp: FormationPlan, cycle_index: int, vehicle: int) -> np.ndarray:
@@ -504,7 +504,6 @@ def vehicle_speed_map(fp: FormationPlan, cycle_index: int, vehicle: int) -> np.n
 def _record(maps: _Maps, params: FormationParams, cycle: int, positions, goals, b, route_goal, at, route, s,
             fol, lead, seconds: float, names) -> CycleRecord:
     grid = maps.grid
-    n = len(positions)
     t = cycle * params.cycle_s
     min_sep = _check_separation(positions, names, cycle, t, params.safe_distance_cells)
     cells = np.clip(np.rint(positions).astype(int), 0, np.array(grid.shape) - 1)
@@ -517,14 +516,14 @@ def _record(maps: _Maps, params: FormationParams, cycle: int, positions, goals, 
                              f"{params.min_clearance_cells:g})")
     # formation error: followers against the ideal shape (B = 1) about the leader (or virtual leader)
     ref = positions[lead] if lead is not None else route_goal
-    v = _direction_xy(route, s, at)
+    v = direction_xy(route, s, at)
     ideal = params.shape.partial_goals_xy(ref[:2], v, np.ones(len(fol)))
     err = float(np.mean(np.linalg.norm(positions[fol, :2] - ideal, axis=1))) if len(fol) else 0.0
     return CycleRecord(t, positions.copy(), goals.copy(), b.copy(), err, float(min_sep),
                        float(min(clear)), hag, seconds)
 
 
-def _check_fits(grid: Grid, shape: Shape, route: np.ndarray) -> None:
+def _check_fits(grid: Grid, shape: Shape) -> None:
     width = shape.width_cells()
     span = min(grid.shape[0], grid.shape[1])
     if width >= span:

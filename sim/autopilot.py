@@ -8,7 +8,7 @@ follows what PX4 SITL answered (``shared/notes/px4-behaviour.md``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from gcs.geo import GeoPoint, NedFrame
 from gcs.px4 import PX4_PARAMS, FlightMode, LandedState, OffboardLossAction, SystemStatus, TypeMask

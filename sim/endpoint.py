@@ -10,11 +10,11 @@ from __future__ import annotations
 import asyncio
 import math
 import random
-import time
 from dataclasses import dataclass, field
 
 from gcs.px4 import (AUTOPILOT_COMPONENT_ID, PX4_CAPABILITIES, PX4_FLIGHT_SW_VERSION, SENSORS_OK, CommandResult, FlightMode,
                      base_mode, param_float_to_value, param_value_to_float)
+from gcs.datagram import encode, new_parser, parse_datagram
 from gcs.px4 import MAVLINK as M
 from sim.autopilot import ACCEPTED, DENIED, FAILED, Autopilot, MissionItem, _int
 
@@ -214,8 +214,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         self.faults = LinkFaults()
         self.counters = LinkCounters()
         self.transport: asyncio.DatagramTransport | None = None
-        self.parser = M.MAVLink(None, srcSystem=vehicle.ap.system_id, srcComponent=AUTOPILOT_COMPONENT_ID)
-        self.parser.robust_parsing = True
+        self.parser = new_parser(vehicle.ap.system_id, AUTOPILOT_COMPONENT_ID)
         self.intervals_s = {mid: 1.0 / hz for mid, hz in streams_hz.items()}
         self.next_due_s = {mid: 0.0 for mid in self.intervals_s}
         self.transfer: _Transfer | None = None
@@ -240,19 +239,9 @@ class VehicleLink(asyncio.DatagramProtocol):
 
     def _receive(self, data: bytes, addr) -> None:
         self.remote = addr  # PX4 answers whoever talks to it
-        p = self.parser
-        if p.buf_len() > 0:  # a frame never spans datagrams: a truncated one must not eat the next
-            self.counters.bad_frames += 1
-        p.buf, p.buf_index, p.expected_length, p.have_prefix_error = bytearray(), 0, M.HEADER_LEN_V1 + 2, False
-        try:
-            msgs = self.parser.parse_buffer(data) or []
-        except Exception:  # pymavlink raises on some malformed frames even when robust
-            self.counters.bad_frames += 1
-            return
+        msgs, bad = parse_datagram(self.parser, data)
+        self.counters.bad_frames += bad
         for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                self.counters.bad_frames += 1
-                continue
             self.counters.rx_packets += 1
             try:
                 self.vehicle.handle(self, msg)
@@ -264,8 +253,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         """Encode and send one message to the link's remote (subject to the faults)."""
         if self.transport is None:
             return
-        buf = msg.pack(self.parser)
-        self.parser.seq = (self.parser.seq + 1) % 256
+        buf = encode(self.parser, msg)
         f = self.faults
         if f.cut or (f.loss and random.random() < f.loss):
             self.counters.dropped += 1
@@ -384,12 +372,11 @@ class SimVehicle:
             return
         results = self._execute(link, command, p, now, frame)
         link.last_command = (key, now, results)
-        # PX4's texts come before the answer they explain (DO_SET_MODE: after the first of its two acks)
-        if len(results) > 1:
-            self._ack(link, command, results[0])
-        self._send_texts()
-        for r in results[1:] if len(results) > 1 else results:
+        # PX4's texts come just before the final answer they explain (DO_SET_MODE: after its first ack)
+        for r in results[:-1]:
             self._ack(link, command, r)
+        self._send_texts()
+        self._ack(link, command, results[-1])
 
     def _execute(self, link, command: int, p, now: float, frame) -> list[int]:
         ap = self.ap

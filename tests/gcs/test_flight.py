@@ -5,10 +5,9 @@ Also the safety watch: a cut link makes the formation hold and land, with nothin
 
 import asyncio
 
-import numpy as np
 import pytest
 
-from gcs.demo import DEFAULT_ORIGIN, homes_under_start, plan_case, run_demo, summarize
+from gcs.demo import DEFAULT_ORIGIN, homes_under_start, plan_case, run_demo
 from gcs.flight import FlightOptions, fly_formation
 from gcs.geo import EnuFrame
 from gcs.link import MavlinkSocket

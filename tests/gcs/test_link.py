@@ -86,7 +86,7 @@ async def test_every_packet_in_and_out_is_recorded_as_tlog(tmp_path):
     port = free_udp_port()
     path = tmp_path / "live.tlog"
     with TlogWriter(path) as tlog:
-        async with Simulator(shared_port_config(2, port)) as sim, \
+        async with Simulator(shared_port_config(2, port)), \
                 MavlinkSocket(f"udpin://127.0.0.1:{port}", tlog=tlog) as sock:
             await sock.wait_vehicles(2, timeout_s=5.0)
             await asyncio.sleep(1.5)

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, strategies as st
 
 from planner.errors import PlanningError
 from planner.grid import Grid, grid_from_heightmap
