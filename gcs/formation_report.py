@@ -15,7 +15,7 @@ from planner.formation import (Engine, FormationParams, FormationPlan, arc_lengt
                                vehicle_speed_map)
 from planner.scenarios import (PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_INTER_UAV_CELLS, PAPER_START_IJK,
                                paper_scenario)
-from planner.shapes import Shape, polygon, triangle
+from planner.shapes import Shape, block, polygon, triangle
 
 #: The paper's figures (Table 1 and the cases' totals), seconds.
 PAPER_PER_CYCLE_S = {2: 2.10, 3: 2.35, 4: 2.58}
@@ -37,12 +37,22 @@ def paper_shape(followers: int = 2) -> Shape:
     return polygon(n, min(PAPER_INTER_UAV_CELLS / (2 * np.sin(np.pi / n)), MAX_RADIUS_CELLS))
 
 
+#: Spacing of the block used beyond 4 followers (cells): the paper's inter-UAV distance would not fit.
+BLOCK_SPACING_CELLS = 5.0
+
+
+def shape_for(followers: int) -> Shape:
+    """The shape the cases fly with ``followers``: the paper's (triangle, polygon) up to 4; beyond, a
+    block of rows ``BLOCK_SPACING_CELLS`` apart (a polygon of 8-cell sides would leave the map)."""
+    return paper_shape(followers) if followers <= 4 else block(followers, BLOCK_SPACING_CELLS)
+
+
 def case_params(case: str, followers: int = 2, engine: Engine = Engine.FAST) -> FormationParams:
     """Case 1: no flight level; Case 2: flight level 7 cells (our Algorithm 1 defaults)."""
     if case not in CASES:
         raise ValueError(f"unknown case {case!r}: choose case1 or case2")
     fm2 = FM2Params(flight_level=FlightLevel(PAPER_FLIGHT_LEVEL_CELLS)) if case == "case2" else FM2Params()
-    return FormationParams(paper_shape(followers), fm2=fm2, engine=engine)
+    return FormationParams(shape_for(followers), fm2=fm2, engine=engine)
 
 
 def run_case(case: str, followers: int = 2, engine: Engine = Engine.FAST, progress=None,

@@ -155,12 +155,15 @@ def arrival_time(w: np.ndarray, grid: Grid, goal_ijk, order: int = 2) -> np.ndar
 _NEIGHBOURS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) != (0, 0, 0)])
 
 
-def _local_gradient(t: np.ndarray, p: np.ndarray) -> np.ndarray | None:
-    """Descent direction (up to scale) of ``t`` at index-space point ``p``: unit central-difference
-    gradients at the 8 corners of the cell around ``p``, trilinearly interpolated. None where the neighbourhood holds no finite value."""
-    base = np.floor(p).astype(int)
-    idx = [np.clip(np.arange(b - 1, b + 3), 0, n - 1) for b, n in zip(base, t.shape)]
-    block = t[np.ix_(*idx)]
+def _corner_directions(t: np.ndarray, base: np.ndarray) -> tuple | None:
+    """Unit central-difference gradients of ``t`` at the 8 corners of the cell at ``base``, each
+    ``(2, 2, 2)``, as ``(gx / n, gy / n, gz / n)``; None where the neighbourhood holds no finite value."""
+    b0, b1, b2 = int(base[0]), int(base[1]), int(base[2])
+    if b0 >= 1 and b1 >= 1 and b2 >= 1 and b0 + 3 <= t.shape[0] and b1 + 3 <= t.shape[1] and b2 + 3 <= t.shape[2]:
+        block = t[b0 - 1:b0 + 3, b1 - 1:b1 + 3, b2 - 1:b2 + 3]
+    else:
+        idx = [np.clip(np.arange(b - 1, b + 3), 0, n - 1) for b, n in zip((b0, b1, b2), t.shape)]
+        block = t[np.ix_(*idx)]
     finite = np.isfinite(block)
     if not finite.all():
         if not finite.any():
@@ -175,12 +178,28 @@ def _local_gradient(t: np.ndarray, p: np.ndarray) -> np.ndarray | None:
     # others and make the descent zig-zag across a narrow fast band.
     norm = np.sqrt(gx * gx + gy * gy + gz * gz)
     norm[norm == 0] = 1.0
+    return gx / norm, gy / norm, gz / norm
+
+
+def _local_gradient(t: np.ndarray, p: np.ndarray, cache: dict | None = None) -> np.ndarray | None:
+    """Descent direction (up to scale) of ``t`` at index-space point ``p``: unit central-difference
+    gradients at the 8 corners of the cell around ``p``, trilinearly interpolated. None where the
+    neighbourhood holds no finite value. ``cache`` keeps each cell's corners for the next steps."""
+    base = np.floor(p).astype(int)
+    key = (int(base[0]), int(base[1]), int(base[2]))
+    if cache is not None and key in cache:
+        corners = cache[key]
+    else:
+        corners = _corner_directions(t, base)
+        if cache is not None:
+            cache[key] = corners
+    if corners is None:
+        return None
+    ux, uy, uz = corners
     f = p - base
-    wx = np.array([1 - f[0], f[0]])[:, None, None]
-    wy = np.array([1 - f[1], f[1]])[None, :, None]
-    wz = np.array([1 - f[2], f[2]])[None, None, :]
-    wts = wx * wy * wz / norm
-    return np.array([(gx * wts).sum(), (gy * wts).sum(), (gz * wts).sum()])
+    wts = (np.array([1 - f[0], f[0]])[:, None, None] * np.array([1 - f[1], f[1]])[None, :, None]
+           * np.array([1 - f[2], f[2]])[None, None, :])
+    return np.array([(ux * wts).sum(), (uy * wts).sum(), (uz * wts).sum()])
 
 
 def _discrete_step(t: np.ndarray, cell: np.ndarray) -> np.ndarray | None:
@@ -215,11 +234,12 @@ def descend(t: np.ndarray, grid: Grid, start_ijk, goal_ijk, step_cells: float = 
     shape = np.array(t.shape)
     best_t = t[tuple(np.rint(p).astype(int))]
     stalled = 0
+    cache: dict = {}
     max_steps = int(20 * t.size ** (1 / 3) / step_cells) + 10 * int(shape.sum())
     for _ in range(max_steps):
         if np.linalg.norm(p - goal) <= 1.0:
             break
-        g = _local_gradient(t, p)
+        g = _local_gradient(t, p, cache)
         nxt = None
         if g is not None and stalled < 8:
             norm = np.linalg.norm(g)

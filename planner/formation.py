@@ -76,7 +76,7 @@ class FormationParams:
     safe_distance_cells: float = 2.0
     min_clearance_cells: float = 1.0
     engine: Engine = Engine.FAST
-    window_margin_cells: int = 10
+    window_margin_cells: int = 6
     max_cycles: int = 2000
 
     def validate(self) -> None:
@@ -98,12 +98,14 @@ class FormationParams:
 
 @dataclass(frozen=True)
 class CycleRecord:
-    """One cycle: positions ``(n_vehicles, 3)`` (index space, float), partial goals, metrics."""
+    """One cycle: positions ``(n_vehicles, 3)`` (index space, float), partial goals, ``B`` per
+    follower, the formation's heading ``v`` (unit x-y), metrics."""
 
     t_s: float
     positions: np.ndarray
     partial_goals: np.ndarray
     b: np.ndarray
+    heading_xy: np.ndarray
     formation_error_cells: float
     min_separation_cells: float
     min_clearance_cells: float
@@ -205,6 +207,36 @@ def direction_xy(points: np.ndarray, s: np.ndarray, at: float, span: float = 2.0
     return d / n if n > 1e-9 else np.array([1.0, 0.0])
 
 
+def horizontal_arc_length(points: np.ndarray) -> np.ndarray:
+    """Cumulative x-y length ``(N,)`` along points ``(N, 3)``, 0 first (climbs and descents add nothing)."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1))])
+
+
+def heading_ahead_xy(points: np.ndarray, s: np.ndarray, sh: np.ndarray, at: float, ahead_cells: float) -> np.ndarray | None:
+    """Unit x-y direction from the route's point at arc length ``at`` to the point ``ahead_cells``
+    further along it horizontally (``s``, ``sh``: its 3-D and horizontal arc lengths); looking back
+    instead near the end; None when the route has no horizontal extent there."""
+    p = _point_at(points, s, at)[:2]
+    h = float(np.interp(at, s, sh))
+    for target in (min(h + ahead_cells, sh[-1]), max(h - ahead_cells, 0.0)):
+        q = np.array([np.interp(target, sh, points[:, 0]), np.interp(target, sh, points[:, 1])])
+        d = (q - p) if target >= h else (p - q)
+        n = float(np.linalg.norm(d))
+        if n > 0.5:
+            return d / n
+    return None
+
+
+def _turn_towards(current: np.ndarray, target: np.ndarray | None, max_turn_rad: float) -> np.ndarray:
+    """``current`` (unit x-y) turned towards ``target`` by at most ``max_turn_rad``."""
+    if target is None:
+        return current
+    a = np.arctan2(current[1], current[0])
+    delta = (np.arctan2(target[1], target[0]) - a + np.pi) % (2 * np.pi) - np.pi
+    a += float(np.clip(delta, -max_turn_rad, max_turn_rad))
+    return np.array([np.cos(a), np.sin(a)])
+
+
 class _Maps:
     """What every cycle reuses: the terrain distance map, the free-cell lookup, the level band."""
 
@@ -215,34 +247,47 @@ class _Maps:
         self.terrain_d_m = distance_to_obstacles_m(grid.occupied, grid.cell_m)
         self.band = flight_level_mask(grid, params.fm2.flight_level) if params.fm2.flight_level is not None else None
         self.shape = np.array(grid.shape)
+        self.saturation_cells = float(params.fm2.saturation_m) / grid.cell_m
         self.idx = np.indices(grid.shape, dtype=np.float32)
 
     def speed(self, d_m: np.ndarray, occupied: np.ndarray, window) -> np.ndarray:
         band = self.band[window] if self.band is not None else None
         return speed_from_distance(d_m, occupied, self.params.fm2, float(self.params.fm2.saturation_m), band)
 
-    def nearest_free(self, cell: np.ndarray, blocked: np.ndarray) -> np.ndarray:
-        """``cell`` clamped into the map, then moved to the nearest cell not ``blocked``."""
+    def nearest_free(self, cell: np.ndarray, taken: np.ndarray, keep_from: np.ndarray, radius: float) -> np.ndarray:
+        """``cell`` clamped into the map, then moved to the nearest cell that is free, not ``taken``
+        (cells ``(m, 3)``) and not closer than ``radius`` to any of ``keep_from`` (cells ``(k, 3)``).
+        Only the boxes searched are built, so the cost does not grow with the map."""
+        occupied = self.grid.occupied
         c = np.clip(np.rint(cell).astype(int), 0, self.shape - 1)
-        if not blocked[tuple(c)]:
-            return c
-        r = 1
-        while r < int(self.shape.max()):
+        taken = np.asarray(taken, dtype=int).reshape(-1, 3)
+        keep_from = np.asarray(keep_from, dtype=int).reshape(-1, 3)
+        for r in range(int(self.shape.max())):
             lo, hi = np.maximum(c - r, 0), np.minimum(c + r + 1, self.shape)
-            box = blocked[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+            box = occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]].copy()
+            for p in taken[np.all((taken >= lo) & (taken < hi), axis=1)]:
+                box[tuple(p - lo)] = True
+            # balls whose cells can fall in the box: centre within radius of it
+            gap = np.maximum(np.maximum(lo - keep_from, keep_from - (hi - 1)), 0)
+            for p in keep_from[np.sum(gap * gap, axis=1) < radius * radius]:
+                _block_ball(box, p - lo, radius)
+            if r == 0 and not box[0, 0, 0]:
+                return c
             free = np.argwhere(~box)
             if len(free):
                 cand = free + lo
                 return cand[np.argmin(np.linalg.norm(cand - c, axis=1))]
-            r += 1
         raise FormationError(f"no free cell near {tuple(c)}")
 
 
 def _block_ball(mask: np.ndarray, centre: np.ndarray, radius: float) -> None:
-    """Set the cells of ``mask`` closer than ``radius`` to ``centre`` (in place)."""
+    """Set the cells of ``mask`` closer than ``radius`` to ``centre`` (in place; the centre may lie
+    outside the mask)."""
     c = np.asarray(centre, dtype=int)
     r = int(np.ceil(radius))
     lo, hi = np.maximum(c - r, 0), np.minimum(c + r + 1, mask.shape)
+    if np.any(lo >= hi):
+        return
     ii, jj, kk = np.ogrid[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
     mask[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] |= (ii - c[0]) ** 2 + (jj - c[1]) ** 2 + (kk - c[2]) ** 2 < radius ** 2
 
@@ -301,11 +346,15 @@ def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, go
         else:
             win = _window(np.vstack([start, goal]), margin, maps.shape)
         lo = np.array([s.start for s in win])
+        hi = np.array([s.stop for s in win])
         occ = grid.occupied[win].copy()
-        inside = [o for o in others if np.all(o >= lo) and np.all(o < lo + np.array(occ.shape))]
-        for o in inside:
-            occ[tuple(o - lo)] = True
-        near_sq = _nearest_other_sq(maps, win, others)
+        inside = others[np.all((others >= lo) & (others < hi), axis=1)]
+        occ[tuple((inside - lo).T)] = True
+        # only vehicles within reach of the window change it: beyond the saturation distance W is
+        # full anyway, and the keep-out is shorter
+        gap = np.maximum(np.maximum(lo - others, others - (hi - 1)), 0)
+        reach = max(maps.saturation_cells, keep_out_cells) + 1.0
+        near_sq = _nearest_other_sq(maps, win, others[np.sum(gap * gap, axis=1) < reach * reach])
         keep_out = _keep_out(maps, win, near_sq, start, keep_out_cells)
         if engine is Engine.FAITHFUL:
             d = distance_to_obstacles_m(occ, grid.cell_m)
@@ -341,13 +390,16 @@ def _segment_free(occupied: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _advance(path: np.ndarray, max_step: float, max_climb: float, max_descent: float, occupied: np.ndarray) -> np.ndarray:
-    """Where a vehicle gets along its partial path in one cycle: the farthest point of the path within
-    ``max_step`` horizontally, its height change held within the climb and descent limits, reached in
-    a straight free line from the start. (A descent may wiggle on a plateau, and a flight-level path
-    may drop faster than a vehicle can descend: arc length is not progress, height is clamped.)"""
+    """Where a vehicle gets along its partial path in one cycle: the last point of the path before it
+    first leaves ``max_step`` horizontally, its height change held within the climb and descent
+    limits, reached in a straight free line from the start. (A descent may wiggle on a plateau, and a
+    flight-level path may drop faster than a vehicle can descend: arc length is not progress, height
+    is clamped. A path that leaves the reach and comes back later is not cut short to its return.)"""
     start = path[0]
     horiz = np.linalg.norm(path[:, :2] - start[None, :2], axis=1)
-    for i in np.flatnonzero(horiz <= max_step)[::-1]:
+    out = np.flatnonzero(horiz > max_step)
+    last = int(out[0]) - 1 if len(out) else len(path) - 1
+    for i in range(last, -1, -1):
         cand = path[i].copy()
         cand[2] = np.clip(cand[2], start[2] - max_descent, start[2] + max_climb)
         if i > 0 and _segment_free(occupied, start, cand):
@@ -397,10 +449,10 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     n = shape.n_vehicles
     lead = 0 if shape.has_leader else None
     fol = np.arange(1, n) if shape.has_leader else np.arange(n)
+    keep_radius = params.safe_distance_cells + 1.0  # partial goals stay this far from the other vehicles
 
-    def goals_for(leader_pos: np.ndarray, at: float, b: np.ndarray, blocked: np.ndarray, taken: list,
+    def goals_for(leader_pos: np.ndarray, v: np.ndarray, b: np.ndarray, taken: list,
                   current: np.ndarray) -> np.ndarray:
-        v = direction_xy(route, s, at)
         xy = shape.partial_goals_xy(leader_pos[:2], v, b)
         out = np.empty((len(fol), 3))
         for k in range(len(fol)):
@@ -411,24 +463,30 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
             else:
                 z = leader_pos[2]
             z += shape.offsets_cells[k, 2]
-            bl = blocked.copy()
-            for c in taken:
-                bl[tuple(c)] = True
-            for j, c in enumerate(current):  # never a goal within the safe distance of another vehicle
-                if j != fol[k]:
-                    _block_ball(bl, c, params.safe_distance_cells + 1.0)
-            out[k] = maps.nearest_free(np.array([x, y, z]), bl)
+            # never a goal within the safe distance of another vehicle
+            others = np.delete(current, fol[k], axis=0) if len(current) else current
+            out[k] = maps.nearest_free(np.array([x, y, z]), np.array(taken), others, keep_radius)
             taken.append(out[k].astype(int))
         return out
 
+    # The formation's heading v: toward the route a formation-size ahead (the formation cannot follow
+    # bends smaller than itself), turned no faster than the farthest follower can swing round with
+    # the speed it has beyond the leader's.
+    sh = horizontal_arc_length(route)
+    ahead = max(4.0, shape.width_cells())
+    reach = float(np.max(np.linalg.norm(shape.offsets_cells[:, :2], axis=1))) if shape.n_followers else 0.0
+    spare = max_step - step_leader
+    max_turn = spare / reach if reach > 0 and spare > 0 else np.pi
+    at = 0.0
+    first = heading_ahead_xy(route, s, sh, at, ahead)
+    heading = first if first is not None else np.array([1.0, 0.0])
     # initial positions: leader at its start, followers at their nominal places
     positions = np.zeros((n, 3))
-    at = 0.0
     leader_pos = route[0].copy()
     if lead is not None:
         positions[lead] = leader_pos
     taken = [np.rint(leader_pos).astype(int)] if lead is not None else []
-    positions[fol] = goals_for(leader_pos, at, np.ones(len(fol)), grid.occupied, taken, np.zeros((0, 3), int))
+    positions[fol] = goals_for(leader_pos, heading, np.ones(len(fol)), taken, np.zeros((0, 3), int))
     initial = positions.copy()
     _check_separation(initial, names, 0, 0.0, params.safe_distance_cells)
     cycles: list[CycleRecord] = []
@@ -437,6 +495,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
         tc = time.perf_counter()
         at = min(at + step_leader, s[-1])
         route_goal = _point_at(route, s, at)
+        heading = _turn_towards(heading, heading_ahead_xy(route, s, sh, at, ahead), max_turn)
         cells = np.rint(positions).astype(int)
         # B at each follower's own position, from its W_i (terrain and the other vehicles)
         b = np.empty(len(fol))
@@ -446,16 +505,12 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
             if len(others):
                 d = min(d, float(np.min(np.linalg.norm(others - cells[i], axis=1))) * cell)
             b[k] = 2.0 - min(d, params.fm2.saturation_m) / params.fm2.saturation_m
-        blocked = grid.occupied  # read only: each use below copies it before marking
         taken = [cells[lead]] if lead is not None else []
         goals = np.zeros((n, 3))
         if lead is not None:
-            bl = blocked.copy()
-            for fc in cells[fol]:
-                _block_ball(bl, fc, params.safe_distance_cells + 1.0)
-            goals[lead] = maps.nearest_free(route_goal, bl)
+            goals[lead] = maps.nearest_free(route_goal, np.zeros((0, 3), int), cells[fol], keep_radius)
         # a swarm's virtual leader is its route goal
-        goals[fol] = goals_for(route_goal if lead is None else positions[lead], at, b, blocked, taken, cells)
+        goals[fol] = goals_for(route_goal if lead is None else positions[lead], heading, b, taken, cells)
         new = positions.copy()
         for i in range(n):
             if np.linalg.norm(goals[i] - positions[i]) < 0.5:
@@ -472,7 +527,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
             new[i] = _advance(path, step, max_climb, max_descent, grid.occupied)
             last_step[i] = float(np.linalg.norm(new[i] - positions[i]))
         positions = new
-        rec = _record(maps, params, c + 1, positions, goals, b, route_goal, at, route, s, fol, lead,
+        rec = _record(maps, params, c + 1, positions, goals, b, route_goal, heading, fol, lead,
                       time.perf_counter() - tc, names)
         cycles.append(rec)
         if progress is not None:
@@ -501,7 +556,7 @@ def vehicle_speed_map(fp: FormationPlan, cycle_index: int, vehicle: int) -> np.n
     return velocity_map(grid.with_obstacles(extra), params.fm2)
 
 
-def _record(maps: _Maps, params: FormationParams, cycle: int, positions, goals, b, route_goal, at, route, s,
+def _record(maps: _Maps, params: FormationParams, cycle: int, positions, goals, b, route_goal, heading,
             fol, lead, seconds: float, names) -> CycleRecord:
     grid = maps.grid
     t = cycle * params.cycle_s
@@ -516,10 +571,9 @@ def _record(maps: _Maps, params: FormationParams, cycle: int, positions, goals, 
                              f"{params.min_clearance_cells:g})")
     # formation error: followers against the ideal shape (B = 1) about the leader (or virtual leader)
     ref = positions[lead] if lead is not None else route_goal
-    v = direction_xy(route, s, at)
-    ideal = params.shape.partial_goals_xy(ref[:2], v, np.ones(len(fol)))
+    ideal = params.shape.partial_goals_xy(ref[:2], heading, np.ones(len(fol)))
     err = float(np.mean(np.linalg.norm(positions[fol, :2] - ideal, axis=1))) if len(fol) else 0.0
-    return CycleRecord(t, positions.copy(), goals.copy(), b.copy(), err, float(min_sep),
+    return CycleRecord(t, positions.copy(), goals.copy(), b.copy(), heading.copy(), err, float(min_sep),
                        float(min(clear)), hag, seconds)
 
 

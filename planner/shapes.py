@@ -90,6 +90,26 @@ def polygon(n_sides: int, radius_cells: float) -> Shape:
                  True, f"{int(n_sides)}-gon")
 
 
+def block(n_followers: int, spacing_cells: float, columns: int | None = None) -> Shape:
+    """Rows of followers behind the leader, ``columns`` across (default ``ceil(sqrt(2 n))``, wider than
+    deep), ``spacing_cells`` between neighbours, each row centred on the leader's track: a compact
+    shape for large formations."""
+    if int(n_followers) != n_followers or n_followers < 1:
+        raise PlanningError(f"a block needs at least one follower, got {n_followers}")
+    if not spacing_cells > 0:
+        raise PlanningError(f"block spacing must be > 0, got {spacing_cells}")
+    n = int(n_followers)
+    m = int(columns) if columns is not None else int(math.ceil(math.sqrt(2 * n)))
+    if m < 1:
+        raise PlanningError(f"a block needs at least one column, got {columns}")
+    rows = []
+    for r in range(int(math.ceil(n / m))):
+        in_row = min(m, n - r * m)
+        for c in range(in_row):
+            rows.append([-(r + 1) * spacing_cells, ((in_row - 1) / 2 - c) * spacing_cells, 0.0])
+    return Shape(np.array(rows), True, f"block of {n}")
+
+
 def swarm(n_vehicles: int, radius_cells: float) -> Shape:
     """A swarm without a leader: ``n`` vehicles on a circle about a virtual leader that flies the path."""
     if int(n_vehicles) != n_vehicles or n_vehicles < 1:

@@ -7,7 +7,7 @@ from planner.errors import PlanningError
 from planner.fm2 import FM2Params
 from planner.formation import Engine, FormationError, FormationParams, plan_formation
 from planner.grid import Grid, grid_from_heightmap
-from planner.shapes import offsets_m, polygon, swarm, triangle
+from planner.shapes import block, offsets_m, polygon, swarm, triangle
 
 
 def test_triangle_is_equation_1_with_b_scaling_the_lateral():
@@ -30,9 +30,19 @@ def test_polygon_has_leader_on_first_vertex_and_equal_sides():
     assert np.allclose(o.offsets_cells, [[-2, 1, 0], [-2, -1, 0.2]])
 
 
+def test_block_rows_are_centred_behind_the_leader():
+    sh = block(7, 5.0, columns=3)
+    o = sh.offsets_cells
+    assert sh.n_followers == 7 and np.all(o[:, 2] == 0)
+    assert np.allclose(o[:3], [[-5, 5, 0], [-5, 0, 0], [-5, -5, 0]])
+    assert np.allclose(o[6], [-15, 0, 0])  # the last, partial row centred on the leader's track
+    assert len(block(32, 5.0).offsets_cells) == 32
+
+
 @pytest.mark.parametrize("make, why", [
     (lambda: triangle(0, 8), "> 0"), (lambda: triangle(4, -1), "> 0"), (lambda: polygon(2, 5), "3 sides"),
     (lambda: swarm(0, 5), "at least one"), (lambda: offsets_m(np.zeros((0, 3)), 15), "n >= 1"),
+    (lambda: block(0, 5), "at least one"), (lambda: block(4, 0), "> 0"),
 ])
 def test_bad_shapes(make, why):
     with pytest.raises(PlanningError, match=why):
@@ -121,3 +131,31 @@ def test_swarm_follows_a_virtual_leader():
     assert fp.vehicle_names == ["vehicle 1", "vehicle 2", "vehicle 3"]
     centre = fp.cycles[-1].positions.mean(axis=0)
     assert np.linalg.norm(centre[:2] - [54, 20]) < 2.0
+
+
+def test_heading_looks_ahead_and_turns_within_the_followers_reach():
+    # a valley that bends: east, then north-east; the formation turns no faster than its farthest
+    # follower can swing round with the speed it has beyond the leader's
+    nx, ny, nz = 70, 60, 20
+    x, y = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    centre = np.where(x < 30, 15.0, 15.0 + (x - 30) * 0.9)
+    ground = 2 + 8 * (1 - np.exp(-((y - centre) / 9.0) ** 2))
+    g = grid_from_heightmap(ground * 15.0, 15.0, nz)
+    params = FormationParams(triangle(2, 4), cycle_s=3.0)
+    fp = plan_formation(g, (6, 15, 8), (64, 46, 8), params)
+    v = np.array([c.heading_xy for c in fp.cycles])
+    assert np.allclose(np.linalg.norm(v, axis=1), 1.0)
+    turn = np.abs(np.angle(np.exp(1j * np.diff(np.arctan2(v[:, 1], v[:, 0])))))
+    reach = np.linalg.norm([4.0, 4.0])
+    spare = (params.limits.max_speed_mps - params.leader_speed_mps) * params.cycle_s / 15.0
+    assert turn.max() <= spare / reach + 1e-9
+    assert np.degrees(np.arctan2(v[-1, 1], v[-1, 0])) > 20  # it did turn towards the north-east
+    assert abs(v[0, 1]) < 0.3  # and it started facing down the valley, east
+
+
+def test_a_block_of_many_followers_stays_apart():
+    g = _valley(nx=70, ny=40, nz=20)
+    fp = plan_formation(g, (16, 20, 10), (60, 20, 10), FormationParams(block(9, 4.0), cycle_s=3.0))
+    assert len(fp.vehicle_names) == 10
+    assert min(c.min_separation_cells for c in fp.cycles) >= 2.0
+    assert min(c.height_above_ground_cells.min() for c in fp.cycles) >= 1.0
