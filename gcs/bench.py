@@ -245,7 +245,7 @@ def bench_link(args) -> dict:
 def bench_formation(args) -> dict:
     """Per-cycle time with a leader and 2..32 followers (fast; faithful up to 4, same run), the whole
     Case 1 and Case 2, and the ratios against the paper's MATLAB figures."""
-    from gcs.formation_report import PAPER_PER_CYCLE_S, PAPER_TOTAL_S, run_case, time_cycles
+    from gcs.formation_report import PAPER_PER_CYCLE_S, PAPER_TOTAL_S, run_case, shape_for, time_cycles
     from planner.formation import Engine
 
     quiet = getattr(args, "json", False)
@@ -253,7 +253,7 @@ def bench_formation(args) -> dict:
     out: dict = {"benchmark": "formation", "timed_cycles": timed_cycles, "per_cycle": [], "cases": {}}
     for nf in (2, 3, 4, 8, 16, 32):
         fast_s, why = time_cycles("case1", nf, Engine.FAST, timed_cycles)
-        row = {"followers": nf, "fast_s": round(fast_s, 5), "plan_refused": why}
+        row = {"followers": nf, "shape": shape_for(nf).name, "fast_s": round(fast_s, 5), "plan_refused": why}
         if nf <= 4:
             slow_s, _ = time_cycles("case1", nf, Engine.FAITHFUL, 3)
             row["faithful_s"] = round(slow_s, 4)
@@ -264,7 +264,9 @@ def bench_formation(args) -> dict:
         if not quiet:
             extra = (f", faithful {row['faithful_s'] * 1000:.0f} ms ({row['fast_speedup_over_faithful']:.0f}x), paper "
                      f"{row['paper_s']:.2f} s ({row['paper_over_fast']:.0f}x)" if nf <= 4 else "")
-            print(f"leader + {nf:>2} followers: fast {row['fast_s'] * 1000:7.2f} ms per cycle{extra}", flush=True)
+            refused = f" (plan refused: {why})" if why else ""
+            print(f"leader + {nf:>2} followers ({row['shape']}): fast {row['fast_s'] * 1000:7.2f} ms per cycle{extra}"
+                  f"{refused}", flush=True)
     for case in ("case1", "case2"):
         t0 = time.perf_counter()
         fp = run_case(case)
@@ -281,6 +283,8 @@ def bench_formation(args) -> dict:
         "whole_case_le_3s": all(c["wall_s"] <= 3.0 for c in out["cases"].values()),
         "fast_ge_50x_faithful": all(rows[n]["fast_speedup_over_faithful"] >= 50 for n in (2, 3, 4)),
         "per_vehicle_cycle_ms_2_to_32": [round(x * 1000, 3) for x in per_follower],
+        # linear growth: the cost per vehicle stays flat (a ratio near 1) from 4 to 32 followers
+        "per_vehicle_cost_32_over_4": round(per_follower[-1] / per_follower[1], 2),
     }
     if not quiet:
         print("targets: " + ", ".join(f"{k} {v}" for k, v in out["targets"].items()))

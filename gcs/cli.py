@@ -14,6 +14,7 @@ from gcs.errors import GcsError
 from planner.errors import PlanningError
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
 
 
 def _triple(text: str) -> tuple[int, int, int]:
@@ -218,19 +219,35 @@ def cmd_demo(a: argparse.Namespace) -> int:
 def cmd_fly(a: argparse.Namespace) -> int:
     """``fm2gcs fly``: fly a planned formation on any MAVLink vehicles."""
     from gcs.demo import DEFAULT_ORIGIN, run_fly
-    from gcs.flight import AbortAction, FlightOptions, FlyMode
-    from planner.scenarios import PAPER_GOAL_IJK
+    from gcs.flight import CANCELLED, AbortAction, FlightOptions, FlyMode
+    from gcs.planning import scenario_from_files
+    from gcs.shape_spec import parse_shape
+    from planner.fm2 import FlightLevel, FM2Params
+    from planner.formation import FormationParams
+    from planner.scenarios import PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_START_IJK, paper_scenario
 
+    if a.grid or a.heightmap:
+        sc = scenario_from_files(a.grid, a.heightmap, a.cell_m, a.nz, a.start, a.goal)
+        level = a.flight_level
+    else:
+        sc = paper_scenario()
+        level = a.flight_level if a.flight_level is not None else (PAPER_FLIGHT_LEVEL_CELLS if a.case == "case2" else None)
+    fm2 = FM2Params(flight_level=FlightLevel(level)) if level else FM2Params()
+    params = FormationParams(parse_shape(a.shape, sc.grid.cell_m), fm2=fm2)
     opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, abort_action=AbortAction(a.on_abort))
-    summary, lines = run_fly(a.connect, FsPath(a.out), a.case, a.goal or PAPER_GOAL_IJK, a.origin or DEFAULT_ORIGIN,
-                             opts, _say)
+    summary, lines = run_fly(a.connect, FsPath(a.out), sc.grid, a.start or PAPER_START_IJK, a.goal or PAPER_GOAL_IJK,
+                             params, a.origin or DEFAULT_ORIGIN, opts, _say)
     for line in lines:
         print(line)
+    if summary.aborted == CANCELLED:
+        return EXIT_INTERRUPTED
     return 0 if summary.ok else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
+    from gcs.shape_spec import SHAPE_HELP
+
     ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
 
@@ -273,8 +290,16 @@ def build_parser() -> argparse.ArgumentParser:
     fl = sub.add_parser("fly", help="fly a planned formation on MAVLink vehicles (simulator or PX4 SITL)")
     fl.add_argument("--connect", action="append", required=True, metavar="URL",
                     help="connection string; repeat per socket (udpin://0.0.0.0:14550 hears every SITL instance)")
-    fl.add_argument("--case", choices=["case1", "case2"], default="case2", help="scenario and flight level")
-    fl.add_argument("--goal", type=_triple, default=None, metavar="I,J,K")
+    fl.add_argument("--case", choices=["case1", "case2"], default="case2",
+                    help="on the paper's terrain: case2 holds the flight level 7, case1 none")
+    fl.add_argument("--grid", default=None, metavar="FILE.npz", help="terrain: a grid.npz written by fm2gcs plan")
+    fl.add_argument("--heightmap", default=None, metavar="FILE.npy", help="terrain: ground heights in metres (nx, ny)")
+    fl.add_argument("--cell-m", type=float, default=None, help="cell size for --heightmap")
+    fl.add_argument("--nz", type=int, default=None, help="layers for --heightmap")
+    fl.add_argument("--flight-level", type=int, default=None, metavar="CELLS", help="hold CELLS above the ground")
+    fl.add_argument("--shape", default="triangle", metavar="SPEC", help=f"the formation: {SHAPE_HELP}")
+    fl.add_argument("--start", type=_triple, default=None, metavar="I,J,K", help="the leader's start (default the paper's)")
+    fl.add_argument("--goal", type=_triple, default=None, metavar="I,J,K", help="the leader's goal (default the paper's)")
     fl.add_argument("--origin", type=_latlonalt, default=None, metavar="LAT,LON,ALT",
                     help="where the grid's corner cell (0,0,0) is (default: the demo's)")
     fl.add_argument("--mode", choices=["offboard", "mission"], default="offboard")
@@ -333,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("fm2gcs: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

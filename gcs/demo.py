@@ -16,7 +16,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from gcs.figures import draw_ground_and_level, plot_top_view, plt
-from gcs.flight import FlightLog, FlightOptions, fly_formation, geodetic_waypoints
+from gcs.flight import CANCELLED, FlightLog, FlightOptions, fly_formation, geodetic_waypoints
 from gcs.formation_report import case_params, write_trajectories
 from gcs.errors import LinkTimeout
 from gcs.geo import EnuFrame, GeoPoint
@@ -24,7 +24,8 @@ from gcs.link import MavlinkSocket
 from gcs.mission import waypoint_mission
 from gcs.qgc_plan import Plan, save_plan
 from gcs.tlog import TlogWriter
-from planner.formation import FormationPlan, plan_formation
+from planner.formation import FormationParams, FormationPlan, plan_formation
+from planner.grid import Grid
 from planner.scenarios import PAPER_GOAL_IJK, PAPER_START_IJK, paper_scenario
 
 DEFAULT_ORIGIN = GeoPoint(47.3800, 8.5200, 0.0)
@@ -185,7 +186,7 @@ def write_plan_files(out: FsPath, plan: FormationPlan, origin: GeoPoint) -> None
 
 
 async def fly_on_sockets(socks: list[MavlinkSocket], n_vehicles: int, plan: FormationPlan, origin: GeoPoint,
-                         opts: FlightOptions, progress=None) -> FlightLog:
+                         opts: FlightOptions, progress=None, log: FlightLog | None = None) -> FlightLog:
     """Wait until ``n_vehicles`` are heard on the open sockets (by system id), then fly the plan."""
     say = progress or (lambda m: None)
     end = time.monotonic() + 30.0
@@ -196,17 +197,17 @@ async def fly_on_sockets(socks: list[MavlinkSocket], n_vehicles: int, plan: Form
         await asyncio.sleep(0.1)
     links = sorted((v for s in socks for v in s.vehicles.values()), key=lambda v: v.system_id)[:n_vehicles]
     say(f"{len(links)} vehicles connected: system ids {[l.system_id for l in links]}")
-    return await fly_formation(links, plan, EnuFrame(origin), opts, progress)
+    return await fly_formation(links, plan, EnuFrame(origin), opts, progress, log)
 
 
 async def fly_and_record(urls: list[str], n_vehicles: int, plan: FormationPlan, origin: GeoPoint, opts: FlightOptions,
-                         out: FsPath, progress=None) -> FlightLog:
+                         out: FsPath, progress=None, log: FlightLog | None = None) -> FlightLog:
     """Connect to ``n_vehicles`` over ``urls`` (one socket each; a listening one may carry several),
     fly, and record every packet to ``out/flight.tlog``."""
     with TlogWriter(out / "flight.tlog") as tlog:
         async with AsyncExitStack() as stack:
             socks = [await stack.enter_async_context(MavlinkSocket(u, tlog=tlog)) for u in urls]
-            return await fly_on_sockets(socks, n_vehicles, plan, origin, opts, progress)
+            return await fly_on_sockets(socks, n_vehicles, plan, origin, opts, progress, log)
 
 
 def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, progress=None,
@@ -254,14 +255,24 @@ def report_flight(out: FsPath, log: FlightLog, plan: FormationPlan, opts: Flight
     return summary, lines
 
 
-def run_fly(urls: list[str], out: FsPath, case: str = "case2", goal_ijk=PAPER_GOAL_IJK, origin: GeoPoint = DEFAULT_ORIGIN,
-            opts: FlightOptions = FlightOptions(), progress=None) -> tuple[FlightSummary, list[str]]:
-    """``fm2gcs fly``: plan ``case`` with the grid's corner at ``origin``, fly it on the vehicles heard
-    on ``urls``, write the run folder."""
+def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, params: FormationParams,
+            origin: GeoPoint = DEFAULT_ORIGIN, opts: FlightOptions = FlightOptions(),
+            progress=None) -> tuple[FlightSummary, list[str]]:
+    """``fm2gcs fly``: plan the formation over ``grid`` with its corner at ``origin``, fly it on the
+    vehicles heard on ``urls`` (as many as the shape has), write the run folder."""
+    say = progress or (lambda m: None)
     out = FsPath(out)
     out.mkdir(parents=True, exist_ok=True)
-    plan = plan_case(case, goal_ijk)
+    say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
+    plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)
+    say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, "
+        f"in {plan.total_seconds:.1f} s")
     write_plan_files(out, plan, origin)
     opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
-    log = asyncio.run(fly_and_record(urls, len(plan.vehicle_names), plan, origin, opts, out, progress))
+    log = FlightLog(plan.vehicle_names)
+    try:
+        asyncio.run(fly_and_record(urls, len(plan.vehicle_names), plan, origin, opts, out, progress, log))
+    except KeyboardInterrupt:
+        # asyncio.run cancelled the flight, which held and landed everyone first: report what was flown
+        log.aborted = log.aborted or CANCELLED
     return report_flight(out, log, plan, opts)

@@ -25,6 +25,7 @@ from planner.formation import FormationPlan
 from planner.trajectory import Trajectory
 
 TAKEOFF_ALT_M = 10.0
+CANCELLED = "cancelled (Ctrl-C)"
 TRANSFER_SPEED_MPS = 5.0
 TRANSFER_CLIMB_MPS = 2.5
 
@@ -78,24 +79,78 @@ class FlightLog:
                 np.array(self.in_formation))
 
 
-def transfer_duration_s(start_ned: np.ndarray, end_ned: np.ndarray, speed_mps: float = TRANSFER_SPEED_MPS,
-                        climb_mps: float = TRANSFER_CLIMB_MPS) -> float:
-    """Time a smoothstep transfer needs within the speed and climb limits (its peak is 1.5x the mean)."""
-    d = end_ned - start_ned
-    return max(np.linalg.norm(d[:2]) / speed_mps, abs(d[2]) / climb_mps, 1.0) * 1.5
+#: Transfer legs: (top speed m/s, acceleration m/s²) across, up and down (PX4's MPC_Z_VEL_MAX_UP 3 and
+#: MPC_Z_VEL_MAX_DN 1.5 m/s, with margin).
+TRANSFER_ACROSS = (TRANSFER_SPEED_MPS, 1.0)
+TRANSFER_UP = (TRANSFER_CLIMB_MPS, 0.5)
+TRANSFER_DOWN = (1.2, 0.5)
 
 
-def transfer_trajectory(start_ned: np.ndarray, end_ned: np.ndarray, speed_mps: float = TRANSFER_SPEED_MPS,
-                        climb_mps: float = TRANSFER_CLIMB_MPS, duration_s: float | None = None) -> NedTrajectory:
-    """Straight from ``start`` to ``end`` (NED) within the speed and climb limits, smoothstep in time;
-    stretched to ``duration_s`` when given (so every vehicle arrives together)."""
-    d = end_ned - start_ned
-    dur = max(transfer_duration_s(start_ned, end_ned, speed_mps, climb_mps), duration_s or 0.0)
-    t = np.linspace(0.0, dur, max(2, int(dur * 10) + 1))
-    u = t / dur
-    s = 3 * u**2 - 2 * u**3
-    ds = (6 * u - 6 * u**2) / dur
-    return NedTrajectory(t, start_ned[None, :] + s[:, None] * d[None, :], ds[:, None] * d[None, :])
+def transfer_legs_ned(start_ned: np.ndarray, end_ned: np.ndarray) -> list[np.ndarray]:
+    """Corners of a transfer that never cuts through the ground between two points: climb first
+    when the end is higher, then across; across first when it is lower, then down. ``(3,)`` NED
+    points, ``start`` first and ``end`` last."""
+    s, e = np.asarray(start_ned, float), np.asarray(end_ned, float)
+    mid = np.array([s[0], s[1], e[2]]) if e[2] < s[2] else np.array([e[0], e[1], s[2]])
+    pts = [s, mid, e]
+    return [p for k, p in enumerate(pts) if k == 0 or np.linalg.norm(p - pts[k - 1]) > 0.5 or k == 2]
+
+
+def _leg_limits(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    d = b - a
+    if np.linalg.norm(d[:2]) >= abs(d[2]):
+        return TRANSFER_ACROSS
+    return TRANSFER_UP if d[2] < 0 else TRANSFER_DOWN
+
+
+def _trapezoid_min_s(length_m: float, vmax: float, amax: float) -> float:
+    if length_m <= vmax * vmax / amax:
+        return 2.0 * np.sqrt(length_m / amax)
+    return length_m / vmax + vmax / amax
+
+
+def _trapezoid(t: np.ndarray, length_m: float, duration_s: float, amax: float) -> tuple[np.ndarray, np.ndarray]:
+    """Distance and speed along a rest-to-rest leg of ``length_m`` taking ``duration_s`` (at least its
+    minimum) with acceleration ``amax``: accelerate, cruise, brake."""
+    if length_m <= 0:
+        return np.zeros_like(t), np.zeros_like(t)
+    a, T = amax, duration_s
+    disc = max(a * a * T * T - 4.0 * a * length_m, 0.0)
+    v = (a * T - np.sqrt(disc)) / 2.0  # the cruise speed that makes the leg last T
+    ta = v / a
+    s = np.where(t < ta, 0.5 * a * t * t,
+                 np.where(t < T - ta, 0.5 * a * ta * ta + v * (t - ta), length_m - 0.5 * a * (T - t) ** 2))
+    ds = np.where(t < ta, a * t, np.where(t < T - ta, v, a * (T - t)))
+    return np.clip(s, 0.0, length_m), np.clip(ds, 0.0, None)
+
+
+def transfer_duration_s(start_ned: np.ndarray, end_ned: np.ndarray) -> float:
+    """Least time of the transfer of :func:`transfer_legs_ned`, each leg within its speed and acceleration."""
+    pts = transfer_legs_ned(start_ned, end_ned)
+    return max(1.0, sum(_trapezoid_min_s(float(np.linalg.norm(b - a)), *_leg_limits(a, b)) for a, b in zip(pts, pts[1:])))
+
+
+def transfer_trajectory(start_ned: np.ndarray, end_ned: np.ndarray, duration_s: float | None = None) -> NedTrajectory:
+    """From ``start`` to ``end`` (NED) along :func:`transfer_legs_ned`, each leg rest to rest within its
+    limits; stretched to ``duration_s`` when given (so every vehicle arrives together)."""
+    pts = transfer_legs_ned(start_ned, end_ned)
+    legs = list(zip(pts, pts[1:]))
+    mins = [_trapezoid_min_s(float(np.linalg.norm(b - a)), *_leg_limits(a, b)) for a, b in legs]
+    total_min = max(sum(mins), 1e-9)
+    total = max(transfer_duration_s(start_ned, end_ned), duration_s or 0.0)
+    t_all, p_all, v_all, t0 = [], [], [], 0.0
+    for (a, b), m in zip(legs, mins):
+        dur = total * m / total_min if total_min > 1e-6 else total / len(legs)
+        tl = np.linspace(0.0, dur, max(2, int(dur * 10) + 1))
+        length = float(np.linalg.norm(b - a))
+        s, ds = _trapezoid(tl, length, dur, _leg_limits(a, b)[1])
+        u = (b - a) / length if length > 0 else np.zeros(3)
+        keep = slice(1 if t_all else 0, None)  # joins share a point
+        t_all.append(t0 + tl[keep])
+        p_all.append(a[None, :] + s[keep, None] * u[None, :])
+        v_all.append(ds[keep, None] * u[None, :])
+        t0 += dur
+    return NedTrajectory(np.concatenate(t_all), np.vstack(p_all), np.vstack(v_all))
 
 
 def _chain(a: NedTrajectory, b: NedTrajectory) -> NedTrajectory:
@@ -160,16 +215,17 @@ def _check(links, flown: np.ndarray, planned: np.ndarray, opts: FlightOptions, i
 
 
 async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_frame: EnuFrame,
-                        opts: FlightOptions = FlightOptions(), progress=None) -> FlightLog:
+                        opts: FlightOptions = FlightOptions(), progress=None, log: FlightLog | None = None) -> FlightLog:
     """Fly ``plan`` with ``links[k]`` flying the plan's vehicle ``k``; returns what was flown.
 
     Every vehicle must be on the ground, ready, with its own home. Ends with every vehicle landed
-    and disarmed (or, after an abort, held then landed or returned).
+    and disarmed (or, after an abort, held then landed or returned). A cancel (Ctrl-C) does the
+    same, then propagates; pass your own ``log`` to keep what was flown up to then.
     """
     if len(links) != len(plan.trajectories):
         raise GcsError(f"the plan has {len(plan.trajectories)} vehicles but {len(links)} are connected")
     say = progress or (lambda m: None)
-    log = FlightLog(plan.vehicle_names)
+    log = log if log is not None else FlightLog(plan.vehicle_names)
     flying = False
     try:
         await asyncio.gather(*(commands.wait_ready(l, 30.0) for l in links))
@@ -188,7 +244,7 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
         say("landing at the goal")
         await _safe_end(links, AbortAction.LAND, log, opts.landing_timeout_s, hold_first=False)
     except (Exception, asyncio.CancelledError) as e:
-        log.aborted = "cancelled" if isinstance(e, asyncio.CancelledError) else str(e)
+        log.aborted = CANCELLED if isinstance(e, asyncio.CancelledError) else str(e)
         say(f"ABORT: {log.aborted}: holding, then {opts.abort_action.value}")
         if flying:
             await asyncio.shield(_safe_end(links, opts.abort_action, log, opts.landing_timeout_s, hold_first=True))
@@ -241,32 +297,98 @@ async def _fly_offboard(links, frames, trajs_ned, plan, grid_frame, opts, log, s
         await asyncio.sleep(1.0 / opts.time_scale)
 
 
+def _waypoint_indices(traj: Trajectory, max_points: int) -> np.ndarray:
+    return np.linspace(0, len(traj.t_s) - 1, min(len(traj.t_s), max_points)).astype(int)
+
+
 def geodetic_waypoints(traj: Trajectory, grid_frame: EnuFrame, max_points: int = 60) -> list[GeoPoint]:
-    """Up to ``max_points`` samples of a planner trajectory, evenly spread, as geodetic points (AMSL)."""
-    idx = np.linspace(0, len(traj.t_s) - 1, min(len(traj.t_s), max_points)).astype(int)
+    """Up to ``max_points`` samples of a planner trajectory, evenly spread in time, as geodetic points (AMSL)."""
+    idx = _waypoint_indices(traj, max_points)
     return [GeoPoint(float(a), float(b), float(c)) for a, b, c in grid_frame.to_geodetic(traj.position_enu_m[idx])]
+
+
+def leg_speeds_mps(traj: Trajectory, max_points: int = 60, least_mps: float = 0.5) -> list[float]:
+    """Ground speed of each leg between :func:`geodetic_waypoints` so that it takes the plan's time
+    (at least ``least_mps``: PX4 ignores a speed of zero)."""
+    idx = _waypoint_indices(traj, max_points)
+    p, t = traj.position_enu_m[idx], traj.t_s[idx]
+    h = np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)
+    return [float(max(least_mps, v)) for v in h / np.maximum(np.diff(t), 1e-6)]
+
+
+def formation_mission(traj: Trajectory, grid_frame: EnuFrame, max_points: int = 60) -> list:
+    """A vehicle's part of the formation as a PX4 mission: its waypoints, each leg at the speed that
+    keeps the plan's timing, then land at the goal."""
+    from gcs import mission
+
+    return mission.waypoint_mission(geodetic_waypoints(traj, grid_frame, max_points), land=True,
+                                    acceptance_radius_m=5.0, leg_speeds_mps=leg_speeds_mps(traj, max_points))
+
+
+def nearest_on_path(points_enu: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The point of the polyline ``points_enu`` ``(N, 3)`` nearest to ``p`` ``(3,)``."""
+    a, b = points_enu[:-1], points_enu[1:]
+    d = b - a
+    L2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+    u = np.clip(np.einsum("ij,ij->i", p[None, :] - a, d) / L2, 0.0, 1.0)
+    q = a + u[:, None] * d
+    return q[int(np.argmin(np.linalg.norm(q - p[None, :], axis=1)))]
+
+
+async def _reposition_all(links, frames, targets_ned: list[np.ndarray], opts: FlightOptions, grid_frame: EnuFrame,
+                          what: str) -> None:
+    """DO_REPOSITION every vehicle to its target (its own NED), wait until each is within 3 m."""
+    for r in await asyncio.gather(*(commands.reposition(l, GeoPoint(*(float(v) for v in f.to_geodetic(tg))))
+                                    for l, f, tg in zip(links, frames, targets_ned)), return_exceptions=True):
+        if isinstance(r, Exception):
+            raise _Abort(f"{what}: {r}")
+    far = max(float(np.linalg.norm(np.asarray(l.telemetry.local_ned_m) - tg)) for l, tg in zip(links, targets_ned))
+    budget = far / 1.0 / opts.time_scale + 60.0  # at least 1 m/s, and a minute to settle
+    end = time.monotonic() + budget
+    while True:
+        for l in links:
+            if not l.connected:
+                raise _Abort(f"link to vehicle {l.system_id} lost")
+        gaps = [float(np.linalg.norm(np.asarray(l.telemetry.local_ned_m) - tg)) for l, tg in zip(links, targets_ned)]
+        if max(gaps) <= 3.0:
+            return
+        if time.monotonic() > end:
+            worst = int(np.argmax(gaps))
+            raise _Abort(f"{what}: vehicle {links[worst].system_id} still {gaps[worst]:.0f} m away after "
+                         f"{budget:.0f} s")
+        await asyncio.sleep(0.2)
 
 
 async def _fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
     from gcs import mission
 
     for l, tr in zip(links, plan.trajectories):
-        pts = geodetic_waypoints(tr, grid_frame)
-        await mission.upload_verified(l, mission.waypoint_mission(pts, land=True, acceptance_radius_m=5.0))
-    say("missions uploaded and verified; starting all together")
+        await mission.upload_verified(l, formation_mission(tr, grid_frame))
+    say("missions uploaded and verified; flying every vehicle to its start (climb first)")
+    starts = [trajectory_to_vehicle_ned(tr, grid_frame, f).position_ned_m[0] for tr, f in zip(plan.trajectories, frames)]
+    here = [np.asarray(l.telemetry.local_ned_m, dtype=float) for l in links]
+    legs = [transfer_legs_ned(h, s)[1:] for h, s in zip(here, starts)]
+    for k in range(max(len(x) for x in legs)):
+        await _reposition_all(links, frames, [x[min(k, len(x) - 1)] for x in legs], opts, grid_frame,
+                              "going to the start")
+    say("every vehicle at its start; starting the missions together")
     await asyncio.gather(*(commands.set_mode(l, FlightMode.MISSION) for l in links))
+    paths = [tr.position_enu_m for tr in plan.trajectories]
     t0 = time.monotonic()
     while not all(l.telemetry.landed_state is LandedState.ON_GROUND for l in links):
-        await asyncio.sleep(0.5)
+        await asyncio.sleep(0.5 / max(1.0, opts.time_scale ** 0.5))
         flown = [_enu_of(l, grid_frame, fr) for l, fr in zip(links, frames)]
         if any(f is None for f in flown):
             continue
         flown = np.array(flown)
+        # in formation from the start until the first vehicle lands: compared with its own path
+        in_form = all(l.telemetry.mode is FlightMode.MISSION for l in links)
+        planned = np.array([nearest_on_path(p, f) for p, f in zip(paths, flown)])
         log.t_s.append((time.monotonic() - t0) * opts.time_scale)
         log.flown_enu_m.append(flown)
-        log.planned_enu_m.append(flown)  # missions have no timing to compare against
-        log.in_formation.append(False)
-        why = _check(links, flown, flown, opts, False, offboard=False)
+        log.planned_enu_m.append(planned)
+        log.in_formation.append(in_form)
+        why = _check(links, flown, planned, opts, in_form, offboard=False)
         if why is not None:
             raise _Abort(why)
         if (time.monotonic() - t0) * opts.time_scale > plan.trajectories[0].duration_s * 4 + 600:

@@ -74,11 +74,17 @@ def build_item_message(link: VehicleLink, seq: int, item: MissionItem, mission_t
 
 
 def waypoint_mission(points: Sequence[GeoPoint], *, takeoff_alt_rel_m: float | None = None, land: bool = True,
-                     acceptance_radius_m: float = 2.0, speed_mps: float | None = None) -> list[MissionItem]:
+                     acceptance_radius_m: float = 2.0, speed_mps: float | None = None,
+                     leg_speeds_mps: Sequence[float] | None = None) -> list[MissionItem]:
     """A mission through geodetic waypoints (altitudes AMSL): optional takeoff first, optional land at the last.
 
-    Waypoints use frame GLOBAL (AMSL), so the plan's altitudes need no home.
+    Waypoints use frame GLOBAL (AMSL), so the plan's altitudes need no home. ``speed_mps`` sets one
+    ground speed for the whole mission; ``leg_speeds_mps[k]`` (one per leg, ``len(points) - 1``)
+    puts a DO_CHANGE_SPEED before waypoint ``k + 1``, as MAVSDK does for per-item speeds, so that
+    each leg takes the time the plan gives it.
     """
+    if leg_speeds_mps is not None and len(leg_speeds_mps) != max(0, len(points) - 1):
+        raise GcsError(f"{len(points)} waypoints need {max(0, len(points) - 1)} leg speeds, got {len(leg_speeds_mps)}")
     if not points:
         raise GcsError("a mission needs at least one waypoint")
     items: list[MissionItem] = []
@@ -88,7 +94,10 @@ def waypoint_mission(points: Sequence[GeoPoint], *, takeoff_alt_rel_m: float | N
                                  deg_to_e7(first.lat_deg), deg_to_e7(first.lon_deg), float(takeoff_alt_rel_m)))
     if speed_mps is not None:
         items.append(MissionItem(M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_FRAME_MISSION, (1.0, float(speed_mps), -1.0, 0.0)))
-    for p in points:
+    for k, p in enumerate(points):
+        if leg_speeds_mps is not None and k > 0:
+            items.append(MissionItem(M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_FRAME_MISSION,
+                                     (1.0, float(leg_speeds_mps[k - 1]), -1.0, 0.0)))
         items.append(MissionItem(M.MAV_CMD_NAV_WAYPOINT, M.MAV_FRAME_GLOBAL, (0.0, acceptance_radius_m, 0.0, math.nan),
                                  deg_to_e7(p.lat_deg), deg_to_e7(p.lon_deg), float(p.alt_amsl_m)))
     if land:

@@ -55,6 +55,8 @@ class VehicleTelemetry:
     ekf_origin: GeoPoint | None = None
     gps_fix: int | None = None
     gps_satellites: int | None = None
+    mission_seq: int | None = None        # MISSION_CURRENT: the item flown now
+    mission_total: int | None = None
     statustexts: list[tuple[float, int, str]] = field(default_factory=list)
     mode_changes: list[ModeChange] = field(default_factory=list)
     messages: int = 0
@@ -80,7 +82,10 @@ class VehicleTelemetry:
         """Fold one message from this vehicle into the state."""
         self.messages += 1
         kind = msg.get_type()
-        if kind == "HEARTBEAT":
+        if kind == "MISSION_CURRENT":
+            self.mission_seq = int(msg.seq)
+            self.mission_total = int(getattr(msg, "total", 0)) or None
+        elif kind == "HEARTBEAT":
             if not is_vehicle_heartbeat(msg):
                 return
             armed = is_armed(msg.base_mode)

@@ -80,7 +80,7 @@ def triangle(d1_cells: float, d2_cells: float, followers: int = 2) -> Shape:
 def polygon(n_sides: int, radius_cells: float) -> Shape:
     """A regular n-gon of radius ``r`` with the leader at the first vertex: ``n - 1`` followers."""
     if int(n_sides) != n_sides or n_sides < 3:
-        raise PlanningError(f"a polygon needs at least 3 sides, got {n_sides}")
+        raise PlanningError(f"a polygon needs a whole number of at least 3 sides, got {n_sides}")
     if not radius_cells > 0:
         raise PlanningError(f"polygon radius must be > 0, got {radius_cells}")
     k = np.arange(1, int(n_sides))

@@ -85,6 +85,7 @@ class Autopilot:
         self.mission_id = 0
         self.mission_seq = 0
         self.mission_finished = False
+        self.mission_speed_mps: float | None = None  # set by DO_CHANGE_SPEED items; None: MPC_XY_CRUISE
         self.reached: list[int] = []  # MISSION_ITEM_REACHED to send
         self.setpoint: OffboardSetpoint | None = None
         self._hold_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -136,6 +137,8 @@ class Autopilot:
             self._rtl_phase = 0
         if mode is FlightMode.MISSION and self.mission_finished:
             self.mission_seq, self.mission_finished = 0, False
+        if mode is not self.mode:
+            self.mission_speed_mps = None  # a speed change lasts until the mode changes (MAVLink's DO_CHANGE_SPEED)
         self.mode = mode
         if user:
             self.user_mode = mode
@@ -326,10 +329,7 @@ class Autopilot:
         if m is FlightMode.TAKEOFF:
             return MotionTarget(position_ned_m=self._hold_ned, max_up_mps=self.param("MPC_TKO_SPEED"))
         if m is FlightMode.LAND:
-            # aim a metre below the ground under it: the step stops at contact, wherever the ground is
-            return MotionTarget(position_ned_m=(self.kin.n_m, self.kin.e_m, self.ground_down_m() + 1.0),
-                                velocity_ned_mps=(0.0, 0.0, self.param("MPC_LAND_SPEED")),
-                                max_down_mps=self.param("MPC_LAND_SPEED"))
+            return self._descent_target(self.kin.n_m, self.kin.e_m)
         if m is FlightMode.RETURN:
             return self._rtl_target()
         if m is FlightMode.OFFBOARD and self.setpoint is not None:
@@ -351,9 +351,25 @@ class Autopilot:
             if horiz < 0.5:
                 self._rtl_phase = 2
             return MotionTarget(position_ned_m=(0.0, 0.0, min(self.kin.d_m, rtl_down)), max_h_speed_mps=cruise)
-        return MotionTarget(position_ned_m=(0.0, 0.0, self.ground_down_m() + 1.0),
-                            velocity_ned_mps=(0.0, 0.0, self.param("MPC_LAND_SPEED")),
-                            max_down_mps=self.param("MPC_LAND_SPEED"))
+        return self._descent_target(0.0, 0.0)
+
+    def land_speed_mps(self) -> float:
+        """PX4's landing descent: MPC_Z_V_AUTO_DN above MPC_LAND_ALT1 over the ground, MPC_LAND_SPEED
+        below MPC_LAND_ALT2, blended between (FlightTaskAuto's landing speed)."""
+        h = self.ground_down_m() - self.kin.d_m
+        fast, slow = self.param("MPC_Z_V_AUTO_DN"), self.param("MPC_LAND_SPEED")
+        alt1, alt2 = self.param("MPC_LAND_ALT1"), self.param("MPC_LAND_ALT2")
+        if h <= alt2:
+            return slow
+        if h >= alt1:
+            return fast
+        return slow + (fast - slow) * (h - alt2) / (alt1 - alt2)
+
+    def _descent_target(self, n_m: float, e_m: float) -> MotionTarget:
+        # aim a metre below the ground under it: the step stops at contact, wherever the ground is
+        v = self.land_speed_mps()
+        return MotionTarget(position_ned_m=(n_m, e_m, self.ground_down_m() + 1.0), velocity_ned_mps=(0.0, 0.0, v),
+                            max_down_mps=v)
 
     def _item_ned(self, it: MissionItem) -> tuple[float, float, float]:
         if it.x == 0 and it.y == 0:
@@ -369,6 +385,16 @@ class Autopilot:
         if self.mission_finished or self.mission_seq >= len(items):
             return MotionTarget(position_ned_m=self._hold_ned)
         it = items[self.mission_seq]
+        while it.command == M.MAV_CMD_DO_CHANGE_SPEED:
+            # a DO item acts at once and the mission goes on: ground speed p2 (-1: back to cruise)
+            self.mission_speed_mps = float(it.params[1]) if it.params[1] > 0 else None
+            if self.mission_seq + 1 >= len(items):
+                self._advance_mission()
+                return MotionTarget(position_ned_m=self._hold_ned)
+            self.mission_seq += 1
+            it = items[self.mission_seq]
+        if self.mission_speed_mps is not None:
+            cruise = self.mission_speed_mps
         if it.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             self._advance_mission()
             self._set_mode(FlightMode.RETURN)

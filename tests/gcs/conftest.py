@@ -1,5 +1,10 @@
 """A simulator whose vehicles all send their GCS link to one port the test's MavlinkSocket listens on."""
 
+import os
+import subprocess
+import sys
+import time
+
 import pytest
 
 from gcs import commands
@@ -22,3 +27,15 @@ async def gcs_and_sim():
         link = await sock.vehicle(1, timeout_s=5.0)
         await commands.wait_ready(link, 5.0)
         yield sock, sim, link
+
+
+def sim_process(*args: str) -> subprocess.Popen:
+    """``fm2gcs sim ARGS`` in its own process, returned once it says it is running (20 s at most)."""
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "sim", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ})
+    end = time.monotonic() + 20
+    while time.monotonic() < end:
+        if "running" in proc.stdout.readline():
+            return proc
+    proc.kill()
+    pytest.fail("simulator did not start")

@@ -1,15 +1,14 @@
 """``fm2gcs status`` and ``fm2gcs mission`` as a user runs them: separate processes, real UDP."""
 
 import json
-import os
 import subprocess
 import sys
-import time
 
 import pytest
 
 from gcs.qgc_plan import load_plan
 from tests.gcs.test_mission import QGC_PLAN
+from tests.gcs.conftest import sim_process
 from tests.sim.conftest import free_udp_port
 
 
@@ -18,27 +17,17 @@ def _fm2gcs(*args, timeout=60):
 
 
 @pytest.fixture
-def sim_process():
+def sim_one():
     ports = [free_udp_port() for _ in range(4)]
-    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "sim", "--vehicles", "1", "--preflight-s", "0.3",
-                             "--gcs-port-base", str(ports[0]), "--gcs-remote", str(ports[1]),
-                             "--api-port-base", str(ports[2]), "--api-remote-base", str(ports[3])],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ})
-    end = time.monotonic() + 20
-    while time.monotonic() < end:
-        line = proc.stdout.readline()
-        if "running" in line:
-            break
-    else:
-        proc.kill()
-        pytest.fail("simulator did not start")
+    proc = sim_process("--vehicles", "1", "--preflight-s", "0.3", "--gcs-port-base", str(ports[0]),
+                       "--gcs-remote", str(ports[1]), "--api-port-base", str(ports[2]), "--api-remote-base", str(ports[3]))
     yield f"udpout://127.0.0.1:{ports[0]}"
     proc.terminate()
     proc.wait(timeout=10)
 
 
-def test_status_shows_one_screen(sim_process):
-    out = _fm2gcs("status", sim_process, "--duration", "1.0")
+def test_status_shows_one_screen(sim_one):
+    out = _fm2gcs("status", sim_one, "--duration", "1.0")
     assert out.returncode == 0, out.stderr
     text = out.stdout
     assert "vehicle 1 on udpout://127.0.0.1" in text and "LINK OK" in text
@@ -46,14 +35,14 @@ def test_status_shows_one_screen(sim_process):
     assert "m AMSL" in text and "GPS fix 3" in text and "home 47.39774" in text
 
 
-def test_mission_upload_and_download_plan_files(sim_process, tmp_path):
+def test_mission_upload_and_download_plan_files(sim_one, tmp_path):
     src = tmp_path / "in.plan"
     src.write_text(json.dumps(QGC_PLAN))
-    up = _fm2gcs("mission", "upload", str(src), "--to", sim_process)
+    up = _fm2gcs("mission", "upload", str(src), "--to", sim_one)
     assert up.returncode == 0, up.stderr
     assert "mission: 3 items uploaded and verified" in up.stdout and "fence: 5 items" in up.stdout
     dst = tmp_path / "out.plan"
-    down = _fm2gcs("mission", "download", str(dst), "--from", sim_process)
+    down = _fm2gcs("mission", "download", str(dst), "--from", sim_one)
     assert down.returncode == 0, down.stderr
     a, b = load_plan(src), load_plan(dst)
     for x, y in zip(a.mission + a.fence + a.rally, b.mission + b.fence + b.rally):

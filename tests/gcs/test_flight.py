@@ -45,7 +45,9 @@ def test_demo_writes_the_run_folder(demo_run):
     assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG", "COMMAND_ACK"} <= kinds
 
 
-@pytest.mark.parametrize("fault, why", [("cut", "link to vehicle 3 lost"), ("hold", "vehicle 2 left offboard")])
+@pytest.mark.parametrize("fault, why", [("cut", "link to vehicle 3 lost"), ("hold", "vehicle 2 left offboard"),
+                                        ("separation", "apart (safe distance 1000 m)"),
+                                        ("tracking", "off its trajectory (bound 0.2 m)")])
 async def test_a_fault_holds_and_lands_everyone(fault, why):
     plan = plan_case("case2", SHORT_GOAL)
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
@@ -53,7 +55,9 @@ async def test_a_fault_holds_and_lands_everyone(fault, why):
     cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=10.0, preflight_s=0.5)
     async with Simulator(cfg) as sim, MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
         links = await sock.wait_vehicles(3, timeout_s=10)
-        opts = FlightOptions(time_scale=10.0, rate_hz=40.0, safe_distance_m=30.0)
+        # the watch's own bounds, set so that the real flight crosses them once in formation
+        bounds = {"separation": dict(safe_distance_m=1000.0), "tracking": dict(max_tracking_error_m=0.2)}
+        opts = FlightOptions(time_scale=10.0, rate_hz=40.0, **{"safe_distance_m": 30.0, **bounds.get(fault, {})})
         task = asyncio.create_task(fly_formation(links, plan, EnuFrame(DEFAULT_ORIGIN), opts))
         await links[0].wait_until(lambda t: t.mode is not None and t.mode.name == "OFFBOARD", 30.0, "offboard")
         await asyncio.sleep(2.0)
@@ -61,9 +65,45 @@ async def test_a_fault_holds_and_lands_everyone(fault, why):
             sim.set_faults(2, "gcs", cut=True)  # vehicle 3 goes silent
             await asyncio.sleep(3.5)
             sim.set_faults(2, "gcs", cut=False)
-        else:
+        elif fault == "hold":
             sim.vehicles[1].ap._set_mode(FlightMode.HOLD, user=True)  # as a pilot's switch would
         log = await asyncio.wait_for(task, 120)
-    assert log.aborted is not None and why in log.aborted
+    assert log.aborted is not None and why in log.aborted, log.aborted
+    if fault in bounds:
+        assert log.in_formation[-1]  # tripped by the formation's flight, not before
     assert all(log.landed_disarmed)
     assert not any(v.ap.armed for v in sim.vehicles)
+
+
+def test_transfer_climbs_first_and_never_below_both_ends():
+    import numpy as np
+
+    from gcs.flight import TRANSFER_CLIMB_MPS, transfer_legs_ned, transfer_trajectory
+
+    low, high = np.array([0.0, 0.0, -10.0]), np.array([400.0, -300.0, -260.0])
+    assert np.allclose(transfer_legs_ned(low, high)[1], [0, 0, -260])   # up, then across
+    assert np.allclose(transfer_legs_ned(high, low)[1], [0, 0, -260])   # across, then down
+    tr = transfer_trajectory(low, high, duration_s=400.0)
+    assert np.isclose(tr.t_s[-1], 400.0) and np.allclose(tr.position_ned_m[-1], high)
+    assert tr.position_ned_m[:, 2].max() <= -10.0 + 1e-9  # never lower than where it started
+    gone = np.linalg.norm(tr.position_ned_m[:, :2], axis=1) > 1.0
+    assert np.all(tr.position_ned_m[gone, 2] <= -259.9)  # moves across only at the start's height
+    assert np.abs(tr.velocity_ned_mps[:, 2]).max() <= TRANSFER_CLIMB_MPS + 1e-9
+
+
+def test_mission_legs_keep_the_plans_timing():
+    import numpy as np
+
+    from gcs.flight import formation_mission, leg_speeds_mps, nearest_on_path
+    from gcs.px4 import MAVLINK as M
+
+    plan = plan_case("case2", SHORT_GOAL)
+    tr = plan.trajectories[1]
+    items = formation_mission(tr, EnuFrame(DEFAULT_ORIGIN), max_points=20)
+    speeds = [it.params[1] for it in items if it.command == M.MAV_CMD_DO_CHANGE_SPEED]
+    assert len(speeds) == 19 and speeds == leg_speeds_mps(tr, 20)
+    assert [it.command for it in items][-1] == M.MAV_CMD_NAV_LAND
+    assert 0.5 <= min(speeds) and max(speeds) <= 8.0 * 1.05  # within the vehicles' speed
+    path = np.array([[0.0, 0, 0], [10, 0, 0], [10, 10, 0]])
+    assert np.allclose(nearest_on_path(path, np.array([4.0, 3.0, 1.0])), [4, 0, 0])
+    assert np.allclose(nearest_on_path(path, np.array([12.0, 7.0, 0.0])), [10, 7, 0])

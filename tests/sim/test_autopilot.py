@@ -1,0 +1,62 @@
+"""The simulated autopilot without sockets: mission speeds (DO_CHANGE_SPEED) and PX4's landing descent."""
+
+import math
+
+from gcs.geo import GeoPoint, NedFrame
+from gcs.mission import waypoint_mission
+from gcs.px4 import MAVLINK as M
+from gcs.px4 import FlightMode
+from sim.autopilot import Autopilot
+
+HOME = GeoPoint(47.38, 8.52, 100.0)
+DT = 0.05
+
+
+def _airborne(alt_rel_m: float) -> tuple[Autopilot, float]:
+    ap = Autopilot(1, HOME, 0.0, preflight_s=0.0)
+    now = 0.1
+    assert ap.command(M.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0, 0, 0, 0, 0, 0), now) == [0]
+    ap.command(M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan, HOME.alt_amsl_m + alt_rel_m), now)
+    while -ap.kin.d_m < alt_rel_m - 0.3:
+        now += DT
+        ap.tick(now, DT)
+        assert now < 600
+    return ap, now
+
+
+def _fly_mission(speeds):
+    ap, now = _airborne(20.0)
+    frame = NedFrame(HOME)
+    pts = [GeoPoint(*frame.to_geodetic((n, 0.0, -20.0))) for n in (0.0, 100.0, 200.0)]
+    ap.missions[M.MAV_MISSION_TYPE_MISSION] = waypoint_mission(pts, land=False, leg_speeds_mps=speeds)
+    ap.command(M.MAV_CMD_MISSION_START, (0, 0, 0, 0, 0, 0, 0), now)
+    top = {1: 0.0, 2: 0.0}
+    while not ap.mission_finished:
+        now += DT
+        ap.tick(now, DT)
+        leg = 1 if ap.kin.n_m < 100.0 else 2
+        if 10 < ap.kin.n_m % 100 < 90:  # the middle of each leg
+            top[leg] = max(top[leg], math.hypot(ap.kin.vn_mps, ap.kin.ve_mps))
+        assert now < 900
+    return top
+
+
+def test_do_change_speed_sets_each_legs_speed():
+    top = _fly_mission([2.0, 4.0])
+    assert abs(top[1] - 2.0) < 0.1 and abs(top[2] - 4.0) < 0.1
+    plain = _fly_mission(None)
+    assert abs(plain[1] - 5.0) < 0.1  # MPC_XY_CRUISE without a speed change
+
+
+def test_land_descends_fast_high_and_slowly_near_the_ground():
+    ap, now = _airborne(60.0)
+    ap.command(M.MAV_CMD_NAV_LAND, (0, 0, 0, math.nan, math.nan, math.nan, math.nan), now)
+    rates = {}
+    while ap.mode is FlightMode.LAND and ap.armed and not ap.kin.on_ground:
+        now += DT
+        ap.tick(now, DT)
+        rates.setdefault(round(-ap.kin.d_m), ap.kin.vd_mps)
+        assert now < 600
+    assert abs(rates[40] - ap.param("MPC_Z_V_AUTO_DN")) < 0.05  # above MPC_LAND_ALT1
+    assert abs(rates[3] - ap.param("MPC_LAND_SPEED")) < 0.05    # below MPC_LAND_ALT2
+    assert ap.param("MPC_LAND_SPEED") < rates[7] < ap.param("MPC_Z_V_AUTO_DN")
