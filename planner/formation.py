@@ -158,16 +158,20 @@ class _Unreachable(Exception):
     """A partial goal no way reaches (the caller adds when and which vehicle)."""
 
 
+def _pairwise(points: np.ndarray) -> np.ndarray:
+    """``(n, n)`` distances between the rows of ``points`` ``(n, 3)``."""
+    return np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+
+
 def _check_separation(positions: np.ndarray, names: list[str], cycle: int, t: float, safe: float) -> float:
     n = len(positions)
-    min_sep, pair = np.inf, None
-    for a in range(n):
-        for c in range(a + 1, n):
-            d = float(np.linalg.norm(positions[a] - positions[c]))
-            if d < min_sep:
-                min_sep, pair = d, (a, c)
-    if pair is not None and min_sep < safe:
-        a, c = pair
+    if n < 2:
+        return np.inf
+    d = _pairwise(positions)
+    d[np.tril_indices(n)] = np.inf
+    a, c = np.unravel_index(int(np.argmin(d)), d.shape)
+    min_sep = float(d[a, c])
+    if min_sep < safe:
         raise FormationError(f"cycle {cycle} (t = {t:.0f} s): {names[a]} and {names[c]} only {min_sep:.2f} cells "
                              f"apart at {_fmt(positions[a])} and {_fmt(positions[c])} (safe distance {safe:g} cells)")
     return min_sep
@@ -498,13 +502,10 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
         heading = _turn_towards(heading, heading_ahead_xy(route, s, sh, at, ahead), max_turn)
         cells = np.rint(positions).astype(int)
         # B at each follower's own position, from its W_i (terrain and the other vehicles)
-        b = np.empty(len(fol))
-        for k, i in enumerate(fol):
-            d = maps.terrain_d_m[tuple(cells[i])]
-            others = np.delete(cells, i, axis=0)
-            if len(others):
-                d = min(d, float(np.min(np.linalg.norm(others - cells[i], axis=1))) * cell)
-            b[k] = 2.0 - min(d, params.fm2.saturation_m) / params.fm2.saturation_m
+        near = _pairwise(cells.astype(float))
+        np.fill_diagonal(near, np.inf)
+        d = np.minimum(maps.terrain_d_m[tuple(cells[fol].T)], near[fol].min(axis=1) * cell)
+        b = 2.0 - np.minimum(d, params.fm2.saturation_m) / params.fm2.saturation_m
         taken = [cells[lead]] if lead is not None else []
         goals = np.zeros((n, 3))
         if lead is not None:

@@ -4,11 +4,13 @@ Also the safety watch: a cut link makes the formation hold and land, with nothin
 """
 
 import asyncio
+from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from gcs.demo import DEFAULT_ORIGIN, homes_under_start, plan_case, run_demo
-from gcs.flight import FlightOptions, fly_formation
+from gcs.flight import AbortAction, FlightOptions, fly_formation
 from gcs.geo import EnuFrame
 from gcs.link import MavlinkSocket
 from gcs.px4 import FlightMode
@@ -47,7 +49,8 @@ def test_demo_writes_the_run_folder(demo_run):
 
 @pytest.mark.parametrize("fault, why", [("cut", "link to vehicle 3 lost"), ("hold", "vehicle 2 left offboard"),
                                         ("separation", "apart (safe distance 1000 m)"),
-                                        ("tracking", "off its trajectory (bound 0.2 m)")])
+                                        ("tracking", "off its trajectory (bound 0.2 m)"),
+                                        ("hold-then-return", "vehicle 2 left offboard")])
 async def test_a_fault_holds_and_lands_everyone(fault, why):
     plan = plan_case("case2", SHORT_GOAL)
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
@@ -58,6 +61,8 @@ async def test_a_fault_holds_and_lands_everyone(fault, why):
         # the watch's own bounds, set so that the real flight crosses them once in formation
         bounds = {"separation": dict(safe_distance_m=1000.0), "tracking": dict(max_tracking_error_m=0.2)}
         opts = FlightOptions(time_scale=10.0, rate_hz=40.0, **{"safe_distance_m": 30.0, **bounds.get(fault, {})})
+        if fault == "hold-then-return":
+            opts = replace(opts, abort_action=AbortAction.RETURN)
         task = asyncio.create_task(fly_formation(links, plan, EnuFrame(DEFAULT_ORIGIN), opts))
         await links[0].wait_until(lambda t: t.mode is not None and t.mode.name == "OFFBOARD", 30.0, "offboard")
         await asyncio.sleep(2.0)
@@ -65,7 +70,7 @@ async def test_a_fault_holds_and_lands_everyone(fault, why):
             sim.set_faults(2, "gcs", cut=True)  # vehicle 3 goes silent
             await asyncio.sleep(3.5)
             sim.set_faults(2, "gcs", cut=False)
-        elif fault == "hold":
+        elif fault in ("hold", "hold-then-return"):
             sim.vehicles[1].ap._set_mode(FlightMode.HOLD, user=True)  # as a pilot's switch would
         log = await asyncio.wait_for(task, 120)
     assert log.aborted is not None and why in log.aborted, log.aborted
@@ -73,11 +78,13 @@ async def test_a_fault_holds_and_lands_everyone(fault, why):
         assert log.in_formation[-1]  # tripped by the formation's flight, not before
     assert all(log.landed_disarmed)
     assert not any(v.ap.armed for v in sim.vehicles)
+    if fault == "hold-then-return":  # each flew back to its own home and landed there
+        for link, v in zip(links, sim.vehicles):
+            assert any(c.mode is FlightMode.RETURN for c in link.telemetry.mode_changes)
+            assert np.hypot(v.ap.kin.n_m, v.ap.kin.e_m) < 3.0
 
 
 def test_transfer_climbs_first_and_never_below_both_ends():
-    import numpy as np
-
     from gcs.flight import TRANSFER_CLIMB_MPS, transfer_legs_ned, transfer_trajectory
 
     low, high = np.array([0.0, 0.0, -10.0]), np.array([400.0, -300.0, -260.0])
@@ -92,8 +99,6 @@ def test_transfer_climbs_first_and_never_below_both_ends():
 
 
 def test_mission_legs_keep_the_plans_timing():
-    import numpy as np
-
     from gcs.flight import formation_mission, leg_speeds_mps, nearest_on_path
     from gcs.px4 import MAVLINK as M
 
