@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import numpy as np
+from scipy import ndimage
 
 from planner.eikonal import distance_to_obstacles_m, travel_time
 from planner.errors import PlanningError
@@ -252,6 +253,13 @@ class _Maps:
         self.band = flight_level_mask(grid, params.fm2.flight_level) if params.fm2.flight_level is not None else None
         self.shape = np.array(grid.shape)
         self.saturation_cells = float(params.fm2.saturation_m) / grid.cell_m
+        # columns whose flight level fits under the map's top, and each column's nearest such one
+        self.level_fits = self.level_column = None
+        if params.fm2.flight_level is not None:
+            self.level_fits = terrain.surface + params.fm2.flight_level.level_cells <= grid.shape[2] - 1
+            if self.level_fits.any() and not self.level_fits.all():
+                self.level_column = ndimage.distance_transform_edt(~self.level_fits, return_distances=False,
+                                                                   return_indices=True)
         self.idx = np.indices(grid.shape, dtype=np.float32)
 
     def speed(self, d_m: np.ndarray, occupied: np.ndarray, window) -> np.ndarray:
@@ -463,6 +471,11 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
             x, y = xy[k]
             if params.fm2.flight_level is not None:
                 ci = np.clip(np.rint([x, y]).astype(int), 0, maps.shape[:2] - 1)
+                if maps.level_column is not None and not maps.level_fits[ci[0], ci[1]]:
+                    # terrain + level is above the map's top here: the nearest column where the
+                    # level fits under it (the goal stays at the flight level, the shape gives way)
+                    ci = maps.level_column[:, ci[0], ci[1]]
+                    x, y = float(ci[0]), float(ci[1])
                 z = terrain.surface[ci[0], ci[1]] + params.fm2.flight_level.level_cells
             else:
                 z = leader_pos[2]

@@ -159,3 +159,21 @@ def test_a_block_of_many_followers_stays_apart():
     assert len(fp.vehicle_names) == 10
     assert min(c.min_separation_cells for c in fp.cycles) >= 2.0
     assert min(c.height_above_ground_cells.min() for c in fp.cycles) >= 1.0
+
+
+def test_goals_stay_at_the_flight_level_where_it_fits_under_the_top():
+    # ridges so high that their flight level would be above the map: partial goals that B pushes
+    # onto them move to the nearest column where the level fits, still at the level
+    from planner.fm2 import FlightLevel
+
+    g = _valley(nz=12)
+    level = 4
+    fits = g.surface + level <= g.shape[2] - 1
+    assert (~fits).sum() > 100
+    fp = plan_formation(g, (6, 20, 7), (54, 20, 7), FormationParams(triangle(2, 9), cycle_s=3.0,
+                                                                    fm2=FM2Params(flight_level=FlightLevel(level))))
+    goals = np.array([c.partial_goals for c in fp.cycles])[:, 1:]
+    cells = np.rint(goals).astype(int)
+    assert np.all(fits[cells[..., 0], cells[..., 1]])
+    assert np.all(goals[..., 2] - g.surface[cells[..., 0], cells[..., 1]] == level)
+    assert max(c.b.max() for c in fp.cycles) > 1.3  # B did push them out towards the ridges
