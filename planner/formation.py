@@ -15,7 +15,11 @@ Two engines give the same answer:
 Readings (paper-notes "Formation"): every vehicle is one cell; a partial goal inside terrain, on
 another vehicle or off the map moves to the nearest free cell; without a flight level followers
 fly at the leader's height, with one at the terrain under them plus the level; heights are in
-index space (integers = cell centres).
+index space (integers = cell centres). With a flight level only the leader's ``W`` gets Algorithm
+1's exponents ("the fixed flight level is maintained by the leader ... using p1 and p2 to modify
+the map W"); a follower's level is imposed by its partial goals, so its ``W_i`` is the plain one
+(with the band in it too, a follower left above the level by a terrain drop steeper than it may
+descend turns back to where the band is near, and the formation falls apart).
 """
 
 from __future__ import annotations
@@ -262,9 +266,11 @@ class _Maps:
                                                                    return_indices=True)
         self.idx = np.indices(grid.shape, dtype=np.float32)
 
-    def speed(self, d_m: np.ndarray, occupied: np.ndarray, window) -> np.ndarray:
-        band = self.band[window] if self.band is not None else None
-        return speed_from_distance(d_m, occupied, self.params.fm2, float(self.params.fm2.saturation_m), band)
+    def speed(self, d_m: np.ndarray, occupied: np.ndarray, window, level: bool = True) -> np.ndarray:
+        """``W`` of the window; ``level`` False for a follower, whose height its partial goals set."""
+        fm2 = self.params.fm2 if level else replace(self.params.fm2, flight_level=None)
+        band = self.band[window] if self.band is not None and level else None
+        return speed_from_distance(d_m, occupied, fm2, float(fm2.saturation_m), band)
 
     def nearest_free(self, cell: np.ndarray, taken: np.ndarray, keep_from: np.ndarray, radius: float) -> np.ndarray:
         """``cell`` clamped into the map, then moved to the nearest cell that is free, not ``taken``
@@ -345,7 +351,7 @@ def _keep_out(maps: _Maps, win, near_sq: np.ndarray, start: np.ndarray, radius: 
 
 
 def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, goal: np.ndarray,
-                  engine: Engine, margin: int, keep_out_cells: float = 0.0) -> np.ndarray:
+                  engine: Engine, margin: int, keep_out_cells: float = 0.0, level: bool = True) -> np.ndarray:
     """Gradient descent from ``start`` to ``goal`` (index space) on ``T_me``: ``W_me`` has the other
     vehicles as point obstacles (as the paper), and the march and the descent also keep out of the
     cells closer than ``keep_out_cells`` to them (the safe distance, kept by construction)."""
@@ -373,7 +379,7 @@ def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, go
         else:
             # the distance to terrain and vehicles is the smaller of the two (the authors' minimum)
             d = np.minimum(maps.terrain_d_m[win], np.sqrt(near_sq) * grid.cell_m)
-        w = maps.speed(d, occ, win)
+        w = maps.speed(d, occ, win, level)
         blocked = occ | keep_out
         g_local = tuple(int(v) for v in np.rint(goal).astype(int) - lo)
         if blocked[g_local]:
@@ -533,7 +539,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
                 continue
             try:
                 path = _partial_path(maps, i, cells, positions[i], goals[i], params.engine,
-                                     params.window_margin_cells, params.safe_distance_cells + 1.0)
+                                     params.window_margin_cells, params.safe_distance_cells + 1.0, level=i == lead)
             except _Unreachable as e:
                 raise FormationError(f"cycle {c + 1} (t = {(c + 1) * params.cycle_s:.0f} s): {names[i]} {e} "
                                      f"(terrain and the other vehicles' safe distance close the way)") from None
@@ -567,7 +573,9 @@ def vehicle_speed_map(fp: FormationPlan, cycle_index: int, vehicle: int) -> np.n
     for k, p in enumerate(np.rint(before).astype(int)):
         if k != vehicle:
             extra[tuple(p)] = True
-    return velocity_map(grid.with_obstacles(extra), params.fm2)
+    is_leader = params.shape.has_leader and vehicle == 0
+    fm2 = params.fm2 if is_leader else replace(params.fm2, flight_level=None)
+    return velocity_map(grid.with_obstacles(extra), fm2)
 
 
 def _record(maps: _Maps, params: FormationParams, cycle: int, positions, goals, b, route_goal, heading,

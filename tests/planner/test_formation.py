@@ -177,3 +177,24 @@ def test_goals_stay_at_the_flight_level_where_it_fits_under_the_top():
     assert np.all(fits[cells[..., 0], cells[..., 1]])
     assert np.all(goals[..., 2] - g.surface[cells[..., 0], cells[..., 1]] == level)
     assert max(c.b.max() for c in fp.cycles) > 1.3  # B did push them out towards the ridges
+
+
+def test_only_the_leaders_w_has_the_flight_level():
+    from planner.fm2 import FlightLevel, velocity_map
+    from planner.formation import clearance_grid, vehicle_speed_map
+
+    g = _valley()
+    fm2 = FM2Params(flight_level=FlightLevel(4))
+    fp = plan_formation(g, (6, 20, 7), (54, 20, 7), FormationParams(triangle(2, 4), cycle_s=3.0, fm2=fm2),
+                        only_cycles=2)
+    w_leader, w_follower = vehicle_speed_map(fp, 1, 0), vehicle_speed_map(fp, 1, 1)
+    cg = clearance_grid(g, 1.0)
+    others = np.zeros(g.shape, bool)
+    for p in np.rint(fp.cycles[0].positions[1:]).astype(int):
+        others[tuple(p)] = True
+    assert np.allclose(w_leader, velocity_map(cg.with_obstacles(others), fm2))
+    band_free = FM2Params(flight_level=None)
+    others = np.zeros(g.shape, bool)
+    for k in (0, 2):
+        others[tuple(np.rint(fp.cycles[0].positions[k]).astype(int))] = True
+    assert np.allclose(w_follower, velocity_map(cg.with_obstacles(others), band_free))
