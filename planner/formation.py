@@ -151,6 +151,10 @@ class FormationPlan:
         return self.route_seconds + sum(c.seconds for c in self.cycles)
 
 
+#: Cycles the formation may take to settle at the goal after the leader's route has ended.
+SETTLE_CYCLES = 60
+
+
 class FormationError(PlanningError):
     """The formation cannot be planned safely; the message says when, where and which vehicles."""
 
@@ -514,6 +518,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     _check_separation(initial, names, 0, 0.0, params.safe_distance_cells)
     cycles: list[CycleRecord] = []
     last_step = np.zeros(n)
+    settle = 0  # cycles since the leader's partial goal reached the route's end
     for c in range(params.max_cycles):
         tc = time.perf_counter()
         at = min(at + step_leader, s[-1])
@@ -552,8 +557,16 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
         cycles.append(rec)
         if progress is not None:
             progress(c + 1, at / s[-1] if s[-1] > 0 else 1.0)
-        if at >= s[-1] and np.all(np.linalg.norm(positions - goals, axis=1) < 1.0):
+        gaps = np.linalg.norm(positions - goals, axis=1)
+        if at >= s[-1] and np.all(gaps < 1.0):
             break
+        if at >= s[-1]:
+            settle += 1
+            if settle > SETTLE_CYCLES:
+                k = int(np.argmax(gaps))
+                raise FormationError(f"cycle {c + 1} (t = {(c + 1) * params.cycle_s:.0f} s): the leader's route ended "
+                                     f"{SETTLE_CYCLES} cycles ago but {names[k]} at {_fmt(positions[k])} is still "
+                                     f"{gaps[k]:.1f} cells from its place {_fmt(goals[k])}")
         if only_cycles is not None and len(cycles) >= only_cycles:
             return FormationPlan(terrain, params, route, initial, cycles, names, route_seconds=route_s)
     else:

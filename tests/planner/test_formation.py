@@ -198,3 +198,26 @@ def test_only_the_leaders_w_has_the_flight_level():
     for k in (0, 2):
         others[tuple(np.rint(fp.cycles[0].positions[k]).astype(int))] = True
     assert np.allclose(w_follower, velocity_map(cg.with_obstacles(others), band_free))
+
+
+def test_steep_ridges_under_a_flight_level_do_not_trap_the_followers():
+    # ridges 15 cells high in a 20-cell map, slopes steeper than the level band is thick: with the
+    # band in the followers' W they turned back and forth under the map's top and never arrived
+    from planner.fm2 import FlightLevel
+
+    x, y = np.meshgrid(np.arange(60), np.arange(40), indexing="ij")
+    ground = 2 + 15 * np.exp(-((y - 8) / 4.0) ** 2) + 15 * np.exp(-((y - 32) / 4.0) ** 2)
+    g = grid_from_heightmap(ground * 15.0, 15.0, 20)
+    fp = plan_formation(g, (6, 20, 8), (54, 20, 8), FormationParams(
+        triangle(2, 6), cycle_s=3.0, fm2=FM2Params(flight_level=FlightLevel(5)), max_cycles=150))
+    assert len(fp.cycles) < 100
+    assert np.linalg.norm(fp.cycles[-1].positions[0] - [54, 20, 8]) < 1.0
+
+
+def test_a_formation_that_cannot_settle_at_the_goal_fails_saying_who(monkeypatch):
+    import planner.formation as formation
+
+    monkeypatch.setattr(formation, "SETTLE_CYCLES", 0)  # no time at all to settle after the route's end
+    with pytest.raises(FormationError, match=r"cycle \d+ \(t = \d+ s\): the leader's route ended 0 cycles ago "
+                                             r"but .+ at \(.+\) is still [\d.]+ cells from its place"):
+        plan_formation(_valley(), (6, 20, 10), (54, 20, 10), FormationParams(triangle(2, 4), cycle_s=3.0))
