@@ -362,16 +362,17 @@ async def _reposition_all(links, frames, targets_ned: list[np.ndarray], opts: Fl
 async def _fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
     from gcs import mission
 
-    for l, tr in zip(links, plan.trajectories):
-        await mission.upload_verified(l, formation_mission(tr, grid_frame))
-    say("missions uploaded and verified; flying every vehicle to its start (climb first)")
+    say("flying every vehicle to its start (climb first)")
     starts = [trajectory_to_vehicle_ned(tr, grid_frame, f).position_ned_m[0] for tr, f in zip(plan.trajectories, frames)]
     here = [np.asarray(l.telemetry.local_ned_m, dtype=float) for l in links]
     legs = [transfer_legs_ned(h, s)[1:] for h, s in zip(here, starts)]
     for k in range(max(len(x) for x in legs)):
         await _reposition_all(links, frames, [x[min(k, len(x) - 1)] for x in legs], opts, grid_frame,
                               "going to the start")
-    say("every vehicle at its start; starting the missions together")
+    # uploaded at the start: PX4's feasibility check measures the first waypoint from where the vehicle is
+    for l, tr in zip(links, plan.trajectories):
+        await mission.upload_verified(l, formation_mission(tr, grid_frame))
+    say("every vehicle at its start, missions uploaded and verified; starting the missions together")
     await asyncio.gather(*(commands.set_mode(l, FlightMode.MISSION) for l in links))
     paths = [tr.position_enu_m for tr in plan.trajectories]
     t0 = time.monotonic()
