@@ -216,13 +216,13 @@ def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, pr
     from sim.server import SimConfig, Simulator, VehiclePorts
 
     say = progress or (lambda m: None)
-    out = FsPath(out)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     say("planning Case 2 (flight level 7) on the paper's terrain")
-    plan = plan_case("case2", goal_ijk)
+    plan = plan_case("case2", goal_ijk)  # a plan refused writes nothing
     say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, "
         f"in {plan.total_seconds:.1f} s")
+    out = FsPath(out)
+    out.mkdir(parents=True, exist_ok=True)
     write_plan_files(out, plan, DEFAULT_ORIGIN)
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
     opts = opts or FlightOptions(time_scale=speed, rate_hz=40.0,
@@ -261,12 +261,12 @@ def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, param
     """``fm2gcs fly``: plan the formation over ``grid`` with its corner at ``origin``, fly it on the
     vehicles heard on ``urls`` (as many as the shape has), write the run folder."""
     say = progress or (lambda m: None)
-    out = FsPath(out)
-    out.mkdir(parents=True, exist_ok=True)
     say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
-    plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)
+    plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)  # a plan refused writes nothing
     say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, "
         f"in {plan.total_seconds:.1f} s")
+    out = FsPath(out)
+    out.mkdir(parents=True, exist_ok=True)
     write_plan_files(out, plan, origin)
     opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
     log = FlightLog(plan.vehicle_names)

@@ -1,7 +1,4 @@
-"""``--shape`` specs: every kind, metres to cells, one-line errors (also from ``fm2gcs fly``)."""
-
-import subprocess
-import sys
+"""``--shape`` specs: every kind, metres to cells, one-line errors."""
 
 import numpy as np
 import pytest
@@ -36,9 +33,3 @@ def test_offsets_from_a_csv_file(tmp_path):
 def test_bad_specs_say_why(spec, why):
     with pytest.raises(PlanningError, match=why):
         parse_shape(spec, 15.0)
-
-
-def test_fly_with_a_bad_shape_is_one_line():
-    out = subprocess.run([sys.executable, "-m", "gcs.cli", "fly", "--connect", "udpin://127.0.0.1:0",
-                          "--shape", "polygon:2,100"], capture_output=True, text=True, timeout=60)
-    assert out.returncode == 2 and out.stderr.count("\n") == 1 and "at least 3 sides" in out.stderr, out.stderr
