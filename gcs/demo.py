@@ -185,6 +185,16 @@ def write_plan_files(out: FsPath, plan: FormationPlan, origin: GeoPoint) -> None
                                                  "cell_m": plan.grid.cell_m}))
 
 
+def start_run_folder(out, plan: FormationPlan, origin: GeoPoint, say) -> FsPath:
+    """Say what was planned, create the run folder ``out`` and write the plan's files into it."""
+    say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, "
+        f"in {plan.total_seconds:.1f} s")
+    out = FsPath(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_plan_files(out, plan, origin)
+    return out
+
+
 async def fly_on_sockets(socks: list[MavlinkSocket], n_vehicles: int, plan: FormationPlan, origin: GeoPoint,
                          opts: FlightOptions, progress=None, log: FlightLog | None = None) -> FlightLog:
     """Wait until ``n_vehicles`` are heard on the open sockets (by system id), then fly the plan."""
@@ -219,11 +229,7 @@ def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, pr
     t0 = time.monotonic()
     say("planning Case 2 (flight level 7) on the paper's terrain")
     plan = plan_case("case2", goal_ijk)  # a plan refused writes nothing
-    say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, "
-        f"in {plan.total_seconds:.1f} s")
-    out = FsPath(out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_plan_files(out, plan, DEFAULT_ORIGIN)
+    out = start_run_folder(out, plan, DEFAULT_ORIGIN, say)
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
     opts = opts or FlightOptions(time_scale=speed, rate_hz=40.0,
                                  safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
@@ -263,11 +269,7 @@ def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, param
     say = progress or (lambda m: None)
     say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
     plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)  # a plan refused writes nothing
-    say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, "
-        f"in {plan.total_seconds:.1f} s")
-    out = FsPath(out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_plan_files(out, plan, origin)
+    out = start_run_folder(out, plan, origin, say)
     opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
     log = FlightLog(plan.vehicle_names)
     try:

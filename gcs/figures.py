@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from planner.formation import horizontal_arc_length  # noqa: E402
 from planner.grid import Grid  # noqa: E402
 
 
@@ -64,12 +65,6 @@ def plot_top_view(ax, grid: Grid, tracks: dict[str, np.ndarray], background: np.
     ax.set_title("top view")
 
 
-def along_track_m(points_m: np.ndarray) -> np.ndarray:
-    """Cumulative horizontal distance along a track, float ``(N,)`` metres."""
-    step = np.linalg.norm(np.diff(points_m[:, :2], axis=0), axis=1)
-    return np.concatenate([[0.0], np.cumsum(step)])
-
-
 def draw_ground_and_level(ax, x: np.ndarray, ground_m: np.ndarray, grid: Grid, level_cells: int | None = None,
                           band_cells: int = 1) -> None:
     """The terrain under a track (``ground_m`` against ``x``) and, with a flight level, its band
@@ -83,16 +78,21 @@ def draw_ground_and_level(ax, x: np.ndarray, ground_m: np.ndarray, grid: Grid, l
 
 
 def plot_profile(file: FsPath, grid: Grid, tracks: dict[str, np.ndarray], title: str,
-                 level_cells: int | None = None, band_cells: int = 1) -> None:
-    """Altitude of each ENU track against the terrain under it along the track, with the level band.
+                 level_cells: int | None = None, band_cells: int = 1,
+                 references: list[np.ndarray] | None = None) -> None:
+    """Altitude of each ENU track against the terrain under it along the track, with the level band;
+    ``references[k]`` (ENU) is drawn dashed as track ``k``'s ideal path.
 
     One panel per track (the paper's Figures 9 and 11).
     """
     n = len(tracks)
     fig, axes = plt.subplots(n, 1, figsize=(10, 3.2 * n), squeeze=False)
-    for ax, (name, pts) in zip(axes[:, 0], tracks.items()):
-        s = along_track_m(pts)
+    for k, (ax, (name, pts)) in enumerate(zip(axes[:, 0], tracks.items())):
+        s = horizontal_arc_length(pts)
         draw_ground_and_level(ax, s, grid.ground_top_m(grid.enu_to_index(pts)), grid, level_cells, band_cells)
+        if references is not None:
+            ref = references[k]
+            ax.plot(horizontal_arc_length(ref), ref[:, 2], "--", color="k", lw=1.2, label="ideal path")
         ax.plot(s, pts[:, 2], color="tab:blue", lw=2, label=name)
         ax.set_xlabel("along track (m)")
         ax.set_ylabel("altitude (m)")

@@ -70,6 +70,13 @@ class FlightLog:
     aborted: str | None = None
     landed_disarmed: list[bool] = field(default_factory=list)
 
+    def record(self, t_s: float, flown_enu_m: np.ndarray, planned_enu_m: np.ndarray, in_formation: bool) -> None:
+        """One sample of every vehicle (each ``(n_vehicles, 3)``)."""
+        self.t_s.append(t_s)
+        self.flown_enu_m.append(flown_enu_m)
+        self.planned_enu_m.append(planned_enu_m)
+        self.in_formation.append(bool(in_formation))
+
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(t (N,), flown (N, n, 3), planned (N, n, 3), in_formation (N,))."""
         if not self.t_s:
@@ -92,8 +99,9 @@ def transfer_legs_ned(start_ned: np.ndarray, end_ned: np.ndarray) -> list[np.nda
     points, ``start`` first and ``end`` last."""
     s, e = np.asarray(start_ned, float), np.asarray(end_ned, float)
     mid = np.array([s[0], s[1], e[2]]) if e[2] < s[2] else np.array([e[0], e[1], s[2]])
-    pts = [s, mid, e]
-    return [p for k, p in enumerate(pts) if k == 0 or np.linalg.norm(p - pts[k - 1]) > 0.5 or k == 2]
+    if min(np.linalg.norm(mid - s), np.linalg.norm(mid - e)) <= 0.5:
+        return [s, e]  # straight up, down or across
+    return [s, mid, e]
 
 
 def _leg_limits(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
@@ -124,23 +132,26 @@ def _trapezoid(t: np.ndarray, length_m: float, duration_s: float, amax: float) -
     return np.clip(s, 0.0, length_m), np.clip(ds, 0.0, None)
 
 
+def _transfer_legs(start_ned: np.ndarray, end_ned: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Each leg of :func:`transfer_legs_ned` as (from, to, least seconds within its limits)."""
+    pts = transfer_legs_ned(start_ned, end_ned)
+    return [(a, b, _trapezoid_min_s(float(np.linalg.norm(b - a)), *_leg_limits(a, b))) for a, b in zip(pts, pts[1:])]
+
+
 def transfer_duration_s(start_ned: np.ndarray, end_ned: np.ndarray) -> float:
     """Least time of the transfer of :func:`transfer_legs_ned`, each leg within its speed and acceleration."""
-    pts = transfer_legs_ned(start_ned, end_ned)
-    return max(1.0, sum(_trapezoid_min_s(float(np.linalg.norm(b - a)), *_leg_limits(a, b)) for a, b in zip(pts, pts[1:])))
+    return max(1.0, sum(m for _, _, m in _transfer_legs(start_ned, end_ned)))
 
 
 def transfer_trajectory(start_ned: np.ndarray, end_ned: np.ndarray, duration_s: float | None = None) -> NedTrajectory:
     """From ``start`` to ``end`` (NED) along :func:`transfer_legs_ned`, each leg rest to rest within its
     limits; stretched to ``duration_s`` when given (so every vehicle arrives together)."""
-    pts = transfer_legs_ned(start_ned, end_ned)
-    legs = list(zip(pts, pts[1:]))
-    mins = [_trapezoid_min_s(float(np.linalg.norm(b - a)), *_leg_limits(a, b)) for a, b in legs]
-    total_min = max(sum(mins), 1e-9)
-    total = max(transfer_duration_s(start_ned, end_ned), duration_s or 0.0)
+    legs = _transfer_legs(start_ned, end_ned)
+    total_min = sum(m for _, _, m in legs)
+    total = max(1.0, total_min, duration_s or 0.0)
     t_all, p_all, v_all, t0 = [], [], [], 0.0
-    for (a, b), m in zip(legs, mins):
-        dur = total * m / total_min if total_min > 1e-6 else total / len(legs)
+    for a, b, m in legs:
+        dur = total * m / total_min if total_min > 1e-6 else total / len(legs)  # each leg stretched alike
         tl = np.linspace(0.0, dur, max(2, int(dur * 10) + 1))
         length = float(np.linalg.norm(b - a))
         s, ds = _trapezoid(tl, length, dur, _leg_limits(a, b)[1])
@@ -165,6 +176,12 @@ def _enu_of(link: VehicleLink, grid_frame: EnuFrame, frame: NedFrame) -> np.ndar
     if link.telemetry.local_ned_m is None:
         return None
     return ned_to_enu(grid_frame, frame, np.asarray(link.telemetry.local_ned_m))
+
+
+def _flown_enu(links, frames, grid_frame: EnuFrame) -> np.ndarray | None:
+    """``(n_vehicles, 3)`` grid-ENU positions of every vehicle; None until each has reported one."""
+    flown = [_enu_of(l, grid_frame, fr) for l, fr in zip(links, frames)]
+    return None if any(f is None for f in flown) else np.array(flown)
 
 
 async def _safe_end(links: list[VehicleLink], action: AbortAction, log: FlightLog, timeout_s: float,
@@ -276,16 +293,12 @@ async def _fly_offboard(links, frames, trajs_ned, plan, grid_frame, opts, log, s
             await asyncio.sleep(0.2 / max(1.0, opts.time_scale ** 0.5))
             now = time.monotonic()
             tp = follows[0].plan_time_s(now)
-            flown = [_enu_of(l, grid_frame, fr) for l, fr in zip(links, frames)]
-            if any(f is None for f in flown):
+            flown = _flown_enu(links, frames, grid_frame)
+            if flown is None:
                 continue
-            flown = np.array(flown)
             planned = np.array([ned_to_enu(grid_frame, fr, f.at(now)[0]) for fr, f in zip(frames, follows)])
             in_form = tp >= formation_t0
-            log.t_s.append(tp - formation_t0)
-            log.flown_enu_m.append(flown)
-            log.planned_enu_m.append(planned)
-            log.in_formation.append(bool(in_form))
+            log.record(tp - formation_t0, flown, planned, in_form)
             why = _check(links, flown, planned, opts, in_form, offboard=True)
             if why is not None:
                 raise _Abort(why)
@@ -335,8 +348,7 @@ def nearest_on_path(points_enu: np.ndarray, p: np.ndarray) -> np.ndarray:
     return q[int(np.argmin(np.linalg.norm(q - p[None, :], axis=1)))]
 
 
-async def _reposition_all(links, frames, targets_ned: list[np.ndarray], opts: FlightOptions, grid_frame: EnuFrame,
-                          what: str) -> None:
+async def _reposition_all(links, frames, targets_ned: list[np.ndarray], opts: FlightOptions, what: str) -> None:
     """DO_REPOSITION every vehicle to its target (its own NED), wait until each is within 3 m."""
     for r in await asyncio.gather(*(commands.reposition(l, GeoPoint(*(float(v) for v in f.to_geodetic(tg))))
                                     for l, f, tg in zip(links, frames, targets_ned)), return_exceptions=True):
@@ -367,8 +379,7 @@ async def _fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None
     here = [np.asarray(l.telemetry.local_ned_m, dtype=float) for l in links]
     legs = [transfer_legs_ned(h, s)[1:] for h, s in zip(here, starts)]
     for k in range(max(len(x) for x in legs)):
-        await _reposition_all(links, frames, [x[min(k, len(x) - 1)] for x in legs], opts, grid_frame,
-                              "going to the start")
+        await _reposition_all(links, frames, [x[min(k, len(x) - 1)] for x in legs], opts, "going to the start")
     # uploaded at the start: PX4's feasibility check measures the first waypoint from where the vehicle is
     for l, tr in zip(links, plan.trajectories):
         await mission.upload_verified(l, formation_mission(tr, grid_frame))
@@ -378,17 +389,13 @@ async def _fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None
     t0 = time.monotonic()
     while not all(l.telemetry.landed_state is LandedState.ON_GROUND for l in links):
         await asyncio.sleep(0.5 / max(1.0, opts.time_scale ** 0.5))
-        flown = [_enu_of(l, grid_frame, fr) for l, fr in zip(links, frames)]
-        if any(f is None for f in flown):
+        flown = _flown_enu(links, frames, grid_frame)
+        if flown is None:
             continue
-        flown = np.array(flown)
         # in formation from the start until the first vehicle lands: compared with its own path
         in_form = all(l.telemetry.mode is FlightMode.MISSION for l in links)
         planned = np.array([nearest_on_path(p, f) for p, f in zip(paths, flown)])
-        log.t_s.append((time.monotonic() - t0) * opts.time_scale)
-        log.flown_enu_m.append(flown)
-        log.planned_enu_m.append(planned)
-        log.in_formation.append(in_form)
+        log.record((time.monotonic() - t0) * opts.time_scale, flown, planned, in_form)
         why = _check(links, flown, planned, opts, in_form, offboard=False)
         if why is not None:
             raise _Abort(why)

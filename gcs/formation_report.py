@@ -9,7 +9,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from gcs.figures import along_track_m, draw_ground_and_level, plot_top_view, plt
+from gcs.figures import plot_profile, plot_top_view, plt
 from planner.fm2 import FlightLevel, FM2Params
 from planner.formation import (Engine, FormationParams, FormationPlan, arc_length, direction_xy, plan_formation,
                                vehicle_speed_map)
@@ -164,27 +164,11 @@ def ideal_tracks(fp: FormationPlan) -> list[np.ndarray]:
 
 def plot_altitudes(file: FsPath, fp: FormationPlan, title: str) -> None:
     """Figures 9 and 11: each vehicle's altitude against its ideal path and the terrain under it."""
-    n = len(fp.vehicle_names)
-    fig, axes = plt.subplots(n, 1, figsize=(10, 3.0 * n), squeeze=False)
-    grid = fp.grid
     flown = np.concatenate([[fp.initial_positions], fp.positions])
     level = fp.params.fm2.flight_level
-    for ax, i, ideal in zip(axes[:, 0], range(n), ideal_tracks(fp)):
-        e = _enu(fp, flown[:, i])
-        ie = _enu(fp, ideal)
-        s, si = along_track_m(e), along_track_m(ie)
-        draw_ground_and_level(ax, s, grid.ground_top_m(grid.enu_to_index(e)), grid,
-                              level.level_cells if level else None, level.band_cells if level else 1)
-        ax.plot(si, ie[:, 2], "--", color="k", lw=1.2, label="ideal path")
-        ax.plot(s, e[:, 2], color="tab:blue", lw=2, label=f"{fp.vehicle_names[i]} (planned)")
-        ax.set_ylabel("altitude (m)")
-        ax.set_xlabel("along track (m)")
-        ax.legend(loc="upper right", fontsize=7)
-        ax.grid(alpha=0.3)
-    axes[0, 0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(file, dpi=100)
-    plt.close(fig)
+    tracks = {f"{name} (planned)": _enu(fp, flown[:, i]) for i, name in enumerate(fp.vehicle_names)}
+    plot_profile(file, fp.grid, tracks, title, level.level_cells if level else None, level.band_cells if level else 1,
+                 references=[_enu(fp, ideal) for ideal in ideal_tracks(fp)])
 
 
 def plot_metrics(file: FsPath, fp: FormationPlan, title: str) -> None:

@@ -27,6 +27,11 @@ def _numbers(spec: str, args: str, count: tuple[int, ...]) -> list[float]:
     return vals
 
 
+def _whole(n: float):
+    """``n`` as an int when it is whole (the shapes then check the count), else unchanged (they refuse it)."""
+    return int(n) if n == int(n) else n
+
+
 def parse_shape(spec: str, cell_m: float) -> Shape:
     """The shape ``spec`` names, distances in metres converted to cells of ``cell_m``."""
     from gcs.formation_report import paper_shape
@@ -40,13 +45,13 @@ def parse_shape(spec: str, cell_m: float) -> Shape:
         return triangle(d1 / cell_m, d2 / cell_m)
     if kind == "polygon":
         n, r = _numbers(spec, args, (2,))
-        return polygon(int(n) if n == int(n) else n, r / cell_m)
+        return polygon(_whole(n), r / cell_m)
     if kind == "block":
         n, s = _numbers(spec, args, (2,))
-        return block(int(n) if n == int(n) else n, s / cell_m)
+        return block(_whole(n), s / cell_m)
     if kind == "swarm":
         n, r = _numbers(spec, args, (2,))
-        return swarm(int(n) if n == int(n) else n, r / cell_m)
+        return swarm(_whole(n), r / cell_m)
     if kind == "offsets":
         if not args:
             raise PlanningError(f"shape {spec!r}: give a file, offsets:FILE.csv")

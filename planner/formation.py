@@ -250,6 +250,12 @@ def _turn_towards(current: np.ndarray, target: np.ndarray | None, max_turn_rad: 
     return np.array([np.cos(a), np.sin(a)])
 
 
+def w_params(params: FormationParams, leader: bool) -> FM2Params:
+    """The FM² settings of a vehicle's ``W_i``: the leader's carry the flight level (Algorithm 1's
+    exponents), a follower's do not (its level comes from its partial goals)."""
+    return params.fm2 if leader or params.fm2.flight_level is None else replace(params.fm2, flight_level=None)
+
+
 class _Maps:
     """What every cycle reuses: the terrain distance map, the free-cell lookup, the level band."""
 
@@ -270,10 +276,10 @@ class _Maps:
                                                                    return_indices=True)
         self.idx = np.indices(grid.shape, dtype=np.float32)
 
-    def speed(self, d_m: np.ndarray, occupied: np.ndarray, window, level: bool = True) -> np.ndarray:
-        """``W`` of the window; ``level`` False for a follower, whose height its partial goals set."""
-        fm2 = self.params.fm2 if level else replace(self.params.fm2, flight_level=None)
-        band = self.band[window] if self.band is not None and level else None
+    def speed(self, d_m: np.ndarray, occupied: np.ndarray, window, leader: bool = True) -> np.ndarray:
+        """``W`` of the window for the leader or a follower (see :func:`w_params`)."""
+        fm2 = w_params(self.params, leader)
+        band = self.band[window] if fm2.flight_level is not None else None
         return speed_from_distance(d_m, occupied, fm2, float(fm2.saturation_m), band)
 
     def nearest_free(self, cell: np.ndarray, taken: np.ndarray, keep_from: np.ndarray, radius: float) -> np.ndarray:
@@ -355,7 +361,7 @@ def _keep_out(maps: _Maps, win, near_sq: np.ndarray, start: np.ndarray, radius: 
 
 
 def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, goal: np.ndarray,
-                  engine: Engine, margin: int, keep_out_cells: float = 0.0, level: bool = True) -> np.ndarray:
+                  engine: Engine, margin: int, keep_out_cells: float = 0.0, leader: bool = True) -> np.ndarray:
     """Gradient descent from ``start`` to ``goal`` (index space) on ``T_me``: ``W_me`` has the other
     vehicles as point obstacles (as the paper), and the march and the descent also keep out of the
     cells closer than ``keep_out_cells`` to them (the safe distance, kept by construction)."""
@@ -383,7 +389,7 @@ def _partial_path(maps: _Maps, me: int, cells: np.ndarray, start: np.ndarray, go
         else:
             # the distance to terrain and vehicles is the smaller of the two (the authors' minimum)
             d = np.minimum(maps.terrain_d_m[win], np.sqrt(near_sq) * grid.cell_m)
-        w = maps.speed(d, occ, win, level)
+        w = maps.speed(d, occ, win, leader)
         blocked = occ | keep_out
         g_local = tuple(int(v) for v in np.rint(goal).astype(int) - lo)
         if blocked[g_local]:
@@ -471,7 +477,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     n = shape.n_vehicles
     lead = 0 if shape.has_leader else None
     fol = np.arange(1, n) if shape.has_leader else np.arange(n)
-    keep_radius = params.safe_distance_cells + 1.0  # partial goals stay this far from the other vehicles
+    keep_radius = params.safe_distance_cells + 1.0  # partial goals and paths stay this far from the other vehicles
 
     def goals_for(leader_pos: np.ndarray, v: np.ndarray, b: np.ndarray, taken: list,
                   current: np.ndarray) -> np.ndarray:
@@ -544,7 +550,7 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
                 continue
             try:
                 path = _partial_path(maps, i, cells, positions[i], goals[i], params.engine,
-                                     params.window_margin_cells, params.safe_distance_cells + 1.0, level=i == lead)
+                                     params.window_margin_cells, keep_radius, leader=i == lead)
             except _Unreachable as e:
                 raise FormationError(f"cycle {c + 1} (t = {(c + 1) * params.cycle_s:.0f} s): {names[i]} {e} "
                                      f"(terrain and the other vehicles' safe distance close the way)") from None
@@ -586,9 +592,7 @@ def vehicle_speed_map(fp: FormationPlan, cycle_index: int, vehicle: int) -> np.n
     for k, p in enumerate(np.rint(before).astype(int)):
         if k != vehicle:
             extra[tuple(p)] = True
-    is_leader = params.shape.has_leader and vehicle == 0
-    fm2 = params.fm2 if is_leader else replace(params.fm2, flight_level=None)
-    return velocity_map(grid.with_obstacles(extra), fm2)
+    return velocity_map(grid.with_obstacles(extra), w_params(params, params.shape.has_leader and vehicle == 0))
 
 
 def _record(maps: _Maps, params: FormationParams, cycle: int, positions, goals, b, route_goal, heading,
