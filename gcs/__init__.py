@@ -1,1 +1,5 @@
-"""fm2gcs ground station: geodesy, PX4 protocol facts, vehicle links, missions, offboard, logs, CLI."""
+"""fm2gcs ground station.
+
+Parts, and the direction of their imports (an arrow reads "imports"):
+``cli -> report, flight, files -> vehicles -> protocol``; ``flight -> planner``; ``sim -> protocol``.
+"""

@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from gcs.geo import GeoPoint, NedFrame
-from gcs.px4 import PX4_PARAMS, FlightMode, LandedState, OffboardLossAction, SystemStatus, TypeMask
-from gcs.px4 import MAVLINK as M
+from gcs.protocol.geo import GeoPoint, NedFrame
+from gcs.protocol.px4 import PX4_PARAMS, FlightMode, LandedState, OffboardLossAction, SystemStatus, TypeMask
+from gcs.protocol.px4 import MAVLINK as M
 from sim.kinematics import Battery, KinematicLimits, KinematicState, MotionTarget, step
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED

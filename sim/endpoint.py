@@ -12,10 +12,10 @@ import math
 import random
 from dataclasses import dataclass, field
 
-from gcs.px4 import (AUTOPILOT_COMPONENT_ID, PX4_CAPABILITIES, PX4_FLIGHT_SW_VERSION, SENSORS_OK, CommandResult, FlightMode,
+from gcs.protocol.px4 import (AUTOPILOT_COMPONENT_ID, PX4_CAPABILITIES, PX4_FLIGHT_SW_VERSION, SENSORS_OK, CommandResult, FlightMode,
                      base_mode, param_float_to_value, param_value_to_float)
-from gcs.datagram import encode, new_parser, parse_datagram
-from gcs.px4 import MAVLINK as M
+from gcs.protocol.framing import encode, new_parser, parse_datagram
+from gcs.protocol.px4 import MAVLINK as M
 from sim.autopilot import ACCEPTED, DENIED, FAILED, Autopilot, MissionItem, _int
 
 RE_REQUEST_S = 0.26

@@ -6,10 +6,10 @@ import asyncio
 import time
 from dataclasses import dataclass
 
-from gcs.geo import EnuFrame, GeoPoint
-from gcs.px4 import (SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE, SITL_GCS_LOCAL_PORT_BASE,
+from gcs.protocol.geo import EnuFrame, GeoPoint
+from gcs.protocol.px4 import (SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE, SITL_GCS_LOCAL_PORT_BASE,
                      SITL_GCS_REMOTE_PORT)
-from gcs.tasks import cancel_and_wait
+from gcs.protocol.tasks import cancel_and_wait
 from sim.autopilot import Autopilot
 from sim.endpoint import LinkFaults, SimVehicle
 

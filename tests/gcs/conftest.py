@@ -7,8 +7,8 @@ import time
 
 import pytest
 
-from gcs import commands
-from gcs.link import MavlinkSocket
+from gcs.vehicles import commands
+from gcs.vehicles.link import MavlinkSocket
 from sim.server import DEFAULT_HOME, SimConfig, Simulator, VehiclePorts, line_of_homes
 from tests.sim.conftest import free_udp_port
 
@@ -31,7 +31,7 @@ async def gcs_and_sim():
 
 def sim_process(*args: str) -> subprocess.Popen:
     """``fm2gcs sim ARGS`` in its own process, returned once it says it is running (20 s at most)."""
-    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "sim", *args], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "sim", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env={**os.environ})
     end = time.monotonic() + 20
     while time.monotonic() < end:

@@ -2,10 +2,10 @@
 
 import math
 
-from gcs.geo import GeoPoint, NedFrame
-from gcs.mission import waypoint_mission
-from gcs.px4 import MAVLINK as M
-from gcs.px4 import FlightMode
+from gcs.protocol.geo import GeoPoint, NedFrame
+from gcs.vehicles.mission import waypoint_mission
+from gcs.protocol.px4 import MAVLINK as M
+from gcs.protocol.px4 import FlightMode
 from sim.autopilot import Autopilot
 
 HOME = GeoPoint(47.38, 8.52, 100.0)

@@ -7,9 +7,9 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from gcs.geo import NedFrame
-from gcs.px4 import CommandResult
-from gcs.telemetry import VehicleTelemetry
+from gcs.protocol.geo import NedFrame
+from gcs.protocol.px4 import CommandResult
+from gcs.vehicles.telemetry import VehicleTelemetry
 from tests.sim.test_pymavlink_client import flying  # noqa: F401  (fixture)
 
 

@@ -1,0 +1,71 @@
+"""``fm2gcs status`` and ``fm2gcs mission upload|download``: live verbs over one vehicle link."""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+from pathlib import Path
+
+from gcs.vehicles import mission
+from gcs.vehicles.link import MavlinkSocket, VehicleLink
+from gcs.vehicles.mission import MissionType
+from gcs.files.qgc_plan import Plan, load_plan, save_plan
+from gcs.report.status_view import render_status
+
+CONNECT_TIMEOUT_S = 10.0
+
+
+async def _with_vehicle(url: str, sysid: int | None, job, timeout_s: float = CONNECT_TIMEOUT_S):
+    async with MavlinkSocket(url) as sock:
+        link = await sock.vehicle(sysid, timeout_s)
+        return await job(sock, link)
+
+
+def status(url: str, sysid: int | None = None, duration_s: float | None = None, refresh_hz: float = 2.0,
+           out=sys.stdout, connect_timeout_s: float = CONNECT_TIMEOUT_S) -> int:
+    """Show a vehicle's state, refreshed until Ctrl-C (or ``duration_s``); on a terminal the screen is redrawn."""
+    tty = out.isatty()
+
+    async def job(sock: MavlinkSocket, link: VehicleLink) -> int:
+        await asyncio.sleep(min(1.0, duration_s or 1.0))  # collect a first full picture
+        end = None if duration_s is None else sock.now() + duration_s
+        while True:
+            lines = render_status(link.telemetry, sock.now(), link.connected, str(sock.spec))
+            if tty:
+                out.write("\x1b[H\x1b[2J")
+            out.write("\n".join(lines) + "\n" + ("" if tty else "\n"))
+            out.flush()
+            if end is not None and sock.now() >= end:
+                return 0
+            await asyncio.sleep(1.0 / refresh_hz if tty else 1.0)
+
+    return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s))
+
+
+def upload_plan(path: Path, url: str, sysid: int | None = None,
+                connect_timeout_s: float = CONNECT_TIMEOUT_S) -> list[str]:
+    """Upload a ``.plan``'s mission, fence and rally points, each verified by a download; report lines."""
+    plan = load_plan(path)
+
+    async def job(sock, link) -> list[str]:
+        lines = []
+        for kind, items in ((MissionType.MISSION, plan.mission), (MissionType.FENCE, plan.fence),
+                            (MissionType.RALLY, plan.rally)):
+            await mission.upload_verified(link, items, kind)
+            lines.append(f"vehicle {link.system_id}: {kind.name.lower()}: {len(items)} items uploaded and verified")
+        return lines
+
+    return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s))
+
+
+def download_plan(url: str, path: Path, sysid: int | None = None,
+                  connect_timeout_s: float = CONNECT_TIMEOUT_S) -> list[str]:
+    """Download a vehicle's mission, fence and rally points into a ``.plan``; report lines."""
+    async def job(sock, link) -> list[str]:
+        got = {k: await mission.download(link, k) for k in MissionType}
+        save_plan(Plan(got[MissionType.MISSION], got[MissionType.FENCE], got[MissionType.RALLY], link.telemetry.home),
+                  path)
+        return [f"vehicle {link.system_id}: {len(got[MissionType.MISSION])} mission items, "
+                f"{len(got[MissionType.FENCE])} fence items, {len(got[MissionType.RALLY])} rally points -> {path}"]
+
+    return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s))

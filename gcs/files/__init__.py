@@ -1,0 +1,1 @@
+"""Files in and out: QGroundControl ``.plan``, plan outputs, grids and heightmaps, shape specifications."""

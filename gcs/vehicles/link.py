@@ -1,0 +1,328 @@
+"""One asyncio MAVLink link per vehicle over UDP; one socket may carry many vehicles (PX4 SITL's 14550).
+
+A :class:`MavlinkSocket` owns a UDP socket (listening, or sending to a fixed address), parses what
+arrives, demultiplexes it by system id into :class:`VehicleLink` objects, sends the GCS heartbeat at
+1 Hz, and records every packet in and out to a ``.tlog`` when asked.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import Enum
+
+from gcs.protocol.framing import encode, new_parser, parse_datagram
+from gcs.errors import GcsError, LinkTimeout
+from gcs.protocol.px4 import GCS_COMPONENT_ID, GCS_SYSTEM_ID
+from gcs.protocol.px4 import MAVLINK as M
+from gcs.vehicles.telemetry import VehicleTelemetry, is_vehicle_heartbeat
+from gcs.vehicles.tlog import TlogWriter
+from gcs.protocol.tasks import cancel_and_wait
+
+#: PX4 and QGroundControl call a link lost after this long without a heartbeat.
+LINK_LOSS_S = 3.0
+GCS_HEARTBEAT_HZ = 1.0
+
+
+class LinkMode(Enum):
+    """Whether the socket listens for vehicles or sends to one address."""
+
+    LISTEN = "listen"
+    SEND_TO = "send-to"
+
+
+@dataclass(frozen=True)
+class ConnectionSpec:
+    """A parsed connection string: ``host``/``port`` to bind (LISTEN) or to send to (SEND_TO)."""
+
+    mode: LinkMode
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"{'udpin' if self.mode is LinkMode.LISTEN else 'udpout'}://{self.host}:{self.port}"
+
+
+_LISTEN_SCHEMES = {"udp", "udpin"}
+_SEND_SCHEMES = {"udpout"}
+
+
+def parse_connection(text: str) -> ConnectionSpec:
+    """Parse pymavlink (``udpin:0.0.0.0:14550``, ``udpout:127.0.0.1:18570``, ``udp:…``) or MAVSDK
+    (``udp://:14540``, ``udpin://0.0.0.0:14540``, ``udpout://127.0.0.1:18570``) connection strings.
+
+    ``udp`` listens, as it does in both libraries.
+    """
+    s = text.strip()
+    if "://" in s:
+        scheme, rest = s.split("://", 1)
+    elif ":" in s:
+        scheme, rest = s.split(":", 1)
+    else:
+        raise GcsError(f"bad connection string {text!r}: expected e.g. udpin://0.0.0.0:14550 or udpout://127.0.0.1:18570")
+    scheme = scheme.lower()
+    if scheme not in _LISTEN_SCHEMES | _SEND_SCHEMES:
+        raise GcsError(f"bad connection string {text!r}: only UDP is supported (udp, udpin, udpout)")
+    host, sep, port_text = rest.rpartition(":")
+    if not sep:
+        host, port_text = "", rest
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise GcsError(f"bad connection string {text!r}: port {port_text!r} is not a number") from None
+    if not 0 <= port <= 65535:
+        raise GcsError(f"bad connection string {text!r}: port {port} out of range")
+    mode = LinkMode.LISTEN if scheme in _LISTEN_SCHEMES else LinkMode.SEND_TO
+    if mode is LinkMode.SEND_TO and (not host or port == 0):
+        raise GcsError(f"bad connection string {text!r}: udpout needs a host and a port")
+    return ConnectionSpec(mode, host or ("0.0.0.0" if mode is LinkMode.LISTEN else "127.0.0.1"), port)
+
+
+def build_gcs_heartbeat():
+    """The heartbeat a ground station sends (QGroundControl's fields)."""
+    return M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE, 3)
+
+
+@dataclass
+class LinkCounters:
+    """What a socket saw."""
+
+    rx_packets: int = 0
+    tx_packets: int = 0
+    bad_frames: int = 0
+    foreign: int = 0  # packets from systems that are not vehicles (other GCSs) or not yet heard
+
+
+class VehicleLink:
+    """The ground station's link to one vehicle (one system id): its telemetry, sending, and waiting."""
+
+    def __init__(self, sock: "MavlinkSocket", system_id: int, remote: tuple[str, int]) -> None:
+        self.socket = sock
+        self.system_id = system_id
+        self.component_id = 1
+        self.remote = remote
+        self.telemetry = VehicleTelemetry(system_id)
+        self.connected = True
+        self.losses = 0          # times the link was lost
+        self.recoveries = 0      # times it came back
+        self._listeners: list[Callable] = []
+
+    def now(self) -> float:
+        """The socket's clock (monotonic seconds)."""
+        return self.socket.now()
+
+    def send(self, msg) -> None:
+        """Send one message to the vehicle, from the GCS's system and component id."""
+        self.socket.send(msg, self.remote)
+
+    def heartbeat_age_s(self) -> float:
+        """Seconds since the vehicle's last heartbeat."""
+        return self.telemetry.age_s(self.telemetry.heartbeat_t_s, self.now())
+
+    def on_message(self, callback: Callable) -> Callable[[], None]:
+        """Call ``callback(msg)`` for every message from this vehicle; returns a function that stops it."""
+        self._listeners.append(callback)
+        return lambda: self._listeners.remove(callback) if callback in self._listeners else None
+
+    async def wait_for(self, msg_type: str | tuple[str, ...], predicate=None, timeout_s: float = 1.0):
+        """The next message of ``msg_type`` (and ``predicate``) from this vehicle; LinkTimeout otherwise."""
+        types = (msg_type,) if isinstance(msg_type, str) else tuple(msg_type)
+        return await self.wait_for_any(lambda m: m.get_type() in types and (predicate is None or predicate(m)),
+                                       timeout_s, "/".join(types))
+
+    async def wait_until(self, condition: Callable[[VehicleTelemetry], bool], timeout_s: float, what: str) -> None:
+        """Wait until the telemetry satisfies ``condition`` (checked on every message)."""
+        if not condition(self.telemetry):
+            await self.wait_for_any(lambda m: condition(self.telemetry), timeout_s, what)
+
+    def expect(self, predicate) -> asyncio.Future:
+        """A future for the next message for which ``predicate(msg)`` holds, listening from now on
+        (so an answer that arrives before the caller awaits is not missed). Cancel it to stop."""
+        fut = asyncio.get_running_loop().create_future()
+
+        def check(msg) -> None:
+            if fut.done():
+                return
+            try:
+                ok = predicate(msg)
+            except Exception as e:  # a predicate that cannot read this message fails its waiter only
+                fut.set_exception(e)
+                return
+            if ok:
+                fut.set_result(msg)
+
+        stop = self.on_message(check)
+        fut.add_done_callback(lambda _: stop())
+        return fut
+
+    async def wait_for_any(self, predicate, timeout_s: float, what: str = "matching message"):
+        """The next message of any type for which ``predicate(msg)`` holds; LinkTimeout naming ``what``."""
+        try:
+            return await asyncio.wait_for(self.expect(predicate), timeout_s)
+        except TimeoutError:
+            raise LinkTimeout(f"vehicle {self.system_id}: no {what} within {timeout_s:g} s") from None
+
+    def _deliver(self, msg, t_s: float) -> None:
+        self.telemetry.update(msg, t_s)
+        if msg.get_type() == "HEARTBEAT" and not self.connected:
+            self.connected = True
+            self.recoveries += 1
+        for cb in list(self._listeners):
+            cb(msg)
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, owner: "MavlinkSocket") -> None:
+        self.owner = owner
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        self.owner._datagram(data, addr)
+
+    def error_received(self, exc) -> None:  # ICMP port unreachable while a vehicle is down: not fatal
+        self.owner.send_errors += 1
+
+
+class MavlinkSocket:
+    """A UDP socket that carries the links of every vehicle heard on it.
+
+    Use as ``async with MavlinkSocket(spec) as sock:``; ``await sock.vehicle(sysid)`` waits for a
+    vehicle's first heartbeat and returns its :class:`VehicleLink`.
+    """
+
+    def __init__(self, spec: ConnectionSpec | str, tlog: TlogWriter | None = None,
+                 heartbeat_hz: float = GCS_HEARTBEAT_HZ, link_loss_s: float = LINK_LOSS_S) -> None:
+        self.spec = parse_connection(spec) if isinstance(spec, str) else spec
+        self.tlog = tlog
+        self.heartbeat_hz = heartbeat_hz
+        self.link_loss_s = link_loss_s
+        self.vehicles: dict[int, VehicleLink] = {}
+        self.counters = LinkCounters()
+        self.send_errors = 0
+        self._mav = new_parser(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+        self._parsers: dict[tuple[str, int], M.MAVLink] = {}
+        self._transport = None
+        self._tasks: list[asyncio.Task] = []
+        self._new_vehicle = asyncio.Event()
+
+    @staticmethod
+    def now() -> float:
+        """Monotonic seconds (the clock of every age and timeout)."""
+        return time.monotonic()
+
+    @property
+    def local_port(self) -> int:
+        """The port the socket is bound to."""
+        return self._transport.get_extra_info("sockname")[1]
+
+    async def __aenter__(self) -> "MavlinkSocket":
+        loop = asyncio.get_running_loop()
+        try:
+            if self.spec.mode is LinkMode.LISTEN:
+                self._transport, _ = await loop.create_datagram_endpoint(
+                    lambda: _Protocol(self), local_addr=(self.spec.host, self.spec.port))
+            else:
+                self._transport, _ = await loop.create_datagram_endpoint(
+                    lambda: _Protocol(self), local_addr=("0.0.0.0", 0))
+        except OSError as e:
+            raise GcsError(f"cannot open {self.spec}: {e.strerror or e}") from None
+        self._tasks = [asyncio.create_task(self._heartbeat_loop(), name="gcs-heartbeat"),
+                       asyncio.create_task(self._watch_loop(), name="gcs-link-watch")]
+        if self.spec.mode is LinkMode.SEND_TO:
+            self.send(build_gcs_heartbeat(), (self.spec.host, self.spec.port))  # make the vehicle talk at once
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.close()
+
+    async def close(self) -> None:
+        """Stop the heartbeat and the watch, close the socket and the log's last packet is on disk."""
+        await cancel_and_wait(*self._tasks)
+        self._tasks = []
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+
+    # ----- sending -----------------------------------------------------------------------------
+    def send(self, msg, remote: tuple[str, int]) -> None:
+        """Encode ``msg`` as the GCS and send it to ``remote`` (recorded in the tlog)."""
+        if self._transport is None:
+            raise GcsError("the link is closed")
+        buf = encode(self._mav, msg)
+        self._transport.sendto(buf, remote)
+        self.counters.tx_packets += 1
+        if self.tlog is not None:
+            self.tlog.write(buf)
+
+    def _remotes(self) -> set[tuple[str, int]]:
+        out = {v.remote for v in self.vehicles.values()}
+        if self.spec.mode is LinkMode.SEND_TO:
+            out.add((self.spec.host, self.spec.port))
+        return out
+
+    async def _heartbeat_loop(self) -> None:
+        period = 1.0 / self.heartbeat_hz
+        while True:
+            for remote in self._remotes():
+                self.send(build_gcs_heartbeat(), remote)
+            await asyncio.sleep(period)
+
+    async def _watch_loop(self) -> None:
+        while True:
+            await asyncio.sleep(0.1)
+            for v in self.vehicles.values():
+                if v.connected and v.heartbeat_age_s() > self.link_loss_s:
+                    v.connected = False
+                    v.losses += 1
+
+    # ----- receiving ---------------------------------------------------------------------------
+    def _datagram(self, data: bytes, addr) -> None:
+        t = self.now()
+        parser = self._parsers.get(addr)
+        if parser is None:
+            parser = self._parsers[addr] = new_parser()
+        msgs, bad = parse_datagram(parser, data)
+        self.counters.bad_frames += bad
+        if self.tlog is not None:
+            self.tlog.write(data)
+        for msg in msgs:
+            self.counters.rx_packets += 1
+            sysid = msg.get_srcSystem()
+            v = self.vehicles.get(sysid)
+            if v is None:
+                if not is_vehicle_heartbeat(msg):
+                    self.counters.foreign += 1
+                    continue
+                v = self.vehicles[sysid] = VehicleLink(self, sysid, addr)
+                v.component_id = msg.get_srcComponent()
+                self._new_vehicle.set()
+            v.remote = addr  # answer from where the vehicle speaks
+            v._deliver(msg, t)
+
+    async def _wait_heard(self, done: Callable[[], bool], timeout_s: float, what: Callable[[], str]) -> None:
+        end = self.now() + timeout_s
+        while not done():
+            left = end - self.now()
+            if left <= 0:
+                raise LinkTimeout(f"{what()} on {self.spec} within {timeout_s:g} s")
+            self._new_vehicle.clear()
+            try:
+                await asyncio.wait_for(self._new_vehicle.wait(), left)
+            except TimeoutError:
+                pass
+
+    async def vehicle(self, system_id: int | None = None, timeout_s: float = 10.0) -> VehicleLink:
+        """The link of vehicle ``system_id`` (the first vehicle heard if None), after its first heartbeat."""
+        def heard() -> bool:
+            return bool(self.vehicles) if system_id is None else system_id in self.vehicles
+
+        who = "any vehicle" if system_id is None else f"vehicle {system_id}"
+        await self._wait_heard(heard, timeout_s, lambda: f"no heartbeat from {who}")
+        return self.vehicles[system_id] if system_id is not None else next(iter(self.vehicles.values()))
+
+    async def wait_vehicles(self, count: int, timeout_s: float = 10.0) -> list[VehicleLink]:
+        """Wait until ``count`` vehicles have been heard; their links by system id."""
+        await self._wait_heard(lambda: len(self.vehicles) >= count, timeout_s,
+                               lambda: f"heard {len(self.vehicles)} of {count} vehicles")
+        return [self.vehicles[k] for k in sorted(self.vehicles)]

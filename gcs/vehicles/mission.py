@@ -1,0 +1,210 @@
+"""Mission protocol client (mavlink.io/en/services/mission.html): missions, fences, rally points.
+
+Upload, download and clear with the protocol's time-outs and retries, an upload verified by a
+download, and missions built from geodetic waypoints.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import IntEnum
+
+from gcs.errors import GcsError, LinkTimeout
+from gcs.protocol.geo import GeoPoint, deg_to_e7
+from gcs.vehicles.link import VehicleLink
+from gcs.protocol.px4 import MAVLINK as M
+
+#: The protocol's default time-out for one step, and how often a step is retried.
+ITEM_TIMEOUT_S = 1.5
+RETRIES = 5
+
+
+class MissionType(IntEnum):
+    """MAV_MISSION_TYPE: which plan a transfer is about."""
+
+    MISSION = M.MAV_MISSION_TYPE_MISSION
+    FENCE = M.MAV_MISSION_TYPE_FENCE
+    RALLY = M.MAV_MISSION_TYPE_RALLY
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One item as MISSION_ITEM_INT carries it: ``x``/``y`` latitude/longitude in degrees * 1e7, ``z`` in
+    metres in ``frame``'s altitude reference (GLOBAL = AMSL, GLOBAL_RELATIVE_ALT = above home)."""
+
+    command: int
+    frame: int = M.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    params: tuple[float, float, float, float] = (0.0, 0.0, 0.0, math.nan)
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    autocontinue: bool = True
+
+    def same_as(self, other: "MissionItem") -> bool:
+        """Equal as the vehicle stores it (float32 fields, NaN equal to NaN)."""
+        def f32_eq(a: float, b: float) -> bool:
+            return (math.isnan(a) and math.isnan(b)) or abs(a - b) <= 1e-6 * max(1.0, abs(a))
+
+        return (self.command == other.command and self.frame == other.frame and self.x == other.x
+                and self.y == other.y and f32_eq(self.z, other.z) and bool(self.autocontinue) == bool(other.autocontinue)
+                and all(f32_eq(a, b) for a, b in zip(self.params, other.params)))
+
+
+def mission_result_name(result: int) -> str:
+    """``MAV_MISSION_DENIED`` style name of a MISSION_ACK.type."""
+    entry = M.enums["MAV_MISSION_RESULT"].get(result)
+    return entry.name if entry is not None else f"result {result}"
+
+
+def item_from_message(msg) -> MissionItem:
+    """A MissionItem from a MISSION_ITEM_INT."""
+    return MissionItem(msg.command, msg.frame, (msg.param1, msg.param2, msg.param3, msg.param4),
+                       msg.x, msg.y, msg.z, bool(msg.autocontinue))
+
+
+def build_item_message(link: VehicleLink, seq: int, item: MissionItem, mission_type: MissionType):
+    """MISSION_ITEM_INT for ``item`` at ``seq``."""
+    return M.MAVLink_mission_item_int_message(link.system_id, link.component_id, seq, item.frame, item.command,
+                                              1 if seq == 0 and mission_type == MissionType.MISSION else 0,
+                                              int(item.autocontinue), *item.params, item.x, item.y, item.z,
+                                              int(mission_type))
+
+
+def waypoint_mission(points: Sequence[GeoPoint], *, takeoff_alt_rel_m: float | None = None, land: bool = True,
+                     acceptance_radius_m: float = 2.0, speed_mps: float | None = None,
+                     leg_speeds_mps: Sequence[float] | None = None) -> list[MissionItem]:
+    """A mission through geodetic waypoints (altitudes AMSL): optional takeoff first, optional land at the last.
+
+    Waypoints use frame GLOBAL (AMSL), so the plan's altitudes need no home. ``speed_mps`` sets one
+    ground speed for the whole mission; ``leg_speeds_mps[k]`` (one per leg, ``len(points) - 1``)
+    puts a DO_CHANGE_SPEED before waypoint ``k + 1``, as MAVSDK does for per-item speeds, so that
+    each leg takes the time the plan gives it.
+    """
+    if leg_speeds_mps is not None and len(leg_speeds_mps) != max(0, len(points) - 1):
+        raise GcsError(f"{len(points)} waypoints need {max(0, len(points) - 1)} leg speeds, got {len(leg_speeds_mps)}")
+    if not points:
+        raise GcsError("a mission needs at least one waypoint")
+    items: list[MissionItem] = []
+    first = points[0]
+    if takeoff_alt_rel_m is not None:
+        items.append(MissionItem(M.MAV_CMD_NAV_TAKEOFF, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, math.nan),
+                                 deg_to_e7(first.lat_deg), deg_to_e7(first.lon_deg), float(takeoff_alt_rel_m)))
+    if speed_mps is not None:
+        items.append(MissionItem(M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_FRAME_MISSION, (1.0, float(speed_mps), -1.0, 0.0)))
+    for k, p in enumerate(points):
+        if leg_speeds_mps is not None and k > 0:
+            items.append(MissionItem(M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_FRAME_MISSION,
+                                     (1.0, float(leg_speeds_mps[k - 1]), -1.0, 0.0)))
+        items.append(MissionItem(M.MAV_CMD_NAV_WAYPOINT, M.MAV_FRAME_GLOBAL, (0.0, acceptance_radius_m, 0.0, math.nan),
+                                 deg_to_e7(p.lat_deg), deg_to_e7(p.lon_deg), float(p.alt_amsl_m)))
+    if land:
+        last = points[-1]
+        items.append(MissionItem(M.MAV_CMD_NAV_LAND, M.MAV_FRAME_GLOBAL, (0.0, 0.0, 0.0, math.nan),
+                                 deg_to_e7(last.lat_deg), deg_to_e7(last.lon_deg), float(last.alt_amsl_m)))
+    return items
+
+
+def _is(mission_type: MissionType):
+    return lambda m: getattr(m, "mission_type", 0) == int(mission_type)
+
+
+async def upload(link: VehicleLink, items: Sequence[MissionItem], mission_type: MissionType = MissionType.MISSION,
+                 timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES) -> None:
+    """Upload ``items`` (replaces the vehicle's plan of that type); raises GcsError if the vehicle refuses.
+
+    The vehicle drives the transfer with MISSION_REQUEST_INT (or legacy MISSION_REQUEST); a silent
+    vehicle gets the COUNT again; a request for an item not in the plan fails the upload.
+    """
+    kind = mission_type.name.lower()
+    queue: asyncio.Queue = asyncio.Queue()
+    wanted = {"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"}
+    is_type = _is(mission_type)
+    stop = link.on_message(lambda m: queue.put_nowait(m) if m.get_type() in wanted and is_type(m) else None)
+    count = M.MAVLink_mission_count_message(link.system_id, link.component_id, len(items), int(mission_type))
+    try:
+        link.send(count)
+        tries, last_sent = 0, None
+        while True:
+            try:
+                m = await asyncio.wait_for(queue.get(), timeout_s)
+            except TimeoutError:
+                tries += 1
+                if tries > retries:
+                    raise LinkTimeout(f"vehicle {link.system_id}: {kind} upload timed out "
+                                      f"({tries} waits of {timeout_s:g} s)") from None
+                # a lost COUNT is sent again; a lost request is re-requested by the vehicle; a lost final
+                # ack is answered again when the last item is sent again (PX4 does so)
+                link.send(count if last_sent is None else build_item_message(link, last_sent, items[last_sent],
+                                                                              mission_type))
+                continue
+            if m.get_type() == "MISSION_ACK":
+                if m.type != M.MAV_MISSION_ACCEPTED:
+                    raise GcsError(f"vehicle {link.system_id}: {kind} upload refused: {mission_result_name(m.type)}")
+                if len(items) == 0 or last_sent is not None:
+                    return
+                continue  # a stale ack of an earlier transfer
+            if not 0 <= m.seq < len(items):
+                raise GcsError(f"vehicle {link.system_id}: {kind} upload: vehicle asked for item {m.seq} of {len(items)}")
+            last_sent, tries = m.seq, 0
+            link.send(build_item_message(link, m.seq, items[m.seq], mission_type))
+    finally:
+        stop()
+
+
+async def _request(link: VehicleLink, send, msg_type: str, predicate, timeout_s: float, retries: int, what: str):
+    for _ in range(retries + 1):
+        send()
+        try:
+            return await link.wait_for(msg_type, predicate, timeout_s)
+        except LinkTimeout:
+            continue
+    raise LinkTimeout(f"vehicle {link.system_id}: no {what} after {retries + 1} tries of {timeout_s:g} s")
+
+
+async def download(link: VehicleLink, mission_type: MissionType = MissionType.MISSION,
+                   timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES) -> list[MissionItem]:
+    """The vehicle's plan of ``mission_type``."""
+    kind = mission_type.name.lower()
+    is_type = _is(mission_type)
+    count_msg = await _request(
+        link, lambda: link.send(M.MAVLink_mission_request_list_message(link.system_id, link.component_id,
+                                                                        int(mission_type))),
+        "MISSION_COUNT", is_type, timeout_s, retries, f"{kind} count")
+    items: list[MissionItem] = []
+    for seq in range(count_msg.count):
+        msg = await _request(
+            link, lambda s=seq: link.send(M.MAVLink_mission_request_int_message(link.system_id, link.component_id, s,
+                                                                                  int(mission_type))),
+            "MISSION_ITEM_INT", lambda m, s=seq: m.seq == s and is_type(m), timeout_s, retries, f"{kind} item {seq}")
+        items.append(item_from_message(msg))
+    link.send(M.MAVLink_mission_ack_message(link.system_id, link.component_id, M.MAV_MISSION_ACCEPTED,
+                                            int(mission_type)))
+    return items
+
+
+async def clear(link: VehicleLink, mission_type: MissionType = MissionType.MISSION,
+                timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES) -> None:
+    """Remove the vehicle's plan of ``mission_type``."""
+    kind = mission_type.name.lower()
+    ack = await _request(
+        link, lambda: link.send(M.MAVLink_mission_clear_all_message(link.system_id, link.component_id,
+                                                                     int(mission_type))),
+        "MISSION_ACK", _is(mission_type), timeout_s, retries, f"answer to the {kind} clear")
+    if ack.type != M.MAV_MISSION_ACCEPTED:
+        raise GcsError(f"vehicle {link.system_id}: {kind} clear refused: {mission_result_name(ack.type)}")
+
+
+async def upload_verified(link: VehicleLink, items: Sequence[MissionItem],
+                          mission_type: MissionType = MissionType.MISSION) -> None:
+    """Upload, download again and compare item by item; GcsError naming the first difference."""
+    await upload(link, items, mission_type)
+    back = await download(link, mission_type)
+    kind = mission_type.name.lower()
+    if len(back) != len(items):
+        raise GcsError(f"vehicle {link.system_id}: {kind} verify: uploaded {len(items)} items, vehicle holds {len(back)}")
+    for i, (a, b) in enumerate(zip(items, back)):
+        if not a.same_as(b):
+            raise GcsError(f"vehicle {link.system_id}: {kind} verify: item {i} differs: sent {a}, vehicle holds {b}")

@@ -1,0 +1,163 @@
+"""Telemetry state of one vehicle, rebuilt from MAVLink messages (live or replayed), pure.
+
+Every value carries the time it was last updated (``*_t_s``), so its age can be told.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from gcs.protocol.geo import GeoPoint
+from gcs.protocol.px4 import MAVLINK as M
+from gcs.protocol.px4 import FlightMode, LandedState, is_armed
+
+
+def is_vehicle_heartbeat(msg) -> bool:
+    """A HEARTBEAT from a vehicle, not from a ground station or another non-autopilot."""
+    return msg.get_type() == "HEARTBEAT" and msg.type != M.MAV_TYPE_GCS and msg.autopilot != M.MAV_AUTOPILOT_INVALID
+
+
+@dataclass(frozen=True)
+class ModeChange:
+    """A change of mode or arming seen in HEARTBEATs."""
+
+    t_s: float
+    armed: bool
+    custom_mode: int
+    mode: FlightMode | None
+
+
+@dataclass
+class VehicleTelemetry:
+    """What the ground station knows of one vehicle (system id), with the time of each value."""
+
+    system_id: int
+    autopilot: int | None = None
+    heartbeat_t_s: float | None = None
+    armed: bool = False
+    custom_mode: int | None = None
+    base_mode: int | None = None
+    system_status: int | None = None
+    position: GeoPoint | None = None
+    alt_rel_m: float | None = None
+    position_t_s: float | None = None
+    velocity_ned_mps: tuple[float, float, float] | None = None
+    local_ned_m: tuple[float, float, float] | None = None
+    local_t_s: float | None = None
+    attitude_rpy_rad: tuple[float, float, float] | None = None
+    attitude_t_s: float | None = None
+    landed_state: LandedState | None = None
+    battery_remaining: float | None = None
+    battery_voltage_v: float | None = None
+    battery_t_s: float | None = None
+    home: GeoPoint | None = None
+    home_t_s: float | None = None
+    ekf_origin: GeoPoint | None = None
+    gps_fix: int | None = None
+    gps_satellites: int | None = None
+    mission_seq: int | None = None        # MISSION_CURRENT: the item flown now
+    mission_total: int | None = None
+    statustexts: list[tuple[float, int, str]] = field(default_factory=list)
+    mode_changes: list[ModeChange] = field(default_factory=list)
+    messages: int = 0
+    _text_chunks: dict[int, dict[int, str]] = field(default_factory=dict, repr=False)
+
+    @property
+    def mode(self) -> FlightMode | None:
+        """The PX4 flight mode (None for another autopilot's modes or before the first HEARTBEAT)."""
+        if self.custom_mode is None or self.autopilot != M.MAV_AUTOPILOT_PX4:
+            return None
+        return FlightMode.from_custom_mode(self.custom_mode)
+
+    @property
+    def local_origin(self) -> GeoPoint | None:
+        """The origin of the vehicle's LOCAL_POSITION_NED frame: the EKF origin if reported, else home."""
+        return self.ekf_origin if self.ekf_origin is not None else self.home
+
+    def age_s(self, field_t_s: float | None, now_s: float) -> float:
+        """Age of a value whose update time is ``field_t_s`` (inf if never set)."""
+        return float("inf") if field_t_s is None else now_s - field_t_s
+
+    def update(self, msg, t_s: float) -> None:
+        """Fold one message from this vehicle into the state."""
+        self.messages += 1
+        kind = msg.get_type()
+        if kind == "MISSION_CURRENT":
+            self.mission_seq = int(msg.seq)
+            self.mission_total = int(getattr(msg, "total", 0)) or None
+        elif kind == "HEARTBEAT":
+            if not is_vehicle_heartbeat(msg):
+                return
+            armed = is_armed(msg.base_mode)
+            if armed != self.armed or msg.custom_mode != self.custom_mode or not self.mode_changes:
+                self.autopilot = msg.autopilot
+                mode = FlightMode.from_custom_mode(msg.custom_mode) if msg.autopilot == M.MAV_AUTOPILOT_PX4 else None
+                self.mode_changes.append(ModeChange(t_s, armed, msg.custom_mode, mode))
+            self.autopilot, self.armed = msg.autopilot, armed
+            self.custom_mode, self.base_mode, self.system_status = msg.custom_mode, msg.base_mode, msg.system_status
+            self.heartbeat_t_s = t_s
+        elif kind == "GLOBAL_POSITION_INT":
+            self.position = GeoPoint(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000)
+            self.alt_rel_m = msg.relative_alt / 1000
+            self.velocity_ned_mps = (msg.vx / 100, msg.vy / 100, msg.vz / 100)
+            self.position_t_s = t_s
+        elif kind == "LOCAL_POSITION_NED":
+            self.local_ned_m = (msg.x, msg.y, msg.z)
+            self.local_t_s = t_s
+        elif kind == "ATTITUDE":
+            self.attitude_rpy_rad = (msg.roll, msg.pitch, msg.yaw)
+            self.attitude_t_s = t_s
+        elif kind == "EXTENDED_SYS_STATE":
+            try:
+                self.landed_state = LandedState(msg.landed_state)
+            except ValueError:
+                self.landed_state = LandedState.UNDEFINED
+        elif kind == "SYS_STATUS":
+            if msg.battery_remaining >= 0:
+                self.battery_remaining = msg.battery_remaining / 100
+            self.battery_voltage_v = msg.voltage_battery / 1000
+            self.battery_t_s = t_s
+        elif kind == "HOME_POSITION":
+            self.home = GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000)
+            self.home_t_s = t_s
+        elif kind == "GPS_GLOBAL_ORIGIN":
+            self.ekf_origin = GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000)
+        elif kind == "GPS_RAW_INT":
+            self.gps_fix, self.gps_satellites = msg.fix_type, msg.satellites_visible
+        elif kind == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "ignore")
+            text = text.rstrip("\x00")
+            text_id = getattr(msg, "id", 0)
+            if not text_id:
+                self.statustexts.append((t_s, msg.severity, text))
+                return
+            # a long text in 50-byte chunks sharing an id; a chunk shorter than 50 ends it
+            parts = self._text_chunks.setdefault(text_id, {})
+            parts[msg.chunk_seq] = text
+            if len(text.encode("utf-8")) < 50:
+                del self._text_chunks[text_id]
+                self.statustexts.append((t_s, msg.severity, "".join(parts[k] for k in sorted(parts))))
+
+
+class FleetTelemetry:
+    """Telemetry of every vehicle heard on a link, demultiplexed by system id."""
+
+    def __init__(self) -> None:
+        self.vehicles: dict[int, VehicleTelemetry] = {}
+        self.bad_frames = 0
+
+    def update(self, msg, t_s: float) -> VehicleTelemetry | None:
+        """Fold one message; returns the vehicle it belonged to (None for GCS traffic and bad data)."""
+        if msg.get_type() == "BAD_DATA":
+            self.bad_frames += 1
+            return None
+        sysid = msg.get_srcSystem()
+        if msg.get_type() == "HEARTBEAT" and not is_vehicle_heartbeat(msg):
+            return None
+        if sysid not in self.vehicles:
+            if msg.get_type() != "HEARTBEAT":
+                return None  # a vehicle is known from its first heartbeat
+            self.vehicles[sysid] = VehicleTelemetry(sysid)
+        v = self.vehicles[sysid]
+        v.update(msg, t_s)
+        return v

@@ -1,0 +1,23 @@
+"""``fm2gcs fly`` and ``fm2gcs demo`` refuse bad input in one line, before anything is written or flown."""
+
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.parametrize("shape, why", [("polygon:2,100", "at least 3 sides"), ("polygon:5,3000", "wider than the map")])
+def test_fly_with_a_bad_shape_is_one_line_and_writes_nothing(tmp_path, shape, why):
+    run_dir = tmp_path / "run"
+    out = subprocess.run([sys.executable, "-m", "gcs.cli.main", "fly", "--connect", "udpin://127.0.0.1:0",
+                          "--shape", shape, "--out", str(run_dir)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and why in out.stderr, out.stderr
+    assert not run_dir.exists()
+
+
+def test_demo_with_a_goal_off_the_map_is_one_line_and_writes_nothing(tmp_path):
+    run_dir = tmp_path / "demo"
+    out = subprocess.run([sys.executable, "-m", "gcs.cli.main", "demo", "--goal", "500,40,20", "--out", str(run_dir)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and "outside the grid" in out.stderr, out.stderr
+    assert not run_dir.exists()

@@ -1,0 +1,83 @@
+"""``fm2gcs fly`` as a user runs it: the simulator (``fm2gcs sim``) in one process, the ground station
+in another, real UDP between them; offboard and mission modes, and Ctrl-C in the middle of a flight."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from gcs.flight.run import DEFAULT_ORIGIN, homes_under_start, plan_case
+from tests.gcs.conftest import sim_process
+from tests.sim.conftest import free_udp_port
+
+SHORT_GOAL = (48, 40, 26)
+SPEED = 10.0
+
+
+@pytest.fixture
+def sim_three():
+    """Three simulated vehicles on the ground under the Case 2 start, all sending to one GCS port."""
+    home = homes_under_start(plan_case("case2", SHORT_GOAL), DEFAULT_ORIGIN)[0]
+    gcs_port = free_udp_port()
+    proc = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5",
+                       "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
+                       "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(gcs_port),
+                       "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()))
+    yield f"udpin://127.0.0.1:{gcs_port}"
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def _fly_args(url, out, *extra):
+    return [sys.executable, "-m", "gcs.cli.main", "fly", "--connect", url, "--goal", ",".join(map(str, SHORT_GOAL)),
+            "--speed", str(SPEED), "--rate", "40", "--out", str(out), *extra]
+
+
+@pytest.mark.parametrize("mode", ["offboard", "mission"])
+def test_fly_flies_the_formation_and_lands(sim_three, tmp_path, mode):
+    out = tmp_path / mode
+    run = subprocess.run(_fly_args(sim_three, out, "--mode", mode), capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "Traceback" not in run.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["aborted"] is None and s["all_landed_disarmed"]
+    assert s["max_tracking_error_cells"] <= 1.0
+    assert s["min_separation_m"] >= 30.0
+    assert s["min_height_above_terrain_m"] > 0
+    assert s["samples"] > 10
+    for name in ("flight.tlog", "tracks.png", "waypoints_follower_2.plan", "summary.txt"):
+        assert (out / name).stat().st_size > 0, name
+    if mode == "mission":
+        assert "starting the missions together" in run.stdout
+
+
+def test_ctrl_c_holds_lands_and_reports(sim_three, tmp_path):
+    out = tmp_path / "interrupted"
+    proc = subprocess.Popen(_fly_args(sim_three, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    end = time.monotonic() + 60
+    while time.monotonic() < end:
+        line = proc.stdout.readline()
+        lines.append(line)
+        if "flying to the start" in line:
+            break
+    else:
+        proc.kill()
+        pytest.fail("the flight did not start: " + "".join(lines))
+    time.sleep(2.0)  # in the air, on the way to the start
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=180)
+    assert proc.returncode == 130, stdout[-2000:] + stderr[-2000:]
+    assert "Traceback" not in stderr
+    assert "ABORT: cancelled (Ctrl-C): holding, then land" in stdout
+    s = json.loads((out / "summary.json").read_text())
+    assert s["aborted"] == "cancelled (Ctrl-C)"
+    assert s["all_landed_disarmed"]  # every vehicle was seen landed and disarmed before the command exited
+    for sysid in (1, 2, 3):  # and the vehicles themselves say so, to another ground station
+        st = subprocess.run([sys.executable, "-m", "gcs.cli.main", "status", sim_three, "--sysid", str(sysid),
+                             "--duration", "1.0"], capture_output=True, text=True, timeout=60)
+        assert st.returncode == 0, st.stderr
+        assert "disarmed" in st.stdout and "landed ON_GROUND" in st.stdout, st.stdout

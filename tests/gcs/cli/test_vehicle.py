@@ -1,0 +1,66 @@
+"""``fm2gcs status`` and ``fm2gcs mission`` as a user runs them: separate processes, real UDP."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from gcs.files.qgc_plan import load_plan
+from tests.gcs.vehicles.test_mission import QGC_PLAN
+from tests.gcs.conftest import sim_process
+from tests.sim.conftest import free_udp_port
+
+
+def _fm2gcs(*args, timeout=60):
+    return subprocess.run([sys.executable, "-m", "gcs.cli.main", *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture
+def sim_one():
+    ports = [free_udp_port() for _ in range(4)]
+    proc = sim_process("--vehicles", "1", "--preflight-s", "0.3", "--gcs-port-base", str(ports[0]),
+                       "--gcs-remote", str(ports[1]), "--api-port-base", str(ports[2]), "--api-remote-base", str(ports[3]))
+    yield f"udpout://127.0.0.1:{ports[0]}"
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def test_status_shows_one_screen(sim_one):
+    out = _fm2gcs("status", sim_one, "--duration", "1.0")
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    assert "vehicle 1 on udpout://127.0.0.1" in text and "LINK OK" in text
+    assert "mode HOLD" in text and "disarmed" in text and "landed ON_GROUND" in text
+    assert "m AMSL" in text and "GPS fix 3" in text and "home 47.39774" in text
+
+
+def test_mission_upload_and_download_plan_files(sim_one, tmp_path):
+    src = tmp_path / "in.plan"
+    src.write_text(json.dumps(QGC_PLAN))
+    up = _fm2gcs("mission", "upload", str(src), "--to", sim_one)
+    assert up.returncode == 0, up.stderr
+    assert "mission: 3 items uploaded and verified" in up.stdout and "fence: 5 items" in up.stdout
+    dst = tmp_path / "out.plan"
+    down = _fm2gcs("mission", "download", str(dst), "--from", sim_one)
+    assert down.returncode == 0, down.stderr
+    a, b = load_plan(src), load_plan(dst)
+    for x, y in zip(a.mission + a.fence + a.rally, b.mission + b.fence + b.rally):
+        assert x.same_as(y)
+    assert len(b.mission) == 3 and len(b.fence) == 5 and len(b.rally) == 1
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    bad = tmp_path / "bad.plan"
+    bad.write_text("{")
+    for args in (("mission", "upload", str(bad), "--to", "udpout://127.0.0.1:9"),
+                 ("status", "tcp://x:1"),
+                 ("mission", "upload", str(tmp_path / "none.plan"), "--to", "udpout://127.0.0.1:9")):
+        out = _fm2gcs(*args)
+        assert out.returncode == 2 and out.stderr.count("\n") == 1 and "Traceback" not in out.stderr, out.stderr
+
+
+def test_no_vehicle_is_a_one_line_timeout():
+    port = free_udp_port()
+    out = _fm2gcs("status", f"udpin://127.0.0.1:{port}", "--connect-timeout", "1")
+    assert out.returncode == 2 and "no heartbeat from any vehicle" in out.stderr and out.stderr.count("\n") == 1

@@ -1,0 +1,114 @@
+"""The whole pipeline on the built-in simulator: plan (a shorter Case 2 route), fly offboard, land, measure.
+
+Also the safety watch: a cut link makes the formation hold and land, with nothing left armed.
+"""
+
+import asyncio
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from gcs.flight.run import DEFAULT_ORIGIN, homes_under_start, plan_case, run_demo
+from gcs.flight.fly import AbortAction, FlightOptions, fly_formation
+from gcs.protocol.geo import EnuFrame
+from gcs.vehicles.link import MavlinkSocket
+from gcs.protocol.px4 import FlightMode
+from sim.server import SimConfig, Simulator, VehiclePorts
+from tests.sim.conftest import free_udp_port
+
+SHORT_GOAL = (48, 40, 26)
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    summary, lines = run_demo(out, speed=10.0, goal_ijk=SHORT_GOAL)
+    return out, summary, lines
+
+
+def test_demo_flies_the_plan_within_one_cell_and_lands(demo_run):
+    out, s, lines = demo_run
+    assert s.aborted is None, s.aborted
+    assert s.samples > 50
+    assert s.max_tracking_error_cells <= 1.0
+    assert s.min_separation_m >= 30.0
+    assert s.min_height_above_terrain_m > 0
+    assert s.all_landed_disarmed
+
+
+def test_demo_writes_the_run_folder(demo_run):
+    out, s, lines = demo_run
+    for name in ("flight.tlog", "trajectories.csv", "waypoints_leader.plan", "waypoints_follower_1.plan",
+                 "tracks.png", "altitude.png", "separation_tracking.png", "summary.json", "summary.txt"):
+        assert (out / name).stat().st_size > 0, name
+    from gcs.vehicles.tlog import read_tlog
+    kinds = {m.get_type() for _, m in read_tlog(out / "flight.tlog")}
+    assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG", "COMMAND_ACK"} <= kinds
+
+
+@pytest.mark.parametrize("fault, why", [("cut", "link to vehicle 3 lost"), ("hold", "vehicle 2 left offboard"),
+                                        ("separation", "apart (safe distance 1000 m)"),
+                                        ("tracking", "off its trajectory (bound 0.2 m)"),
+                                        ("hold-then-return", "vehicle 2 left offboard")])
+async def test_a_fault_holds_and_lands_everyone(fault, why):
+    plan = plan_case("case2", SHORT_GOAL)
+    homes = homes_under_start(plan, DEFAULT_ORIGIN)
+    port = free_udp_port()
+    cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=10.0, preflight_s=0.5)
+    async with Simulator(cfg) as sim, MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
+        links = await sock.wait_vehicles(3, timeout_s=10)
+        # the watch's own bounds, set so that the real flight crosses them once in formation
+        bounds = {"separation": dict(safe_distance_m=1000.0), "tracking": dict(max_tracking_error_m=0.2)}
+        opts = FlightOptions(time_scale=10.0, rate_hz=40.0, **{"safe_distance_m": 30.0, **bounds.get(fault, {})})
+        if fault == "hold-then-return":
+            opts = replace(opts, abort_action=AbortAction.RETURN)
+        task = asyncio.create_task(fly_formation(links, plan, EnuFrame(DEFAULT_ORIGIN), opts))
+        await links[0].wait_until(lambda t: t.mode is not None and t.mode.name == "OFFBOARD", 30.0, "offboard")
+        await asyncio.sleep(2.0)
+        if fault == "cut":
+            sim.set_faults(2, "gcs", cut=True)  # vehicle 3 goes silent
+            await asyncio.sleep(3.5)
+            sim.set_faults(2, "gcs", cut=False)
+        elif fault in ("hold", "hold-then-return"):
+            sim.vehicles[1].ap._set_mode(FlightMode.HOLD, user=True)  # as a pilot's switch would
+        log = await asyncio.wait_for(task, 120)
+    assert log.aborted is not None and why in log.aborted, log.aborted
+    if fault in bounds:
+        assert log.in_formation[-1]  # tripped by the formation's flight, not before
+    assert all(log.landed_disarmed)
+    assert not any(v.ap.armed for v in sim.vehicles)
+    if fault == "hold-then-return":  # each flew back to its own home and landed there
+        for link, v in zip(links, sim.vehicles):
+            assert any(c.mode is FlightMode.RETURN for c in link.telemetry.mode_changes)
+            assert np.hypot(v.ap.kin.n_m, v.ap.kin.e_m) < 3.0
+
+
+def test_transfer_climbs_first_and_never_below_both_ends():
+    from gcs.flight.fly import TRANSFER_CLIMB_MPS, transfer_legs_ned, transfer_trajectory
+
+    low, high = np.array([0.0, 0.0, -10.0]), np.array([400.0, -300.0, -260.0])
+    assert np.allclose(transfer_legs_ned(low, high)[1], [0, 0, -260])   # up, then across
+    assert np.allclose(transfer_legs_ned(high, low)[1], [0, 0, -260])   # across, then down
+    tr = transfer_trajectory(low, high, duration_s=400.0)
+    assert np.isclose(tr.t_s[-1], 400.0) and np.allclose(tr.position_ned_m[-1], high)
+    assert tr.position_ned_m[:, 2].max() <= -10.0 + 1e-9  # never lower than where it started
+    gone = np.linalg.norm(tr.position_ned_m[:, :2], axis=1) > 1.0
+    assert np.all(tr.position_ned_m[gone, 2] <= -259.9)  # moves across only at the start's height
+    assert np.abs(tr.velocity_ned_mps[:, 2]).max() <= TRANSFER_CLIMB_MPS + 1e-9
+
+
+def test_mission_legs_keep_the_plans_timing():
+    from gcs.flight.fly import formation_mission, leg_speeds_mps, nearest_on_path
+    from gcs.protocol.px4 import MAVLINK as M
+
+    plan = plan_case("case2", SHORT_GOAL)
+    tr = plan.trajectories[1]
+    items = formation_mission(tr, EnuFrame(DEFAULT_ORIGIN), max_points=20)
+    speeds = [it.params[1] for it in items if it.command == M.MAV_CMD_DO_CHANGE_SPEED]
+    assert len(speeds) == 19 and speeds == leg_speeds_mps(tr, 20)
+    assert [it.command for it in items][-1] == M.MAV_CMD_NAV_LAND
+    assert 0.5 <= min(speeds) and max(speeds) <= 8.0 * 1.05  # within the vehicles' speed
+    path = np.array([[0.0, 0, 0], [10, 0, 0], [10, 10, 0]])
+    assert np.allclose(nearest_on_path(path, np.array([4.0, 3.0, 1.0])), [4, 0, 0])
+    assert np.allclose(nearest_on_path(path, np.array([12.0, 7.0, 0.0])), [10, 7, 0])

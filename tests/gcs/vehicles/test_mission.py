@@ -1,0 +1,136 @@
+"""Mission client and QGroundControl .plan files against the simulator over real UDP."""
+
+import json
+import math
+
+import pytest
+
+from gcs.vehicles import mission
+from gcs.errors import GcsError
+from gcs.protocol.geo import EnuFrame, GeoPoint
+from gcs.vehicles.mission import MissionItem, MissionType
+from gcs.protocol.px4 import MAVLINK as M
+from gcs.files.qgc_plan import Plan, load_plan, parse_plan, plan_to_json, save_plan
+
+
+def _square(home: GeoPoint, side_m: float = 20.0, alt_m: float = 10.0) -> list[GeoPoint]:
+    f = EnuFrame(home)
+    return [GeoPoint(*map(float, f.to_geodetic([e, n, alt_m]))) for e, n in
+            [(0, side_m), (side_m, side_m), (side_m, 0)]]
+
+
+def _fence(home: GeoPoint) -> list[MissionItem]:
+    f = EnuFrame(home)
+    corners = [f.to_geodetic(c) for c in ([-100, -100, 0], [100, -100, 0], [100, 100, 0], [-100, 100, 0])]
+    items = [MissionItem(M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, M.MAV_FRAME_GLOBAL, (4.0, 0, 0, 0),
+                         int(round(c[0] * 1e7)), int(round(c[1] * 1e7)), 0.0) for c in corners]
+    items.append(MissionItem(M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, M.MAV_FRAME_GLOBAL, (15.0, 0, 0, 0),
+                             int(round(home.lat_deg * 1e7)) + 3000, int(round(home.lon_deg * 1e7)), 0.0))
+    return items
+
+
+async def test_upload_verified_download_and_clear_for_all_three_types(gcs_and_sim):
+    sock, sim, link = gcs_and_sim
+    home = link.telemetry.home
+    wps = mission.waypoint_mission(_square(home), takeoff_alt_rel_m=10.0, speed_mps=6.0)
+    rally = [MissionItem(M.MAV_CMD_NAV_RALLY_POINT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0, 0, 0, 0),
+                         int(round(home.lat_deg * 1e7)) + 5000, int(round(home.lon_deg * 1e7)), 20.0)]
+    await mission.upload_verified(link, wps)
+    await mission.upload_verified(link, _fence(home), MissionType.FENCE)
+    await mission.upload_verified(link, rally, MissionType.RALLY)
+    ap = sim.vehicles[0].ap
+    assert [i.command for i in ap.missions[M.MAV_MISSION_TYPE_MISSION]] == [i.command for i in wps]
+    assert len(ap.missions[M.MAV_MISSION_TYPE_FENCE]) == 5 and len(ap.missions[M.MAV_MISSION_TYPE_RALLY]) == 1
+    back = await mission.download(link)
+    assert all(a.same_as(b) for a, b in zip(wps, back)) and len(back) == len(wps)
+    await mission.clear(link, MissionType.FENCE)
+    assert await mission.download(link, MissionType.FENCE) == []
+    assert len(await mission.download(link, MissionType.MISSION)) == len(wps)  # other types untouched
+
+
+async def test_upload_survives_packet_loss(gcs_and_sim):
+    sock, sim, link = gcs_and_sim
+    sim.set_faults(0, "gcs", loss=0.3)
+    wps = mission.waypoint_mission(_square(link.telemetry.home) * 3, takeoff_alt_rel_m=10.0)
+    await mission.upload(link, wps, timeout_s=0.5, retries=20)
+    sim.set_faults(0, "gcs", loss=0.0)
+    back = await mission.download(link)
+    assert len(back) == len(wps) and all(a.same_as(b) for a, b in zip(wps, back))
+
+
+async def test_refused_item_is_a_clear_error(gcs_and_sim):
+    sock, sim, link = gcs_and_sim
+    bad = [MissionItem(31999, M.MAV_FRAME_GLOBAL, (0, 0, 0, 0), 1, 1, 1.0)]
+    with pytest.raises(GcsError, match="mission upload refused: MAV_MISSION_UNSUPPORTED"):
+        await mission.upload(link, bad)
+
+
+def test_waypoint_mission_needs_a_point():
+    with pytest.raises(GcsError, match="at least one waypoint"):
+        mission.waypoint_mission([])
+
+
+QGC_PLAN = {
+    "fileType": "Plan", "groundStation": "QGroundControl", "version": 1,
+    "geoFence": {"circles": [{"circle": {"center": [47.3979, 8.5457], "radius": 30.5}, "inclusion": False,
+                              "version": 1}],
+                 "polygons": [{"inclusion": True, "polygon": [[47.397, 8.544], [47.399, 8.544], [47.399, 8.547],
+                                                              [47.397, 8.547]], "version": 1}],
+                 "version": 2},
+    "mission": {"cruiseSpeed": 15, "firmwareType": 12, "globalPlanAltitudeMode": 1, "hoverSpeed": 5,
+                "items": [
+                    {"AMSLAltAboveTerrain": None, "Altitude": 15, "AltitudeMode": 1, "autoContinue": True,
+                     "command": 22, "doJumpId": 1, "frame": 3, "params": [0, 0, 0, None, 47.3978, 8.5456, 15],
+                     "type": "SimpleItem"},
+                    {"AMSLAltAboveTerrain": None, "Altitude": 15, "AltitudeMode": 1, "autoContinue": True,
+                     "command": 16, "doJumpId": 2, "frame": 3, "params": [0, 0, 0, None, 47.3981, 8.5459, 15],
+                     "type": "SimpleItem"},
+                    {"autoContinue": True, "command": 20, "doJumpId": 3, "frame": 2,
+                     "params": [0, 0, 0, 0, 0, 0, 0], "type": "SimpleItem"}],
+                "plannedHomePosition": [47.397742, 8.545594, 488.0], "vehicleType": 2, "version": 2},
+    "rallyPoints": {"points": [[47.3985, 8.5461, 25.0]], "version": 2},
+}
+
+
+def test_plan_import_export_round_trip(tmp_path):
+    plan = parse_plan(json.dumps(QGC_PLAN))
+    assert [i.command for i in plan.mission] == [22, 16, 20] and math.isnan(plan.mission[0].params[3])
+    assert plan.mission[1].x == 473981000 and plan.mission[1].frame == 3 and plan.mission[1].z == 15
+    assert [i.command for i in plan.fence] == [5001] * 4 + [5004] and plan.fence[-1].params[0] == 30.5
+    assert plan.rally[0].z == 25.0 and plan.home == GeoPoint(47.397742, 8.545594, 488.0)
+    path = save_plan(plan, tmp_path / "out.plan")
+    again = load_plan(path)
+    for a, b in zip(plan.mission + plan.fence + plan.rally, again.mission + again.fence + again.rally):
+        assert a.same_as(b)
+    doc = plan_to_json(again)
+    assert doc["geoFence"]["polygons"][0]["polygon"] == QGC_PLAN["geoFence"]["polygons"][0]["polygon"]
+    assert doc["geoFence"]["circles"][0]["circle"] == QGC_PLAN["geoFence"]["circles"][0]["circle"]
+    assert doc["rallyPoints"]["points"] == QGC_PLAN["rallyPoints"]["points"]
+    assert [i["params"] for i in doc["mission"]["items"]] == [i["params"] for i in QGC_PLAN["mission"]["items"]]
+
+
+@pytest.mark.parametrize("text, why", [
+    ("{not json", "not JSON"),
+    ('{"fileType": "Mission"}', "not a QGroundControl plan"),
+    (json.dumps({**QGC_PLAN, "mission": {"items": [{"type": "ComplexItem", "complexItemType": "survey"}]}}),
+     "only simple items"),
+    (json.dumps({**QGC_PLAN, "mission": {"items": [{"type": "SimpleItem", "command": 16, "frame": 3}]}}),
+     "missing 'params'"),
+    (json.dumps({**QGC_PLAN, "geoFence": {"polygons": [{"polygon": [[1, 2]]}]}}), "needs 3 vertices"),
+])
+def test_bad_plans_are_one_line_errors(text, why):
+    with pytest.raises(GcsError, match=why) as e:
+        parse_plan(text, "x.plan")
+    assert "\n" not in str(e.value)
+
+
+async def test_plan_file_to_vehicle_and_back(gcs_and_sim, tmp_path):
+    sock, sim, link = gcs_and_sim
+    plan = parse_plan(json.dumps(QGC_PLAN))
+    await mission.upload_verified(link, plan.mission)
+    await mission.upload_verified(link, plan.fence, MissionType.FENCE)
+    await mission.upload_verified(link, plan.rally, MissionType.RALLY)
+    back = Plan(await mission.download(link), await mission.download(link, MissionType.FENCE),
+                await mission.download(link, MissionType.RALLY))
+    assert plan_to_json(back)["geoFence"] == plan_to_json(plan)["geoFence"]
+    assert plan_to_json(back)["mission"]["items"] == plan_to_json(plan)["mission"]["items"]
