@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 from gcs.protocol.geo import GeoPoint, NedFrame
+from gcs.protocol.mission_item import MissionItem
 from gcs.protocol.px4 import PX4_PARAMS, FlightMode, LandedState, OffboardLossAction, SystemStatus, TypeMask
 from gcs.protocol.px4 import MAVLINK as M
 from sim.kinematics import Battery, KinematicLimits, KinematicState, MotionTarget, step
@@ -32,20 +33,6 @@ SEVERITY_CRITICAL = M.MAV_SEVERITY_CRITICAL
 def _int(value: float, default: int = 0) -> int:
     """A command parameter as an integer; NaN (unused, as MAVSDK sends) reads as ``default``."""
     return int(value) if math.isfinite(value) else default
-
-
-@dataclass(frozen=True)
-class MissionItem:
-    """One mission item as uploaded (MISSION_ITEM_INT fields; x, y as degrees * 1e7)."""
-
-    seq: int
-    frame: int
-    command: int
-    params: tuple[float, float, float, float]
-    x: int
-    y: int
-    z: float
-    autocontinue: int = 1
 
 
 @dataclass

@@ -11,7 +11,8 @@ from gcs.protocol.px4 import (SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BAS
                      SITL_GCS_REMOTE_PORT)
 from gcs.protocol.tasks import cancel_and_wait
 from sim.autopilot import Autopilot
-from sim.endpoint import LinkFaults, SimVehicle
+from sim.endpoint import SimVehicle
+from sim.udp_link import LinkFaults
 
 #: PX4 SITL's default home.
 DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)

@@ -207,7 +207,7 @@ def _say(msg: str) -> None:
 
 def cmd_demo(a: argparse.Namespace) -> int:
     """``fm2gcs demo``: the main job."""
-    from gcs.flight.run import run_demo
+    from gcs.jobs.flights import run_demo
     from planner.scenarios import PAPER_GOAL_IJK
 
     summary, lines = run_demo(FsPath(a.out), a.speed, a.goal or PAPER_GOAL_IJK, _say)
@@ -218,8 +218,10 @@ def cmd_demo(a: argparse.Namespace) -> int:
 
 def cmd_fly(a: argparse.Namespace) -> int:
     """``fm2gcs fly``: fly a planned formation on any MAVLink vehicles."""
-    from gcs.flight.run import DEFAULT_ORIGIN, run_fly
-    from gcs.flight.fly import CANCELLED, AbortAction, FlightOptions, FlyMode
+    from gcs.flight.fly import CANCELLED
+    from gcs.flight.options import AbortAction, FlightOptions, FlyMode
+    from gcs.flight.placement import DEFAULT_ORIGIN
+    from gcs.jobs.flights import run_fly
     from gcs.report.plan_report import scenario_from_files
     from gcs.files.shape_spec import parse_shape
     from planner.fm2 import FlightLevel, FM2Params

@@ -11,9 +11,9 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gcs.errors import GcsError
+from gcs.files.errors import FileFormatError
 from gcs.protocol.geo import GeoPoint, deg_to_e7
-from gcs.vehicles.mission import MissionItem
+from gcs.protocol.mission_item import MissionItem, plain_frame
 from gcs.protocol.px4 import MAVLINK as M
 
 #: Frames whose x, y are latitude and longitude.
@@ -61,18 +61,18 @@ def _simple_from_item(item: MissionItem, jump_id: int) -> dict:
     else:
         p56 = [item.x, item.y]
     return {"autoContinue": bool(item.autocontinue), "command": item.command, "doJumpId": jump_id,
-            "frame": item.frame, "params": [_json_num(p) for p in item.params] + p56 + [_json_num(item.z)],
+            "frame": plain_frame(item.frame), "params": [_json_num(p) for p in item.params] + p56 + [_json_num(item.z)],
             "type": "SimpleItem"}
 
 
 def parse_plan(text: str, source: str = "plan") -> Plan:
-    """A Plan from the text of a ``.plan`` file; GcsError with the reason for anything it cannot use."""
+    """A Plan from the text of a ``.plan`` file; FileFormatError with the reason for anything it cannot use."""
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as e:
-        raise GcsError(f"{source}: not JSON ({e.msg} at line {e.lineno})") from None
+        raise FileFormatError(f"{source}: not JSON ({e.msg} at line {e.lineno})") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
-        raise GcsError(f"{source}: not a QGroundControl plan (fileType is not 'Plan')")
+        raise FileFormatError(f"{source}: not a QGroundControl plan (fileType is not 'Plan')")
     try:
         mission, home = [], None
         m = doc.get("mission") or {}
@@ -107,7 +107,7 @@ def parse_plan(text: str, source: str = "plan") -> Plan:
                                      deg_to_e7(_num(lat)), deg_to_e7(_num(lon)), _num(alt)))
     except (KeyError, TypeError, ValueError) as e:
         what = f"missing {e}" if isinstance(e, KeyError) else str(e)
-        raise GcsError(f"{source}: bad plan: {what}") from None
+        raise FileFormatError(f"{source}: bad plan: {what}") from None
     return Plan(mission, fence, rally, home)
 
 
@@ -117,7 +117,7 @@ def load_plan(path: Path) -> Plan:
     try:
         text = p.read_text()
     except OSError as e:
-        raise GcsError(f"cannot read {p}: {e.strerror}") from None
+        raise FileFormatError(f"cannot read {p}: {e.strerror}") from None
     return parse_plan(text, str(p))
 
 
@@ -138,7 +138,7 @@ def plan_to_json(plan: Plan) -> dict:
                             "inclusion": _CIRCLE[it.command], "version": 1})
             i += 1
         else:
-            raise GcsError(f"fence item {i} has command {it.command}, which is not a fence vertex or circle")
+            raise FileFormatError(f"fence item {i} has command {it.command}, which is not a fence vertex or circle")
     home = plan.home
     return {
         "fileType": "Plan", "groundStation": "fm2gcs", "version": 1,

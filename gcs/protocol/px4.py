@@ -163,6 +163,13 @@ class TypeMask(IntEnum):
     IGNORE_YAW_RATE = 0x0800
 
 
+#: Mission item frames PX4 takes (GLOBAL, MISSION, GLOBAL_RELATIVE_ALT and their _INT forms); any
+#: other, GLOBAL_TERRAIN_ALT (10) among them, is refused with MAV_MISSION_UNSUPPORTED_FRAME (measured).
+PX4_MISSION_FRAMES = frozenset({
+    mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_MISSION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+})
+
 #: AUTOPILOT_VERSION as PX4 SITL sends it.
 PX4_CAPABILITIES = 59647
 PX4_FLIGHT_SW_VERSION = 0x01110000

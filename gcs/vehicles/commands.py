@@ -10,7 +10,7 @@ from __future__ import annotations
 import asyncio
 import math
 
-from gcs.errors import CommandRefused, LinkTimeout
+from gcs.vehicles.errors import CommandRefused, LinkTimeout
 from gcs.protocol.geo import GeoPoint, deg_to_e7
 from gcs.vehicles.link import VehicleLink
 from gcs.protocol.px4 import MAVLINK as M
@@ -45,7 +45,7 @@ def build_command_int(link: VehicleLink, command: int, params, lat_deg: float, l
 
 def _recent_text(link: VehicleLink, since_s: float) -> str:
     texts = [t for ts, _, t in link.telemetry.statustexts if ts >= since_s]
-    return f" ({'; '.join(texts[-2:])})" if texts else ""
+    return "; ".join(texts[-2:])
 
 
 async def send_command(link: VehicleLink, command: int, params=(), *, position: GeoPoint | None = None,
@@ -76,8 +76,7 @@ async def send_command(link: VehicleLink, command: int, params=(), *, position: 
                 raise LinkTimeout(f"vehicle {link.system_id}: {name} still in progress after "
                                   f"{in_progress_timeout_s:g} s") from None
         if ack.result != CommandResult.ACCEPTED:
-            raise CommandRefused(f"vehicle {link.system_id}: {name} refused: "
-                                 f"{CommandResult.name_of(ack.result)}{_recent_text(link, sent_s)}")
+            raise CommandRefused(link.system_id, command, name, ack.result, _recent_text(link, sent_s))
         return ack
     raise LinkTimeout(f"vehicle {link.system_id}: no answer to {name} after {retries + 1} tries of {timeout_s:g} s")
 
@@ -145,8 +144,7 @@ async def set_mode(link: VehicleLink, mode: FlightMode, timeout_s: float = MODE_
     finally:
         outcome.cancel()
     if msg.get_type() == "COMMAND_ACK":
-        raise CommandRefused(f"vehicle {link.system_id}: {label} refused: "
-                             f"{CommandResult.name_of(msg.result)}{_recent_text(link, sent_s)}")
+        raise CommandRefused(link.system_id, M.MAV_CMD_DO_SET_MODE, label, msg.result, _recent_text(link, sent_s))
 
 
 async def hold(link: VehicleLink) -> None:

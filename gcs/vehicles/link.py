@@ -13,8 +13,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
+from gcs.protocol.counters import LinkCounters
 from gcs.protocol.framing import encode, new_parser, parse_datagram
-from gcs.errors import GcsError, LinkTimeout
+from gcs.vehicles.errors import LinkTimeout, VehicleError
 from gcs.protocol.px4 import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.vehicles.telemetry import VehicleTelemetry, is_vehicle_heartbeat
@@ -61,38 +62,28 @@ def parse_connection(text: str) -> ConnectionSpec:
     elif ":" in s:
         scheme, rest = s.split(":", 1)
     else:
-        raise GcsError(f"bad connection string {text!r}: expected e.g. udpin://0.0.0.0:14550 or udpout://127.0.0.1:18570")
+        raise VehicleError(f"bad connection string {text!r}: expected e.g. udpin://0.0.0.0:14550 or udpout://127.0.0.1:18570")
     scheme = scheme.lower()
     if scheme not in _LISTEN_SCHEMES | _SEND_SCHEMES:
-        raise GcsError(f"bad connection string {text!r}: only UDP is supported (udp, udpin, udpout)")
+        raise VehicleError(f"bad connection string {text!r}: only UDP is supported (udp, udpin, udpout)")
     host, sep, port_text = rest.rpartition(":")
     if not sep:
         host, port_text = "", rest
     try:
         port = int(port_text)
     except ValueError:
-        raise GcsError(f"bad connection string {text!r}: port {port_text!r} is not a number") from None
+        raise VehicleError(f"bad connection string {text!r}: port {port_text!r} is not a number") from None
     if not 0 <= port <= 65535:
-        raise GcsError(f"bad connection string {text!r}: port {port} out of range")
+        raise VehicleError(f"bad connection string {text!r}: port {port} out of range")
     mode = LinkMode.LISTEN if scheme in _LISTEN_SCHEMES else LinkMode.SEND_TO
     if mode is LinkMode.SEND_TO and (not host or port == 0):
-        raise GcsError(f"bad connection string {text!r}: udpout needs a host and a port")
+        raise VehicleError(f"bad connection string {text!r}: udpout needs a host and a port")
     return ConnectionSpec(mode, host or ("0.0.0.0" if mode is LinkMode.LISTEN else "127.0.0.1"), port)
 
 
 def build_gcs_heartbeat():
     """The heartbeat a ground station sends (QGroundControl's fields)."""
     return M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE, 3)
-
-
-@dataclass
-class LinkCounters:
-    """What a socket saw."""
-
-    rx_packets: int = 0
-    tx_packets: int = 0
-    bad_frames: int = 0
-    foreign: int = 0  # packets from systems that are not vehicles (other GCSs) or not yet heard
 
 
 class VehicleLink:
@@ -226,7 +217,7 @@ class MavlinkSocket:
                 self._transport, _ = await loop.create_datagram_endpoint(
                     lambda: _Protocol(self), local_addr=("0.0.0.0", 0))
         except OSError as e:
-            raise GcsError(f"cannot open {self.spec}: {e.strerror or e}") from None
+            raise VehicleError(f"cannot open {self.spec}: {e.strerror or e}") from None
         self._tasks = [asyncio.create_task(self._heartbeat_loop(), name="gcs-heartbeat"),
                        asyncio.create_task(self._watch_loop(), name="gcs-link-watch")]
         if self.spec.mode is LinkMode.SEND_TO:
@@ -248,7 +239,7 @@ class MavlinkSocket:
     def send(self, msg, remote: tuple[str, int]) -> None:
         """Encode ``msg`` as the GCS and send it to ``remote`` (recorded in the tlog)."""
         if self._transport is None:
-            raise GcsError("the link is closed")
+            raise VehicleError("the link is closed")
         buf = encode(self._mav, msg)
         self._transport.sendto(buf, remote)
         self.counters.tx_packets += 1

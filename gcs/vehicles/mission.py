@@ -9,11 +9,11 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from enum import IntEnum
 
-from gcs.errors import GcsError, LinkTimeout
+from gcs.vehicles.errors import LinkTimeout, MissionError, mission_result_name
 from gcs.protocol.geo import GeoPoint, deg_to_e7
+from gcs.protocol.mission_item import MissionItem, item_from_message, item_message
 from gcs.vehicles.link import VehicleLink
 from gcs.protocol.px4 import MAVLINK as M
 
@@ -30,47 +30,10 @@ class MissionType(IntEnum):
     RALLY = M.MAV_MISSION_TYPE_RALLY
 
 
-@dataclass(frozen=True)
-class MissionItem:
-    """One item as MISSION_ITEM_INT carries it: ``x``/``y`` latitude/longitude in degrees * 1e7, ``z`` in
-    metres in ``frame``'s altitude reference (GLOBAL = AMSL, GLOBAL_RELATIVE_ALT = above home)."""
-
-    command: int
-    frame: int = M.MAV_FRAME_GLOBAL_RELATIVE_ALT
-    params: tuple[float, float, float, float] = (0.0, 0.0, 0.0, math.nan)
-    x: int = 0
-    y: int = 0
-    z: float = 0.0
-    autocontinue: bool = True
-
-    def same_as(self, other: "MissionItem") -> bool:
-        """Equal as the vehicle stores it (float32 fields, NaN equal to NaN)."""
-        def f32_eq(a: float, b: float) -> bool:
-            return (math.isnan(a) and math.isnan(b)) or abs(a - b) <= 1e-6 * max(1.0, abs(a))
-
-        return (self.command == other.command and self.frame == other.frame and self.x == other.x
-                and self.y == other.y and f32_eq(self.z, other.z) and bool(self.autocontinue) == bool(other.autocontinue)
-                and all(f32_eq(a, b) for a, b in zip(self.params, other.params)))
-
-
-def mission_result_name(result: int) -> str:
-    """``MAV_MISSION_DENIED`` style name of a MISSION_ACK.type."""
-    entry = M.enums["MAV_MISSION_RESULT"].get(result)
-    return entry.name if entry is not None else f"result {result}"
-
-
-def item_from_message(msg) -> MissionItem:
-    """A MissionItem from a MISSION_ITEM_INT."""
-    return MissionItem(msg.command, msg.frame, (msg.param1, msg.param2, msg.param3, msg.param4),
-                       msg.x, msg.y, msg.z, bool(msg.autocontinue))
-
-
 def build_item_message(link: VehicleLink, seq: int, item: MissionItem, mission_type: MissionType):
-    """MISSION_ITEM_INT for ``item`` at ``seq``."""
-    return M.MAVLink_mission_item_int_message(link.system_id, link.component_id, seq, item.frame, item.command,
-                                              1 if seq == 0 and mission_type == MissionType.MISSION else 0,
-                                              int(item.autocontinue), *item.params, item.x, item.y, item.z,
-                                              int(mission_type))
+    """MISSION_ITEM_INT for ``item`` at ``seq`` (the first mission item marked current)."""
+    return item_message((link.system_id, link.component_id), seq, item, int(mission_type),
+                        current=seq == 0 and mission_type == MissionType.MISSION)
 
 
 def waypoint_mission(points: Sequence[GeoPoint], *, takeoff_alt_rel_m: float | None = None, land: bool = True,
@@ -84,9 +47,9 @@ def waypoint_mission(points: Sequence[GeoPoint], *, takeoff_alt_rel_m: float | N
     each leg takes the time the plan gives it.
     """
     if leg_speeds_mps is not None and len(leg_speeds_mps) != max(0, len(points) - 1):
-        raise GcsError(f"{len(points)} waypoints need {max(0, len(points) - 1)} leg speeds, got {len(leg_speeds_mps)}")
+        raise MissionError(f"{len(points)} waypoints need {max(0, len(points) - 1)} leg speeds, got {len(leg_speeds_mps)}")
     if not points:
-        raise GcsError("a mission needs at least one waypoint")
+        raise MissionError("a mission needs at least one waypoint")
     items: list[MissionItem] = []
     first = points[0]
     if takeoff_alt_rel_m is not None:
@@ -113,7 +76,7 @@ def _is(mission_type: MissionType):
 
 async def upload(link: VehicleLink, items: Sequence[MissionItem], mission_type: MissionType = MissionType.MISSION,
                  timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES) -> None:
-    """Upload ``items`` (replaces the vehicle's plan of that type); raises GcsError if the vehicle refuses.
+    """Upload ``items`` (replaces the vehicle's plan of that type); raises MissionError (with the MAV_MISSION_RESULT) if the vehicle refuses.
 
     The vehicle drives the transfer with MISSION_REQUEST_INT (or legacy MISSION_REQUEST); a silent
     vehicle gets the COUNT again; a request for an item not in the plan fails the upload.
@@ -142,12 +105,13 @@ async def upload(link: VehicleLink, items: Sequence[MissionItem], mission_type: 
                 continue
             if m.get_type() == "MISSION_ACK":
                 if m.type != M.MAV_MISSION_ACCEPTED:
-                    raise GcsError(f"vehicle {link.system_id}: {kind} upload refused: {mission_result_name(m.type)}")
+                    raise MissionError(f"vehicle {link.system_id}: {kind} upload refused: {mission_result_name(m.type)}",
+                                       m.type)
                 if len(items) == 0 or last_sent is not None:
                     return
                 continue  # a stale ack of an earlier transfer
             if not 0 <= m.seq < len(items):
-                raise GcsError(f"vehicle {link.system_id}: {kind} upload: vehicle asked for item {m.seq} of {len(items)}")
+                raise MissionError(f"vehicle {link.system_id}: {kind} upload: vehicle asked for item {m.seq} of {len(items)}")
             last_sent, tries = m.seq, 0
             link.send(build_item_message(link, m.seq, items[m.seq], mission_type))
     finally:
@@ -194,17 +158,18 @@ async def clear(link: VehicleLink, mission_type: MissionType = MissionType.MISSI
                                                                      int(mission_type))),
         "MISSION_ACK", _is(mission_type), timeout_s, retries, f"answer to the {kind} clear")
     if ack.type != M.MAV_MISSION_ACCEPTED:
-        raise GcsError(f"vehicle {link.system_id}: {kind} clear refused: {mission_result_name(ack.type)}")
+        raise MissionError(f"vehicle {link.system_id}: {kind} clear refused: {mission_result_name(ack.type)}", ack.type)
 
 
 async def upload_verified(link: VehicleLink, items: Sequence[MissionItem],
                           mission_type: MissionType = MissionType.MISSION) -> None:
-    """Upload, download again and compare item by item; GcsError naming the first difference."""
+    """Upload, download again and compare item by item as the vehicle keeps them (PX4 hands frames back in
+    their ``_INT`` form: :meth:`MissionItem.kept_as`); MissionError naming the first difference."""
     await upload(link, items, mission_type)
     back = await download(link, mission_type)
     kind = mission_type.name.lower()
     if len(back) != len(items):
-        raise GcsError(f"vehicle {link.system_id}: {kind} verify: uploaded {len(items)} items, vehicle holds {len(back)}")
+        raise MissionError(f"vehicle {link.system_id}: {kind} verify: uploaded {len(items)} items, vehicle holds {len(back)}")
     for i, (a, b) in enumerate(zip(items, back)):
-        if not a.same_as(b):
-            raise GcsError(f"vehicle {link.system_id}: {kind} verify: item {i} differs: sent {a}, vehicle holds {b}")
+        if not a.kept_as(b):
+            raise MissionError(f"vehicle {link.system_id}: {kind} verify: item {i} differs: sent {a}, vehicle holds {b}")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.vehicles.commands import set_mode
-from gcs.errors import GcsError
+from gcs.vehicles.errors import VehicleError
 from gcs.protocol.geo import EnuFrame, NedFrame, enu_to_ned, enu_velocity_to_ned
 from gcs.vehicles.link import VehicleLink
 from gcs.protocol.px4 import MAVLINK as M
@@ -103,7 +103,7 @@ class OffboardStreamer:
 
     def __init__(self, rate_hz: float = DEFAULT_RATE_HZ, keep_times: bool = False) -> None:
         if not rate_hz > 0:
-            raise GcsError(f"setpoint rate must be > 0 Hz, got {rate_hz}")
+            raise VehicleError(f"setpoint rate must be > 0 Hz, got {rate_hz}")
         self.period_s = 1.0 / rate_hz
         self.sources: dict[int, tuple[VehicleLink, Hold | Follow]] = {}
         self.keep_times = keep_times
@@ -158,9 +158,9 @@ class OffboardStreamer:
 
 
 def current_local_ned(link: VehicleLink) -> np.ndarray:
-    """The vehicle's last LOCAL_POSITION_NED (GcsError if none yet)."""
+    """The vehicle's last LOCAL_POSITION_NED (VehicleError if none yet)."""
     if link.telemetry.local_ned_m is None:
-        raise GcsError(f"vehicle {link.system_id}: no local position yet")
+        raise VehicleError(f"vehicle {link.system_id}: no local position yet")
     return np.asarray(link.telemetry.local_ned_m, dtype=float)
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from gcs.errors import GcsError
+from gcs.vehicles.errors import VehicleError
 from gcs.vehicles.telemetry import FleetTelemetry
 
 
@@ -48,11 +48,11 @@ def read_tlog(path: Path) -> Iterator[tuple[float, object]]:
     """(unix time s, message) for every frame of a tlog; corrupt frames come as BAD_DATA messages."""
     p = Path(path)
     if not p.is_file():
-        raise GcsError(f"no such telemetry log: {p}")
+        raise VehicleError(f"no such telemetry log: {p}")
     try:
         conn = mavutil.mavlink_connection(str(p), robust_parsing=True, dialect="common")
     except Exception as e:
-        raise GcsError(f"cannot open telemetry log {p}: {e}") from None
+        raise VehicleError(f"cannot open telemetry log {p}: {e}") from None
     try:
         while True:
             try:

@@ -9,7 +9,8 @@ import time
 
 import pytest
 
-from gcs.flight.run import DEFAULT_ORIGIN, homes_under_start, plan_case
+from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
+from gcs.jobs.flights import plan_case
 from tests.gcs.conftest import sim_process
 from tests.sim.conftest import free_udp_port
 

@@ -46,7 +46,7 @@ def test_mission_upload_and_download_plan_files(sim_one, tmp_path):
     assert down.returncode == 0, down.stderr
     a, b = load_plan(src), load_plan(dst)
     for x, y in zip(a.mission + a.fence + a.rally, b.mission + b.fence + b.rally):
-        assert x.same_as(y)
+        assert x.kept_as(y)
     assert len(b.mission) == 3 and len(b.fence) == 5 and len(b.rally) == 1
 
 

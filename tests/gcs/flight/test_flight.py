@@ -9,8 +9,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from gcs.flight.run import DEFAULT_ORIGIN, homes_under_start, plan_case, run_demo
-from gcs.flight.fly import AbortAction, FlightOptions, fly_formation
+from gcs.flight.fly import fly_formation
+from gcs.flight.options import AbortAction, FlightOptions
+from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
+from gcs.jobs.flights import plan_case, run_demo
 from gcs.protocol.geo import EnuFrame
 from gcs.vehicles.link import MavlinkSocket
 from gcs.protocol.px4 import FlightMode
@@ -85,7 +87,7 @@ async def test_a_fault_holds_and_lands_everyone(fault, why):
 
 
 def test_transfer_climbs_first_and_never_below_both_ends():
-    from gcs.flight.fly import TRANSFER_CLIMB_MPS, transfer_legs_ned, transfer_trajectory
+    from gcs.flight.transfer import TRANSFER_CLIMB_MPS, transfer_legs_ned, transfer_trajectory
 
     low, high = np.array([0.0, 0.0, -10.0]), np.array([400.0, -300.0, -260.0])
     assert np.allclose(transfer_legs_ned(low, high)[1], [0, 0, -260])   # up, then across
@@ -99,7 +101,7 @@ def test_transfer_climbs_first_and_never_below_both_ends():
 
 
 def test_mission_legs_keep_the_plans_timing():
-    from gcs.flight.fly import formation_mission, leg_speeds_mps, nearest_on_path
+    from gcs.flight.mission_flight import formation_mission, leg_speeds_mps, nearest_on_path
     from gcs.protocol.px4 import MAVLINK as M
 
     plan = plan_case("case2", SHORT_GOAL)

@@ -5,7 +5,7 @@ import asyncio
 import pytest
 
 from gcs.vehicles import commands
-from gcs.errors import CommandRefused, LinkTimeout
+from gcs.vehicles.errors import CommandRefused, LinkTimeout
 from gcs.protocol.geo import NedFrame
 from gcs.protocol.px4 import FlightMode, LandedState
 

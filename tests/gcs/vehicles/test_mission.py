@@ -8,7 +8,8 @@ import pytest
 from gcs.vehicles import mission
 from gcs.errors import GcsError
 from gcs.protocol.geo import EnuFrame, GeoPoint
-from gcs.vehicles.mission import MissionItem, MissionType
+from gcs.protocol.mission_item import MissionItem
+from gcs.vehicles.mission import MissionType
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.files.qgc_plan import Plan, load_plan, parse_plan, plan_to_json, save_plan
 
@@ -42,7 +43,7 @@ async def test_upload_verified_download_and_clear_for_all_three_types(gcs_and_si
     assert [i.command for i in ap.missions[M.MAV_MISSION_TYPE_MISSION]] == [i.command for i in wps]
     assert len(ap.missions[M.MAV_MISSION_TYPE_FENCE]) == 5 and len(ap.missions[M.MAV_MISSION_TYPE_RALLY]) == 1
     back = await mission.download(link)
-    assert all(a.same_as(b) for a, b in zip(wps, back)) and len(back) == len(wps)
+    assert all(a.kept_as(b) for a, b in zip(wps, back)) and len(back) == len(wps)
     await mission.clear(link, MissionType.FENCE)
     assert await mission.download(link, MissionType.FENCE) == []
     assert len(await mission.download(link, MissionType.MISSION)) == len(wps)  # other types untouched
@@ -55,7 +56,7 @@ async def test_upload_survives_packet_loss(gcs_and_sim):
     await mission.upload(link, wps, timeout_s=0.5, retries=20)
     sim.set_faults(0, "gcs", loss=0.0)
     back = await mission.download(link)
-    assert len(back) == len(wps) and all(a.same_as(b) for a, b in zip(wps, back))
+    assert len(back) == len(wps) and all(a.kept_as(b) for a, b in zip(wps, back))
 
 
 async def test_refused_item_is_a_clear_error(gcs_and_sim):
@@ -101,7 +102,7 @@ def test_plan_import_export_round_trip(tmp_path):
     path = save_plan(plan, tmp_path / "out.plan")
     again = load_plan(path)
     for a, b in zip(plan.mission + plan.fence + plan.rally, again.mission + again.fence + again.rally):
-        assert a.same_as(b)
+        assert a.kept_as(b)
     doc = plan_to_json(again)
     assert doc["geoFence"]["polygons"][0]["polygon"] == QGC_PLAN["geoFence"]["polygons"][0]["polygon"]
     assert doc["geoFence"]["circles"][0]["circle"] == QGC_PLAN["geoFence"]["circles"][0]["circle"]

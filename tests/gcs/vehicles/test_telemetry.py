@@ -4,7 +4,7 @@ from hypothesis import given, strategies as st
 
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.vehicles.telemetry import VehicleTelemetry
-from sim.endpoint import build_statustext_chunks
+from sim.messages import build_statustext_chunks
 
 
 @given(st.text(alphabet=st.characters(min_codepoint=32, max_codepoint=126), min_size=1, max_size=200))

@@ -1,0 +1,47 @@
+"""The safety watch: links, modes, separation and tracking, checked on every sample of a flight."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gcs.flight.options import FlightOptions
+from gcs.protocol.geo import EnuFrame, NedFrame, ned_to_enu
+from gcs.protocol.px4 import FlightMode
+from gcs.vehicles.link import VehicleLink
+
+def _enu_of(link: VehicleLink, grid_frame: EnuFrame, frame: NedFrame) -> np.ndarray | None:
+    """The vehicle's last local position in the grid's ENU frame (``frame``: the vehicle's own)."""
+    if link.telemetry.local_ned_m is None:
+        return None
+    return ned_to_enu(grid_frame, frame, np.asarray(link.telemetry.local_ned_m))
+
+
+def flown_enu(links, frames, grid_frame: EnuFrame) -> np.ndarray | None:
+    """``(n_vehicles, 3)`` grid-ENU positions of every vehicle; None until each has reported one."""
+    flown = [_enu_of(l, grid_frame, fr) for l, fr in zip(links, frames)]
+    return None if any(f is None for f in flown) else np.array(flown)
+
+
+def check_sample(links, flown: np.ndarray, planned: np.ndarray, opts: FlightOptions, in_formation: bool,
+           offboard: bool) -> str | None:
+    for l in links:
+        if not l.connected:
+            return f"link to vehicle {l.system_id} lost"
+        if offboard and l.telemetry.mode is not FlightMode.OFFBOARD and any(
+                c.mode is FlightMode.OFFBOARD for c in l.telemetry.mode_changes):
+            mode = l.telemetry.mode.name if l.telemetry.mode else "unknown"
+            return f"vehicle {l.system_id} left offboard (now {mode})"
+    n = len(links)
+    for a in range(n):
+        for b in range(a + 1, n):
+            d = float(np.linalg.norm(flown[a] - flown[b]))
+            if d < opts.safe_distance_m and in_formation:
+                return (f"vehicles {links[a].system_id} and {links[b].system_id} only {d:.1f} m apart "
+                        f"(safe distance {opts.safe_distance_m:g} m)")
+    if in_formation:
+        err = np.linalg.norm(flown - planned, axis=1)
+        worst = int(np.argmax(err))
+        if err[worst] > opts.max_tracking_error_m:
+            return (f"vehicle {links[worst].system_id} {err[worst]:.1f} m off its trajectory "
+                    f"(bound {opts.max_tracking_error_m:g} m)")
+    return None

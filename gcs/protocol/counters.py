@@ -1,0 +1,25 @@
+"""What one end of a link counted: the same counters on the ground station's sockets and the
+simulator's links, so a bad packet is dropped and counted the same way on both sides."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class LinkCounters:
+    """Packets seen on a link.
+
+    ``bad_frames``: datagrams or frames that did not parse (dropped); ``dropped``: packets a fault
+    or a cut link swallowed; ``ignored``: messages addressed to another system, or that could not
+    be handled; ``refused_setpoints``: offboard setpoints refused as invalid; ``foreign``: packets
+    from systems that are not vehicles (other ground stations) or not yet heard.
+    """
+
+    rx_packets: int = 0
+    tx_packets: int = 0
+    bad_frames: int = 0
+    dropped: int = 0
+    ignored: int = 0
+    refused_setpoints: int = 0
+    foreign: int = 0

@@ -1,0 +1,105 @@
+"""One mission item as both ends keep it (the GCS's client and the simulator's mission server), and how
+PX4 hands it back.
+
+PX4 stores an uploaded item and, on download, sends it in the ``_INT`` form of its frame
+(uploaded frame 0 GLOBAL comes back 5 GLOBAL_INT, 3 GLOBAL_RELATIVE_ALT comes back 6;
+``shared/notes/px4-behaviour.md``, measured on SITL). Coordinates travel as integer degrees * 1e7
+and parameters as float32, so a comparison of what was sent with what came back is one of the
+frame's family, the integers and float32 values.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass, replace
+
+from gcs.protocol.px4 import MAVLINK as M
+
+#: A frame and its ``_INT`` form (the form PX4 hands back on download).
+INT_FRAME = {
+    M.MAV_FRAME_GLOBAL: M.MAV_FRAME_GLOBAL_INT,
+    M.MAV_FRAME_GLOBAL_RELATIVE_ALT: M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    M.MAV_FRAME_GLOBAL_TERRAIN_ALT: M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+}
+
+
+def int_frame(frame: int) -> int:
+    """The ``_INT`` form of ``frame`` (itself when it has none or is one already)."""
+    return INT_FRAME.get(int(frame), int(frame))
+
+
+def plain_frame(frame: int) -> int:
+    """The frame without its ``_INT`` suffix, as QGroundControl writes it in a ``.plan`` (6 -> 3, 5 -> 0)."""
+    for plain, integer in INT_FRAME.items():
+        if int(frame) == integer:
+            return plain
+    return int(frame)
+
+
+def _f32(v: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", float(v)))[0]
+
+
+def _same_f32(a: float, b: float) -> bool:
+    """Equal as float32 values (NaN equal to NaN): what survives a trip through a MAVLink float field."""
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    return _f32(a) == _f32(b)
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One item as MISSION_ITEM_INT carries it.
+
+    ``x``/``y``: latitude/longitude in integer degrees * 1e7 (or local metres * 1e4 in local frames,
+    unused here); ``z``: metres in ``frame``'s altitude reference (GLOBAL = AMSL, GLOBAL_RELATIVE_ALT =
+    above home); ``params``: param1-param4.
+    """
+
+    command: int
+    frame: int = M.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    params: tuple[float, float, float, float] = (0.0, 0.0, 0.0, math.nan)
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    autocontinue: bool = True
+
+    def as_px4_returns(self) -> "MissionItem":
+        """The item as PX4 hands it back on download: its frame in the ``_INT`` form, floats as float32."""
+        return replace(self, frame=int_frame(self.frame), params=tuple(_f32(p) for p in self.params),
+                       z=_f32(self.z), autocontinue=bool(self.autocontinue))
+
+    def kept_as(self, other: "MissionItem") -> bool:
+        """True when ``other`` (what a vehicle holds) is this item as the vehicle keeps it: the same
+        command, the same frame family (3 and 6 alike), the same integer coordinates and the same
+        float32 altitude and parameters."""
+        return (self.command == other.command and int_frame(self.frame) == int_frame(other.frame)
+                and self.x == other.x and self.y == other.y and _same_f32(self.z, other.z)
+                and bool(self.autocontinue) == bool(other.autocontinue)
+                and all(_same_f32(a, b) for a, b in zip(self.params, other.params)))
+
+
+def item_from_message(msg) -> MissionItem:
+    """A MissionItem from a MISSION_ITEM_INT, or from a legacy MISSION_ITEM (degrees as floats)."""
+    if msg.get_type() == "MISSION_ITEM":
+        x, y = int(round(msg.x * 1e7)), int(round(msg.y * 1e7))
+    else:
+        x, y = int(msg.x), int(msg.y)
+    return MissionItem(int(msg.command), int(msg.frame), (msg.param1, msg.param2, msg.param3, msg.param4),
+                       x, y, float(msg.z), bool(msg.autocontinue))
+
+
+def item_message(target: tuple[int, int], seq: int, item: MissionItem, mission_type: int, current: bool = False):
+    """MISSION_ITEM_INT carrying ``item`` at ``seq`` to ``target`` (system id, component id)."""
+    return M.MAVLink_mission_item_int_message(target[0], target[1], seq, item.frame, item.command, int(current),
+                                              int(item.autocontinue), *item.params, item.x, item.y, item.z,
+                                              int(mission_type))
+
+
+def legacy_item_message(target: tuple[int, int], seq: int, item: MissionItem, mission_type: int,
+                        current: bool = False):
+    """MISSION_ITEM (float degrees) carrying ``item``: PX4 answers a legacy MISSION_REQUEST with frame 3."""
+    return M.MAVLink_mission_item_message(target[0], target[1], seq, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, item.command,
+                                          int(current), int(item.autocontinue), *item.params, item.x / 1e7,
+                                          item.y / 1e7, item.z, int(mission_type))

@@ -1,0 +1,105 @@
+"""One UDP link of a simulated vehicle (PX4 has a GCS link and an API link): its socket, parser,
+streams and the faults injected on it (loss, delay, duplication, a cut)."""
+
+from __future__ import annotations
+
+import asyncio
+import random
+from typing import TYPE_CHECKING
+from dataclasses import dataclass
+
+from gcs.protocol.counters import LinkCounters
+from gcs.protocol.framing import encode, new_parser, parse_datagram
+from gcs.protocol.px4 import AUTOPILOT_COMPONENT_ID
+from gcs.protocol.px4 import MAVLINK as M
+from sim.messages import BUILDERS
+
+if TYPE_CHECKING:
+    from sim.endpoint import SimVehicle
+
+
+@dataclass
+class LinkFaults:
+    """Faults injected on one link, both directions: loss probability, delay, duplication, a cut."""
+
+    loss: float = 0.0
+    delay_s: float = 0.0
+    duplicate: float = 0.0
+    cut: bool = False
+
+
+class SimLink(asyncio.DatagramProtocol):
+    """One UDP link of a vehicle: its own socket, remote address, MAVLink parser, faults and streams."""
+
+    def __init__(self, vehicle: SimVehicle, name: str, remote: tuple[str, int], streams_hz: dict[int, float]):
+        self.vehicle = vehicle
+        self.name = name
+        self.remote = remote
+        self.faults = LinkFaults()
+        self.counters = LinkCounters()
+        self.transport: asyncio.DatagramTransport | None = None
+        self.parser = new_parser(vehicle.ap.system_id, AUTOPILOT_COMPONENT_ID)
+        self.intervals_s = {mid: 1.0 / hz for mid, hz in streams_hz.items()}
+        self.next_due_s = {mid: 0.0 for mid in self.intervals_s}
+        self.transfer = None  # the mission transfer under way (sim.mission_server)
+        self.last_command: tuple | None = None
+        self.legacy_items = False
+        self.last_upload: tuple[int, int] | None = None  # (mission type, count) of the last completed upload
+        self.peer = (255, 190)  # system and component of whoever spoke last (acks go to them)
+
+    # transport
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        f = self.faults
+        if f.cut or (f.loss and random.random() < f.loss):
+            self.counters.dropped += 1
+            return
+        if f.delay_s:
+            asyncio.get_running_loop().call_later(f.delay_s, self._receive, data, addr)
+        else:
+            self._receive(data, addr)
+
+    def _receive(self, data: bytes, addr) -> None:
+        self.remote = addr  # PX4 answers whoever talks to it
+        msgs, bad = parse_datagram(self.parser, data)
+        self.counters.bad_frames += bad
+        for msg in msgs:
+            self.counters.rx_packets += 1
+            try:
+                self.vehicle.handle(self, msg)
+            except Exception as e:  # never let one message crash the vehicle
+                self.counters.ignored += 1
+                self.vehicle.ap.say(f"sim: ignored {msg.get_type()}: {type(e).__name__}", M.MAV_SEVERITY_WARNING)
+
+    def send(self, msg) -> None:
+        """Encode and send one message to the link's remote (subject to the faults)."""
+        if self.transport is None:
+            return
+        buf = encode(self.parser, msg)
+        f = self.faults
+        if f.cut or (f.loss and random.random() < f.loss):
+            self.counters.dropped += 1
+            return
+        copies = 2 if f.duplicate and random.random() < f.duplicate else 1
+        for _ in range(copies):
+            if f.delay_s:
+                asyncio.get_running_loop().call_later(f.delay_s, self._sendto, buf)
+            else:
+                self._sendto(buf)
+
+    def _sendto(self, buf: bytes) -> None:
+        if self.transport is not None and not self.transport.is_closing():
+            self.transport.sendto(buf, self.remote)
+            self.counters.tx_packets += 1
+
+    def stream(self, now_s: float) -> None:
+        """Send every stream that is due."""
+        ap = self.vehicle.ap
+        for mid, interval in self.intervals_s.items():
+            if interval > 0 and now_s >= self.next_due_s[mid]:
+                self.next_due_s[mid] = max(self.next_due_s[mid] + interval, now_s)
+                self.send(BUILDERS[mid](ap, now_s))
+
+
