@@ -135,11 +135,6 @@ def flight_level_mask(grid: Grid, level: FlightLevel) -> np.ndarray:
     return np.abs(k - target) <= level.band_cells
 
 
-def apply_flight_level(w: np.ndarray, grid: Grid, level: FlightLevel) -> np.ndarray:
-    """Algorithm 1 on ``w`` (values in [0, 1]): level cells to ``p1``, the others to ``p2``."""
-    return _level_exponents(w, flight_level_mask(grid, level), level)
-
-
 def _level_exponents(w: np.ndarray, band: np.ndarray, level: FlightLevel) -> np.ndarray:
     scaled = w * level.w_max if level.w_max != 1.0 else w
     out = np.power(scaled, level.p2)

@@ -119,3 +119,21 @@ def path_metrics(grid: Grid, points_ijk: np.ndarray, level_cells: int | None = N
         max_cells_above_ground=float(agl.max()),
         level=None if level_cells is None else level_stats(grid, p, level_cells),
     )
+
+
+def pairwise_distances(points: np.ndarray) -> np.ndarray:
+    """Distances between every two vehicles: points ``(..., n, 3)`` -> ``(..., n, n)`` (the diagonal 0).
+    The one place separation is computed, for the planner's cycles and the flown samples alike."""
+    p = np.asarray(points, dtype=float)
+    return np.linalg.norm(p[..., :, None, :] - p[..., None, :, :], axis=-1)
+
+
+def least_separation(points: np.ndarray) -> np.ndarray:
+    """Least distance between any two vehicles: points ``(..., n, 3)`` -> ``(...)`` (inf for fewer than 2)."""
+    p = np.asarray(points, dtype=float)
+    n = p.shape[-2]
+    if n < 2:
+        return np.full(p.shape[:-2], np.inf)
+    d = pairwise_distances(p)
+    iu = np.triu_indices(n, 1)
+    return d[..., iu[0], iu[1]].min(axis=-1)

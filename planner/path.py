@@ -31,7 +31,3 @@ class Path:
     def length_m(self) -> float:
         """Length of the polyline in metres."""
         return float(np.linalg.norm(np.diff(self.points_ijk, axis=0), axis=1).sum() * self.grid.cell_m)
-
-    def cells(self) -> np.ndarray:
-        """Integer cell of each point, shape ``(N, 3)``."""
-        return np.rint(self.points_ijk).astype(int)

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from planner.formation_model import FormationPlan
 
 
 @dataclass(frozen=True)
@@ -55,3 +59,31 @@ def sample_linear(t: np.ndarray, position: np.ndarray, velocity: np.ndarray, t_s
     i = int(np.searchsorted(t, t_s, side="right")) - 1
     w = (t_s - t[i]) / (t[i + 1] - t[i])
     return (1 - w) * position[i] + w * position[i + 1], (1 - w) * velocity[i] + w * velocity[i + 1]
+
+
+def trajectories_from_cycles(fp: FormationPlan, sample_s: float = 0.1) -> list[Trajectory]:
+    """Time-stamped samples per vehicle in ENU metres: the positions at the cycle times (t = 0 the
+    initial places) joined by straight segments, then smoothed twice by a moving average one cycle
+    long, so that velocity is continuous and each cycle's change of speed is spread over a cycle
+    (acceleration about ``max_accel``); the vehicle starts and ends at rest. Velocities are the
+    derivative of the smoothed positions."""
+    grid = fp.grid
+    dt = fp.params.cycle_s
+    pos = np.concatenate([[fp.initial_positions], fp.positions])  # (C + 1, n, 3) index space
+    enu = grid.index_to_enu(pos.reshape(-1, 3)).reshape(pos.shape)
+    times = np.arange(len(pos)) * dt
+    width = max(1, int(round(dt / sample_s)))
+    pad = 2 * width
+    ts = np.arange(-pad * sample_s, times[-1] + pad * sample_s + 1e-9, sample_s)
+    lin = np.stack([np.stack([np.interp(ts, times, enu[:, i, a]) for a in range(3)], axis=1)
+                    for i in range(pos.shape[1])])  # (n, T, 3), held at the ends
+    kernel = np.ones(width) / width
+    smooth = lin
+    for _ in range(2):
+        padded = np.concatenate([np.repeat(smooth[:, :1], width, axis=1), smooth,
+                                 np.repeat(smooth[:, -1:], width, axis=1)], axis=1)
+        smooth = np.stack([np.stack([np.convolve(padded[i, :, a], kernel, mode="same")[width:-width]
+                                     for a in range(3)], axis=1) for i in range(len(padded))])
+    vel = np.gradient(smooth, sample_s, axis=1)
+    t = ts - ts[0]
+    return [Trajectory(t, smooth[i], vel[i]) for i in range(len(smooth))]

@@ -14,6 +14,7 @@ from gcs.protocol.geo import GeoPoint, NedFrame
 from gcs.protocol.mission_item import MissionItem
 from gcs.protocol.px4 import PX4_PARAMS, FlightMode, LandedState, OffboardLossAction, SystemStatus, TypeMask
 from gcs.protocol.px4 import MAVLINK as M
+from sim.mission_navigation import MissionNavigation
 from sim.kinematics import Battery, KinematicLimits, KinematicState, MotionTarget, step
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
@@ -45,7 +46,7 @@ class OffboardSetpoint:
     time_s: float
 
 
-class Autopilot:
+class Autopilot(MissionNavigation):
     """One simulated PX4 vehicle's flight logic and state."""
 
     def __init__(self, system_id: int, home: GeoPoint, now_s: float = 0.0, *, preflight_s: float = 3.0,
@@ -357,59 +358,6 @@ class Autopilot:
         v = self.land_speed_mps()
         return MotionTarget(position_ned_m=(n_m, e_m, self.ground_down_m() + 1.0), velocity_ned_mps=(0.0, 0.0, v),
                             max_down_mps=v)
-
-    def _item_ned(self, it: MissionItem) -> tuple[float, float, float]:
-        if it.x == 0 and it.y == 0:
-            lat, lon = self.frame.to_geodetic(self.position_ned)[:2]
-        else:
-            lat, lon = it.x / 1e7, it.y / 1e7
-        relative = it.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-        alt = self.home.alt_amsl_m + it.z if relative else it.z
-        return tuple(float(v) for v in self.frame.from_geodetic((lat, lon, alt)))  # type: ignore[return-value]
-
-    def _mission_target(self, now_s: float, cruise: float) -> MotionTarget:
-        items = self.missions[M.MAV_MISSION_TYPE_MISSION]
-        if self.mission_finished or self.mission_seq >= len(items):
-            return MotionTarget(position_ned_m=self._hold_ned)
-        it = items[self.mission_seq]
-        while it.command == M.MAV_CMD_DO_CHANGE_SPEED:
-            # a DO item acts at once and the mission goes on: ground speed p2 (-1: back to cruise)
-            self.mission_speed_mps = float(it.params[1]) if it.params[1] > 0 else None
-            if self.mission_seq + 1 >= len(items):
-                self._advance_mission()
-                return MotionTarget(position_ned_m=self._hold_ned)
-            self.mission_seq += 1
-            it = items[self.mission_seq]
-        if self.mission_speed_mps is not None:
-            cruise = self.mission_speed_mps
-        if it.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            self._advance_mission()
-            self._set_mode(FlightMode.RETURN)
-            return self._rtl_target()
-        if it.command == M.MAV_CMD_NAV_LAND:
-            n, e, _ = self._item_ned(it)
-            if math.hypot(n - self.kin.n_m, e - self.kin.e_m) > 1.0:
-                return MotionTarget(position_ned_m=(n, e, self.kin.d_m), max_h_speed_mps=cruise)
-            self._advance_mission()
-            self._set_mode(FlightMode.LAND)
-            return MotionTarget(velocity_ned_mps=(0.0, 0.0, self.param("MPC_LAND_SPEED")))
-        target = self._item_ned(it)
-        if it.command == M.MAV_CMD_NAV_TAKEOFF:
-            target = (self.kin.n_m, self.kin.e_m, target[2]) if not self._took_off or self.kin.d_m > target[2] + 1 else target
-        accept = max(self.param("NAV_ACC_RAD"), it.params[1] if it.command == M.MAV_CMD_NAV_WAYPOINT else 0.0)
-        if math.dist(target, self.position_ned) <= accept:
-            self._advance_mission()
-        return MotionTarget(position_ned_m=target, max_h_speed_mps=cruise)
-
-    def _advance_mission(self) -> None:
-        items = self.missions[M.MAV_MISSION_TYPE_MISSION]
-        self.reached.append(self.mission_seq)
-        if self.mission_seq + 1 >= len(items):
-            self.mission_finished = True
-            self.say("Mission finished, loitering")
-            self._set_mode(FlightMode.HOLD)
-        else:
-            self.mission_seq += 1
 
     def _landing_logic(self, now_s: float) -> None:
         k = self.kin

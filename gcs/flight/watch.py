@@ -8,6 +8,7 @@ from gcs.flight.options import FlightOptions
 from gcs.protocol.geo import EnuFrame, NedFrame, ned_to_enu
 from gcs.protocol.px4 import FlightMode
 from gcs.vehicles.link import VehicleLink
+from planner.metrics import pairwise_distances
 
 def _enu_of(link: VehicleLink, grid_frame: EnuFrame, frame: NedFrame) -> np.ndarray | None:
     """The vehicle's last local position in the grid's ENU frame (``frame``: the vehicle's own)."""
@@ -31,13 +32,13 @@ def check_sample(links, flown: np.ndarray, planned: np.ndarray, opts: FlightOpti
                 c.mode is FlightMode.OFFBOARD for c in l.telemetry.mode_changes):
             mode = l.telemetry.mode.name if l.telemetry.mode else "unknown"
             return f"vehicle {l.system_id} left offboard (now {mode})"
-    n = len(links)
-    for a in range(n):
-        for b in range(a + 1, n):
-            d = float(np.linalg.norm(flown[a] - flown[b]))
-            if d < opts.safe_distance_m and in_formation:
-                return (f"vehicles {links[a].system_id} and {links[b].system_id} only {d:.1f} m apart "
-                        f"(safe distance {opts.safe_distance_m:g} m)")
+    if in_formation and len(links) > 1:
+        d = pairwise_distances(flown)
+        np.fill_diagonal(d, np.inf)
+        a, b = np.unravel_index(int(np.argmin(d)), d.shape)
+        if d[a, b] < opts.safe_distance_m:
+            return (f"vehicles {links[a].system_id} and {links[b].system_id} only {d[a, b]:.1f} m apart "
+                    f"(safe distance {opts.safe_distance_m:g} m)")
     if in_formation:
         err = np.linalg.norm(flown - planned, axis=1)
         worst = int(np.argmax(err))

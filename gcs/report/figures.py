@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from planner.formation import horizontal_arc_length  # noqa: E402
+from planner.route_geometry import horizontal_arc_length  # noqa: E402
 from planner.grid import Grid  # noqa: E402
 
 

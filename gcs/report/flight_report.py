@@ -17,6 +17,7 @@ from gcs.report.figures import draw_ground_and_level, plot_top_view, plt
 from gcs.report.formation_report import write_trajectories
 from gcs.vehicles.mission import waypoint_mission
 from planner.formation import FormationPlan
+from planner.metrics import least_separation
 
 @dataclass(frozen=True)
 class FlightSummary:
@@ -58,12 +59,10 @@ def summarize(log: FlightLog, plan: FormationPlan) -> FlightSummary:
     if len(f) == 0:
         return FlightSummary(np.inf, np.inf, 0.0, 0.0, all(log.landed_disarmed), log.aborted, 0)
     err = np.linalg.norm(f - p, axis=2)
-    n = f.shape[1]
-    seps = [np.linalg.norm(f[:, a] - f[:, b], axis=1).min() for a in range(n) for b in range(a + 1, n)]
     idx = g.enu_to_index(f.reshape(-1, 3))
     ground = g.ground_top_m(np.clip(np.rint(idx), 0, np.array(g.shape) - 1))
     hat = f.reshape(-1, 3)[:, 2] - ground
-    return FlightSummary(float(err.max()), float(err.max() / g.cell_m), float(min(seps) if seps else np.inf),
+    return FlightSummary(float(err.max()), float(err.max() / g.cell_m), float(least_separation(f).min()),
                          float(hat.min()), bool(log.landed_disarmed) and all(log.landed_disarmed), log.aborted,
                          int(sel.sum()))
 
@@ -106,7 +105,7 @@ def write_flight_report(out: FsPath, log: FlightLog, plan: FormationPlan, safe_m
     files.append(out / "altitude.png")
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     n = flown.shape[1]
-    sep = np.min([np.linalg.norm(flown[:, a] - flown[:, b], axis=1) for a in range(n) for b in range(a + 1, n)], axis=0)
+    sep = least_separation(flown)
     a1.plot(t, sep, label="least separation (m)")
     a1.axhline(safe_m, color="r", ls=":", label="safe distance")
     for i, name in enumerate(log.names):

@@ -11,8 +11,8 @@ import numpy as np
 
 from gcs.report.figures import plot_profile, plot_top_view, plt
 from planner.fm2 import FlightLevel, FM2Params
-from planner.formation import (Engine, FormationParams, FormationPlan, arc_length, direction_xy, plan_formation,
-                               vehicle_speed_map)
+from planner.formation import Engine, FormationParams, FormationPlan, plan_formation, vehicle_speed_map
+from planner.route_geometry import arc_length, direction_xy
 from planner.scenarios import (PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_INTER_UAV_CELLS, PAPER_START_IJK,
                                paper_scenario)
 from planner.shapes import Shape, block, polygon, triangle

@@ -18,6 +18,7 @@ from gcs.protocol.framing import encode, new_parser, parse_datagram
 from gcs.vehicles.errors import LinkTimeout, VehicleError
 from gcs.protocol.px4 import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.protocol.px4 import MAVLINK as M
+from gcs.vehicles import streams
 from gcs.vehicles.telemetry import VehicleTelemetry, is_vehicle_heartbeat
 from gcs.vehicles.tlog import TlogWriter
 from gcs.protocol.tasks import cancel_and_wait
@@ -154,6 +155,27 @@ class VehicleLink:
             return await asyncio.wait_for(self.expect(predicate), timeout_s)
         except TimeoutError:
             raise LinkTimeout(f"vehicle {self.system_id}: no {what} within {timeout_s:g} s") from None
+
+    # ----- telemetry as async iterators (gcs.vehicles.streams) ----------------------------------
+    def position(self):
+        """``async for p in link.position()``: every GLOBAL_POSITION_INT as a GeoPoint (AMSL)."""
+        return streams.position(self)
+
+    def flight_mode(self):
+        """``async for m in link.flight_mode()``: the PX4 mode at each change."""
+        return streams.flight_mode(self)
+
+    def armed(self):
+        """``async for a in link.armed()``: the arming state at each change."""
+        return streams.armed(self)
+
+    def landed_state(self):
+        """``async for s in link.landed_state()``: the landed state at each change."""
+        return streams.landed_state(self)
+
+    def status_text(self):
+        """``async for severity, text in link.status_text()``: each whole STATUSTEXT."""
+        return streams.status_text(self)
 
     def _deliver(self, msg, t_s: float) -> None:
         self.telemetry.update(msg, t_s)

@@ -181,7 +181,8 @@ def test_goals_stay_at_the_flight_level_where_it_fits_under_the_top():
 
 def test_only_the_leaders_w_has_the_flight_level():
     from planner.fm2 import FlightLevel, velocity_map
-    from planner.formation import clearance_grid, vehicle_speed_map
+    from planner.formation import vehicle_speed_map
+    from planner.partial_paths import clearance_grid
 
     g = _valley()
     fm2 = FM2Params(flight_level=FlightLevel(4))

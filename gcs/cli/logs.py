@@ -1,0 +1,27 @@
+"""Logging for the command line: the console shows progress at the level ``-v``/``-q`` set, and each
+run folder gets the full log of its run (see :func:`gcs.jobs.run_log.run_log`)."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+#: Loggers of our own packages (the library logs under these names; nothing else is shown at DEBUG).
+OUR_LOGGERS = ("gcs", "sim", "planner")
+
+
+def setup_console(verbosity: int) -> None:
+    """Console logging on stdout: ``verbosity`` -1 (``-q``: warnings and errors only), 0 (progress),
+    1 (``-v``: debug, with the logger's name). Replaces an earlier setup (a second ``main`` call)."""
+    level = logging.WARNING if verbosity < 0 else logging.INFO if verbosity == 0 else logging.DEBUG
+    fmt = "[%(asctime)s] %(message)s" if verbosity <= 0 else "[%(asctime)s] %(levelname)s %(name)s: %(message)s"
+    handler = logging.StreamHandler(sys.stdout)
+    handler.setFormatter(logging.Formatter(fmt, datefmt="%H:%M:%S"))
+    handler.set_name("fm2gcs-console")
+    handler.setLevel(level)
+    for name in OUR_LOGGERS:
+        logger = logging.getLogger(name)
+        for old in [h for h in logger.handlers if h.get_name() == "fm2gcs-console"]:
+            logger.removeHandler(old)
+        logger.addHandler(handler)
+        logger.setLevel(logging.DEBUG)  # the run folder's log takes everything; the console filters

@@ -1,0 +1,223 @@
+"""One vehicle's partial path in a cycle (pure): its ``W_i`` (terrain plus the other vehicles), ``T_i``
+from its partial goal, the descent, and the advance its limits allow. The ``fast`` engine marches
+only a window around the vehicle and its goal, widened whenever the window cuts the way off."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from scipy import ndimage
+
+from planner.eikonal import distance_to_obstacles_m, travel_time
+from planner.fm2 import DescentStuck, FM2Params, descend, flight_level_mask, speed_from_distance
+from planner.formation_model import Engine, FormationError, FormationParams
+from planner.grid import Grid
+from planner.route_geometry import arc_length, point_at
+
+def fmt_point(p) -> str:
+    return "(" + ", ".join(f"{float(v):.1f}" for v in p) + ")"
+
+
+class Unreachable(Exception):
+    """A partial goal no way reaches (the caller adds when and which vehicle)."""
+
+
+def clearance_grid(grid: Grid, min_clearance_cells: float) -> Grid:
+    """``grid`` with the layers up to ``ceil(min_clearance)`` above the ground blocked too: a descent may
+    pass half a cell from a blocked cell, so a free cell at ``Surface + c + 1`` keeps every point of
+    a path at least ``c`` cells above the ground (heights as ``k - Surface``)."""
+    c = int(np.ceil(min_clearance_cells))
+    if c <= 0:
+        return grid
+    k = np.arange(grid.shape[2])[None, None, :]
+    near = (k <= grid.surface[:, :, None] + c) & (grid.surface[:, :, None] >= 0)
+    return grid.with_obstacles(near)
+
+
+def w_params(params: FormationParams, leader: bool) -> FM2Params:
+    """The FM² settings of a vehicle's ``W_i``: the leader's carry the flight level (Algorithm 1's
+    exponents), a follower's do not (its level comes from its partial goals)."""
+    return params.fm2 if leader or params.fm2.flight_level is None else replace(params.fm2, flight_level=None)
+
+
+class CycleMaps:
+    """What every cycle reuses: the terrain distance map, the free-cell lookup, the level band."""
+
+    def __init__(self, grid: Grid, params: FormationParams, terrain: Grid) -> None:
+        self.grid = grid          # terrain plus the clearance layers: what the vehicles plan in
+        self.terrain = terrain    # the terrain itself: heights above ground are measured on it
+        self.params = params
+        self.terrain_d_m = distance_to_obstacles_m(grid.occupied, grid.cell_m)
+        self.band = flight_level_mask(grid, params.fm2.flight_level) if params.fm2.flight_level is not None else None
+        self.shape = np.array(grid.shape)
+        self.saturation_cells = float(params.fm2.saturation_m) / grid.cell_m
+        # columns whose flight level fits under the map's top, and each column's nearest such one
+        self.level_fits = self.level_column = None
+        if params.fm2.flight_level is not None:
+            self.level_fits = terrain.surface + params.fm2.flight_level.level_cells <= grid.shape[2] - 1
+            if self.level_fits.any() and not self.level_fits.all():
+                self.level_column = ndimage.distance_transform_edt(~self.level_fits, return_distances=False,
+                                                                   return_indices=True)
+        self.idx = np.indices(grid.shape, dtype=np.float32)
+
+    def speed(self, d_m: np.ndarray, occupied: np.ndarray, window, leader: bool = True) -> np.ndarray:
+        """``W`` of the window for the leader or a follower (see :func:`w_params`)."""
+        fm2 = w_params(self.params, leader)
+        band = self.band[window] if fm2.flight_level is not None else None
+        return speed_from_distance(d_m, occupied, fm2, float(fm2.saturation_m), band)
+
+    def nearest_free(self, cell: np.ndarray, taken: np.ndarray, keep_from: np.ndarray, radius: float) -> np.ndarray:
+        """``cell`` clamped into the map, then moved to the nearest cell that is free, not ``taken``
+        (cells ``(m, 3)``) and not closer than ``radius`` to any of ``keep_from`` (cells ``(k, 3)``).
+        Only the boxes searched are built, so the cost does not grow with the map."""
+        occupied = self.grid.occupied
+        c = np.clip(np.rint(cell).astype(int), 0, self.shape - 1)
+        taken = np.asarray(taken, dtype=int).reshape(-1, 3)
+        keep_from = np.asarray(keep_from, dtype=int).reshape(-1, 3)
+        for r in range(int(self.shape.max())):
+            lo, hi = np.maximum(c - r, 0), np.minimum(c + r + 1, self.shape)
+            box = occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]].copy()
+            for p in taken[np.all((taken >= lo) & (taken < hi), axis=1)]:
+                box[tuple(p - lo)] = True
+            # balls whose cells can fall in the box: centre within radius of it
+            gap = np.maximum(np.maximum(lo - keep_from, keep_from - (hi - 1)), 0)
+            for p in keep_from[np.sum(gap * gap, axis=1) < radius * radius]:
+                _block_ball(box, p - lo, radius)
+            if r == 0 and not box[0, 0, 0]:
+                return c
+            free = np.argwhere(~box)
+            if len(free):
+                cand = free + lo
+                return cand[np.argmin(np.linalg.norm(cand - c, axis=1))]
+        raise FormationError(f"no free cell near {tuple(c)}")
+
+
+def _block_ball(mask: np.ndarray, centre: np.ndarray, radius: float) -> None:
+    """Set the cells of ``mask`` closer than ``radius`` to ``centre`` (in place; the centre may lie
+    outside the mask)."""
+    c = np.asarray(centre, dtype=int)
+    r = int(np.ceil(radius))
+    lo, hi = np.maximum(c - r, 0), np.minimum(c + r + 1, mask.shape)
+    if np.any(lo >= hi):
+        return
+    ii, jj, kk = np.ogrid[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+    mask[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] |= (ii - c[0]) ** 2 + (jj - c[1]) ** 2 + (kk - c[2]) ** 2 < radius ** 2
+
+
+def _window(lo_pts: np.ndarray, margin: int, shape: np.ndarray) -> tuple[slice, slice, slice]:
+    # half the margin vertically: partial paths are short in height (climb and descent limits)
+    m = np.array([margin, margin, max(2, (margin + 1) // 2)])
+    lo = np.maximum(np.floor(lo_pts.min(axis=0)).astype(int) - m, 0)
+    hi = np.minimum(np.ceil(lo_pts.max(axis=0)).astype(int) + m + 1, shape)
+    return tuple(slice(int(a), int(b)) for a, b in zip(lo, hi))  # type: ignore[return-value]
+
+
+def _touches_edge(pts_local: np.ndarray, lo: np.ndarray, win_shape, map_shape: np.ndarray) -> bool:
+    """True when a path comes within a cell of a window face that is not the map's own edge."""
+    hi = np.array(win_shape) - 1
+    for axis in range(3):
+        if lo[axis] > 0 and pts_local[:, axis].min() <= 1.0:
+            return True
+        if lo[axis] + hi[axis] < map_shape[axis] - 1 and pts_local[:, axis].max() >= hi[axis] - 1.0:
+            return True
+    return False
+
+
+def _nearest_other_sq(maps: CycleMaps, win, others: np.ndarray) -> np.ndarray:
+    """Squared distance in cells from each cell of the window to the nearest other vehicle's cell
+    (inf without others): exact, as the EDT of their cells gives it."""
+    pts = maps.idx[(slice(None),) + win]
+    best = np.full(pts.shape[1:], np.inf, dtype=np.float64)
+    for o in others:
+        np.minimum(best, (pts[0] - o[0]) ** 2 + (pts[1] - o[1]) ** 2 + (pts[2] - o[2]) ** 2, out=best)
+    return best
+
+
+def _keep_out(maps: CycleMaps, win, near_sq: np.ndarray, start: np.ndarray, radius: float) -> np.ndarray:
+    """Bool mask of the window: cells closer than ``radius`` to another vehicle (``near_sq`` from
+    :func:`_nearest_other_sq`), except those within a cell of ``start`` so that a vehicle already too
+    close can still move away."""
+    if radius <= 0:
+        return np.zeros(near_sq.shape, dtype=bool)
+    pts = maps.idx[(slice(None),) + win]
+    near_start = (pts[0] - start[0]) ** 2 + (pts[1] - start[1]) ** 2 + (pts[2] - start[2]) ** 2 <= 1.0
+    return (near_sq < radius * radius) & ~near_start
+
+
+def partial_path(maps: CycleMaps, me: int, cells: np.ndarray, start: np.ndarray, goal: np.ndarray,
+                  engine: Engine, margin: int, keep_out_cells: float = 0.0, leader: bool = True) -> np.ndarray:
+    """Gradient descent from ``start`` to ``goal`` (index space) on ``T_me``: ``W_me`` has the other
+    vehicles as point obstacles (as the paper), and the march and the descent also keep out of the
+    cells closer than ``keep_out_cells`` to them (the safe distance, kept by construction)."""
+    grid = maps.grid
+    others = np.delete(cells, me, axis=0)
+    full = tuple(slice(0, int(n)) for n in maps.shape)
+    while True:
+        if engine is Engine.FAITHFUL:
+            win = full
+        else:
+            win = _window(np.vstack([start, goal]), margin, maps.shape)
+        lo = np.array([s.start for s in win])
+        hi = np.array([s.stop for s in win])
+        occ = grid.occupied[win].copy()
+        inside = others[np.all((others >= lo) & (others < hi), axis=1)]
+        occ[tuple((inside - lo).T)] = True
+        # only vehicles within reach of the window change it: beyond the saturation distance W is
+        # full anyway, and the keep-out is shorter
+        gap = np.maximum(np.maximum(lo - others, others - (hi - 1)), 0)
+        reach = max(maps.saturation_cells, keep_out_cells) + 1.0
+        near_sq = _nearest_other_sq(maps, win, others[np.sum(gap * gap, axis=1) < reach * reach])
+        keep_out = _keep_out(maps, win, near_sq, start, keep_out_cells)
+        if engine is Engine.FAITHFUL:
+            d = distance_to_obstacles_m(occ, grid.cell_m)
+        else:
+            # the distance to terrain and vehicles is the smaller of the two (the authors' minimum)
+            d = np.minimum(maps.terrain_d_m[win], np.sqrt(near_sq) * grid.cell_m)
+        w = maps.speed(d, occ, win, leader)
+        blocked = occ | keep_out
+        g_local = tuple(int(v) for v in np.rint(goal).astype(int) - lo)
+        if blocked[g_local]:
+            blocked[g_local] = False  # goals are chosen outside the keep-out; never mask the source
+        t = travel_time(w, g_local, grid.cell_m, blocked, order=1)
+        s_local = start - lo
+        if np.isfinite(t[tuple(np.rint(s_local).astype(int))]):
+            try:
+                pts_local = descend(t, Grid(blocked, grid.cell_m), s_local, np.rint(goal) - lo)
+                if win == full or not _touches_edge(pts_local, lo, occ.shape, maps.shape):
+                    return pts_local + lo
+                # the path runs along the window's edge: a better way may lie outside, widen
+            except DescentStuck:
+                if win == full:
+                    raise
+        elif win == full:
+            raise Unreachable(f"at {fmt_point(start)} cannot reach its partial goal {fmt_point(np.rint(goal))}")
+        margin *= 2  # the window cut the way off: widen it
+
+
+def _segment_free(occupied: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
+    n = max(2, int(np.ceil(np.linalg.norm(b - a) / 0.25)) + 1)
+    pts = np.rint(a[None, :] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None, :]).astype(int)
+    pts = np.clip(pts, 0, np.array(occupied.shape) - 1)
+    return not occupied[pts[:, 0], pts[:, 1], pts[:, 2]].any()
+
+
+def advance_along(path: np.ndarray, max_step: float, max_climb: float, max_descent: float, occupied: np.ndarray) -> np.ndarray:
+    """Where a vehicle gets along its partial path in one cycle: the last point of the path before it
+    first leaves ``max_step`` horizontally, its height change held within the climb and descent
+    limits, reached in a straight free line from the start. (A descent may wiggle on a plateau, and a
+    flight-level path may drop faster than a vehicle can descend: arc length is not progress, height
+    is clamped. A path that leaves the reach and comes back later is not cut short to its return.)"""
+    start = path[0]
+    horiz = np.linalg.norm(path[:, :2] - start[None, :2], axis=1)
+    out = np.flatnonzero(horiz > max_step)
+    last = int(out[0]) - 1 if len(out) else len(path) - 1
+    for i in range(last, -1, -1):
+        cand = path[i].copy()
+        cand[2] = np.clip(cand[2], start[2] - max_descent, start[2] + max_climb)
+        if i > 0 and _segment_free(occupied, start, cand):
+            return cand
+    # nothing straight and free: along the path, by arc length
+    p = point_at(path, arc_length(path), max_step)
+    p[2] = np.clip(p[2], start[2] - max_descent, start[2] + max_climb)
+    return p if _segment_free(occupied, start, p) else start.copy()
