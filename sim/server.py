@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import asyncio
 import time
 from dataclasses import dataclass
@@ -15,6 +16,8 @@ from sim.endpoint import SimVehicle
 from sim.udp_link import LinkFaults
 
 #: PX4 SITL's default home.
+logger = logging.getLogger(__name__)
+
 DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)
 
 
@@ -120,9 +123,8 @@ class Simulator:
                     v.tick(now, dt)
                 except Exception as e:  # one vehicle's fault must not stop the others
                     self.tick_errors += 1
-                    if self.tick_errors == 1:
-                        import sys
-                        print(f"sim: vehicle {v.ap.system_id} tick failed: {type(e).__name__}: {e}", file=sys.stderr)
+                    if self.tick_errors == 1:  # the first with its traceback; the count says how many more
+                        logger.exception("vehicle %d tick failed: %s", v.ap.system_id, e)
             self.ticks += 1
             next_wall += period
             delay = next_wall - time.monotonic()

@@ -8,8 +8,10 @@ and nothing is left armed when :func:`fly_formation` returns.
 
 from __future__ import annotations
 
+import logging
 import asyncio
 
+from gcs.errors import GcsError
 from gcs.flight.ending import safe_end
 from gcs.flight.errors import FlightError
 from gcs.flight.log import FlightLog
@@ -21,6 +23,8 @@ from gcs.vehicles import commands
 from gcs.vehicles.link import VehicleLink
 from gcs.vehicles.offboard import trajectory_to_vehicle_ned
 from planner.formation import FormationPlan
+
+logger = logging.getLogger(__name__)
 
 TAKEOFF_ALT_M = 10.0
 CANCELLED = "cancelled (Ctrl-C)"
@@ -36,7 +40,7 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
     """
     if len(links) != len(plan.trajectories):
         raise FlightError(f"the plan has {len(plan.trajectories)} vehicles but {len(links)} are connected")
-    say = progress or (lambda m: None)
+    say = progress or logger.info
     log = log if log is not None else FlightLog(plan.vehicle_names)
     flying = False
     try:
@@ -57,6 +61,9 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
         await safe_end(links, AbortAction.LAND, log, opts.landing_timeout_s, hold_first=False)
     except (Exception, asyncio.CancelledError) as e:
         log.aborted = CANCELLED if isinstance(e, asyncio.CancelledError) else str(e)
+        if not isinstance(e, (asyncio.CancelledError, GcsError)):  # a bug of ours: its traceback, then the safe end
+            logger.exception("flight failed in our own code")
+            log.aborted = f"internal error: {type(e).__name__}: {e}"
         say(f"ABORT: {log.aborted}: holding, then {opts.abort_action.value}")
         if flying:
             await asyncio.shield(safe_end(links, opts.abort_action, log, opts.landing_timeout_s, hold_first=True))

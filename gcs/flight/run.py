@@ -3,6 +3,7 @@ every packet recorded to the run's tlog."""
 
 from __future__ import annotations
 
+import logging
 import asyncio
 import time
 from contextlib import AsyncExitStack
@@ -17,11 +18,13 @@ from gcs.vehicles.link import MavlinkSocket
 from gcs.vehicles.tlog import TlogWriter
 from planner.formation import FormationPlan
 
+logger = logging.getLogger(__name__)
+
 
 async def fly_on_sockets(socks: list[MavlinkSocket], n_vehicles: int, plan: FormationPlan, origin: GeoPoint,
                          opts: FlightOptions, progress=None, log: FlightLog | None = None) -> FlightLog:
     """Wait until ``n_vehicles`` are heard on the open sockets (by system id), then fly the plan."""
-    say = progress or (lambda m: None)
+    say = progress or logger.info
     end = time.monotonic() + 30.0
     while sum(len(s.vehicles) for s in socks) < n_vehicles:
         if time.monotonic() > end:

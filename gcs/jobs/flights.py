@@ -6,6 +6,7 @@ The paper's terrain is placed with its grid corner (cell (0, 0, 0), sea level) a
 
 from __future__ import annotations
 
+import logging
 import asyncio
 import time
 from dataclasses import replace
@@ -16,6 +17,7 @@ from gcs.flight.log import FlightLog
 from gcs.flight.options import FlightOptions
 from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start, terrain_function
 from gcs.flight.run import fly_and_record, fly_on_sockets
+from gcs.jobs.run_log import run_log
 from gcs.protocol.geo import GeoPoint
 from gcs.report.flight_report import FlightSummary, report_flight, write_plan_files
 from gcs.report.formation_report import case_params
@@ -24,6 +26,8 @@ from gcs.vehicles.tlog import TlogWriter
 from planner.formation import FormationParams, FormationPlan, plan_formation
 from planner.grid import Grid
 from planner.scenarios import PAPER_GOAL_IJK, PAPER_START_IJK, paper_scenario
+
+logger = logging.getLogger(__name__)
 
 DEMO_SPEED = 8.0
 
@@ -49,7 +53,7 @@ def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, pr
     """The main job: plan Case 2, fly it on three simulated vehicles, write the run folder."""
     from sim.server import SimConfig, Simulator, VehiclePorts
 
-    say = progress or (lambda m: None)
+    say = progress or logger.info
     t0 = time.monotonic()
     say("planning Case 2 (flight level 7) on the paper's terrain")
     plan = plan_case("case2", goal_ijk)  # a plan refused writes nothing
@@ -66,10 +70,11 @@ def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, pr
                                 preflight_s=2.0, terrain=terrain_function(plan, DEFAULT_ORIGIN))
                 async with Simulator(cfg):
                     say(f"simulator: {len(homes)} vehicles at {speed:g}x on the paper's terrain, under the start")
-                    return await fly_on_sockets([sock], len(homes), plan, DEFAULT_ORIGIN, opts, say)
+                    return await fly_on_sockets([sock], len(homes), plan, DEFAULT_ORIGIN, opts, progress)
 
-    log = asyncio.run(run())
-    return report_flight(out, log, plan, opts, [f"wall time {time.monotonic() - t0:.0f} s (simulator at {speed:g}x)"])
+    with run_log(out):
+        log = asyncio.run(run())
+        return report_flight(out, log, plan, opts, [f"wall time {time.monotonic() - t0:.0f} s (simulator at {speed:g}x)"])
 
 
 def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, params: FormationParams,
@@ -77,15 +82,16 @@ def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, param
             progress=None) -> tuple[FlightSummary, list[str]]:
     """``fm2gcs fly``: plan the formation over ``grid`` with its corner at ``origin``, fly it on the
     vehicles heard on ``urls`` (as many as the shape has), write the run folder."""
-    say = progress or (lambda m: None)
+    say = progress or logger.info
     say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
     plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)  # a plan refused writes nothing
     out = start_run_folder(out, plan, origin, say)
     opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
     log = FlightLog(plan.vehicle_names)
-    try:
-        asyncio.run(fly_and_record(urls, len(plan.vehicle_names), plan, origin, opts, out, progress, log))
-    except KeyboardInterrupt:
-        # asyncio.run cancelled the flight, which held and landed everyone first: report what was flown
-        log.aborted = log.aborted or CANCELLED
-    return report_flight(out, log, plan, opts)
+    with run_log(out):
+        try:
+            asyncio.run(fly_and_record(urls, len(plan.vehicle_names), plan, origin, opts, out, progress, log))
+        except KeyboardInterrupt:
+            # asyncio.run cancelled the flight, which held and landed everyone first: report what was flown
+            log.aborted = log.aborted or CANCELLED
+        return report_flight(out, log, plan, opts)

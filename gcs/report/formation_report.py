@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import json
 import time
 from dataclasses import dataclass
@@ -16,6 +17,8 @@ from planner.route_geometry import arc_length, direction_xy
 from planner.scenarios import (PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_INTER_UAV_CELLS, PAPER_START_IJK,
                                paper_scenario)
 from planner.shapes import Shape, block, polygon, triangle
+
+logger = logging.getLogger(__name__)
 
 #: The paper's figures (Table 1 and the cases' totals), seconds.
 PAPER_PER_CYCLE_S = {2: 2.10, 3: 2.35, 4: 2.58}
@@ -208,7 +211,7 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
     """Run a case with both engines, write the figures, the table and the metrics; report lines."""
     out = FsPath(out)
     out.mkdir(parents=True, exist_ok=True)
-    say = progress or (lambda msg: None)
+    say = progress or logger.info
     say(f"{case}: fast engine, 2 followers")
     t0 = time.perf_counter()
     fast = run_case(case)

@@ -53,6 +53,9 @@ def test_fly_flies_the_formation_and_lands(sim_three, tmp_path, mode):
         assert (out / name).stat().st_size > 0, name
     if mode == "mission":
         assert "starting the missions together" in run.stdout
+    # the run folder holds the full log of the run, each record with its logger
+    log = (out / "run.log").read_text()
+    assert "INFO gcs." in log and "landing at the goal" in log
 
 
 def test_ctrl_c_holds_lands_and_reports(sim_three, tmp_path):

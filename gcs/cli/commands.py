@@ -1,0 +1,194 @@
+"""The sub-commands of ``fm2gcs``: each one reads its parsed arguments and makes one call into the library."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path as FsPath
+
+from gcs.errors import GcsError
+
+EXIT_INTERRUPTED = 130
+
+logger = logging.getLogger(__name__)
+
+def _fm2_params(a: argparse.Namespace):
+    from planner.fm2 import FlightLevel, FM2Params
+
+    level = None
+    if a.flight_level is not None:
+        level = FlightLevel.paper_literal(a.flight_level) if a.paper_literal else FlightLevel(a.flight_level, a.p1, a.p2, a.band, a.w_max)
+    if a.saturation_m is not None and a.saturation_m == 0:
+        sat = None
+    else:
+        sat = a.saturation_m
+    return FM2Params(alpha=a.alpha, saturation_m=sat, flight_level=level)
+
+
+def cmd_plan(a: argparse.Namespace) -> int:
+    """``fm2gcs plan``."""
+    from gcs.report.plan_report import run_plan_job, scenario_by_name
+
+    from gcs.report.plan_report import scenario_from_files
+
+    params = _fm2_params(a)
+    params.validate()
+    if a.grid or a.heightmap:
+        scenario = scenario_from_files(a.grid, a.heightmap, a.cell_m, a.nz, a.start, a.goal)
+    else:
+        scenario = scenario_by_name(a.scenario)
+    res = run_plan_job(scenario, params, FsPath(a.out), a.start, a.goal)
+    m = res.metrics
+    print(f"path {m.length_m:.0f} m, {m.points} points; least clearance {m.min_clearance_m:.1f} m; "
+          f"largest turn {m.max_turn_rad_per_m * 1000:.1f} mrad/m")
+    if m.level:
+        lv = m.level
+        print(f"flight level {lv.level_cells}: mean {lv.mean_cells:.2f} cells above ground, worst {lv.worst_cells:.2f} cells off, "
+              f"{lv.share_within_1 * 100:.0f}% within +-1 cell (transitions excluded; {lv.share_within_1_whole * 100:.0f}% of the whole path)")
+    print(f"wrote {len(res.files)} files to {a.out}")
+    return 0
+
+
+def cmd_bench(a: argparse.Namespace) -> int:
+    """``fm2gcs bench``."""
+    from gcs.cli import bench
+
+    runner = bench.BENCHES[a.what]
+    result = runner(a)
+    if a.json:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+def cmd_sim(a: argparse.Namespace) -> int:
+    """``fm2gcs sim``: run N PX4-like vehicles on PX4 SITL's ports until Ctrl-C."""
+    import asyncio
+
+    from sim.server import DEFAULT_HOME, SimConfig, Simulator, VehiclePorts, line_of_homes, sitl_ports
+
+    if a.vehicles < 1:
+        raise GcsError(f"--vehicles must be at least 1, got {a.vehicles}")
+    home = a.home or DEFAULT_HOME
+    ports = []
+    for i in range(a.vehicles):
+        p = sitl_ports(i)
+        ports.append(VehiclePorts(a.gcs_port_base + i if a.gcs_port_base else p.gcs_local, a.gcs_remote or p.gcs_remote,
+                                  a.api_port_base + i if a.api_port_base else p.api_local,
+                                  a.api_remote_base + i if a.api_remote_base else p.api_remote))
+    cfg = SimConfig(line_of_homes(a.vehicles, home, a.spacing), tuple(ports), speed=a.speed, preflight_s=a.preflight_s)
+
+    async def run():
+        async with Simulator(cfg) as sim:
+            for spec in a.fault or []:
+                idx, link, kv = _fault_spec(spec)
+                sim.set_faults(idx, link, **kv)
+            for v, p in zip(sim.vehicles, cfg.ports):
+                print(f"vehicle {v.ap.system_id}: GCS link udp {p.gcs_local} -> {p.gcs_remote}, API link udp "
+                      f"{p.api_local} -> {p.api_remote}, home {v.ap.home.lat_deg:.6f},{v.ap.home.lon_deg:.6f},"
+                      f"{v.ap.home.alt_amsl_m:.1f}", flush=True)
+            print(f"{len(sim.vehicles)} vehicles running at {a.speed:g}x; Ctrl-C stops", flush=True)
+            await asyncio.Event().wait()
+
+    try:
+        asyncio.run(run())
+    except OSError as e:
+        raise GcsError(f"cannot open the simulator's sockets: {e}") from None
+    return 0
+
+
+def _fault_spec(spec: str):
+    """``I:LINK:key=value,...`` (vehicle index from 0, link gcs or api)."""
+    try:
+        idx, link, kvs = spec.split(":", 2)
+        kv = {}
+        for item in kvs.split(","):
+            k, v = item.split("=")
+            kv[k] = (v.lower() in ("1", "true", "yes")) if k == "cut" else float(v)
+        return int(idx), link, kv
+    except ValueError:
+        raise GcsError(f"bad --fault {spec!r}: expected I:LINK:loss=0.1,delay_s=0.2,duplicate=0.05,cut=0") from None
+
+
+def cmd_replay(a: argparse.Namespace) -> int:
+    """``fm2gcs replay``: summary and PNG plots of a tlog."""
+    from gcs.report.replay_report import write_replay_report
+
+    out = FsPath(a.out) if a.out else FsPath(a.file).with_suffix("")
+    for line in write_replay_report(FsPath(a.file), out):
+        print(line)
+    print(f"plots in {out}")
+    return 0
+
+
+def cmd_status(a: argparse.Namespace) -> int:
+    """``fm2gcs status URL``."""
+    from gcs.cli.vehicle import status
+
+    return status(a.url, a.sysid, a.duration, connect_timeout_s=a.connect_timeout)
+
+
+def cmd_mission(a: argparse.Namespace) -> int:
+    """``fm2gcs mission upload|download``."""
+    from gcs.cli.vehicle import download_plan, upload_plan
+
+    if a.action == "upload":
+        lines = upload_plan(FsPath(a.file), a.to, a.sysid, a.connect_timeout)
+    else:
+        lines = download_plan(getattr(a, "from"), FsPath(a.file), a.sysid, a.connect_timeout)
+    for line in lines:
+        print(line)
+    return 0
+
+
+def cmd_reproduce(a: argparse.Namespace) -> int:
+    """``fm2gcs reproduce case1|case2 --out DIR``."""
+    from gcs.report.formation_report import reproduce
+
+    out = FsPath(a.out)
+    rep = reproduce(a.case, out)
+    for line in rep.lines:
+        print(line)
+    print(f"figures, table.md, metrics.json and trajectories.csv in {out}")
+    return 0
+
+
+def cmd_demo(a: argparse.Namespace) -> int:
+    """``fm2gcs demo``: the main job."""
+    from gcs.jobs.flights import run_demo
+    from planner.scenarios import PAPER_GOAL_IJK
+
+    summary, lines = run_demo(FsPath(a.out), a.speed, a.goal or PAPER_GOAL_IJK)
+    for line in lines:
+        print(line)
+    return 0 if summary.ok else 1
+
+
+def cmd_fly(a: argparse.Namespace) -> int:
+    """``fm2gcs fly``: fly a planned formation on any MAVLink vehicles."""
+    from gcs.flight.fly import CANCELLED
+    from gcs.flight.options import AbortAction, FlightOptions, FlyMode
+    from gcs.flight.placement import DEFAULT_ORIGIN
+    from gcs.jobs.flights import run_fly
+    from gcs.report.plan_report import scenario_from_files
+    from gcs.files.shape_spec import parse_shape
+    from planner.fm2 import FlightLevel, FM2Params
+    from planner.formation import FormationParams
+    from planner.scenarios import PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_START_IJK, paper_scenario
+
+    if a.grid or a.heightmap:
+        sc = scenario_from_files(a.grid, a.heightmap, a.cell_m, a.nz, a.start, a.goal)
+        level = a.flight_level
+    else:
+        sc = paper_scenario()
+        level = a.flight_level if a.flight_level is not None else (PAPER_FLIGHT_LEVEL_CELLS if a.case == "case2" else None)
+    fm2 = FM2Params(flight_level=FlightLevel(level)) if level else FM2Params()
+    params = FormationParams(parse_shape(a.shape, sc.grid.cell_m), fm2=fm2)
+    opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, abort_action=AbortAction(a.on_abort))
+    summary, lines = run_fly(a.connect, FsPath(a.out), sc.grid, a.start or PAPER_START_IJK, a.goal or PAPER_GOAL_IJK,
+                             params, a.origin or DEFAULT_ORIGIN, opts)
+    for line in lines:
+        print(line)
+    if summary.aborted == CANCELLED:
+        return EXIT_INTERRUPTED
+    return 0 if summary.ok else 1

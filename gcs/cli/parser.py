@@ -1,0 +1,203 @@
+"""The argument parser of ``fm2gcs``: one function per sub-command, each with examples in its ``--help``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from gcs.cli import commands
+
+EXIT_BAD_INPUT = 2
+
+
+def _triple(text: str) -> tuple[int, int, int]:
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected i,j,k (three integers), got {text!r}")
+    try:
+        return tuple(int(p) for p in parts)  # type: ignore[return-value]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected i,j,k (three integers), got {text!r}") from None
+
+
+def _add_fm2_options(p: argparse.ArgumentParser) -> None:
+    from planner.fm2 import DEFAULT_SATURATION_M, FlightLevel
+
+    d = FlightLevel(7)
+    p.add_argument("--flight-level", type=int, default=None, metavar="CELLS", help="Algorithm 1: hold CELLS above ground")
+    p.add_argument("--p1", type=float, default=d.p1, help=f"exponent of the level cells (default {d.p1})")
+    p.add_argument("--p2", type=float, default=d.p2, help=f"exponent of the other cells (default {d.p2})")
+    p.add_argument("--band", type=int, default=d.band_cells, help=f"level band half-width in cells (default {d.band_cells})")
+    p.add_argument("--w-max", type=float, default=d.w_max, help=f"headroom: W scaled into [0, w_max] (default {d.w_max})")
+    p.add_argument("--paper-literal", action="store_true", help="Algorithm 1 exactly as printed: p1=1, p2=0.5, one layer, no headroom")
+    p.add_argument("--alpha", type=float, default=1.0, help="adjustment exponent of W (default 1)")
+    p.add_argument("--saturation-m", type=float, default=DEFAULT_SATURATION_M,
+                   help=f"distance beyond which the speed is full (default {DEFAULT_SATURATION_M:g} m; 0 for none)")
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _latlonalt(text: str):
+    from gcs.protocol.geo import GeoPoint
+
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT_AMSL_M, got {text!r}") from None
+    if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt)):
+        raise argparse.ArgumentTypeError(f"latitude or longitude out of range in {text!r}")
+    return GeoPoint(lat, lon, alt)
+
+
+def _examples(*lines: str) -> str:
+    return "examples:\n" + "\n".join(f"  {line}" for line in lines)
+
+
+def _sub(sub, name: str, help_text: str, func, *examples: str) -> argparse.ArgumentParser:
+    p = sub.add_parser(name, help=help_text, description=help_text, epilog=_examples(*examples) if examples else None,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.set_defaults(func=func)
+    return p
+
+
+def _terrain_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--grid", default=None, metavar="FILE.npz", help="terrain: a grid.npz written by fm2gcs plan")
+    p.add_argument("--heightmap", default=None, metavar="FILE.npy", help="terrain: ground heights in metres, float (nx, ny)")
+    p.add_argument("--cell-m", type=float, default=None, help="cell size for --heightmap")
+    p.add_argument("--nz", type=int, default=None, help="layers for --heightmap")
+
+
+def _add_plan(sub) -> None:
+    p = _sub(sub, "plan", "plan an FM² path and write path, metrics, grid and figures", commands.cmd_plan,
+             "fm2gcs plan --scenario paper --flight-level 7 --out runs/plan",
+             "fm2gcs plan --heightmap hills.npy --cell-m 10 --nz 40 --start 5,5,12 --goal 90,60,15 --out runs/hills")
+    p.add_argument("--scenario", default="paper", help="built-in scenario: paper or paper-x2")
+    p.add_argument("--start", type=_triple, default=None, metavar="I,J,K")
+    p.add_argument("--goal", type=_triple, default=None, metavar="I,J,K")
+    _terrain_options(p)
+    p.add_argument("--out", required=True, metavar="DIR")
+    _add_fm2_options(p)
+
+
+def _add_sim(sub) -> None:
+    s = _sub(sub, "sim", "run PX4-like simulated vehicles on PX4 SITL's UDP ports", commands.cmd_sim,
+             "fm2gcs sim --vehicles 3 --speed 4",
+             "fm2gcs sim --vehicles 2 --home 47.397742,8.545594,488 --spacing 20 --fault 1:gcs:loss=0.2")
+    s.add_argument("--vehicles", type=int, default=1)
+    s.add_argument("--home", type=_latlonalt, default=None, metavar="LAT,LON,ALT", help="first vehicle's home (AMSL)")
+    s.add_argument("--spacing", type=float, default=5.0, metavar="M", help="homes this far apart, eastward")
+    s.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
+    s.add_argument("--preflight-s", type=float, default=3.0, help="seconds before pre-arm checks pass")
+    s.add_argument("--gcs-port-base", type=int, default=0, help="GCS link listen port of vehicle 0 (default 18570)")
+    s.add_argument("--gcs-remote", type=int, default=0, help="GCS link destination port (default 14550)")
+    s.add_argument("--api-port-base", type=int, default=0, help="API link listen port of vehicle 0 (default 14580)")
+    s.add_argument("--api-remote-base", type=int, default=0, help="API link destination port of vehicle 0 (default 14540)")
+    s.add_argument("--fault", action="append", metavar="I:LINK:k=v,...", help="inject faults, e.g. 0:gcs:loss=0.2,delay_s=0.1")
+
+
+def _add_replay(sub) -> None:
+    r = _sub(sub, "replay", "summary and plots (track, altitude, modes) of a .tlog", commands.cmd_replay,
+             "fm2gcs replay runs/demo/flight.tlog --out runs/demo/replay")
+    r.add_argument("file", metavar="FILE.tlog")
+    r.add_argument("--out", default=None, metavar="DIR", help="where the PNGs go (default: beside the log)")
+
+
+def _add_demo(sub) -> None:
+    dm = _sub(sub, "demo", "the main job: plan Case 2 and fly it on 3 simulated vehicles, with a report",
+              commands.cmd_demo, "fm2gcs demo", "fm2gcs demo --goal 48,40,26 --speed 10 --out runs/short")
+    dm.add_argument("--out", default="runs/demo", metavar="DIR")
+    dm.add_argument("--speed", type=float, default=8.0, help="simulator speed-up (default 8x)")
+    dm.add_argument("--goal", type=_triple, default=None, metavar="I,J,K", help="a nearer goal for a shorter flight")
+
+
+def _add_fly(sub) -> None:
+    from gcs.files.shape_spec import SHAPE_HELP
+
+    fl = _sub(sub, "fly", "fly a planned formation on MAVLink vehicles (simulator or PX4 SITL)", commands.cmd_fly,
+              "fm2gcs fly --connect udpin://0.0.0.0:14550                      # PX4 SITL instances, plan at the leader",
+              "fm2gcs fly --connect udpin://0.0.0.0:14550 --mode mission --goal 48,40,26",
+              "fm2gcs fly --connect udpin://0.0.0.0:14550 --origin 47.38,8.52,0 # the grid corner placed by hand")
+    fl.add_argument("--connect", action="append", required=True, metavar="URL",
+                    help="connection string; repeat per socket (udpin://0.0.0.0:14550 hears every SITL instance)")
+    fl.add_argument("--case", choices=["case1", "case2"], default="case2",
+                    help="on the paper's terrain: case2 holds the flight level 7, case1 none")
+    _terrain_options(fl)
+    fl.add_argument("--flight-level", type=int, default=None, metavar="CELLS", help="hold CELLS above the ground")
+    fl.add_argument("--shape", default="triangle", metavar="SPEC", help=f"the formation: {SHAPE_HELP}")
+    fl.add_argument("--start", type=_triple, default=None, metavar="I,J,K", help="the leader's start (default the paper's)")
+    fl.add_argument("--goal", type=_triple, default=None, metavar="I,J,K", help="the leader's goal (default the paper's)")
+    fl.add_argument("--origin", type=_latlonalt, default=None, metavar="LAT,LON,ALT",
+                    help="where the grid's corner cell (0,0,0) is; default: the plan anchored at the vehicles "
+                         "(the leader's start over its home, the ground there at the home's altitude)")
+    fl.add_argument("--anchor", type=int, default=None, metavar="SYSID",
+                    help="anchor the plan at this vehicle's home instead of the leader's (system id)")
+    fl.add_argument("--max-distance-m", type=float, default=1000.0, metavar="M",
+                    help="refuse a plan whose start is farther than M metres from a vehicle (default 1000)")
+    fl.add_argument("--tracking-bound-cells", type=float, default=3.0, metavar="CELLS",
+                    help="abort when a vehicle is farther than CELLS cells of the plan's grid off its trajectory "
+                         "(default 3)")
+    fl.add_argument("--endurance-s", type=float, default=1200.0, metavar="S",
+                    help="flight time on a full battery; the preflight wants the plan's time plus 25 %% reserve "
+                         "(default 1200)")
+    fl.add_argument("--mode", choices=["offboard", "mission"], default="offboard")
+    fl.add_argument("--rate", type=float, default=20.0, help="setpoint rate in Hz (offboard)")
+    fl.add_argument("--speed", type=float, default=1.0, help="the vehicles' time scale (SITL speed factor)")
+    fl.add_argument("--on-abort", choices=["land", "return"], default="land")
+    fl.add_argument("--out", default="runs/fly", metavar="DIR")
+
+
+def _add_reproduce(sub) -> None:
+    rp = _sub(sub, "reproduce", "the paper's formation cases: figures 8-11 and Table 1, both engines",
+              commands.cmd_reproduce, "fm2gcs reproduce case2 --out runs/case2")
+    rp.add_argument("case", choices=["case1", "case2"])
+    rp.add_argument("--out", required=True, metavar="DIR")
+
+
+def _add_vehicle_commands(sub) -> None:
+    st = _sub(sub, "status", "live one-screen view of a vehicle", commands.cmd_status,
+              "fm2gcs status udpin://0.0.0.0:14550 --sysid 2", "fm2gcs status udpout://127.0.0.1:18570 --duration 10")
+    st.add_argument("url", help="connection: udpin://0.0.0.0:14550 (listen) or udpout://127.0.0.1:18570 (send to)")
+    st.add_argument("--sysid", type=int, default=None, help="which vehicle (default: the first heard)")
+    st.add_argument("--connect-timeout", type=float, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
+    st.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    m = _sub(sub, "mission", "upload or download a QGroundControl .plan (mission, fence, rally)", commands.cmd_mission,
+             "fm2gcs mission upload survey.plan --to udpin://0.0.0.0:14550",
+             "fm2gcs mission download back.plan --from udpin://0.0.0.0:14550 --sysid 1")
+    msub = m.add_subparsers(dest="action", required=True, parser_class=_OneLineParser)
+    up = msub.add_parser("upload", help="upload FILE.plan, each part verified by a download")
+    up.add_argument("file", metavar="FILE.plan")
+    up.add_argument("--to", required=True, metavar="URL")
+    down = msub.add_parser("download", help="download a vehicle's plan into FILE.plan")
+    down.add_argument("file", metavar="FILE.plan")
+    down.add_argument("--from", required=True, metavar="URL")
+    for q in (up, down):
+        q.add_argument("--sysid", type=int, default=None, help="which vehicle (default: the first heard)")
+        q.add_argument("--connect-timeout", type=float, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
+
+
+def _add_bench(sub) -> None:
+    from gcs.cli import bench
+
+    b = _sub(sub, "bench", "benchmarks that print ratios measured side by side", commands.cmd_bench,
+             "fm2gcs bench planner", "fm2gcs bench formation --json")
+    b.add_argument("what", choices=sorted(bench.BENCHES))
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument("--repeat", type=int, default=3, help="runs per measure; the best is kept")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every sub-command."""
+    ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.",
+                        epilog=_examples("fm2gcs demo", "fm2gcs fly --connect udpin://0.0.0.0:14550", "fm2gcs fly --help"),
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("-v", "--verbose", action="count", default=0, help="more detail (debug, with logger names)")
+    ap.add_argument("-q", "--quiet", action="count", default=0, help="only warnings and errors")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
+    for add in (_add_plan, _add_sim, _add_replay, _add_demo, _add_fly, _add_reproduce, _add_vehicle_commands, _add_bench):
+        add(sub)
+    return ap
