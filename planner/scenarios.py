@@ -1,4 +1,5 @@
-"""The paper's scenario: a seeded mountainous terrain with a fissure between two lateral mountains.
+"""The paper's scenario and cases: a seeded mountainous terrain with a fissure between two lateral
+mountains; the formation of Case 1 (no flight level) and Case 2 (flight level 7).
 
 Paper-notes, "Grid and axes" and "Terrain of the paper's scenario": 120 x 90 x 40 cells of 15 m;
 start ``(i=30, j=40, k=25)`` and goal ``(i=112, j=40, k=30)`` (the paper's MATLAB
@@ -11,7 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.fm2 import FlightLevel, FM2Params
+from planner.formation_model import Engine, FormationParams
 from planner.grid import Grid, grid_from_heightmap
+from planner.shapes import Shape, block, polygon, triangle
 
 PAPER_SHAPE = (120, 90, 40)
 PAPER_CELL_M = 15.0
@@ -68,3 +72,38 @@ def paper_scenario(refine: int = 1, seed: int = PAPER_SEED) -> Scenario:
     start = tuple(int(v * refine + (refine - 1) // 2) for v in PAPER_START_IJK)
     goal = tuple(int(v * refine + (refine - 1) // 2) for v in PAPER_GOAL_IJK)
     return Scenario("paper" if refine == 1 else f"paper-x{refine}", grid, start, goal)  # type: ignore[arg-type]
+
+
+CASES = ("case1", "case2")
+
+
+#: Largest polygon radius that keeps a big formation on the paper's 90-cell-wide map.
+MAX_RADIUS_CELLS = 30.0
+
+
+def paper_shape(followers: int = 2) -> Shape:
+    """The paper's formation with inter-UAV distance 8 cells: the triangle of eq. (1) with
+    ``2 d1 = d2 = 8`` cells (followers 8 cells behind and 8 to the side) for 2 followers; for more,
+    the regular polygon through the leader with sides of 8 cells (radius at most 30 cells)."""
+    if followers == 2:
+        return triangle(PAPER_INTER_UAV_CELLS / 2, PAPER_INTER_UAV_CELLS)
+    n = followers + 1
+    return polygon(n, min(PAPER_INTER_UAV_CELLS / (2 * np.sin(np.pi / n)), MAX_RADIUS_CELLS))
+
+
+#: Spacing of the block used beyond 4 followers (cells): the paper's inter-UAV distance would not fit.
+BLOCK_SPACING_CELLS = 5.0
+
+
+def shape_for(followers: int) -> Shape:
+    """The shape the cases fly with ``followers``: the paper's (triangle, polygon) up to 4; beyond, a
+    block of rows ``BLOCK_SPACING_CELLS`` apart (a polygon of 8-cell sides would leave the map)."""
+    return paper_shape(followers) if followers <= 4 else block(followers, BLOCK_SPACING_CELLS)
+
+
+def case_params(case: str, followers: int = 2, engine: Engine = Engine.FAST) -> FormationParams:
+    """Case 1: no flight level; Case 2: flight level 7 cells (our Algorithm 1 defaults)."""
+    if case not in CASES:
+        raise ValueError(f"unknown case {case!r}: choose case1 or case2")
+    fm2 = FM2Params(flight_level=FlightLevel(PAPER_FLIGHT_LEVEL_CELLS)) if case == "case2" else FM2Params()
+    return FormationParams(shape_for(followers), fm2=fm2, engine=engine)

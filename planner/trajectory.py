@@ -44,22 +44,6 @@ class Trajectory:
         """Time of the last sample."""
         return float(self.t_s[-1])
 
-    def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(position (3,), velocity (3,)) at ``t_s``: linear between samples, held still outside them."""
-        return sample_linear(self.t_s, self.position_enu_m, self.velocity_enu_mps, t_s)
-
-
-def sample_linear(t: np.ndarray, position: np.ndarray, velocity: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Sample ``(N,)`` times, ``(N, 3)`` positions and velocities at ``t_s``: linear between samples;
-    before the first and after the last, the end position with zero velocity."""
-    if t_s < t[0]:
-        return position[0].copy(), np.zeros(3)
-    if t_s >= t[-1] or len(t) == 1:
-        return position[-1].copy(), np.zeros(3)
-    i = int(np.searchsorted(t, t_s, side="right")) - 1
-    w = (t_s - t[i]) / (t[i + 1] - t[i])
-    return (1 - w) * position[i] + w * position[i + 1], (1 - w) * velocity[i] + w * velocity[i + 1]
-
 
 def trajectories_from_cycles(fp: FormationPlan, sample_s: float = 0.1) -> list[Trajectory]:
     """Time-stamped samples per vehicle in ENU metres: the positions at the cycle times (t = 0 the

@@ -245,7 +245,8 @@ def bench_link(args) -> dict:
 def bench_formation(args) -> dict:
     """Per-cycle time with a leader and 2..32 followers (fast; faithful up to 4, same run), the whole
     Case 1 and Case 2, and the ratios against the paper's MATLAB figures."""
-    from gcs.report.formation_report import PAPER_PER_CYCLE_S, PAPER_TOTAL_S, run_case, shape_for, time_cycles
+    from gcs.report.formation_report import PAPER_PER_CYCLE_S, PAPER_TOTAL_S, run_case, time_cycles
+    from planner.scenarios import shape_for
     from planner.formation import Engine
 
     quiet = getattr(args, "json", False)

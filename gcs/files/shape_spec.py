@@ -34,7 +34,7 @@ def _whole(n: float):
 
 def parse_shape(spec: str, cell_m: float) -> Shape:
     """The shape ``spec`` names, distances in metres converted to cells of ``cell_m``."""
-    from gcs.report.formation_report import paper_shape
+    from planner.scenarios import paper_shape
 
     kind, _, args = spec.strip().partition(":")
     kind = kind.lower()

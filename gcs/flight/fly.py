@@ -21,7 +21,7 @@ from gcs.flight.options import AbortAction, FlightOptions, FlyMode
 from gcs.protocol.geo import EnuFrame, NedFrame
 from gcs.vehicles import commands
 from gcs.vehicles.link import VehicleLink
-from gcs.vehicles.offboard import trajectory_to_vehicle_ned
+from gcs.flight.frames import trajectory_to_vehicle_ned
 from planner.formation import FormationPlan
 
 logger = logging.getLogger(__name__)

@@ -15,7 +15,7 @@ from gcs.flight.watch import check_sample, flown_enu
 from gcs.protocol.geo import EnuFrame, GeoPoint
 from gcs.protocol.px4 import FlightMode, LandedState
 from gcs.vehicles import commands, mission
-from gcs.vehicles.offboard import trajectory_to_vehicle_ned
+from gcs.flight.frames import trajectory_to_vehicle_ned
 from planner.trajectory import Trajectory
 
 def _waypoint_indices(traj: Trajectory, max_points: int) -> np.ndarray:

@@ -20,12 +20,11 @@ from gcs.flight.run import fly_and_record, fly_on_sockets
 from gcs.jobs.run_log import run_log
 from gcs.protocol.geo import GeoPoint
 from gcs.report.flight_report import FlightSummary, report_flight, write_plan_files
-from gcs.report.formation_report import case_params
 from gcs.vehicles.link import MavlinkSocket
 from gcs.vehicles.tlog import TlogWriter
 from planner.formation import FormationParams, FormationPlan, plan_formation
 from planner.grid import Grid
-from planner.scenarios import PAPER_GOAL_IJK, PAPER_START_IJK, paper_scenario
+from planner.scenarios import PAPER_GOAL_IJK, PAPER_START_IJK, case_params, paper_scenario
 
 logger = logging.getLogger(__name__)
 

@@ -11,51 +11,25 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from gcs.report.figures import plot_profile, plot_top_view, plt
-from planner.fm2 import FlightLevel, FM2Params
-from planner.formation import Engine, FormationParams, FormationPlan, plan_formation, vehicle_speed_map
+from planner.formation import Engine, FormationPlan, plan_formation, vehicle_speed_map
 from planner.route_geometry import arc_length, direction_xy
-from planner.scenarios import (PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_INTER_UAV_CELLS, PAPER_START_IJK,
-                               paper_scenario)
-from planner.shapes import Shape, block, polygon, triangle
+from planner.scenarios import PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_START_IJK, case_params, paper_scenario
 
 logger = logging.getLogger(__name__)
 
 #: The paper's figures (Table 1 and the cases' totals), seconds.
 PAPER_PER_CYCLE_S = {2: 2.10, 3: 2.35, 4: 2.58}
 PAPER_TOTAL_S = {"case1": 130.6, "case2": 135.6}
-CASES = ("case1", "case2")
 
 
-#: Largest polygon radius that keeps a big formation on the paper's 90-cell-wide map.
-MAX_RADIUS_CELLS = 30.0
 
 
-def paper_shape(followers: int = 2) -> Shape:
-    """The paper's formation with inter-UAV distance 8 cells: the triangle of eq. (1) with
-    ``2 d1 = d2 = 8`` cells (followers 8 cells behind and 8 to the side) for 2 followers; for more,
-    the regular polygon through the leader with sides of 8 cells (radius at most 30 cells)."""
-    if followers == 2:
-        return triangle(PAPER_INTER_UAV_CELLS / 2, PAPER_INTER_UAV_CELLS)
-    n = followers + 1
-    return polygon(n, min(PAPER_INTER_UAV_CELLS / (2 * np.sin(np.pi / n)), MAX_RADIUS_CELLS))
 
 
-#: Spacing of the block used beyond 4 followers (cells): the paper's inter-UAV distance would not fit.
-BLOCK_SPACING_CELLS = 5.0
 
 
-def shape_for(followers: int) -> Shape:
-    """The shape the cases fly with ``followers``: the paper's (triangle, polygon) up to 4; beyond, a
-    block of rows ``BLOCK_SPACING_CELLS`` apart (a polygon of 8-cell sides would leave the map)."""
-    return paper_shape(followers) if followers <= 4 else block(followers, BLOCK_SPACING_CELLS)
 
 
-def case_params(case: str, followers: int = 2, engine: Engine = Engine.FAST) -> FormationParams:
-    """Case 1: no flight level; Case 2: flight level 7 cells (our Algorithm 1 defaults)."""
-    if case not in CASES:
-        raise ValueError(f"unknown case {case!r}: choose case1 or case2")
-    fm2 = FM2Params(flight_level=FlightLevel(PAPER_FLIGHT_LEVEL_CELLS)) if case == "case2" else FM2Params()
-    return FormationParams(shape_for(followers), fm2=fm2, engine=engine)
 
 
 def run_case(case: str, followers: int = 2, engine: Engine = Engine.FAST, progress=None,

@@ -15,12 +15,10 @@ import numpy as np
 
 from gcs.vehicles.commands import set_mode
 from gcs.vehicles.errors import VehicleError
-from gcs.protocol.geo import EnuFrame, NedFrame, enu_to_ned, enu_velocity_to_ned
 from gcs.vehicles.link import VehicleLink
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import FlightMode, TypeMask
 from gcs.protocol.tasks import cancel_and_wait
-from planner.trajectory import Trajectory, sample_linear
 
 DEFAULT_RATE_HZ = 20.0
 #: How long the stream runs before OFFBOARD is asked for (PX4 wants a few setpoints; 2 s was measured fine).
@@ -29,24 +27,25 @@ PRE_STREAM_S = 0.5
 
 @dataclass(frozen=True)
 class NedTrajectory:
-    """A trajectory in one vehicle's local NED frame: ``t_s (N,)``, ``position_ned_m (N, 3)``,
-    ``velocity_ned_mps (N, 3)``."""
+    """Setpoints over time in one vehicle's local NED frame: ``t_s (N,)`` increasing seconds,
+    ``position_ned_m (N, 3)``, ``velocity_ned_mps (N, 3)`` (this part's own type: it streams what it
+    is given and knows nothing of the planner)."""
 
     t_s: np.ndarray
     position_ned_m: np.ndarray
     velocity_ned_mps: np.ndarray
 
     def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(position, velocity) at ``t_s``, linear between samples, held still outside them."""
-        return sample_linear(self.t_s, self.position_ned_m, self.velocity_ned_mps, t_s)
-
-
-def trajectory_to_vehicle_ned(traj: Trajectory, grid_frame: EnuFrame, vehicle_origin) -> NedTrajectory:
-    """Convert a planner trajectory (ENU about ``grid_frame``) into the vehicle's NED frame about
-    ``vehicle_origin`` (its HOME_POSITION or GPS_GLOBAL_ORIGIN), vectorised over all samples."""
-    frame = vehicle_origin if isinstance(vehicle_origin, NedFrame) else NedFrame(vehicle_origin)
-    return NedTrajectory(traj.t_s, enu_to_ned(grid_frame, frame, traj.position_enu_m),
-                         enu_velocity_to_ned(traj.velocity_enu_mps))
+        """(position (3,), velocity (3,)) at ``t_s``: linear between samples; before the first and after
+        the last, that end's position with zero velocity."""
+        t = self.t_s
+        if t_s < t[0] or t_s >= t[-1] or len(t) == 1:
+            end = 0 if t_s < t[0] else -1
+            return self.position_ned_m[end].copy(), np.zeros(3)
+        i = int(np.searchsorted(t, t_s, side="right")) - 1
+        w = (t_s - t[i]) / (t[i + 1] - t[i])
+        p, v = self.position_ned_m, self.velocity_ned_mps
+        return (1 - w) * p[i] + w * p[i + 1], (1 - w) * v[i] + w * v[i + 1]
 
 
 class Hold:

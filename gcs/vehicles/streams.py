@@ -1,9 +1,10 @@
 """Telemetry as async iterators (as MAVSDK-Python's ``async for position in drone.telemetry.position()``),
 beside the current-state object :class:`~gcs.vehicles.telemetry.VehicleTelemetry`.
 
-Each iterator listens from the moment it is first awaited, keeps at most ``queue_size`` values
-(dropping the oldest, so a slow consumer sees the newest), and stops listening when the loop
-that reads it ends or is cancelled.
+Each iterator listens from the moment it is first awaited and keeps at most ``queue_size`` values
+(dropping the oldest, so a slow consumer sees the newest). It stops listening when it is closed:
+at once with ``async with contextlib.aclosing(link.position()) as it``, or when it is collected
+after a ``break``.
 """
 
 from __future__ import annotations

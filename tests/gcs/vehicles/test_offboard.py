@@ -9,7 +9,8 @@ import pytest
 from gcs.vehicles import commands
 from gcs.errors import GcsError
 from gcs.protocol.geo import EnuFrame, GeoPoint, NedFrame
-from gcs.vehicles.offboard import Follow, Hold, OffboardStreamer, jitter_ms, start_offboard, trajectory_to_vehicle_ned
+from gcs.flight.frames import trajectory_to_vehicle_ned
+from gcs.vehicles.offboard import Follow, Hold, OffboardStreamer, jitter_ms, start_offboard
 from gcs.protocol.px4 import FlightMode
 from planner.trajectory import Trajectory
 

@@ -1,6 +1,7 @@
 """Telemetry as async iterators, against the simulator over real UDP."""
 
 import asyncio
+from contextlib import aclosing
 
 from gcs.protocol.px4 import FlightMode
 from gcs.vehicles import commands
@@ -10,13 +11,13 @@ async def test_position_iterator_yields_fresh_positions(gcs_and_sim):
     _, sim, link = gcs_and_sim
     home = sim.vehicles[0].ap.home
     got = []
-    async with asyncio.timeout(5):
-        async for p in link.position():
+    async with asyncio.timeout(5), aclosing(link.position()) as positions:
+        async for p in positions:
             got.append(p)
             if len(got) == 3:
                 break
     assert all(abs(p.lat_deg - home.lat_deg) < 1e-5 and abs(p.alt_amsl_m - home.alt_amsl_m) < 1.0 for p in got)
-    assert not link._listeners  # leaving the loop stops listening
+    assert not link._listeners  # closing the iterator stops listening
 
 
 async def test_mode_arming_and_texts_as_changes(gcs_and_sim):
