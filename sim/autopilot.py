@@ -50,17 +50,23 @@ class Autopilot(MissionNavigation):
     """One simulated PX4 vehicle's flight logic and state."""
 
     def __init__(self, system_id: int, home: GeoPoint, now_s: float = 0.0, *, preflight_s: float = 3.0,
-                 limits: KinematicLimits = KinematicLimits(), terrain=None) -> None:
-        """``terrain(lat_deg, lon_deg) -> ground AMSL m`` gives the world a ground (flat at home if None)."""
+                 limits: KinematicLimits = KinematicLimits(), terrain=None, origin: GeoPoint | None = None) -> None:
+        """``terrain(lat_deg, lon_deg) -> ground AMSL m`` gives the world a ground (flat at home if None).
+
+        ``origin`` is the EKF origin (GPS_GLOBAL_ORIGIN): the local NED frame is about it, as PX4's
+        LOCAL_POSITION_NED is, and home lies where it lies in that frame (PX4 measured: they differ).
+        """
         self.system_id = system_id
         self.terrain = terrain
         self.home = home
-        self.frame = NedFrame(home)
+        self.origin = origin if origin is not None else home
+        self.frame = NedFrame(self.origin)
+        self.home_ned = tuple(float(v) for v in self.frame.from_geodetic((home.lat_deg, home.lon_deg, home.alt_amsl_m)))
         self.boot_s = now_s
         self.preflight_s = preflight_s
         self.limits = limits
         self.params: dict[str, tuple[float, int]] = dict(PX4_PARAMS)
-        self.kin = KinematicState()
+        self.kin = KinematicState(*self.home_ned)
         self.battery = Battery()
         self.armed = False
         self.mode = FlightMode.HOLD
@@ -76,7 +82,7 @@ class Autopilot(MissionNavigation):
         self.mission_speed_mps: float | None = None  # set by DO_CHANGE_SPEED items; None: MPC_XY_CRUISE
         self.reached: list[int] = []  # MISSION_ITEM_REACHED to send
         self.setpoint: OffboardSetpoint | None = None
-        self._hold_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._hold_ned: tuple[float, float, float] = self.home_ned
         self._takeoff_down_m = -self.param("MIS_TAKEOFF_ALT")
         self._armed_at_s: float | None = None
         self._landed_at_s: float | None = None
@@ -94,11 +100,11 @@ class Autopilot(MissionNavigation):
         self.texts.append((severity, text))
 
     def ground_down_m(self) -> float:
-        """NED down of the ground under the vehicle (0 at home on a flat world)."""
+        """NED down of the ground under the vehicle (the home's down on a flat world, as PX4's SIH)."""
         if self.terrain is None:
-            return 0.0
+            return self.home_ned[2]
         lat, lon, _ = self.frame.to_geodetic(self.position_ned)
-        return self.home.alt_amsl_m - float(self.terrain(float(lat), float(lon)))
+        return self.origin.alt_amsl_m - float(self.terrain(float(lat), float(lon)))
 
     def checks_pass(self, now_s: float) -> bool:
         """Pre-arm checks pass once the estimator has settled after boot."""
@@ -113,8 +119,13 @@ class Autopilot(MissionNavigation):
         return SystemStatus.STANDBY if self.checks_pass(now_s) else SystemStatus.UNINIT
 
     @property
+    def alt_amsl_m(self) -> float:
+        """The vehicle's altitude above mean sea level."""
+        return self.origin.alt_amsl_m - self.kin.d_m
+
+    @property
     def position_ned(self) -> tuple[float, float, float]:
-        """NED metres about home."""
+        """NED metres about the EKF origin."""
         return (self.kin.n_m, self.kin.e_m, self.kin.d_m)
 
     def _set_mode(self, mode: FlightMode, user: bool = False) -> None:
@@ -156,7 +167,7 @@ class Autopilot(MissionNavigation):
             rel = self.param("MIS_TAKEOFF_ALT") if math.isnan(alt_amsl) else alt_amsl - self.home.alt_amsl_m
             if math.isnan(alt_amsl):
                 self.say(f"Using default takeoff altitude: {rel:.2f} m")
-            self._takeoff_down_m = -max(1.0, rel)
+            self._takeoff_down_m = self.home_ned[2] - max(1.0, rel)
             self._hold_ned = (self.kin.n_m, self.kin.e_m, self._takeoff_down_m)
             self._set_mode(FlightMode.TAKEOFF, user=True)
             return [ACCEPTED]
@@ -226,7 +237,7 @@ class Autopilot(MissionNavigation):
         if mode in (FlightMode.LAND, FlightMode.RETURN) and not self.armed:
             return TEMPORARILY_REJECTED
         if mode is FlightMode.TAKEOFF:
-            self._takeoff_down_m = -self.param("MIS_TAKEOFF_ALT")
+            self._takeoff_down_m = self.home_ned[2] - self.param("MIS_TAKEOFF_ALT")
             self._hold_ned = (self.kin.n_m, self.kin.e_m, self._takeoff_down_m)
         self._set_mode(mode, user=True)
         return ACCEPTED
@@ -239,7 +250,7 @@ class Autopilot(MissionNavigation):
             return DENIED
         if not self.armed or self.kin.on_ground:
             return ACCEPTED  # PX4: accepted, nothing happens on the ground
-        alt = p[6] if math.isfinite(p[6]) else self.home.alt_amsl_m - self.kin.d_m
+        alt = p[6] if math.isfinite(p[6]) else self.alt_amsl_m
         n, e, d = self.frame.from_geodetic((lat, lon, alt))
         self._set_mode(FlightMode.HOLD, user=True)
         self._reposition = (float(n), float(e), float(d))
@@ -309,7 +320,7 @@ class Autopilot(MissionNavigation):
             self._set_mode(FlightMode.HOLD)
         else:
             self._set_mode(FlightMode.RETURN)
-            self.say(f"RTL: start return at {self.home.alt_amsl_m - self.kin.d_m:.0f} m")
+            self.say(f"RTL: start return at {self.alt_amsl_m:.0f} m")
 
     def _target(self, now_s: float) -> MotionTarget:
         m = self.mode
@@ -329,8 +340,9 @@ class Autopilot(MissionNavigation):
 
     def _rtl_target(self) -> MotionTarget:
         cruise = self.param("MPC_XY_CRUISE")
-        rtl_down = -self.param("RTL_RETURN_ALT")
-        horiz = math.hypot(self.kin.n_m, self.kin.e_m)
+        rtl_down = self.home_ned[2] - self.param("RTL_RETURN_ALT")
+        hn, he = self.home_ned[0], self.home_ned[1]
+        horiz = math.hypot(self.kin.n_m - hn, self.kin.e_m - he)
         if self._rtl_phase == 0:
             if self.kin.d_m <= rtl_down + 0.5 or horiz < self.param("NAV_ACC_RAD"):
                 self._rtl_phase = 1
@@ -338,8 +350,8 @@ class Autopilot(MissionNavigation):
         if self._rtl_phase == 1:
             if horiz < 0.5:
                 self._rtl_phase = 2
-            return MotionTarget(position_ned_m=(0.0, 0.0, min(self.kin.d_m, rtl_down)), max_h_speed_mps=cruise)
-        return self._descent_target(0.0, 0.0)
+            return MotionTarget(position_ned_m=(hn, he, min(self.kin.d_m, rtl_down)), max_h_speed_mps=cruise)
+        return self._descent_target(hn, he)
 
     def land_speed_mps(self) -> float:
         """PX4's landing descent: MPC_Z_V_AUTO_DN above MPC_LAND_ALT1 over the ground, MPC_LAND_SPEED
@@ -376,7 +388,7 @@ class Autopilot(MissionNavigation):
                     self._set_mode(FlightMode.OFFBOARD if self.user_mode is FlightMode.OFFBOARD else FlightMode.HOLD)
             return
         self._landed_at_s = None
-        if not self._took_off and -k.d_m > TAKEOFF_DETECT_M:
+        if not self._took_off and self.home_ned[2] - k.d_m > TAKEOFF_DETECT_M:
             self._took_off = True
             self.landed_state = LandedState.TAKEOFF
             self.say("Takeoff detected")
@@ -387,5 +399,5 @@ class Autopilot(MissionNavigation):
         elif self.mode is FlightMode.LAND or (self.mode is FlightMode.RETURN and self._rtl_phase == 2):
             self.landed_state = LandedState.LANDING
         elif self.landed_state is not LandedState.TAKEOFF or self.mode is not FlightMode.TAKEOFF:
-            if self.landed_state is not LandedState.TAKEOFF or -k.d_m > 2.0:
+            if self.landed_state is not LandedState.TAKEOFF or self.home_ned[2] - k.d_m > 2.0:
                 self.landed_state = LandedState.IN_AIR

@@ -16,6 +16,8 @@ from sim.mission_server import MissionServer
 from sim.udp_link import SimLink
 
 DUPLICATE_WINDOW_S = 1.0
+#: PX4 starts its streams 0-2.4 s after boot, the heartbeat first; GPS_GLOBAL_ORIGIN comes once among them.
+ORIGIN_SENT_AFTER_S = 1.0
 
 
 class SimVehicle:
@@ -31,6 +33,7 @@ class SimVehicle:
         if api_local is not None and api_remote is not None:
             self.links["api"] = SimLink(self, "api", api_remote, API_STREAMS_HZ)
         self.missions = MissionServer(self)
+        self._origin_sent = False  # PX4 sends GPS_GLOBAL_ORIGIN once, at boot (and then only on request)
 
     async def open(self) -> None:
         """Bind the links' sockets."""
@@ -48,6 +51,9 @@ class SimVehicle:
         """Physics, events, then streams."""
         ap = self.ap
         ap.tick(now_s, dt_s)
+        if not self._origin_sent and now_s - ap.boot_s >= ORIGIN_SENT_AFTER_S:
+            self._origin_sent = True
+            self._broadcast(BUILDERS[M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN](ap, now_s))
         self._send_texts()
         while ap.reached:
             self._broadcast(M.MAVLink_mission_item_reached_message(ap.reached.pop(0)))

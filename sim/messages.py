@@ -34,7 +34,7 @@ def build_global_position_int(ap: Autopilot, now_s: float):
     k = ap.kin
     hdg = int((math.degrees(k.yaw_rad) % 360) * 100)
     return M.MAVLink_global_position_int_message(int((now_s - ap.boot_s) * 1000) & 0xFFFFFFFF, int(round(lat * 1e7)),
-                                                 int(round(lon * 1e7)), int(round(alt * 1000)), int(round(-k.d_m * 1000)),
+                                                 int(round(lon * 1e7)), int(round(alt * 1000)), int(round((ap.home_ned[2] - k.d_m) * 1000)),
                                                  int(k.vn_mps * 100), int(k.ve_mps * 100), int(k.vd_mps * 100), hdg)
 
 
@@ -48,7 +48,7 @@ def build_gps_raw_int(ap: Autopilot, now_s: float):
 
 
 def build_local_position_ned(ap: Autopilot, now_s: float):
-    """LOCAL_POSITION_NED about home."""
+    """LOCAL_POSITION_NED about the EKF origin (GPS_GLOBAL_ORIGIN), as PX4."""
     k = ap.kin
     return M.MAVLink_local_position_ned_message(int((now_s - ap.boot_s) * 1000) & 0xFFFFFFFF, k.n_m, k.e_m, k.d_m,
                                                 k.vn_mps, k.ve_mps, k.vd_mps)
@@ -65,16 +65,17 @@ def build_extended_sys_state(ap: Autopilot, now_s: float):
 
 
 def build_home_position(ap: Autopilot, now_s: float):
-    """HOME_POSITION, with the local frame's origin at home."""
+    """HOME_POSITION: the home, and where it lies in the local frame (about the EKF origin)."""
     h = ap.home
+    n, e, d = ap.home_ned
     return M.MAVLink_home_position_message(int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)),
-                                           int(round(h.alt_amsl_m * 1000)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                           int(round(h.alt_amsl_m * 1000)), n, e, d, [1.0, 0.0, 0.0, 0.0],
                                            0.0, 0.0, 0.0, int((now_s - ap.boot_s) * 1e6))
 
 
 def build_gps_global_origin(ap: Autopilot, now_s: float):
-    """GPS_GLOBAL_ORIGIN: the EKF origin (home here)."""
-    h = ap.home
+    """GPS_GLOBAL_ORIGIN: the EKF origin, the reference of LOCAL_POSITION_NED."""
+    h = ap.origin
     return M.MAVLink_gps_global_origin_message(int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)),
                                                int(round(h.alt_amsl_m * 1000)), int((now_s - ap.boot_s) * 1e6))
 
@@ -103,7 +104,7 @@ def build_vfr_hud(ap: Autopilot, now_s: float):
     k = ap.kin
     gs = math.hypot(k.vn_mps, k.ve_mps)
     return M.MAVLink_vfr_hud_message(gs, gs, int(math.degrees(k.yaw_rad) % 360), 50 if ap.armed else 0,
-                                     ap.home.alt_amsl_m - k.d_m, -k.vd_mps)
+                                     ap.alt_amsl_m, -k.vd_mps)
 
 
 STATUSTEXT_CHUNK = 50

@@ -7,7 +7,7 @@ import asyncio
 import time
 from dataclasses import dataclass
 
-from gcs.protocol.geo import EnuFrame, GeoPoint
+from gcs.protocol.geo import EnuFrame, GeoPoint, NedFrame
 from gcs.protocol.px4 import (SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE, SITL_GCS_LOCAL_PORT_BASE,
                      SITL_GCS_REMOTE_PORT)
 from gcs.protocol.tasks import cancel_and_wait
@@ -42,7 +42,9 @@ class SimConfig:
     """How to run the simulator.
 
     Attributes:
-        homes: each vehicle's home (its own local frame's origin).
+        homes: each vehicle's home.
+        origin_offset_ned_m: where each vehicle's EKF origin (GPS_GLOBAL_ORIGIN, the reference of its
+            LOCAL_POSITION_NED) lies from its home, NED metres: PX4's differ too (measured 0.23 m in height).
         ports: each vehicle's ports.
         physics_hz: physics and stream tick rate.
         speed: simulated seconds per wall second (PX4 SITL's speed factor).
@@ -58,6 +60,7 @@ class SimConfig:
     preflight_s: float = 3.0
     host: str = "127.0.0.1"
     terrain: object = None
+    origin_offset_ned_m: tuple[float, float, float] = (2.0, -1.5, 0.23)
 
 
 def line_of_homes(n: int, first: GeoPoint = DEFAULT_HOME, spacing_m: float = 5.0) -> tuple[GeoPoint, ...]:
@@ -79,7 +82,9 @@ class Simulator:
         self.vehicles: list[SimVehicle] = []
         h = config.host
         for i, (home, ports) in enumerate(zip(config.homes, config.ports)):
-            ap = Autopilot(i + 1, home, self.now(), preflight_s=config.preflight_s, terrain=config.terrain)
+            origin = GeoPoint(*map(float, NedFrame(home).to_geodetic(config.origin_offset_ned_m)))
+            ap = Autopilot(i + 1, home, self.now(), preflight_s=config.preflight_s, terrain=config.terrain,
+                           origin=origin)
             api_local = (h, ports.api_local) if ports.api_local is not None else None
             api_remote = (h, ports.api_remote) if ports.api_remote is not None else None
             self.vehicles.append(SimVehicle(ap, (h, ports.gcs_local), (h, ports.gcs_remote), api_local, api_remote, self.now))

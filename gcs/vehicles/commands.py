@@ -157,12 +157,40 @@ async def start_mission(link: VehicleLink) -> None:
     await send_command(link, M.MAV_CMD_MISSION_START, (0, 0))
 
 
+async def request_message(link: VehicleLink, message_id: int, timeout_s: float = ACK_TIMEOUT_S) -> None:
+    """MAV_CMD_REQUEST_MESSAGE: the vehicle sends the message once (then acks); CommandRefused if it will not."""
+    await send_command(link, M.MAV_CMD_REQUEST_MESSAGE, (message_id,), timeout_s=timeout_s,
+                       label=f"REQUEST_MESSAGE {message_id}")
+
+
+async def request_frames(link: VehicleLink, timeout_s: float = 5.0) -> None:
+    """Ask for GPS_GLOBAL_ORIGIN and HOME_POSITION until both are known (PX4 sends the origin only once,
+    at boot, and home every 2 s); LinkTimeout naming what is missing."""
+    end = link.now() + timeout_s
+    wanted = (("GPS_GLOBAL_ORIGIN", M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, lambda t: t.ekf_origin),
+              ("HOME_POSITION", M.MAVLINK_MSG_ID_HOME_POSITION, lambda t: t.home))
+    while True:
+        missing = [(name, mid) for name, mid, known in wanted if known(link.telemetry) is None]
+        if not missing:
+            return
+        if link.now() > end:
+            raise LinkTimeout(f"vehicle {link.system_id}: no {' and no '.join(n for n, _ in missing)} "
+                              f"within {timeout_s:g} s")
+        for _, mid in missing:
+            try:
+                await request_message(link, mid)
+            except LinkTimeout:
+                pass
+        await asyncio.sleep(0.1)
+
+
 async def wait_ready(link: VehicleLink, timeout_s: float = 30.0) -> None:
-    """Until the vehicle passes its pre-arm checks (HEARTBEAT standby or active) and reports home and a
-    local position: what PX4 needs before it arms and flies offboard."""
+    """Until the vehicle passes its pre-arm checks (HEARTBEAT standby or active) and reports its home, its
+    EKF origin (asked for) and a local position: what PX4 needs before it arms and flies offboard."""
+    await request_frames(link, min(timeout_s, 10.0))
     ready = (SystemStatus.STANDBY, SystemStatus.ACTIVE)
-    await link.wait_until(lambda t: t.system_status in ready and t.home is not None and t.local_ned_m is not None,
-                          timeout_s, "ready to arm (pre-arm checks, home, local position)")
+    await link.wait_until(lambda t: t.system_status in ready and t.local_ned_m is not None,
+                          timeout_s, "ready to arm (pre-arm checks, local position)")
 
 
 async def wait_in_air(link: VehicleLink, timeout_s: float = 30.0) -> None:

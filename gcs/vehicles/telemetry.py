@@ -71,8 +71,10 @@ class VehicleTelemetry:
 
     @property
     def local_origin(self) -> GeoPoint | None:
-        """The origin of the vehicle's LOCAL_POSITION_NED frame: the EKF origin if reported, else home."""
-        return self.ekf_origin if self.ekf_origin is not None else self.home
+        """The origin of the vehicle's LOCAL_POSITION_NED frame: its EKF origin (GPS_GLOBAL_ORIGIN), None
+        until reported. Never home: PX4's home differs from it (measured), and PX4 sends the origin
+        once at boot, so a ground station that connects later asks for it (:func:`commands.wait_ready`)."""
+        return self.ekf_origin
 
     def age_s(self, field_t_s: float | None, now_s: float) -> float:
         """Age of a value whose update time is ``field_t_s`` (inf if never set)."""

@@ -86,7 +86,7 @@ async def test_mavsdk_uploads_downloads_and_flies_a_mission():
                 while not await mission.is_mission_finished():
                     await asyncio.sleep(0.2)
             await asyncio.wait_for(finished(), 40)
-            n = sim.vehicles[0].ap.kin.n_m
+            n = sim.vehicles[0].ap.kin.n_m - sim.vehicles[0].ap.home_ned[0]  # north of home
             assert n == pytest.approx(18.0, abs=1.5)
             await action.land()
             await asyncio.wait_for(_until(lambda: not sim.vehicles[0].ap.armed), 40)

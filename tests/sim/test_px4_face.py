@@ -2,6 +2,8 @@
 
 import asyncio
 import math
+
+import numpy as np
 import time
 
 import pytest
@@ -38,7 +40,9 @@ async def test_do_reposition_flies_there_in_hold(airborne):
                            math.nan, 0, 0, 12.0)
     ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_REPOSITION)
     assert ack.result == CommandResult.UNSUPPORTED_MAV_FRAME
-    pos = await c.wait("LOCAL_POSITION_NED", lambda m: abs(m.x - 20.0) < 1.0 and abs(m.z + 12.0) < 1.0, timeout=10)
+    # LOCAL_POSITION_NED is about the EKF origin (GPS_GLOBAL_ORIGIN), which is not home (as on PX4)
+    ex, _, ez = NedFrame(sim.vehicles[0].ap.origin).from_geodetic([float(lat), float(lon), 488.0 + 12.0])
+    pos = await c.wait("LOCAL_POSITION_NED", lambda m: abs(m.x - ex) < 1.0 and abs(m.z - ez) < 1.0, timeout=10)
     assert pos is not None
     hb = await c.wait("HEARTBEAT", lambda m: m.get_srcSystem() == 1)
     assert hb.custom_mode == 50593792  # AUTO.LOITER
@@ -86,11 +90,11 @@ async def test_global_int_setpoints_frames_5_and_6_fly_and_frame_3_is_refused(ai
     await _stream_global(c, M.MAV_FRAME_GLOBAL_INT, lat_i, lon_i, 488.0 + 8.0, 3.0)
     ap = sim.vehicles[0].ap
     assert ap.mode.name == "OFFBOARD"
-    n, e, d = ap.position_ned
+    n, e, d = np.subtract(ap.position_ned, ap.home_ned)  # from home (the local frame is about the EKF origin)
     assert abs(e - 15.0) < 0.5 and abs(n) < 0.5 and abs(-d - 8.0) < 0.5
     # frame 6: altitude above home (PX4 SITL flew 12 m to 11.1-11.4 m; the simulator flies it exactly)
     await _stream_global(c, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, lat_i, lon_i, 12.0, 3.0)
-    n, e, d = ap.position_ned
+    n, e, d = np.subtract(ap.position_ned, ap.home_ned)
     assert abs(e - 15.0) < 0.5 and abs(-d - 12.0) < 1.0
     # frame 3 is refused with a STATUSTEXT for every message and counts as no stream: failsafe follows
     refused0 = sim.vehicles[0].links["gcs"].counters.refused_setpoints

@@ -83,7 +83,7 @@ async def test_a_fault_holds_and_lands_everyone(fault, why):
     if fault == "hold-then-return":  # each flew back to its own home and landed there
         for link, v in zip(links, sim.vehicles):
             assert any(c.mode is FlightMode.RETURN for c in link.telemetry.mode_changes)
-            assert np.hypot(v.ap.kin.n_m, v.ap.kin.e_m) < 3.0
+            assert np.hypot(v.ap.kin.n_m - v.ap.home_ned[0], v.ap.kin.e_m - v.ap.home_ned[1]) < 3.0
 
 
 def test_transfer_climbs_first_and_never_below_both_ends():

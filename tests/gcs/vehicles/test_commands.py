@@ -20,7 +20,7 @@ async def test_arm_takeoff_hold_reposition_return_land(gcs_and_sim):
     await link.wait_until(lambda t: t.alt_rel_m is not None and t.alt_rel_m > 7.0, 20.0, "at 8 m")
     await commands.hold(link)
     assert link.telemetry.mode is FlightMode.HOLD
-    lat, lon, alt = NedFrame(link.telemetry.home).to_geodetic([10.0, 5.0, -12.0])
+    lat, lon, alt = NedFrame(link.telemetry.local_origin).to_geodetic([10.0, 5.0, -12.0])
     from gcs.protocol.geo import GeoPoint
     await commands.reposition(link, GeoPoint(float(lat), float(lon), float(alt)))
     await link.wait_until(lambda t: abs(t.local_ned_m[0] - 10) < 1 and abs(t.local_ned_m[2] + 12) < 1, 20.0, "there")

@@ -37,7 +37,9 @@ async def test_stream_then_offboard_then_follow_a_timed_trajectory(gcs_and_sim):
     grid = EnuFrame(GeoPoint(*map(float, NedFrame(home).to_geodetic([-300.0, -300.0, 40.0]))))
     traj = _line_trajectory(grid, home)
     ned = trajectory_to_vehicle_ned(traj, grid, link.telemetry.local_origin)
-    assert np.allclose(ned.position_ned_m[0], [0, 0, -8.0], atol=1e-3)  # above home, in the vehicle's frame
+    # 8 m above home, in the vehicle's frame (about its EKF origin, which is not home)
+    home_ned = NedFrame(link.telemetry.local_origin).from_geodetic([home.lat_deg, home.lon_deg, home.alt_amsl_m])
+    assert np.allclose(ned.position_ned_m[0], home_ned + [0, 0, -8.0], atol=1e-3)
     await commands.arm(link)
     await commands.takeoff(link, 8.0)
     await link.wait_until(lambda t: t.alt_rel_m is not None and t.alt_rel_m > 7.5, 20.0, "at 8 m")
