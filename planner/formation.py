@@ -39,7 +39,7 @@ from planner.partial_goals import PartialGoals
 from planner.partial_paths import CycleMaps, Unreachable, advance_along, clearance_grid, fmt_point, partial_path, w_params
 from planner.route_geometry import arc_length, heading_ahead_xy, horizontal_arc_length, point_at, turn_towards
 from planner.shapes import Shape
-from planner.trajectory import trajectories_from_cycles
+from planner.trajectory import fit_to_limits, trajectories_from_cycles
 
 __all__ = ["CycleRecord", "Engine", "FormationError", "FormationParams", "FormationPlan", "VehicleLimits",
            "plan_formation", "vehicle_speed_map"]
@@ -197,7 +197,8 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     else:
         raise FormationError(f"the formation did not reach the goal in {params.max_cycles} cycles")
     result = FormationPlan(terrain, params, route, initial, cycles, loop.names, route_seconds=route_s)
-    return replace(result, trajectories=trajectories_from_cycles(result))
+    trajectories, slowdown = fit_to_limits(trajectories_from_cycles(result), params.limits)
+    return replace(result, trajectories=trajectories, slowdown=slowdown)
 
 
 def vehicle_speed_map(fp: FormationPlan, cycle_index: int, vehicle: int) -> np.ndarray:

@@ -28,6 +28,15 @@ class VehicleLimits:
     max_accel_mps2: float = 1.5
     max_climb_mps: float = 3.0      # PX4's MPC_Z_VEL_MAX_UP
     max_descent_mps: float = 1.5    # PX4's MPC_Z_VEL_MAX_DN
+    max_accel_up_mps2: float = 3.0    # within PX4's MPC_ACC_UP_MAX (4)
+    max_accel_down_mps2: float = 3.0  # PX4's MPC_ACC_DOWN_MAX
+
+    def validate(self) -> None:
+        """PlanningError naming the first limit that is not a positive finite number (PX4 takes any value
+        a parameter is set to, so a limit read from a vehicle is checked here)."""
+        for name, value in vars(self).items():
+            if not (np.isfinite(value) and value > 0):
+                raise PlanningError(f"vehicle limit {name} must be a positive number, got {value}")
 
 
 @dataclass(frozen=True)
@@ -65,8 +74,7 @@ class FormationParams:
         if not self.cycle_s > 0:
             raise PlanningError(f"cycle time must be > 0 s, got {self.cycle_s}")
         lim = self.limits
-        if not (lim.max_speed_mps > 0 and lim.max_accel_mps2 > 0 and lim.max_climb_mps > 0 and lim.max_descent_mps > 0):
-            raise PlanningError("vehicle speed, acceleration, climb and descent limits must be > 0")
+        lim.validate()
         if lim.max_speed_mps < self.leader_speed_mps:
             raise PlanningError(f"vehicles ({lim.max_speed_mps} m/s) cannot keep up with the leader's "
                                 f"{self.leader_speed_mps} m/s")
@@ -107,6 +115,7 @@ class FormationPlan:
     vehicle_names: list[str]
     trajectories: list[Trajectory] = field(default_factory=list)
     route_seconds: float = 0.0
+    slowdown: float = 1.0  # trajectories' duration over the cycles' (time warped to keep the limits)
 
     @property
     def positions(self) -> np.ndarray:

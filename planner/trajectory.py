@@ -7,8 +7,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from scipy import ndimage
+from scipy.interpolate import CubicSpline
+
 if TYPE_CHECKING:
-    from planner.formation_model import FormationPlan
+    from planner.formation_model import FormationPlan, VehicleLimits
 
 
 @dataclass(frozen=True)
@@ -71,3 +74,66 @@ def trajectories_from_cycles(fp: FormationPlan, sample_s: float = 0.1) -> list[T
     vel = np.gradient(smooth, sample_s, axis=1)
     t = ts - ts[0]
     return [Trajectory(t, smooth[i], vel[i]) for i in range(len(smooth))]
+
+
+def limit_ratios(t_s: np.ndarray, position_m: np.ndarray, limits: "VehicleLimits") -> np.ndarray:
+    """How far each sample is beyond the limits, as the slow-down that would bring it within them:
+    ``(T,)`` over vehicles ``position_m (n, T, 3)`` sampled at ``t_s (T,)`` (ENU, z up), from the
+    samples' own differences (a vehicle flies between the samples it is sent). Slowing time by ``k``
+    divides speeds by ``k`` and accelerations by ``k**2``, so a speed counts as its ratio to the limit
+    and an acceleration as the square root of its ratio."""
+    dt = np.diff(t_s)
+    v = np.diff(position_m, axis=1) / dt[None, :, None]                     # (n, T-1, 3) between samples
+    a = np.diff(v, axis=1) / ((dt[1:] + dt[:-1]) / 2)[None, :, None]        # (n, T-2, 3) at inner samples
+    rv = np.maximum.reduce([np.linalg.norm(v[..., :2], axis=-1) / limits.max_speed_mps,
+                            np.maximum(v[..., 2], 0.0) / limits.max_climb_mps,
+                            np.maximum(-v[..., 2], 0.0) / limits.max_descent_mps]).max(axis=0)
+    ra = np.sqrt(np.maximum.reduce([np.linalg.norm(a[..., :2], axis=-1) / limits.max_accel_mps2,
+                                    np.maximum(a[..., 2], 0.0) / limits.max_accel_up_mps2,
+                                    np.maximum(-a[..., 2], 0.0) / limits.max_accel_down_mps2])).max(axis=0)
+    r = np.zeros(len(t_s))
+    r[:-1] = np.maximum(r[:-1], rv)
+    r[1:] = np.maximum(r[1:], rv)
+    r[1:-1] = np.maximum(r[1:-1], ra)
+    return r
+
+
+def fit_to_limits(trajectories: list[Trajectory], limits: "VehicleLimits", sample_s: float = 0.1,
+                  spread_s: float = 4.0, rounds: int = 8) -> tuple[list[Trajectory], float]:
+    """The trajectories slowed, all alike (so the formation stays in step), wherever a sample of any of
+    them is beyond the vehicles' speed or acceleration limits; and the slow-down of the whole
+    (new duration over old, 1 when nothing needed it).
+
+    The clock is warped: each sample's time step is stretched by the slow-down it needs, spread over
+    ``spread_s`` around it so that the warp itself adds little acceleration; this is repeated, and a
+    last uniform stretch makes every sample hold. Positions are the same path in space; velocities are
+    the derivative of the resampled positions. The trajectories must share their sample times."""
+    if not trajectories:
+        return trajectories, 1.0
+    t = trajectories[0].t_s
+    if any(len(tr.t_s) != len(t) or not np.allclose(tr.t_s, t) for tr in trajectories):
+        raise ValueError("trajectories to fit together must share their sample times")
+    p = np.stack([tr.position_enu_m for tr in trajectories])  # (n, T, 3)
+    tau = t.copy()
+    width = max(1, int(round(spread_s / max(float(np.median(np.diff(t))), 1e-9)))) if len(t) > 1 else 1
+    for _ in range(rounds):
+        r = limit_ratios(tau, p, limits) if len(tau) > 2 else np.zeros(len(tau))
+        if r.max() <= 1.0:
+            break
+        k = ndimage.maximum_filter1d(np.maximum(r * 1.02, 1.0), 2 * width + 1, mode="nearest")
+        k = ndimage.uniform_filter1d(k, 2 * width + 1, mode="nearest")
+        tau = np.concatenate([[tau[0]], tau[0] + np.cumsum(np.diff(tau) * (k[1:] + k[:-1]) / 2)])
+    tn = np.arange(tau[0], tau[-1] + 1e-9, sample_s) if len(tau) > 1 else tau
+    # a C2 spline through the warped samples: linear pieces would put a kink at every old sample
+    spline = CubicSpline(tau, p, axis=1) if len(tau) > 3 else None
+    pn = spline(tn) if spline is not None else np.stack([np.stack([np.interp(tn, tau, p[i, :, a]) for a in range(3)],
+                                                                   axis=1) for i in range(len(p))])
+    if len(tn) > 2:
+        last = float(limit_ratios(tn, pn, limits).max())
+        if last > 1.0:  # what the warp left over: one uniform stretch (speeds / k, accelerations / k**2)
+            tn = tn * last * 1.001
+    vn = np.gradient(pn, tn, axis=1) if len(tn) > 1 else np.zeros_like(pn)
+    vn[:, [0, -1]] = 0.0  # at rest at both ends, as planned
+    duration = float(t[-1] - t[0])
+    slowdown = float(tn[-1] - tn[0]) / duration if duration > 0 else 1.0
+    return [Trajectory(tn - tn[0], pn[i], vn[i]) for i in range(len(pn))], slowdown
