@@ -128,12 +128,16 @@ def pairwise_distances(points: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p[..., :, None, :] - p[..., None, :, :], axis=-1)
 
 
-def least_separation(points: np.ndarray) -> np.ndarray:
-    """Least distance between any two vehicles: points ``(..., n, 3)`` -> ``(...)`` (inf for fewer than 2)."""
+def least_separation(points: np.ndarray, counted: np.ndarray | None = None) -> np.ndarray:
+    """Least distance between any two vehicles: points ``(..., n, 3)`` -> ``(...)``; with ``counted``
+    ``(..., n)`` only between vehicles both counted there (inf where fewer than two are)."""
     p = np.asarray(points, dtype=float)
     n = p.shape[-2]
     if n < 2:
         return np.full(p.shape[:-2], np.inf)
     d = pairwise_distances(p)
+    if counted is not None:
+        c = np.asarray(counted, dtype=bool)
+        d = np.where(c[..., :, None] & c[..., None, :], d, np.inf)
     iu = np.triu_indices(n, 1)
     return d[..., iu[0], iu[1]].min(axis=-1)

@@ -164,18 +164,32 @@ def cmd_demo(a: argparse.Namespace) -> int:
     return 0 if summary.ok else 1
 
 
+def _positive(a: argparse.Namespace, *names: str) -> None:
+    for name in names:
+        v = getattr(a, name)
+        if not (v == v and 0 < v < float("inf")):
+            raise GcsError(f"--{name.replace('_', '-')} must be a positive number, got {v}")
+
+
+#: Exit status of a flight cancelled by each signal (128 + the signal's number, as a shell reports it).
+CANCEL_EXITS = {"cancelled (Ctrl-C)": EXIT_INTERRUPTED, "cancelled (SIGTERM)": 143, "cancelled (SIGHUP)": 129}
+
+
 def cmd_fly(a: argparse.Namespace) -> int:
     """``fm2gcs fly``: fly a planned formation on any MAVLink vehicles."""
-    from gcs.flight.fly import CANCELLED
     from gcs.flight.options import AbortAction, FlightOptions, FlyMode
-    from gcs.flight.placement import DEFAULT_ORIGIN
+    from gcs.flight.preflight import PreflightOptions
     from gcs.jobs.flights import run_fly
     from gcs.report.plan_report import scenario_from_files
     from gcs.files.shape_spec import parse_shape
+    from gcs.vehicles.link import parse_connection
     from planner.fm2 import FlightLevel, FM2Params
     from planner.formation import FormationParams
     from planner.scenarios import PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_START_IJK, paper_scenario
 
+    for url in a.connect:  # a bad connection string is refused before anything is planned or written
+        parse_connection(url)
+    _positive(a, "rate", "speed", "max_distance_m", "tracking_bound_cells", "endurance_s")
     if a.grid or a.heightmap:
         sc = scenario_from_files(a.grid, a.heightmap, a.cell_m, a.nz, a.start, a.goal)
         level = a.flight_level
@@ -184,11 +198,13 @@ def cmd_fly(a: argparse.Namespace) -> int:
         level = a.flight_level if a.flight_level is not None else (PAPER_FLIGHT_LEVEL_CELLS if a.case == "case2" else None)
     fm2 = FM2Params(flight_level=FlightLevel(level)) if level else FM2Params()
     params = FormationParams(parse_shape(a.shape, sc.grid.cell_m), fm2=fm2)
-    opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, abort_action=AbortAction(a.on_abort))
+    opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, max_tracking_cells=a.tracking_bound_cells,
+                         abort_action=AbortAction(a.on_abort))
+    checks = PreflightOptions(max_distance_m=a.max_distance_m, endurance_s=a.endurance_s)
     summary, lines = run_fly(a.connect, FsPath(a.out), sc.grid, a.start or PAPER_START_IJK, a.goal or PAPER_GOAL_IJK,
-                             params, a.origin or DEFAULT_ORIGIN, opts)
+                             params, a.origin, opts, anchor=a.anchor, checks=checks)
     for line in lines:
         print(line)
-    if summary.aborted == CANCELLED:
-        return EXIT_INTERRUPTED
+    if summary.aborted in CANCEL_EXITS:
+        return CANCEL_EXITS[summary.aborted]
     return 0 if summary.ok else 1

@@ -1,32 +1,102 @@
-"""The safe end of a flight: hold, then land or return, and wait until every vehicle is down."""
+"""The safe end of a flight: hold, then land or return, and wait as long as the descent takes.
+
+Never a forced disarm: a vehicle is disarmed by the ground station only when it reports itself on
+the ground (PX4 disarms by itself 2 s after landing); a vehicle that cannot be heard is left to its
+own failsafe (PX4: RTL after COM_OF_LOSS_T without setpoints) and named as such.
+"""
 
 from __future__ import annotations
 
 import asyncio
+import logging
 
 from gcs.flight.log import FlightLog
 from gcs.flight.options import AbortAction
+from gcs.protocol.geo import NedFrame
+from gcs.protocol.px4 import LandedState
 from gcs.vehicles import commands
 from gcs.vehicles.errors import VehicleError
 from gcs.vehicles.link import VehicleLink
 
-async def safe_end(links: list[VehicleLink], action: AbortAction, log: FlightLog, timeout_s: float,
-                    hold_first: bool) -> None:
-    """Hold, then land or return; wait until landed; disarm whatever is still armed on the ground."""
+logger = logging.getLogger(__name__)
+
+#: PX4's landing descent (MPC_Z_V_AUTO_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below MPC_LAND_ALT2) and
+#: COM_DISARM_LAND, as the defaults of px4-behaviour.md.
+LAND_FAST_MPS, LAND_SLOW_MPS, LAND_ALT1_M, LAND_ALT2_M, DISARM_LAND_S = 1.5, 0.7, 10.0, 5.0, 2.0
+RETURN_SPEED_MPS, RETURN_ALT_M = 5.0, 30.0
+
+
+def landing_time_s(height_m: float, distance_m: float = 0.0, returning: bool = False) -> float:
+    """How long PX4 takes to come down from ``height_m`` (and to fly ``distance_m`` home first when
+    ``returning``), at its landing speeds, plus the disarm delay and a margin of a third."""
+    h = max(0.0, height_m)
+    t = max(0.0, h - LAND_ALT1_M) / LAND_FAST_MPS
+    t += max(0.0, min(h, LAND_ALT1_M) - LAND_ALT2_M) * 2 / (LAND_FAST_MPS + LAND_SLOW_MPS)
+    t += min(h, LAND_ALT2_M) / LAND_SLOW_MPS
+    if returning:
+        t += max(0.0, RETURN_ALT_M - h) / 2.5 + distance_m / RETURN_SPEED_MPS + (max(h, RETURN_ALT_M) - h) / LAND_FAST_MPS
+    return 1.33 * (t + DISARM_LAND_S) + 10.0
+
+
+def end_state(link: VehicleLink) -> str:
+    """How a vehicle ended, in words."""
+    t = link.telemetry
+    mode = t.mode.name if t.mode else "unknown mode"
+    if not link.connected:
+        return f"link lost: left to its own failsafe (last seen {mode}, {'armed' if t.armed else 'disarmed'})"
+    if t.landed_state is LandedState.ON_GROUND and not t.armed:
+        return "landed and disarmed"
+    if t.landed_state is LandedState.ON_GROUND:
+        return "on the ground, still armed"
+    return f"still in the air ({mode})"
+
+
+async def _bring_down(link: VehicleLink, action: AbortAction, hold_first: bool, time_scale: float,
+                      log: FlightLog) -> None:
+    t = link.telemetry
+    if not link.connected:
+        return
+    if t.landed_state is LandedState.ON_GROUND:
+        if t.armed:
+            await commands.disarm(link)  # known on the ground: a normal disarm
+        return
     if hold_first:
-        for r in await asyncio.gather(*(commands.hold(l) for l in links), return_exceptions=True):
-            if isinstance(r, Exception):
-                log.events.append(f"hold: {r}")
-    end = commands.land if action is AbortAction.LAND else commands.return_to_launch
-    for r in await asyncio.gather(*(end(l) for l in links), return_exceptions=True):
-        if isinstance(r, Exception):
-            log.events.append(f"{action.value}: {r}")
-    results = await asyncio.gather(*(commands.wait_landed_disarmed(l, timeout_s) for l in links),
-                                   return_exceptions=True)
-    log.landed_disarmed = [not isinstance(r, Exception) for r in results]
-    for l, ok in zip(links, log.landed_disarmed):
-        if not ok and l.telemetry.armed:
+        try:
+            await commands.hold(link)
+        except VehicleError as e:
+            log.events.append(f"hold: {e}")
+    home_d = 0.0
+    if t.home is not None and t.position is not None:
+        n, e, _ = NedFrame(t.home).from_geodetic([t.position.lat_deg, t.position.lon_deg, t.position.alt_amsl_m])
+        home_d = float((n * n + e * e) ** 0.5)
+    budget = landing_time_s(t.alt_rel_m or 0.0, home_d, action is AbortAction.RETURN) / time_scale + 10.0
+    try:
+        await (commands.land(link) if action is AbortAction.LAND else commands.return_to_launch(link))
+    except VehicleError as e:
+        log.events.append(f"{action.value}: {e}")
+    try:
+        await commands.wait_landed_disarmed(link, budget)
+    except VehicleError:
+        if link.connected and t.landed_state is LandedState.ON_GROUND and t.armed:
             try:
-                await commands.disarm(l, force=not l.connected)
+                await commands.disarm(link)
             except VehicleError as e:
-                log.events.append(f"vehicle {l.system_id}: could not disarm: {e}")
+                log.events.append(f"vehicle {link.system_id}: could not disarm on the ground: {e}")
+        else:
+            log.events.append(f"vehicle {link.system_id}: not down after {budget:.0f} s: {end_state(link)}")
+
+
+async def safe_end(links: list[VehicleLink], action: AbortAction, log: FlightLog, hold_first: bool,
+                   time_scale: float = 1.0) -> None:
+    """Bring every vehicle down (hold first when ``hold_first``), each waited for as long as its descent
+    takes; record how each ended in ``log.end_states`` and ``log.landed_disarmed``."""
+    results = await asyncio.gather(*(_bring_down(l, action, hold_first, time_scale, log) for l in links),
+                                   return_exceptions=True)
+    for l, r in zip(links, results):
+        if isinstance(r, Exception):
+            logger.error("vehicle %d: bringing it down failed: %s", l.system_id, r, exc_info=r)
+            log.events.append(f"vehicle {l.system_id}: {r}")
+    log.end_states = [end_state(l) for l in links]
+    log.landed_disarmed = [s == "landed and disarmed" for s in log.end_states]
+    for l, s in zip(links, log.end_states):
+        logger.info("vehicle %d: %s", l.system_id, s)

@@ -10,63 +10,121 @@ from __future__ import annotations
 
 import logging
 import asyncio
+import time
+
+import numpy as np
 
 from gcs.errors import GcsError
 from gcs.flight.ending import safe_end
-from gcs.flight.errors import FlightError
+from gcs.flight.errors import FlightAborted, FlightError
 from gcs.flight.log import FlightLog
-from gcs.flight.mission_flight import fly_missions
+from gcs.flight.mission_flight import fly_missions, takeoff_by_mission
 from gcs.flight.offboard_flight import fly_offboard
 from gcs.flight.options import AbortAction, FlightOptions, FlyMode
 from gcs.protocol.geo import EnuFrame, NedFrame
+from gcs.protocol.px4 import LandedState
 from gcs.vehicles import commands
 from gcs.vehicles.link import VehicleLink
-from gcs.flight.frames import trajectory_to_vehicle_ned
 from planner.formation import FormationPlan
 
 logger = logging.getLogger(__name__)
 
+#: Take-off height above home: below NEAR_GROUND_M, so vehicles standing close may rise together.
 TAKEOFF_ALT_M = 10.0
 CANCELLED = "cancelled (Ctrl-C)"
+
+
+def cancelled(by: str | None) -> str:
+    """The abort reason of a flight cancelled by a signal (None: Ctrl-C)."""
+    return f"cancelled ({by})" if by else CANCELLED
+
+
+def homes_z_m(links: list[VehicleLink], grid_frame: EnuFrame) -> np.ndarray:
+    """``(n,)`` grid ENU height of each vehicle's home."""
+    return np.array([grid_frame.from_geodetic([h.lat_deg, h.lon_deg, h.alt_amsl_m])[2]
+                     for h in (l.telemetry.home for l in links)])
+
+
+async def _arm_all(links: list[VehicleLink], opts: FlightOptions, log: FlightLog) -> None:
+    """Arm every vehicle (offboard) or start each one's take-off mission (mission: PX4 arms itself, as
+    QGroundControl's "start mission" from the ground); FlightAborted naming the first that refused."""
+    if opts.mode is FlyMode.MISSION:
+        results = await asyncio.gather(*(takeoff_by_mission(l, TAKEOFF_ALT_M) for l in links), return_exceptions=True)
+    else:
+        results = await asyncio.gather(*(commands.arm(l) for l in links), return_exceptions=True)
+    for l, r in zip(links, results):
+        if isinstance(r, BaseException):
+            if not isinstance(r, GcsError):
+                raise r
+            raise FlightAborted(f"vehicle {l.system_id} did not arm: {r}")
+    if opts.mode is FlyMode.OFFBOARD:
+        results = await asyncio.gather(*(commands.takeoff(l, TAKEOFF_ALT_M) for l in links), return_exceptions=True)
+        for l, r in zip(links, results):
+            if isinstance(r, BaseException):
+                raise r if not isinstance(r, GcsError) else FlightAborted(f"vehicle {l.system_id}: take-off: {r}")
+
+
+async def _climbed(links: list[VehicleLink], opts: FlightOptions) -> None:
+    """Until every vehicle is near its take-off height; FlightAborted naming a vehicle that disarmed or
+    came down instead (PX4: "Landing detected" right after "Takeoff detected") or did not climb in time."""
+    budget = TAKEOFF_ALT_M / 1.0 / opts.time_scale + 20.0  # PX4's MPC_TKO_SPEED is 1.5 m/s
+    end = time.monotonic() + budget
+    airborne: set[int] = set()
+    armed: set[int] = set()  # the heartbeat shows arming a little after the ack
+    while True:
+        for l in links:
+            t = l.telemetry
+            if t.armed:
+                armed.add(l.system_id)
+            if t.landed_state in (LandedState.TAKEOFF, LandedState.IN_AIR):
+                airborne.add(l.system_id)
+            came_down = l.system_id in airborne and t.landed_state is LandedState.ON_GROUND
+            if (l.system_id in armed and not t.armed) or came_down:
+                texts = "; ".join(x for _, _, x in t.statustexts[-3:])
+                raise FlightAborted(f"vehicle {l.system_id} did not climb: it is "
+                                    f"{'disarmed' if not t.armed else 'back on the ground'} ({texts})")
+        if all(l.telemetry.alt_rel_m is not None and l.telemetry.alt_rel_m > TAKEOFF_ALT_M - 1.5 for l in links):
+            return
+        if time.monotonic() > end:
+            low = min(links, key=lambda l: l.telemetry.alt_rel_m or 0.0)
+            raise FlightAborted(f"vehicle {low.system_id} did not climb to {TAKEOFF_ALT_M:g} m in {budget:.0f} s "
+                                f"(at {low.telemetry.alt_rel_m or 0.0:.1f} m)")
+        await asyncio.sleep(0.1)
 
 
 async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_frame: EnuFrame,
                         opts: FlightOptions = FlightOptions(), progress=None, log: FlightLog | None = None) -> FlightLog:
     """Fly ``plan`` with ``links[k]`` flying the plan's vehicle ``k``; returns what was flown.
 
-    Every vehicle must be on the ground, ready, with its own home. Ends with every vehicle landed
-    and disarmed (or, after an abort, held then landed or returned). A cancel (Ctrl-C) does the
-    same, then propagates; pass your own ``log`` to keep what was flown up to then.
+    Every vehicle must be on the ground, ready, with its home and EKF origin known (the preflight's
+    job). Ends with every vehicle landed and disarmed, or, where it cannot be heard, left to its own
+    failsafe, which ``log.end_states`` says. An abort holds, then lands or returns; a cancel (Ctrl-C,
+    SIGTERM) does the same, then propagates; pass your own ``log`` to keep what was flown up to then.
     """
     if len(links) != len(plan.trajectories):
         raise FlightError(f"the plan has {len(plan.trajectories)} vehicles but {len(links)} are connected")
     say = progress or logger.info
     log = log if log is not None else FlightLog(plan.vehicle_names)
-    flying = False
     try:
         await asyncio.gather(*(commands.wait_ready(l, 30.0) for l in links))
         frames = [NedFrame(l.telemetry.local_origin) for l in links]  # each vehicle's own, built once
-        trajs_ned = [trajectory_to_vehicle_ned(tr, grid_frame, f) for tr, f in zip(plan.trajectories, frames)]
-        say("arming and taking off")
-        await asyncio.gather(*(commands.arm(l) for l in links))
-        flying = True
-        await asyncio.gather(*(commands.takeoff(l, TAKEOFF_ALT_M) for l in links))
-        await asyncio.gather(*(l.wait_until(lambda t: t.alt_rel_m is not None and t.alt_rel_m > TAKEOFF_ALT_M - 1.5,
-                                  60.0 / opts.time_scale + 30.0, "at take-off height") for l in links))
+        log.homes_z_m = homes_z_m(links, grid_frame)
+        say(f"arming and taking off to {TAKEOFF_ALT_M:g} m")
+        await _arm_all(links, opts, log)
+        await _climbed(links, opts)
         if opts.mode is FlyMode.MISSION:
             await fly_missions(links, frames, plan, grid_frame, opts, log, say)
         else:
-            await fly_offboard(links, frames, trajs_ned, plan, grid_frame, opts, log, say)
+            await fly_offboard(links, frames, plan, grid_frame, opts, log, say)
         say("landing at the goal")
-        await safe_end(links, AbortAction.LAND, log, opts.landing_timeout_s, hold_first=False)
+        await safe_end(links, AbortAction.LAND, log, hold_first=False, time_scale=opts.time_scale)
     except (Exception, asyncio.CancelledError) as e:
-        log.aborted = CANCELLED if isinstance(e, asyncio.CancelledError) else str(e)
+        log.aborted = cancelled(log.cancelled_by) if isinstance(e, asyncio.CancelledError) else str(e)
         if not isinstance(e, (asyncio.CancelledError, GcsError)):  # a bug of ours: its traceback, then the safe end
             logger.exception("flight failed in our own code")
             log.aborted = f"internal error: {type(e).__name__}: {e}"
         say(f"ABORT: {log.aborted}: holding, then {opts.abort_action.value}")
-        if flying:
-            await asyncio.shield(safe_end(links, opts.abort_action, log, opts.landing_timeout_s, hold_first=True))
+        await asyncio.shield(safe_end(links, opts.abort_action, log, hold_first=True, time_scale=opts.time_scale))
         if isinstance(e, asyncio.CancelledError):
             raise
     return log

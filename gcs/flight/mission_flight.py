@@ -1,22 +1,27 @@
-"""A formation flown as PX4 missions: each vehicle to its start, its waypoints uploaded there, all
-started together, each tracked against its own path."""
+"""A formation flown as PX4 missions: take-off by a mission (PX4 arms itself on MISSION_START), the
+spread transfer by DO_REPOSITION, each vehicle's waypoints uploaded at its start, all started
+together, each tracked against its own path; every sample recorded and watched."""
 
 from __future__ import annotations
 
 import asyncio
+import math
 import time
 
 import numpy as np
 
 from gcs.flight.errors import FlightAborted
-from gcs.flight.options import FlightOptions
-from gcs.flight.transfer import transfer_legs_ned
+from gcs.errors import GcsError
+from gcs.flight.spread import NEAR_GROUND_M, crossing_floors_z, plan_spread
 from gcs.flight.watch import check_sample, flown_enu
-from gcs.protocol.geo import EnuFrame, GeoPoint
+from gcs.protocol.geo import EnuFrame, GeoPoint, deg_to_e7
+from gcs.protocol.mission_item import MissionItem
+from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import FlightMode, LandedState
 from gcs.vehicles import commands, mission
-from gcs.flight.frames import trajectory_to_vehicle_ned
+from gcs.vehicles.link import VehicleLink
 from planner.trajectory import Trajectory
+
 
 def _waypoint_indices(traj: Trajectory, max_points: int) -> np.ndarray:
     return np.linspace(0, len(traj.t_s) - 1, min(len(traj.t_s), max_points)).astype(int)
@@ -54,54 +59,90 @@ def nearest_on_path(points_enu: np.ndarray, p: np.ndarray) -> np.ndarray:
     return q[int(np.argmin(np.linalg.norm(q - p[None, :], axis=1)))]
 
 
-async def _reposition_all(links, frames, targets_ned: list[np.ndarray], opts: FlightOptions, what: str) -> None:
-    """DO_REPOSITION every vehicle to its target (its own NED), wait until each is within 3 m."""
-    for r in await asyncio.gather(*(commands.reposition(l, GeoPoint(*(float(v) for v in f.to_geodetic(tg))))
-                                    for l, f, tg in zip(links, frames, targets_ned)), return_exceptions=True):
-        if isinstance(r, Exception):
-            raise FlightAborted(f"{what}: {r}")
-    far = max(float(np.linalg.norm(np.asarray(l.telemetry.local_ned_m) - tg)) for l, tg in zip(links, targets_ned))
-    budget = far / 1.0 / opts.time_scale + 60.0  # at least 1 m/s, and a minute to settle
-    end = time.monotonic() + budget
-    while True:
-        for l in links:
-            if not l.connected:
-                raise FlightAborted(f"link to vehicle {l.system_id} lost")
-        gaps = [float(np.linalg.norm(np.asarray(l.telemetry.local_ned_m) - tg)) for l, tg in zip(links, targets_ned)]
-        if max(gaps) <= 3.0:
-            return
+async def takeoff_by_mission(link: VehicleLink, alt_rel_m: float) -> None:
+    """Take off as a PX4 mission does: a one-item mission (NAV_TAKEOFF over home, ``alt_rel_m`` above it)
+    uploaded and verified, then MISSION_START, on which PX4 arms itself ("Armed by mission start")."""
+    home = link.telemetry.home
+    item = MissionItem(M.MAV_CMD_NAV_TAKEOFF, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, math.nan),
+                       deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg), float(alt_rel_m))
+    await mission.upload_verified(link, [item])
+    await commands.start_mission(link)
+
+
+async def _watch_until(links, frames, grid_frame, opts, log, done, budget_s: float, what: str, planned=None,
+                       in_formation: bool = False, bound_m: float = np.inf) -> None:
+    """Record and watch every vehicle (links, separation above the take-off zone) until ``done()``;
+    FlightAborted when the watch trips or after ``budget_s`` (naming ``what``)."""
+    end = time.monotonic() + budget_s
+    t0 = log.t_s[-1] if log.t_s else 0.0
+    start = time.monotonic()
+    while not done():
         if time.monotonic() > end:
-            worst = int(np.argmax(gaps))
-            raise FlightAborted(f"{what}: vehicle {links[worst].system_id} still {gaps[worst]:.0f} m away after "
-                         f"{budget:.0f} s")
-        await asyncio.sleep(0.2)
+            raise FlightAborted(f"{what}: not done after {budget_s:.0f} s")
+        await asyncio.sleep(0.2 / max(1.0, opts.time_scale ** 0.5))
+        flown = flown_enu(links, frames, grid_frame)
+        if flown is None:
+            continue
+        want = planned(flown) if planned is not None else flown
+        log.record(t0 + (time.monotonic() - start) * opts.time_scale, flown, want, in_formation)
+        why = check_sample(links, flown, want, opts, in_formation, False, log.homes_z_m, bound_m)
+        if why is not None:
+            raise FlightAborted(why)
+
+
+async def _reposition(links, frames, grid_frame, targets_enu, opts, log, what: str, done=None) -> None:
+    """DO_REPOSITION each of ``links`` to its grid-ENU target; watch until each is within 3 m (or ``done``)."""
+    for l, tg in zip(links, targets_enu):
+        try:
+            await commands.reposition(l, GeoPoint(*(float(v) for v in grid_frame.to_geodetic(tg))))
+        except GcsError as e:
+            raise FlightAborted(f"{what}: {e}") from None
+    def gaps():
+        flown = flown_enu(links, frames, grid_frame)
+        return np.full(len(links), np.inf) if flown is None else np.linalg.norm(flown - np.asarray(targets_enu), axis=1)
+
+    far = float(max(gaps())) if np.isfinite(max(gaps())) else 1000.0
+    budget = far / 1.0 / opts.time_scale + 60.0  # at least 1 m/s, and a minute to settle
+    await _watch_until(links, frames, grid_frame, opts, log, done or (lambda: max(gaps()) <= 3.0), budget, what)
+
+
+async def _transfer(links, frames, plan, grid_frame, opts, log) -> None:
+    """The spread transfer (:mod:`gcs.flight.spread`) flown with DO_REPOSITION: climbs one after another,
+    crossings at staggered heights, then down to the starts."""
+    ups = flown_enu(links, frames, grid_frame)
+    starts = np.array([tr.position_enu_m[0] for tr in plan.trajectories])
+    floors = crossing_floors_z(plan.grid, ups, starts, plan.params.min_clearance_cells * plan.grid.cell_m)
+    legs = plan_spread(ups, starts, floors, opts.safe_distance_m + 2.0)
+    watch = dict(opts=opts, log=log)
+
+    def high_enough(k: int, z: float):
+        def done() -> bool:
+            flown = flown_enu([links[k]], [frames[k]], grid_frame)
+            return flown is not None and flown[0][2] >= z
+        return done
+
+    for k, l in enumerate(links):  # climbs: the next starts once this one is high enough above it
+        gain = min(legs[k][0].b[2] - 1.0, ups[k][2] + NEAR_GROUND_M + opts.safe_distance_m + 4.0)
+        await _reposition([l], [frames[k]], grid_frame, [legs[k][0].b], what=f"vehicle {l.system_id} climbing",
+                          done=high_enough(k, gain), **watch)
+    await _reposition(links, frames, grid_frame, [x[0].b for x in legs], what="climbing to staggered heights", **watch)
+    await _reposition(links, frames, grid_frame, [x[1].b for x in legs], what="crossing to the starts", **watch)
+    await _reposition(links, frames, grid_frame, [x[2].b for x in legs], what="going down to the starts", **watch)
 
 
 async def fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
-    say("flying every vehicle to its start (climb first)")
-    starts = [trajectory_to_vehicle_ned(tr, grid_frame, f).position_ned_m[0] for tr, f in zip(plan.trajectories, frames)]
-    here = [np.asarray(l.telemetry.local_ned_m, dtype=float) for l in links]
-    legs = [transfer_legs_ned(h, s)[1:] for h, s in zip(here, starts)]
-    for k in range(max(len(x) for x in legs)):
-        await _reposition_all(links, frames, [x[min(k, len(x) - 1)] for x in legs], opts, "going to the start")
+    """Transfer, then each vehicle's waypoints uploaded at its start and all started together; each
+    vehicle tracked against its own path until every one has landed."""
+    say("spreading out to the starts (one after another to staggered heights)")
+    await _transfer(links, frames, plan, grid_frame, opts, log)
     # uploaded at the start: PX4's feasibility check measures the first waypoint from where the vehicle is
     for l, tr in zip(links, plan.trajectories):
         await mission.upload_verified(l, formation_mission(tr, grid_frame))
     say("every vehicle at its start, missions uploaded and verified; starting the missions together")
     await asyncio.gather(*(commands.set_mode(l, FlightMode.MISSION) for l in links))
     paths = [tr.position_enu_m for tr in plan.trajectories]
-    t0 = time.monotonic()
-    while not all(l.telemetry.landed_state is LandedState.ON_GROUND for l in links):
-        await asyncio.sleep(0.5 / max(1.0, opts.time_scale ** 0.5))
-        flown = flown_enu(links, frames, grid_frame)
-        if flown is None:
-            continue
-        # in formation from the start until the first vehicle lands: compared with its own path
-        in_form = all(l.telemetry.mode is FlightMode.MISSION for l in links)
-        planned = np.array([nearest_on_path(p, f) for p, f in zip(paths, flown)])
-        log.record((time.monotonic() - t0) * opts.time_scale, flown, planned, in_form)
-        why = check_sample(links, flown, planned, opts, in_form, offboard=False)
-        if why is not None:
-            raise FlightAborted(why)
-        if (time.monotonic() - t0) * opts.time_scale > plan.trajectories[0].duration_s * 4 + 600:
-            raise FlightAborted("the missions did not end in time")
+    budget = plan.trajectories[0].duration_s * 4 / opts.time_scale + 600.0
+    await _watch_until(links, frames, grid_frame, opts, log,
+                       lambda: all(l.telemetry.landed_state is LandedState.ON_GROUND for l in links), budget,
+                       "the missions", planned=lambda flown: np.array([nearest_on_path(p, f) for p, f in zip(paths, flown)]),
+                       in_formation=True, bound_m=opts.tracking_bound_m(plan.grid.cell_m))

@@ -1,5 +1,6 @@
 """A formation flown offboard: one setpoint stream for every vehicle, the transfer chained to the
-formation trajectories so that all leave and arrive in step."""
+formation trajectories so that all leave and arrive in step; the transfer spreads the vehicles out
+(:mod:`gcs.flight.spread`) before they fly side by side."""
 
 from __future__ import annotations
 
@@ -9,17 +10,33 @@ import time
 import numpy as np
 
 from gcs.flight.errors import FlightAborted
-from gcs.flight.transfer import chain_trajectories, transfer_duration_s, transfer_trajectory
+from gcs.flight.frames import trajectory_to_vehicle_ned
+from gcs.flight.spread import crossing_floors_z, plan_spread, spread_trajectories
+from gcs.flight.transfer import chain_trajectories
 from gcs.flight.watch import check_sample, flown_enu
 from gcs.protocol.geo import ned_to_enu
 from gcs.vehicles.offboard import Follow, OffboardStreamer, start_offboard
 
-async def fly_offboard(links, frames, trajs_ned, plan, grid_frame, opts, log, say) -> None:
-    starts = [np.asarray(l.telemetry.local_ned_m, dtype=float) for l in links]
-    transfer_s = max(transfer_duration_s(s, tr.position_ned_m[0]) for s, tr in zip(starts, trajs_ned))
-    full = [chain_trajectories(transfer_trajectory(s, tr.position_ned_m[0], duration_s=transfer_s), tr)
-            for s, tr in zip(starts, trajs_ned)]
-    formation_t0 = full[0].t_s[len(full[0].t_s) - len(trajs_ned[0].t_s)]
+def transfers_enu(links, frames, plan, grid_frame, safe_m: float):
+    """Each vehicle's spread transfer (grid ENU, one clock) from where it hovers now to its start."""
+    ups = flown_enu(links, frames, grid_frame)
+    if ups is None:
+        raise FlightAborted("a vehicle reports no local position")
+    starts = np.array([tr.position_enu_m[0] for tr in plan.trajectories])
+    clearance_m = plan.params.min_clearance_cells * plan.grid.cell_m
+    return plan_spread(ups, starts, crossing_floors_z(plan.grid, ups, starts, clearance_m), safe_m + 2.0)
+
+
+async def fly_offboard(links, frames, plan, grid_frame, opts, log, say) -> None:
+    """Stream every vehicle's transfer then its part of the formation, in step; watch every sample."""
+    legs = transfers_enu(links, frames, plan, grid_frame, opts.safe_distance_m)
+    transfers = spread_trajectories(legs)
+    how = "one after another to staggered heights" if any(l[0].t0_s > 0 for l in legs) else "all together"
+    full = [chain_trajectories(trajectory_to_vehicle_ned(a, grid_frame, f), trajectory_to_vehicle_ned(b, grid_frame, f))
+            for a, b, f in zip(transfers, plan.trajectories, frames)]
+    transfer_s = transfers[0].duration_s
+    formation_t0 = full[0].t_s[len(transfers[0].t_s)]
+    bound_m = opts.tracking_bound_m(plan.grid.cell_m)
     async with OffboardStreamer(rate_hz=opts.rate_hz) as streamer:
         say("streaming, switching to offboard")
         await asyncio.gather(*(start_offboard(streamer, l) for l in links))
@@ -27,7 +44,8 @@ async def fly_offboard(links, frames, trajs_ned, plan, grid_frame, opts, log, sa
         follows = [Follow(tr, t0, opts.time_scale) for tr in full]
         for l, f in zip(links, follows):
             streamer.set_source(l, f)
-        say(f"flying to the start ({transfer_s:.0f} s), then the formation ({plan.trajectories[0].duration_s:.0f} s)")
+        say(f"spreading out to the starts ({transfer_s:.0f} s, {how}), "
+                f"then the formation ({plan.trajectories[0].duration_s:.0f} s)")
         last_report = -1
         while not all(f.finished(time.monotonic()) for f in follows):
             await asyncio.sleep(0.2 / max(1.0, opts.time_scale ** 0.5))
@@ -39,7 +57,7 @@ async def fly_offboard(links, frames, trajs_ned, plan, grid_frame, opts, log, sa
             planned = np.array([ned_to_enu(grid_frame, fr, f.at(now)[0]) for fr, f in zip(frames, follows)])
             in_form = tp >= formation_t0
             log.record(tp - formation_t0, flown, planned, in_form)
-            why = check_sample(links, flown, planned, opts, in_form, offboard=True)
+            why = check_sample(links, flown, planned, opts, in_form, True, log.homes_z_m, bound_m)
             if why is not None:
                 raise FlightAborted(why)
             pct = int(100 * tp / full[0].t_s[-1])

@@ -21,12 +21,20 @@ class AbortAction(Enum):
 
 @dataclass(frozen=True)
 class FlightOptions:
-    """How to fly: rates, bounds, the vehicles' time scale (a simulator's speed factor)."""
+    """How to fly: rates, bounds, the vehicles' time scale (a simulator's speed factor).
+
+    ``safe_distance_m``: least distance between two vehicles both above the take-off zone (the plan's
+    safe distance when the job sets it); ``max_tracking_cells``: how far off its trajectory a vehicle may
+    be, in cells of the plan's grid (metres = cells * the grid's cell size).
+    """
 
     mode: FlyMode = FlyMode.OFFBOARD
     rate_hz: float = 20.0
     time_scale: float = 1.0
     safe_distance_m: float = 30.0
-    max_tracking_error_m: float = 45.0
+    max_tracking_cells: float = 3.0
     abort_action: AbortAction = AbortAction.LAND
-    landing_timeout_s: float = 240.0
+
+    def tracking_bound_m(self, cell_m: float) -> float:
+        """The tracking bound in metres on a grid of ``cell_m`` cells."""
+        return self.max_tracking_cells * cell_m

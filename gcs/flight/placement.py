@@ -7,6 +7,7 @@ import numpy as np
 
 from gcs.protocol.geo import EnuFrame, GeoPoint
 from planner.formation import FormationPlan
+from planner.grid import Grid
 
 DEFAULT_ORIGIN = GeoPoint(47.3800, 8.5200, 0.0)
 
@@ -37,3 +38,35 @@ def homes_under_start(plan: FormationPlan, origin: GeoPoint) -> tuple[GeoPoint, 
         lat, lon, alt = frame.to_geodetic([enu[0], enu[1], ground])
         out.append(GeoPoint(float(lat), float(lon), float(alt)))
     return tuple(out)
+
+
+def anchored_origin(grid: Grid, start_ijk, home: GeoPoint, iterations: int = 4) -> GeoPoint:
+    """The grid corner's geodetic origin that puts the column of ``start_ijk`` over ``home`` with the
+    terrain's ground there at the home's altitude, so that a synthetic or relative terrain sits on the
+    real ground where the vehicle stands. The tangent planes at the home and at the corner differ
+    slightly, so the corner is corrected until the start lands on the home within a millimetre."""
+    start = grid.index_to_enu(np.asarray(start_ijk, dtype=float))
+    ground = float(grid.ground_top_m(np.rint(np.asarray(start_ijk, dtype=float))[None, :])[0])
+    target = np.array([start[0], start[1], ground])
+    at_home = EnuFrame(home)
+    corner = -target  # the corner in the home's frame, first guess
+    for _ in range(iterations):
+        origin = GeoPoint(*(float(v) for v in at_home.to_geodetic(corner)))
+        miss = at_home.from_geodetic(EnuFrame(origin).to_geodetic(target))  # where the start lands, from home
+        if np.linalg.norm(miss) < 1e-3:
+            break
+        corner = corner - miss
+    return origin
+
+
+def ground_amsl_m(grid: Grid, frame: EnuFrame, lla) -> tuple[np.ndarray, np.ndarray]:
+    """(ground AMSL m, inside the map) under geodetic points ``lla (..., 3)`` of the grid placed at
+    ``frame``; outside the map the ground of the nearest edge column."""
+    enu = frame.from_geodetic(lla)
+    cells = grid.enu_to_cell(enu)
+    inside = np.all((cells[..., :2] >= 0) & (cells[..., :2] < np.array(grid.shape[:2])), axis=-1)
+    ground_enu = grid.ground_top_m(np.clip(cells, 0, np.array(grid.shape) - 1))
+    # the ground's ENU height, as an altitude: the frame's up is the altitude over a few km
+    up = np.zeros_like(enu)
+    up[..., 0], up[..., 1], up[..., 2] = enu[..., 0], enu[..., 1], ground_enu
+    return frame.to_geodetic(up)[..., 2], inside

@@ -1,52 +1,63 @@
-"""Connect to the vehicles of a plan and fly it: every vehicle heard on the sockets, by system id,
-every packet recorded to the run's tlog."""
+"""Before a flight: the vehicles of a plan heard on the sockets, ready, their limits read, the plan
+placed where they stand, slowed to their limits where it must be, and every preflight check passed."""
 
 from __future__ import annotations
 
-import logging
 import asyncio
+import logging
 import time
-from contextlib import AsyncExitStack
-from pathlib import Path as FsPath
+from dataclasses import replace
 
-from gcs.flight.fly import fly_formation
-from gcs.flight.log import FlightLog
-from gcs.flight.options import FlightOptions
-from gcs.protocol.geo import EnuFrame, GeoPoint
+from gcs.flight.errors import PreflightRefused
+from gcs.flight.fly import TAKEOFF_ALT_M
+from gcs.flight.limits import formation_limits
+from gcs.flight.options import FlightOptions, FlyMode
+from gcs.flight.preflight import Placement, PreflightOptions, check_plan, check_vehicle, place_plan, vehicles_ready
+from gcs.protocol.geo import GeoPoint
 from gcs.vehicles.errors import LinkTimeout
-from gcs.vehicles.link import MavlinkSocket
-from gcs.vehicles.tlog import TlogWriter
+from gcs.vehicles.link import MavlinkSocket, VehicleLink
 from planner.formation import FormationPlan
+from planner.trajectory import fit_to_limits
 
 logger = logging.getLogger(__name__)
 
+HEAR_TIMEOUT_S = 30.0
 
-async def fly_on_sockets(socks: list[MavlinkSocket], n_vehicles: int, plan: FormationPlan, origin: GeoPoint,
-                         opts: FlightOptions, progress=None, log: FlightLog | None = None) -> FlightLog:
-    """Wait until ``n_vehicles`` are heard on the open sockets (by system id), then fly the plan."""
-    say = progress or logger.info
-    end = time.monotonic() + 30.0
+
+async def hear_vehicles(socks: list[MavlinkSocket], n_vehicles: int, timeout_s: float = HEAR_TIMEOUT_S) -> list[VehicleLink]:
+    """The links of the first ``n_vehicles`` system ids heard on the open sockets; LinkTimeout otherwise."""
+    end = time.monotonic() + timeout_s
     while sum(len(s.vehicles) for s in socks) < n_vehicles:
         if time.monotonic() > end:
             raise LinkTimeout(f"heard {sum(len(s.vehicles) for s in socks)} of {n_vehicles} vehicles on "
-                              f"{', '.join(str(s.spec) for s in socks)} within 30 s")
+                              f"{', '.join(str(s.spec) for s in socks)} within {timeout_s:g} s")
         await asyncio.sleep(0.1)
     links = sorted((v for s in socks for v in s.vehicles.values()), key=lambda v: v.system_id)[:n_vehicles]
-    say(f"{len(links)} vehicles connected: system ids {[l.system_id for l in links]}")
-    return await fly_formation(links, plan, EnuFrame(origin), opts, progress, log)
+    logger.info("%d vehicles connected: system ids %s", len(links), [l.system_id for l in links])
+    return links
 
 
-async def fly_and_record(urls: list[str], n_vehicles: int, plan: FormationPlan, origin: GeoPoint, opts: FlightOptions,
-                         out: FsPath, progress=None, log: FlightLog | None = None) -> FlightLog:
-    """Connect to ``n_vehicles`` over ``urls`` (one socket each; a listening one may carry several),
-    fly, and record every packet to ``out/flight.tlog``."""
-    with TlogWriter(out / "flight.tlog") as tlog:
-        async with AsyncExitStack() as stack:
-            socks = [await stack.enter_async_context(MavlinkSocket(u, tlog=tlog)) for u in urls]
-            return await fly_on_sockets(socks, n_vehicles, plan, origin, opts, progress, log)
-
-
-
-
-
-
+async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: GeoPoint | None, anchor: int | None,
+                         opts: FlightOptions, checks: PreflightOptions) -> tuple[FormationPlan, Placement]:
+    """Preflight: every vehicle ready with its frames and limits; the plan placed and checked, its
+    trajectories slowed (all alike) to the tightest of the vehicles' limits. PreflightRefused names
+    the vehicle and the reason; nothing has been armed."""
+    params = await vehicles_ready(links, checks)
+    place = place_plan(plan, links, origin, anchor)
+    logger.info("plan placed with %s: grid corner %.6f, %.6f, %.1f m AMSL", place.how, place.origin.lat_deg,
+                place.origin.lon_deg, place.origin.alt_amsl_m)
+    limits = formation_limits(plan.params.limits, params)
+    if limits != plan.params.limits:
+        trajectories, slowdown = fit_to_limits(plan.trajectories, limits)
+        if slowdown > 1.0 + 1e-6:
+            logger.info("the vehicles' limits (%s) slow the formation %.2fx", limits, slowdown)
+        plan = replace(plan, trajectories=trajectories, slowdown=plan.slowdown * slowdown)
+    transfer_s = check_plan(plan, links, place, TAKEOFF_ALT_M, opts.safe_distance_m + 2.0, checks)
+    for link in links:
+        check_vehicle(link, transfer_s + plan.trajectories[0].duration_s, checks)
+    if opts.mode is FlyMode.OFFBOARD:
+        loss = min(p.offboard_loss_s for p in params)
+        if opts.rate_hz * loss < 5.0:
+            raise PreflightRefused(f"setpoints at {opts.rate_hz:g} Hz are too slow for COM_OF_LOSS_T = {loss:g} s "
+                                   f"(want 5 setpoints within it)")
+    return plan, place

@@ -8,6 +8,7 @@ from gcs.flight.options import FlightOptions
 from gcs.protocol.geo import EnuFrame, NedFrame, ned_to_enu
 from gcs.protocol.px4 import FlightMode
 from gcs.vehicles.link import VehicleLink
+from gcs.flight.spread import NEAR_GROUND_M
 from planner.metrics import pairwise_distances
 
 def _enu_of(link: VehicleLink, grid_frame: EnuFrame, frame: NedFrame) -> np.ndarray | None:
@@ -24,7 +25,10 @@ def flown_enu(links, frames, grid_frame: EnuFrame) -> np.ndarray | None:
 
 
 def check_sample(links, flown: np.ndarray, planned: np.ndarray, opts: FlightOptions, in_formation: bool,
-           offboard: bool) -> str | None:
+                 offboard: bool, homes_z_m: np.ndarray, tracking_bound_m: float) -> str | None:
+    """Why the flight must stop at this sample (None: it goes on). ``flown``/``planned`` ``(n, 3)`` grid
+    ENU; separation is watched in every phase between vehicles both more than NEAR_GROUND_M above
+    their homes (``homes_z_m (n,)``), tracking in the formation phase."""
     for l in links:
         if not l.connected:
             return f"link to vehicle {l.system_id} lost"
@@ -32,8 +36,10 @@ def check_sample(links, flown: np.ndarray, planned: np.ndarray, opts: FlightOpti
                 c.mode is FlightMode.OFFBOARD for c in l.telemetry.mode_changes):
             mode = l.telemetry.mode.name if l.telemetry.mode else "unknown"
             return f"vehicle {l.system_id} left offboard (now {mode})"
-    if in_formation and len(links) > 1:
+    if len(links) > 1:
         d = pairwise_distances(flown)
+        high = flown[:, 2] - homes_z_m > NEAR_GROUND_M
+        d[~(high[:, None] & high[None, :])] = np.inf
         np.fill_diagonal(d, np.inf)
         a, b = np.unravel_index(int(np.argmin(d)), d.shape)
         if d[a, b] < opts.safe_distance_m:
@@ -42,7 +48,7 @@ def check_sample(links, flown: np.ndarray, planned: np.ndarray, opts: FlightOpti
     if in_formation:
         err = np.linalg.norm(flown - planned, axis=1)
         worst = int(np.argmax(err))
-        if err[worst] > opts.max_tracking_error_m:
+        if err[worst] > tracking_bound_m:
             return (f"vehicle {links[worst].system_id} {err[worst]:.1f} m off its trajectory "
-                    f"(bound {opts.max_tracking_error_m:g} m)")
+                    f"(bound {tracking_bound_m:g} m = {opts.max_tracking_cells:g} cells)")
     return None

@@ -1,22 +1,28 @@
-"""``fm2gcs demo`` and ``fm2gcs fly``: plan a formation, create the run folder, fly it, record it, report it.
+"""``fm2gcs demo`` and ``fm2gcs fly``: plan a formation, connect, preflight, create the run folder, fly
+it, record it, report it.
 
-The paper's terrain is placed with its grid corner (cell (0, 0, 0), sea level) at
-:data:`~gcs.flight.placement.DEFAULT_ORIGIN`, a few km south-west of PX4 SITL's default home in Zurich.
+Nothing is written and nothing armed until the preflight has passed (a refusal is one line, exit 2).
+Ctrl-C, SIGTERM and SIGHUP cancel the flight the same way: every vehicle holds, then lands (or
+returns), and the report says what was flown and how each vehicle ended.
 """
 
 from __future__ import annotations
 
-import logging
 import asyncio
+import json
+import logging
+import signal
 import time
+from contextlib import AsyncExitStack
 from dataclasses import replace
 from pathlib import Path as FsPath
 
-from gcs.flight.fly import CANCELLED
+from gcs.flight.fly import cancelled, fly_formation
 from gcs.flight.log import FlightLog
 from gcs.flight.options import FlightOptions
 from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start, terrain_function
-from gcs.flight.run import fly_and_record, fly_on_sockets
+from gcs.flight.preflight import Placement, PreflightOptions
+from gcs.flight.run import hear_vehicles, prepare_flight
 from gcs.jobs.run_log import run_log
 from gcs.protocol.geo import GeoPoint
 from gcs.report.flight_report import FlightSummary, report_flight, write_plan_files
@@ -29,6 +35,7 @@ from planner.scenarios import PAPER_GOAL_IJK, PAPER_START_IJK, case_params, pape
 logger = logging.getLogger(__name__)
 
 DEMO_SPEED = 8.0
+SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
 def plan_case(case: str = "case2", goal_ijk=PAPER_GOAL_IJK, start_ijk=PAPER_START_IJK) -> FormationPlan:
@@ -37,60 +44,126 @@ def plan_case(case: str = "case2", goal_ijk=PAPER_GOAL_IJK, start_ijk=PAPER_STAR
     return plan_formation(sc.grid, tuple(start_ijk), tuple(goal_ijk), case_params(case))
 
 
-def start_run_folder(out, plan: FormationPlan, origin: GeoPoint, say) -> FsPath:
-    """Say what was planned, create the run folder ``out`` and write the plan's files into it."""
-    say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, "
-        f"in {plan.total_seconds:.1f} s")
+def start_run_folder(out, plan: FormationPlan, place: Placement) -> FsPath:
+    """Create the run folder ``out`` and write the plan's files (and where it was placed) into it."""
     out = FsPath(out)
     out.mkdir(parents=True, exist_ok=True)
-    write_plan_files(out, plan, origin)
+    write_plan_files(out, plan, place.origin)
+    (out / "placement.json").write_text(json.dumps({"how": place.how, "slowdown": plan.slowdown}, indent=2))
     return out
+
+
+class _Run:
+    """What one flight job has reached: filled in as it goes, read by the report whatever the ending."""
+
+    def __init__(self, plan: FormationPlan) -> None:
+        self.plan = plan
+        self.log = FlightLog(plan.vehicle_names)
+        self.out: FsPath | None = None
+
+
+def _on_signals(run: _Run) -> list[int]:
+    """SIGTERM and SIGHUP cancel the flight as Ctrl-C does (the main task, so the safe end runs)."""
+    loop, task = asyncio.get_running_loop(), asyncio.current_task()
+    installed = []
+    for sig in SIGNALS:
+        def stop(sig=sig) -> None:
+            run.log.cancelled_by = signal.Signals(sig).name
+            task.cancel()
+        try:
+            loop.add_signal_handler(sig, stop)
+            installed.append(sig)
+        except (NotImplementedError, RuntimeError, ValueError):  # not the main thread, or no such signal here
+            pass
+    return installed
+
+
+async def _fly_job(run: _Run, socks_urls: list[str] | None, socks: list[MavlinkSocket] | None, origin: GeoPoint | None,
+                   anchor: int | None, opts: FlightOptions, checks: PreflightOptions, out: FsPath, tlog: TlogWriter,
+                   progress=None) -> None:
+    installed = _on_signals(run)
+    try:
+        async with AsyncExitStack() as stack:
+            if socks is None:
+                socks = [await stack.enter_async_context(MavlinkSocket(u, tlog=tlog)) for u in socks_urls]
+            links = await hear_vehicles(socks, len(run.plan.vehicle_names))
+            run.plan, place = await prepare_flight(links, run.plan, origin, anchor, opts, checks)
+            # the preflight passed: from here on there is a run folder, and a report whatever happens
+            run.out = start_run_folder(out, run.plan, place)
+            tlog.attach(run.out / "flight.tlog")
+            with run_log(run.out, mode="w"):
+                logger.info("preflight passed: plan placed with %s; %s", place.how,
+                            f"slowed {run.plan.slowdown:.2f}x to the limits" if run.plan.slowdown > 1 else "no slow-down")
+                await fly_formation(links, run.plan, place.frame, opts, progress, run.log)
+    finally:
+        for sig in installed:
+            asyncio.get_running_loop().remove_signal_handler(sig)
+
+
+def _finish(run: _Run, opts: FlightOptions, extra: list[str] = ()) -> tuple[FlightSummary, list[str]]:
+    with run_log(run.out):
+        return report_flight(run.out, run.log, run.plan, opts, list(extra))
+
+
+def _run_job(run: _Run, coro_factory, opts: FlightOptions, extra=lambda: []) -> tuple[FlightSummary, list[str]]:
+    """Run the flight; whatever the ending after the preflight, report what was flown."""
+    try:
+        asyncio.run(coro_factory())
+    except (KeyboardInterrupt, asyncio.CancelledError):
+        # asyncio.run cancelled the flight, which held and landed everyone first: report what was flown
+        if run.out is None:
+            raise KeyboardInterrupt from None  # cancelled before anything flew: nothing to report
+        run.log.aborted = run.log.aborted or cancelled(run.log.cancelled_by)
+    return _finish(run, opts, extra())
+
+
+def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, params: FormationParams,
+            origin: GeoPoint | None = None, opts: FlightOptions = FlightOptions(), progress=None,
+            anchor: int | None = None, checks: PreflightOptions = PreflightOptions()) -> tuple[FlightSummary, list[str]]:
+    """``fm2gcs fly``: plan the formation over ``grid``, fly it on the vehicles heard on ``urls`` (as many
+    as the shape has), the plan anchored at the vehicles (or its corner at ``origin``); write the run folder."""
+    say = progress or logger.info
+    say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
+    plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)  # a plan refused writes nothing
+    say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, in {plan.total_seconds:.1f} s")
+    opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
+    run = _Run(plan)
+    tlog = TlogWriter(None)
+    try:
+        return _run_job(run, lambda: _fly_job(run, urls, None, origin, anchor, opts, checks, FsPath(out), tlog, progress),
+                        opts)
+    finally:
+        tlog.close()
 
 
 def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, progress=None,
              opts: FlightOptions | None = None) -> tuple[FlightSummary, list[str]]:
-    """The main job: plan Case 2, fly it on three simulated vehicles, write the run folder."""
+    """The main job: plan Case 2, fly it on three simulated vehicles standing under the starts (the
+    paper's terrain placed at :data:`DEFAULT_ORIGIN`), write the run folder."""
     from sim.server import SimConfig, Simulator, VehiclePorts
 
     say = progress or logger.info
     t0 = time.monotonic()
     say("planning Case 2 (flight level 7) on the paper's terrain")
     plan = plan_case("case2", goal_ijk)  # a plan refused writes nothing
-    out = start_run_folder(out, plan, DEFAULT_ORIGIN, say)
+    say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, in {plan.total_seconds:.1f} s")
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
-    opts = opts or FlightOptions(time_scale=speed, rate_hz=40.0,
-                                 safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
-
-    async def run() -> FlightLog:
-        with TlogWriter(out / "flight.tlog") as tlog:
-            # the GCS socket first, on a port the OS picks; the simulated vehicles send to it
-            async with MavlinkSocket("udpin://127.0.0.1:0", tlog=tlog) as sock:
-                cfg = SimConfig(homes, tuple(VehiclePorts(0, sock.local_port, None, None) for _ in homes), speed=speed,
-                                preflight_s=2.0, terrain=terrain_function(plan, DEFAULT_ORIGIN))
-                async with Simulator(cfg):
-                    say(f"simulator: {len(homes)} vehicles at {speed:g}x on the paper's terrain, under the start")
-                    return await fly_on_sockets([sock], len(homes), plan, DEFAULT_ORIGIN, opts, progress)
-
-    with run_log(out):
-        log = asyncio.run(run())
-        return report_flight(out, log, plan, opts, [f"wall time {time.monotonic() - t0:.0f} s (simulator at {speed:g}x)"])
-
-
-def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, params: FormationParams,
-            origin: GeoPoint = DEFAULT_ORIGIN, opts: FlightOptions = FlightOptions(),
-            progress=None) -> tuple[FlightSummary, list[str]]:
-    """``fm2gcs fly``: plan the formation over ``grid`` with its corner at ``origin``, fly it on the
-    vehicles heard on ``urls`` (as many as the shape has), write the run folder."""
-    say = progress or logger.info
-    say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
-    plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)  # a plan refused writes nothing
-    out = start_run_folder(out, plan, origin, say)
+    opts = opts or FlightOptions(time_scale=speed, rate_hz=40.0)
     opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
-    log = FlightLog(plan.vehicle_names)
-    with run_log(out):
-        try:
-            asyncio.run(fly_and_record(urls, len(plan.vehicle_names), plan, origin, opts, out, progress, log))
-        except KeyboardInterrupt:
-            # asyncio.run cancelled the flight, which held and landed everyone first: report what was flown
-            log.aborted = log.aborted or CANCELLED
-        return report_flight(out, log, plan, opts)
+    run = _Run(plan)
+    tlog = TlogWriter(None)
+
+    async def job() -> None:
+        # the GCS socket first, on a port the OS picks; the simulated vehicles send to it
+        async with MavlinkSocket("udpin://127.0.0.1:0", tlog=tlog) as sock:
+            cfg = SimConfig(homes, tuple(VehiclePorts(0, sock.local_port, None, None) for _ in homes), speed=speed,
+                            preflight_s=2.0, terrain=terrain_function(plan, DEFAULT_ORIGIN))
+            async with Simulator(cfg):
+                say(f"simulator: {len(homes)} vehicles at {speed:g}x on the paper's terrain, under the start")
+                await _fly_job(run, None, [sock], DEFAULT_ORIGIN, None, opts, PreflightOptions(), FsPath(out), tlog,
+                               progress)
+
+    try:
+        return _run_job(run, job, opts, lambda: [f"wall time {time.monotonic() - t0:.0f} s (simulator at {speed:g}x)"])
+    finally:
+        tlog.close()

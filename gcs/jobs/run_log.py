@@ -11,11 +11,11 @@ _PACKAGES = ("gcs", "sim", "planner")
 
 
 @contextmanager
-def run_log(folder: Path, name: str = "run.log") -> Iterator[Path]:
+def run_log(folder: Path, name: str = "run.log", mode: str = "a") -> Iterator[Path]:
     """Within the block, every record of our packages at DEBUG and above also goes to ``folder/name``,
     with its time, level, logger and any traceback."""
     path = Path(folder) / name
-    handler = logging.FileHandler(path, encoding="utf-8")
+    handler = logging.FileHandler(path, mode=mode, encoding="utf-8")
     handler.setLevel(logging.DEBUG)
     handler.setFormatter(logging.Formatter("%(asctime)s.%(msecs)03d %(levelname)s %(name)s: %(message)s",
                                            datefmt="%Y-%m-%d %H:%M:%S"))

@@ -17,54 +17,77 @@ from gcs.report.figures import draw_ground_and_level, plot_top_view, plt
 from gcs.report.formation_report import write_trajectories
 from gcs.vehicles.mission import waypoint_mission
 from planner.formation import FormationPlan
+from gcs.flight.spread import NEAR_GROUND_M
 from planner.metrics import least_separation
 
 @dataclass(frozen=True)
 class FlightSummary:
-    """The measures of a flight (formation phase: after every vehicle reached its start)."""
+    """The measures of a flight, from what was flown (None: not measured, that phase was not reached).
 
-    max_tracking_error_m: float
-    max_tracking_error_cells: float
-    min_separation_m: float
-    min_height_above_terrain_m: float
+    Tracking and height above the terrain are measured in the formation phase; separation over the
+    whole flight, between vehicles both above the take-off zone (NEAR_GROUND_M over their homes).
+    """
+
+    max_tracking_error_m: float | None
+    max_tracking_error_cells: float | None
+    min_separation_m: float | None
+    min_height_above_terrain_m: float | None
     all_landed_disarmed: bool
     aborted: str | None
     samples: int
+    formation_samples: int
+    end_states: list[str]
 
     @property
     def ok(self) -> bool:
         """The flight completed and every vehicle is down and disarmed."""
         return self.aborted is None and self.all_landed_disarmed
 
-    def lines(self, cell_m: float, safe_m: float) -> list[str]:
+    def lines(self, names: list[str], cell_m: float, safe_m: float, bound_cells: float) -> list[str]:
         """The one-screen summary."""
         ok = lambda b: "ok" if b else "FAILED"  # noqa: E731
-        return [
-            f"tracking error: worst {self.max_tracking_error_m:.1f} m = {self.max_tracking_error_cells:.2f} cells "
-            f"(bound 1 cell): {ok(self.max_tracking_error_cells <= 1.0)}",
-            f"least separation: {self.min_separation_m:.1f} m (safe {safe_m:g} m): {ok(self.min_separation_m >= safe_m)}",
-            f"least height above the terrain: {self.min_height_above_terrain_m:.1f} m: "
-            f"{ok(self.min_height_above_terrain_m > 0)}",
-            f"every vehicle landed and disarmed: {ok(self.all_landed_disarmed)}",
-            f"aborted: {self.aborted}" if self.aborted else f"completed, {self.samples} samples compared",
-        ]
+        out = []
+        if self.max_tracking_error_m is None:
+            out.append("tracking error: not measured (the formation phase was not reached)")
+        else:
+            out.append(f"tracking error: worst {self.max_tracking_error_m:.1f} m = {self.max_tracking_error_cells:.2f} "
+                       f"cells (bound {bound_cells:g} cells): {ok(self.max_tracking_error_cells <= bound_cells)}")
+        if self.min_separation_m is None:
+            out.append("least separation: not measured (no two vehicles were above the take-off zone)")
+        else:
+            out.append(f"least separation, take-off to touch-down: {self.min_separation_m:.1f} m (safe {safe_m:g} m): "
+                       f"{ok(self.min_separation_m >= safe_m)}")
+        if self.min_height_above_terrain_m is not None:
+            out.append(f"least height above the terrain in formation: {self.min_height_above_terrain_m:.1f} m: "
+                       f"{ok(self.min_height_above_terrain_m > 0)}")
+        out.append(f"every vehicle landed and disarmed: {ok(self.all_landed_disarmed)}")
+        out += [f"  {n}: {st}" for n, st in zip(names, self.end_states)]
+        out.append(f"aborted: {self.aborted}" if self.aborted else
+                   f"completed, {self.formation_samples} formation samples compared ({self.samples} in all)")
+        return out
+
+
+def _separation_series(log: FlightLog, flown: np.ndarray) -> np.ndarray:
+    """``(N,)`` least separation per sample between vehicles above the take-off zone."""
+    homes = log.homes_z_m if log.homes_z_m is not None else np.full(flown.shape[1], -np.inf)
+    return least_separation(flown, flown[..., 2] - homes[None, :] > NEAR_GROUND_M)
 
 
 def summarize(log: FlightLog, plan: FormationPlan) -> FlightSummary:
     """Measures of a flight log against its plan."""
     t, flown, planned, inf = log.arrays()
     g = plan.grid
-    sel = inf if inf.any() else np.ones(len(t), bool)
-    f, p = flown[sel], planned[sel]
-    if len(f) == 0:
-        return FlightSummary(np.inf, np.inf, 0.0, 0.0, all(log.landed_disarmed), log.aborted, 0)
-    err = np.linalg.norm(f - p, axis=2)
-    idx = g.enu_to_index(f.reshape(-1, 3))
-    ground = g.ground_top_m(np.clip(np.rint(idx), 0, np.array(g.shape) - 1))
-    hat = f.reshape(-1, 3)[:, 2] - ground
-    return FlightSummary(float(err.max()), float(err.max() / g.cell_m), float(least_separation(f).min()),
-                         float(hat.min()), bool(log.landed_disarmed) and all(log.landed_disarmed), log.aborted,
-                         int(sel.sum()))
+    landed = bool(log.landed_disarmed) and all(log.landed_disarmed)
+    sep = _separation_series(log, flown) if len(t) else np.zeros(0)
+    min_sep = float(sep.min()) if len(sep) and np.isfinite(sep.min()) else None
+    if not inf.any():
+        return FlightSummary(None, None, min_sep, None, landed, log.aborted, len(t), 0, list(log.end_states))
+    f, p = flown[inf], planned[inf]
+    err = float(np.linalg.norm(f - p, axis=2).max())
+    cells = np.clip(g.enu_to_cell(f.reshape(-1, 3)), 0, np.array(g.shape) - 1)
+    hat = f.reshape(-1, 3)[:, 2] - g.ground_top_m(cells)
+    return FlightSummary(err, err / g.cell_m, min_sep, float(hat.min()), landed, log.aborted, len(t), int(inf.sum()),
+                         list(log.end_states))
 
 
 def write_flight_report(out: FsPath, log: FlightLog, plan: FormationPlan, safe_m: float) -> list[FsPath]:
@@ -105,7 +128,7 @@ def write_flight_report(out: FsPath, log: FlightLog, plan: FormationPlan, safe_m
     files.append(out / "altitude.png")
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     n = flown.shape[1]
-    sep = least_separation(flown)
+    sep = _separation_series(log, flown)
     a1.plot(t, sep, label="least separation (m)")
     a1.axhline(safe_m, color="r", ls=":", label="safe distance")
     for i, name in enumerate(log.names):
@@ -143,7 +166,8 @@ def report_flight(out: FsPath, log: FlightLog, plan: FormationPlan, opts: Flight
     write_flight_report(out, log, plan, opts.safe_distance_m)
     lines = [f"run folder {out}: flight.tlog, trajectories.csv, waypoints_*.plan, tracks.png, altitude.png, "
              f"separation_tracking.png, summary.json",
-             *summary.lines(plan.grid.cell_m, opts.safe_distance_m), *extra_lines]
+             *summary.lines(log.names, plan.grid.cell_m, opts.safe_distance_m, opts.max_tracking_cells),
+             *extra_lines]
     (out / "summary.json").write_text(json.dumps({**summary.__dict__, "events": log.events}, indent=2, default=str))
     (out / "summary.txt").write_text("\n".join(lines) + "\n")
     return summary, lines

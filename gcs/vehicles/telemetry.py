@@ -50,6 +50,8 @@ class VehicleTelemetry:
     battery_remaining: float | None = None
     battery_voltage_v: float | None = None
     battery_t_s: float | None = None
+    sensors_present: int | None = None    # SYS_STATUS bit fields (MAV_SYS_STATUS_SENSOR)
+    sensors_health: int | None = None
     home: GeoPoint | None = None
     home_t_s: float | None = None
     ekf_origin: GeoPoint | None = None
@@ -75,6 +77,22 @@ class VehicleTelemetry:
         until reported. Never home: PX4's home differs from it (measured), and PX4 sends the origin
         once at boot, so a ground station that connects later asks for it (:func:`commands.wait_ready`)."""
         return self.ekf_origin
+
+    @property
+    def prearm_ok(self) -> bool | None:
+        """SYS_STATUS's pre-arm check bit (PX4: "checks pass"); None when the vehicle does not report it."""
+        bit = M.MAV_SYS_STATUS_PREARM_CHECK
+        if self.sensors_present is None or not self.sensors_present & bit:
+            return None
+        return bool(self.sensors_health & bit)
+
+    def unhealthy_sensors(self) -> list[str]:
+        """Names of the sensors SYS_STATUS reports present but not healthy."""
+        if self.sensors_present is None:
+            return []
+        bad = self.sensors_present & ~self.sensors_health
+        return [e.name.removeprefix("MAV_SYS_STATUS_") for v, e in M.enums["MAV_SYS_STATUS_SENSOR"].items()
+                if v & bad and (v & (v - 1)) == 0 and not e.name.endswith("ENUM_END")]
 
     def age_s(self, field_t_s: float | None, now_s: float) -> float:
         """Age of a value whose update time is ``field_t_s`` (inf if never set)."""
@@ -115,6 +133,7 @@ class VehicleTelemetry:
             except ValueError:
                 self.landed_state = LandedState.UNDEFINED
         elif kind == "SYS_STATUS":
+            self.sensors_present, self.sensors_health = msg.onboard_control_sensors_present, msg.onboard_control_sensors_health
             if msg.battery_remaining >= 0:
                 self.battery_remaining = msg.battery_remaining / 100
             self.battery_voltage_v = msg.voltage_battery / 1000

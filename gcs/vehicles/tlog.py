@@ -19,23 +19,46 @@ from gcs.vehicles.telemetry import FleetTelemetry
 
 
 class TlogWriter:
-    """Appends every packet, in or out, with its timestamp; flushes on close."""
+    """Appends every packet, in or out, with its timestamp; flushes on close.
 
-    def __init__(self, path: Path) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "ab")
+    ``TlogWriter(None)`` holds the packets in memory until :meth:`attach` names the file (a flight's
+    run folder exists only once its preflight has passed, but the log starts at the connection);
+    closed unattached, it writes nothing.
+    """
+
+    def __init__(self, path: Path | None) -> None:
+        self.path = Path(path) if path is not None else None
+        self._held: list[bytes] | None = [] if path is None else None
+        self._f = None
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._f = open(self.path, "ab")
         self.packets = 0
+
+    def attach(self, path: Path) -> None:
+        """Write the held packets, and every later one, to ``path``."""
+        if self._f is not None:
+            raise ValueError(f"the tlog already writes to {self.path}")
+        self.path = Path(path)
+        self._f = open(self.path, "wb")  # a run folder's log is the log of this run
+        self._f.write(b"".join(self._held or []))
+        self._held = None
 
     def write(self, packet: bytes, t_unix_s: float | None = None) -> None:
         """Record one packet (raw MAVLink bytes)."""
         t = time.time() if t_unix_s is None else t_unix_s
-        self._f.write(struct.pack(">Q", int(t * 1e6)) + packet)
+        record = struct.pack(">Q", int(t * 1e6)) + packet
+        if self._f is not None:
+            self._f.write(record)
+        elif self._held is not None:
+            self._held.append(record)
         self.packets += 1
 
     def close(self) -> None:
-        """Flush and close."""
-        self._f.close()
+        """Flush and close (an unattached writer drops what it held)."""
+        if self._f is not None:
+            self._f.close()
+        self._held = None
 
     def __enter__(self) -> "TlogWriter":
         return self

@@ -86,20 +86,6 @@ async def test_a_fault_holds_and_lands_everyone(fault, why):
             assert np.hypot(v.ap.kin.n_m - v.ap.home_ned[0], v.ap.kin.e_m - v.ap.home_ned[1]) < 3.0
 
 
-def test_transfer_climbs_first_and_never_below_both_ends():
-    from gcs.flight.transfer import TRANSFER_CLIMB_MPS, transfer_legs_ned, transfer_trajectory
-
-    low, high = np.array([0.0, 0.0, -10.0]), np.array([400.0, -300.0, -260.0])
-    assert np.allclose(transfer_legs_ned(low, high)[1], [0, 0, -260])   # up, then across
-    assert np.allclose(transfer_legs_ned(high, low)[1], [0, 0, -260])   # across, then down
-    tr = transfer_trajectory(low, high, duration_s=400.0)
-    assert np.isclose(tr.t_s[-1], 400.0) and np.allclose(tr.position_ned_m[-1], high)
-    assert tr.position_ned_m[:, 2].max() <= -10.0 + 1e-9  # never lower than where it started
-    gone = np.linalg.norm(tr.position_ned_m[:, :2], axis=1) > 1.0
-    assert np.all(tr.position_ned_m[gone, 2] <= -259.9)  # moves across only at the start's height
-    assert np.abs(tr.velocity_ned_mps[:, 2]).max() <= TRANSFER_CLIMB_MPS + 1e-9
-
-
 def test_mission_legs_keep_the_plans_timing():
     from gcs.flight.mission_flight import formation_mission, leg_speeds_mps, nearest_on_path
     from gcs.protocol.px4 import MAVLINK as M

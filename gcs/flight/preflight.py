@@ -1,0 +1,162 @@
+"""Before anything arms: every vehicle heard and healthy, its frames and limits known, the plan placed
+where the vehicles stand and checked against the ground, the map, the distance and the battery.
+
+A refusal is one :class:`PreflightRefused` naming the vehicle and the reason; nothing has been
+armed and nothing written when it is raised.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.flight.errors import PreflightRefused
+from gcs.flight.limits import VehicleParams, read_vehicle_params
+from gcs.flight.placement import anchored_origin, ground_amsl_m
+from gcs.flight.spread import crossing_floors_z, plan_spread
+from gcs.protocol.geo import EnuFrame, GeoPoint
+from gcs.protocol.px4 import SystemStatus
+from gcs.vehicles import commands
+from gcs.vehicles.errors import VehicleError
+from gcs.vehicles.link import VehicleLink
+from planner.formation import FormationPlan
+
+logger = logging.getLogger(__name__)
+
+GPS_3D_FIX = 3
+
+
+@dataclass(frozen=True)
+class PreflightOptions:
+    """What the preflight accepts.
+
+    ``max_distance_m``: the farthest a vehicle's home may be from its start; ``endurance_s``: flight
+    time on a full battery; ``battery_reserve``: share of the flight's time kept in reserve;
+    ``ground_tolerance_m``: how far a home may be from the map's ground under it (None: one cell);
+    ``ready_timeout_s``: how long a vehicle may take to pass its checks.
+    """
+
+    max_distance_m: float = 1000.0
+    endurance_s: float = 1200.0
+    battery_reserve: float = 0.25
+    ground_tolerance_m: float | None = None
+    ready_timeout_s: float = 30.0
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where the plan lies: the grid corner's ``origin`` (its ENU ``frame``) and how it was chosen."""
+
+    origin: GeoPoint
+    frame: EnuFrame
+    how: str
+
+
+def place_plan(plan: FormationPlan, links: list[VehicleLink], origin: GeoPoint | None,
+               anchor_sysid: int | None) -> Placement:
+    """The plan at ``origin`` when given, else anchored at a vehicle: plan vehicle ``k`` is flown by
+    ``links[k]``; the anchor (the leader, or the vehicle with ``anchor_sysid``) has its start over its
+    home, the terrain's ground there at the home's altitude."""
+    if origin is not None:
+        return Placement(origin, EnuFrame(origin), "the grid corner given by --origin")
+    ids = [l.system_id for l in links]
+    if anchor_sysid is not None and anchor_sysid not in ids:
+        raise PreflightRefused(f"--anchor {anchor_sysid}: no such vehicle (heard {ids})")
+    k = ids.index(anchor_sysid) if anchor_sysid is not None else 0
+    home = links[k].telemetry.home
+    o = anchored_origin(plan.grid, plan.initial_positions[k], home)
+    return Placement(o, EnuFrame(o), f"{plan.vehicle_names[k]}'s start over vehicle {ids[k]}'s home "
+                                     f"({home.lat_deg:.6f}, {home.lon_deg:.6f}, {home.alt_amsl_m:.1f} m AMSL)")
+
+
+async def _ready(link: VehicleLink, timeout_s: float) -> None:
+    try:
+        await commands.wait_ready(link, timeout_s)
+    except VehicleError as e:
+        t = link.telemetry
+        why = "pre-arm checks failing" if t.system_status == SystemStatus.UNINIT else str(e)
+        bad = t.unhealthy_sensors()
+        raise PreflightRefused(f"vehicle {link.system_id}: not ready: {why}"
+                               + (f" (unhealthy: {', '.join(bad)})" if bad else "")) from None
+
+
+def check_vehicle(link: VehicleLink, needed_s: float, opts: PreflightOptions) -> None:
+    """Health, GPS and battery of one ready vehicle; PreflightRefused naming it and the reason."""
+    t, who = link.telemetry, f"vehicle {link.system_id}"
+    if t.prearm_ok is False:
+        raise PreflightRefused(f"{who}: SYS_STATUS says the pre-arm checks fail")
+    if t.gps_fix is None or t.gps_fix < GPS_3D_FIX:
+        raise PreflightRefused(f"{who}: no 3-D GPS fix (fix type {t.gps_fix})")
+    if t.battery_remaining is None:
+        raise PreflightRefused(f"{who}: reports no battery charge")
+    want = min(1.0, needed_s * (1.0 + opts.battery_reserve) / opts.endurance_s)
+    if t.battery_remaining < want:
+        raise PreflightRefused(f"{who}: battery {t.battery_remaining:.0%}, the flight needs {want:.0%} "
+                               f"({needed_s:.0f} s and {opts.battery_reserve:.0%} reserve of {opts.endurance_s:.0f} s)")
+
+
+async def vehicles_ready(links: list[VehicleLink], opts: PreflightOptions) -> list[VehicleParams]:
+    """Every vehicle ready (checks pass, home, EKF origin, local position) and its limits read."""
+    await asyncio.gather(*(_ready(l, opts.ready_timeout_s) for l in links))
+    return list(await asyncio.gather(*(read_vehicle_params(l) for l in links)))
+
+
+def _samples(a: np.ndarray, b: np.ndarray, step_m: float) -> np.ndarray:
+    n = max(2, int(np.ceil(np.linalg.norm(b - a) / step_m)) + 1)
+    return a[None, :] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None, :]
+
+
+def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, takeoff_m: float, safe_m: float,
+               opts: PreflightOptions) -> float:
+    """Every home on the map and on its ground, within reach of its start; every crossing of the
+    transfers and every trajectory sample inside the map and at least the planner's clearance above
+    the ground (half a cell under its clearance in cells: cells are measured at their centres).
+    Returns how long the transfers take."""
+    g, frame = plan.grid, place.frame
+    tol = opts.ground_tolerance_m if opts.ground_tolerance_m is not None else g.cell_m
+    clearance_m = (plan.params.min_clearance_cells - 0.5) * g.cell_m - 0.5
+    ups = []
+    for k, (link, tr) in enumerate(zip(links, plan.trajectories)):
+        who, home = f"vehicle {link.system_id} ({plan.vehicle_names[k]})", link.telemetry.home
+        ground, inside = ground_amsl_m(g, frame, [home.lat_deg, home.lon_deg, home.alt_amsl_m])
+        if not inside:
+            raise PreflightRefused(f"{who}: its home is off the map ({place.how})")
+        if abs(home.alt_amsl_m - float(ground)) > tol:
+            raise PreflightRefused(f"{who}: its home at {home.alt_amsl_m:.1f} m AMSL is {home.alt_amsl_m - ground:+.1f} m "
+                                   f"from the map's ground there ({ground:.1f} m; tolerance {tol:g} m): the terrain "
+                                   f"does not match where it stands ({place.how})")
+        home_enu = frame.from_geodetic([home.lat_deg, home.lon_deg, home.alt_amsl_m])
+        start = tr.position_enu_m[0]
+        gap = float(np.linalg.norm(start[:2] - home_enu[:2]))
+        if gap > opts.max_distance_m:
+            raise PreflightRefused(f"{who}: its start is {gap:.0f} m from its home (at most {opts.max_distance_m:g} m; "
+                                   f"{place.how})")
+        _check_over_ground(g, frame, tr.position_enu_m, clearance_m, f"{who}: its trajectory")
+        ups.append(home_enu + [0.0, 0.0, takeoff_m])
+    # the transfers as they will be flown (gcs.flight.spread): their crossings over the map and the ground
+    ups_a, starts = np.array(ups), np.array([tr.position_enu_m[0] for tr in plan.trajectories])
+    floors = crossing_floors_z(g, ups_a, starts, plan.params.min_clearance_cells * g.cell_m)
+    spread = plan_spread(ups_a, starts, floors, safe_m)
+    for k, legs in enumerate(spread):
+        crossing = legs[1]
+        pts = _samples(crossing.a, crossing.b, g.cell_m / 2)
+        _check_over_ground(g, frame, pts, clearance_m, f"vehicle {links[k].system_id} ({plan.vehicle_names[k]}): "
+                                                       f"its transfer")
+    return max(legs[-1].end_s for legs in spread)
+
+
+def _check_over_ground(g, frame: EnuFrame, pts_enu: np.ndarray, clearance_m: float, what: str) -> None:
+    cells = g.enu_to_cell(pts_enu)
+    inside = np.all((cells[:, :2] >= 0) & (cells[:, :2] < np.array(g.shape[:2])), axis=1)
+    if not inside.all():
+        p = pts_enu[int(np.argmin(inside))]
+        raise PreflightRefused(f"{what} leaves the map at E {p[0]:.0f} m, N {p[1]:.0f} m of the grid")
+    height = pts_enu[:, 2] - g.ground_top_m(np.clip(cells, 0, np.array(g.shape) - 1))
+    worst = int(np.argmin(height))
+    if height[worst] < clearance_m:
+        p = pts_enu[worst]
+        raise PreflightRefused(f"{what} passes {height[worst]:.1f} m above the ground at E {p[0]:.0f} m, N {p[1]:.0f} m "
+                               f"of the grid (clearance {clearance_m:.1f} m)")
