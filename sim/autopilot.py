@@ -37,6 +37,16 @@ def _int(value: float, default: int = 0) -> int:
 
 
 @dataclass
+class VehicleFaults:
+    """Faults of the vehicle itself: ``deny_arm`` refuses every arming (ACK 1 with a reason, as PX4 does for
+    a failed check); ``no_climb`` makes a take-off end as PX4's did on SITL in mission mode ("Takeoff
+    detected", then "Landing detected" and "Disarmed by landing" within seconds)."""
+
+    deny_arm: bool = False
+    no_climb: bool = False
+
+
+@dataclass
 class OffboardSetpoint:
     """The latest valid offboard setpoint in the vehicle's NED frame."""
 
@@ -85,6 +95,7 @@ class Autopilot(MissionNavigation):
         self._hold_ned: tuple[float, float, float] = self.home_ned
         self._takeoff_down_m = -self.param("MIS_TAKEOFF_ALT")
         self._armed_at_s: float | None = None
+        self.faults = VehicleFaults()
         self._landed_at_s: float | None = None
         self._took_off = False
         self._rtl_phase = 0
@@ -94,6 +105,11 @@ class Autopilot(MissionNavigation):
     def param(self, name: str) -> float:
         """A parameter's value."""
         return self.params[name][0]
+
+    @property
+    def armed_at_s(self) -> float | None:
+        """When the vehicle armed (None while disarmed)."""
+        return self._armed_at_s
 
     def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
         """Queue a STATUSTEXT."""
@@ -170,6 +186,7 @@ class Autopilot(MissionNavigation):
             self._takeoff_down_m = self.home_ned[2] - max(1.0, rel)
             self._hold_ned = (self.kin.n_m, self.kin.e_m, self._takeoff_down_m)
             self._set_mode(FlightMode.TAKEOFF, user=True)
+            self._fail_takeoff()
             return [ACCEPTED]
         if command == M.MAV_CMD_NAV_LAND:
             if not self.armed:
@@ -190,12 +207,14 @@ class Autopilot(MissionNavigation):
                 self.say("Mission start denied! No valid mission", SEVERITY_CRITICAL)
                 return [DENIED]
             if not self.armed:
-                if not self.checks_pass(now_s):
+                if not self.checks_pass(now_s) or self.faults.deny_arm:
+                    self._deny_arm_text()
                     return [TEMPORARILY_REJECTED]
                 self._arm(now_s, "mission start")
             self.mission_seq, self.mission_finished = max(0, _int(p[0])), False
             self._set_mode(FlightMode.MISSION, user=True)
             self.say("Executing Mission")
+            self._fail_takeoff()
             return [ACCEPTED]
         return [UNSUPPORTED]
 
@@ -204,8 +223,8 @@ class Autopilot(MissionNavigation):
         if p[0] >= 0.5:
             if self.armed:
                 return ACCEPTED
-            if not self.checks_pass(now_s) and not force:
-                self.say("Arming denied: Resolve system health failures first", SEVERITY_CRITICAL)
+            if (not self.checks_pass(now_s) or self.faults.deny_arm) and not force:
+                self._deny_arm_text()
                 return TEMPORARILY_REJECTED
             if self.mode is FlightMode.OFFBOARD and not self._stream_recent(now_s) and not force:
                 self.say("Arming denied: offboard setpoints missing", SEVERITY_CRITICAL)
@@ -219,6 +238,20 @@ class Autopilot(MissionNavigation):
             return TEMPORARILY_REJECTED
         self._disarm("external command")
         return ACCEPTED
+
+    def _deny_arm_text(self) -> None:
+        self.say("Arming denied: Resolve system health failures first", SEVERITY_CRITICAL)
+
+    def _fail_takeoff(self) -> None:
+        """With the ``no_climb`` fault: the take-off is detected, and the vehicle stays on the ground."""
+        if self.faults.no_climb and self.armed:
+            self._took_off = True
+            self.say("Takeoff detected")
+            self._takeoff_down_m = self.kin.d_m
+            self._hold_ned = (self.kin.n_m, self.kin.e_m, self.kin.d_m + 1.0)
+            if self.mode is FlightMode.MISSION:
+                self.mission_finished = True
+                self._set_mode(FlightMode.HOLD)
 
     def _stream_recent(self, now_s: float) -> bool:
         return self.setpoint is not None and now_s - self.setpoint.time_s <= OFFBOARD_STREAM_RECENT_S

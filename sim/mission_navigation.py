@@ -54,8 +54,14 @@ class MissionNavigation:
         if it.command == M.MAV_CMD_NAV_TAKEOFF:
             target = (self.kin.n_m, self.kin.e_m, target[2]) if not self._took_off or self.kin.d_m > target[2] + 1 else target
         accept = max(self.param("NAV_ACC_RAD"), it.params[1] if it.command == M.MAV_CMD_NAV_WAYPOINT else 0.0)
-        if math.dist(target, self.position_ned) <= accept:
+        if it.command == M.MAV_CMD_NAV_TAKEOFF:  # PX4: a take-off is reached at its altitude (NAV_MC_ALT_RAD)
+            reached = abs(target[2] - self.kin.d_m) <= self.param("NAV_MC_ALT_RAD")
+        else:
+            reached = math.dist(target, self.position_ned) <= accept
+        if reached:
             self._advance_mission()
+            if self.mission_finished:
+                self._hold_ned = target  # PX4 loiters at the last setpoint when the mission ends there
         return MotionTarget(position_ned_m=target, max_h_speed_mps=cruise)
 
     def _advance_mission(self) -> None:

@@ -13,7 +13,6 @@ from gcs.protocol.px4 import (SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BAS
 from gcs.protocol.tasks import cancel_and_wait
 from sim.autopilot import Autopilot
 from sim.endpoint import SimVehicle
-from sim.udp_link import LinkFaults
 
 #: PX4 SITL's default home.
 logger = logging.getLogger(__name__)
@@ -109,12 +108,18 @@ class Simulator:
             v.close()
 
     def set_faults(self, vehicle_index: int, link: str = "gcs", **faults) -> None:
-        """Change a link's faults (loss, delay_s, duplicate, cut) of one vehicle."""
-        current = self.vehicles[vehicle_index].links[link].faults
-        for k, v in faults.items():
-            if not hasattr(current, k):
-                raise ValueError(f"unknown fault {k!r}: choose from {', '.join(LinkFaults.__dataclass_fields__)}")
-            setattr(current, k, v)
+        """Change one vehicle's faults: of a link ("gcs", "api": loss, delay_s, duplicate, cut,
+        cut_after_arming_s) or of the vehicle itself ("vehicle": deny_arm, no_climb)."""
+        if not 0 <= vehicle_index < len(self.vehicles):
+            raise ValueError(f"no vehicle {vehicle_index}: the simulator has {len(self.vehicles)} (counted from 0)")
+        v = self.vehicles[vehicle_index]
+        if link != "vehicle" and link not in v.links:
+            raise ValueError(f"no link {link!r}: choose from {', '.join([*v.links, 'vehicle'])}")
+        current = v.ap.faults if link == "vehicle" else v.links[link].faults
+        for k, val in faults.items():
+            if k not in type(current).__dataclass_fields__:
+                raise ValueError(f"unknown fault {k!r}: choose from {', '.join(type(current).__dataclass_fields__)}")
+            setattr(current, k, type(getattr(current, k))(val))
 
     async def run(self) -> None:
         """The physics loop: every vehicle ticks at ``physics_hz`` of simulated time."""

@@ -20,12 +20,14 @@ if TYPE_CHECKING:
 
 @dataclass
 class LinkFaults:
-    """Faults injected on one link, both directions: loss probability, delay, duplication, a cut."""
+    """Faults injected on one link, both directions: loss probability, delay, duplication, a cut (now,
+    or ``cut_after_arming_s`` simulated seconds after the vehicle armed; 0: never)."""
 
     loss: float = 0.0
     delay_s: float = 0.0
     duplicate: float = 0.0
     cut: bool = False
+    cut_after_arming_s: float = 0.0
 
 
 class SimLink(asyncio.DatagramProtocol):
@@ -53,7 +55,7 @@ class SimLink(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr) -> None:
         f = self.faults
-        if f.cut or (f.loss and random.random() < f.loss):
+        if self.is_cut() or (f.loss and random.random() < f.loss):
             self.counters.dropped += 1
             return
         if f.delay_s:
@@ -73,13 +75,23 @@ class SimLink(asyncio.DatagramProtocol):
                 self.counters.ignored += 1
                 self.vehicle.ap.say(f"sim: ignored {msg.get_type()}: {type(e).__name__}", M.MAV_SEVERITY_WARNING)
 
+    def is_cut(self) -> bool:
+        """The link is cut now (its fault says so, or the vehicle has been armed long enough)."""
+        f = self.faults
+        if f.cut:
+            return True
+        armed_at = self.vehicle.ap.armed_at_s
+        if f.cut_after_arming_s > 0 and armed_at is not None and self.vehicle.clock() - armed_at >= f.cut_after_arming_s:
+            f.cut = True  # stays cut, as a radio out of range
+        return f.cut
+
     def send(self, msg) -> None:
         """Encode and send one message to the link's remote (subject to the faults)."""
         if self.transport is None:
             return
         buf = encode(self.parser, msg)
         f = self.faults
-        if f.cut or (f.loss and random.random() < f.loss):
+        if self.is_cut() or (f.loss and random.random() < f.loss):
             self.counters.dropped += 1
             return
         copies = 2 if f.duplicate and random.random() < f.duplicate else 1

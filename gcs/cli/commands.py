@@ -82,7 +82,10 @@ def cmd_sim(a: argparse.Namespace) -> int:
         async with Simulator(cfg) as sim:
             for spec in a.fault or []:
                 idx, link, kv = _fault_spec(spec)
-                sim.set_faults(idx, link, **kv)
+                try:
+                    sim.set_faults(idx, link, **kv)
+                except ValueError as e:
+                    raise GcsError(f"bad --fault {spec!r}: {e}") from None
             for v, p in zip(sim.vehicles, cfg.ports):
                 print(f"vehicle {v.ap.system_id}: GCS link udp {p.gcs_local} -> {p.gcs_remote}, API link udp "
                       f"{p.api_local} -> {p.api_remote}, home {v.ap.home.lat_deg:.6f},{v.ap.home.lon_deg:.6f},"
@@ -98,16 +101,20 @@ def cmd_sim(a: argparse.Namespace) -> int:
 
 
 def _fault_spec(spec: str):
-    """``I:LINK:key=value,...`` (vehicle index from 0, link gcs or api)."""
+    """``I:WHERE:key=value,...``: vehicle index from 0; WHERE a link (gcs, api) or the vehicle itself."""
+    words = {"true": 1.0, "yes": 1.0, "false": 0.0, "no": 0.0}
     try:
         idx, link, kvs = spec.split(":", 2)
         kv = {}
         for item in kvs.split(","):
             k, v = item.split("=")
-            kv[k] = (v.lower() in ("1", "true", "yes")) if k == "cut" else float(v)
+            kv[k] = words[v.lower()] if v.lower() in words else float(v)
+            if not kv[k] == kv[k] or kv[k] < 0:
+                raise ValueError(k)
         return int(idx), link, kv
     except ValueError:
-        raise GcsError(f"bad --fault {spec!r}: expected I:LINK:loss=0.1,delay_s=0.2,duplicate=0.05,cut=0") from None
+        raise GcsError(f"bad --fault {spec!r}: expected I:LINK:loss=0.1,delay_s=0.2,duplicate=0.05,cut=0,"
+                       f"cut_after_arming_s=30 or I:vehicle:deny_arm=1,no_climb=1") from None
 
 
 def cmd_replay(a: argparse.Namespace) -> int:

@@ -56,9 +56,10 @@ async def _bring_down(link: VehicleLink, action: AbortAction, hold_first: bool, 
     t = link.telemetry
     if not link.connected:
         return
+    if not t.armed:
+        return
     if t.landed_state is LandedState.ON_GROUND:
-        if t.armed:
-            await commands.disarm(link)  # known on the ground: a normal disarm
+        await _disarm_on_ground(link, time_scale, log)
         return
     if hold_first:
         try:
@@ -75,15 +76,26 @@ async def _bring_down(link: VehicleLink, action: AbortAction, hold_first: bool, 
     except VehicleError as e:
         log.events.append(f"{action.value}: {e}")
     try:
-        await commands.wait_landed_disarmed(link, budget)
+        await link.wait_until(lambda t: t.landed_state is LandedState.ON_GROUND, budget, "on the ground")
     except VehicleError:
-        if link.connected and t.landed_state is LandedState.ON_GROUND and t.armed:
-            try:
-                await commands.disarm(link)
-            except VehicleError as e:
-                log.events.append(f"vehicle {link.system_id}: could not disarm on the ground: {e}")
-        else:
-            log.events.append(f"vehicle {link.system_id}: not down after {budget:.0f} s: {end_state(link)}")
+        log.events.append(f"vehicle {link.system_id}: not down after {budget:.0f} s: {end_state(link)}")
+        return
+    await _disarm_on_ground(link, time_scale, log)
+
+
+async def _disarm_on_ground(link: VehicleLink, time_scale: float, log: FlightLog) -> None:
+    """A vehicle on the ground: PX4 disarms itself COM_DISARM_LAND after landing; if it has not, a normal
+    (never forced) disarm; done when its heartbeat shows it disarmed."""
+    try:
+        await commands.wait_landed_disarmed(link, (DISARM_LAND_S + 2.0) / time_scale + 1.0)
+        return
+    except VehicleError:
+        pass
+    try:
+        await commands.disarm(link)
+        await commands.wait_landed_disarmed(link, 3.0)
+    except VehicleError as e:
+        log.events.append(f"vehicle {link.system_id}: could not disarm on the ground: {e}")
 
 
 async def safe_end(links: list[VehicleLink], action: AbortAction, log: FlightLog, hold_first: bool,

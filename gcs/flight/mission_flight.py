@@ -70,9 +70,10 @@ async def takeoff_by_mission(link: VehicleLink, alt_rel_m: float) -> None:
 
 
 async def _watch_until(links, frames, grid_frame, opts, log, done, budget_s: float, what: str, planned=None,
-                       in_formation: bool = False, bound_m: float = np.inf) -> None:
-    """Record and watch every vehicle (links, separation above the take-off zone) until ``done()``;
-    FlightAborted when the watch trips or after ``budget_s`` (naming ``what``)."""
+                       in_formation=lambda: False, bound_m: float = np.inf) -> None:
+    """Record and watch every vehicle (links, separation above the take-off zone; tracking against
+    ``planned(flown)`` while ``in_formation()``) until ``done()``; FlightAborted when the watch trips or
+    after ``budget_s`` (naming ``what``)."""
     end = time.monotonic() + budget_s
     t0 = log.t_s[-1] if log.t_s else 0.0
     start = time.monotonic()
@@ -84,50 +85,55 @@ async def _watch_until(links, frames, grid_frame, opts, log, done, budget_s: flo
         if flown is None:
             continue
         want = planned(flown) if planned is not None else flown
-        log.record(t0 + (time.monotonic() - start) * opts.time_scale, flown, want, in_formation)
-        why = check_sample(links, flown, want, opts, in_formation, False, log.homes_z_m, bound_m)
+        now_in = in_formation()
+        log.record(t0 + (time.monotonic() - start) * opts.time_scale, flown, want, now_in)
+        why = check_sample(links, flown, want, opts, now_in, False, log.homes_z_m, bound_m)
         if why is not None:
             raise FlightAborted(why)
 
 
-async def _reposition(links, frames, grid_frame, targets_enu, opts, log, what: str, done=None) -> None:
-    """DO_REPOSITION each of ``links`` to its grid-ENU target; watch until each is within 3 m (or ``done``)."""
-    for l, tg in zip(links, targets_enu):
+async def _reposition(links, frames, grid_frame, moving: list[int], targets_enu, opts, log, what: str,
+                      done=None) -> None:
+    """DO_REPOSITION vehicles ``moving`` (indices into ``links``) to their grid-ENU targets; record and watch
+    every vehicle until each moving one is within 3 m of its target (or ``done()``)."""
+    for k, tg in zip(moving, targets_enu):
         try:
-            await commands.reposition(l, GeoPoint(*(float(v) for v in grid_frame.to_geodetic(tg))))
+            await commands.reposition(links[k], GeoPoint(*(float(v) for v in grid_frame.to_geodetic(tg))))
         except GcsError as e:
             raise FlightAborted(f"{what}: {e}") from None
-    def gaps():
-        flown = flown_enu(links, frames, grid_frame)
-        return np.full(len(links), np.inf) if flown is None else np.linalg.norm(flown - np.asarray(targets_enu), axis=1)
 
-    far = float(max(gaps())) if np.isfinite(max(gaps())) else 1000.0
-    budget = far / 1.0 / opts.time_scale + 60.0  # at least 1 m/s, and a minute to settle
-    await _watch_until(links, frames, grid_frame, opts, log, done or (lambda: max(gaps()) <= 3.0), budget, what)
+    def gaps() -> np.ndarray:
+        flown = flown_enu(links, frames, grid_frame)
+        return np.full(len(moving), np.inf) if flown is None else np.linalg.norm(flown[moving] - np.asarray(targets_enu), axis=1)
+
+    first = gaps()
+    budget = (float(first.max()) if np.isfinite(first.max()) else 1000.0) / 1.0 / opts.time_scale + 60.0  # >= 1 m/s
+    await _watch_until(links, frames, grid_frame, opts, log, done or (lambda: float(gaps().max()) <= 3.0), budget, what)
 
 
 async def _transfer(links, frames, plan, grid_frame, opts, log) -> None:
-    """The spread transfer (:mod:`gcs.flight.spread`) flown with DO_REPOSITION: climbs one after another,
-    crossings at staggered heights, then down to the starts."""
+    """The spread transfer (:mod:`gcs.flight.spread`) flown with DO_REPOSITION: climbs one after another
+    (each next one once the last is high enough above it), crossings at staggered heights, then down."""
     ups = flown_enu(links, frames, grid_frame)
     starts = np.array([tr.position_enu_m[0] for tr in plan.trajectories])
     floors = crossing_floors_z(plan.grid, ups, starts, plan.params.min_clearance_cells * plan.grid.cell_m)
-    legs = plan_spread(ups, starts, floors, opts.safe_distance_m + 2.0)
+    legs = plan_spread(ups, starts, floors, plan.params.safe_distance_cells * plan.grid.cell_m + 2.0)
     watch = dict(opts=opts, log=log)
+    everyone = list(range(len(links)))
+    if any(x[0].t0_s > 0 for x in legs):  # staggered: one climb after another
+        for k, l in enumerate(links):
+            gain = min(legs[k][0].b[2] - 1.0, ups[k][2] + NEAR_GROUND_M + opts.safe_distance_m + 4.0)
 
-    def high_enough(k: int, z: float):
-        def done() -> bool:
-            flown = flown_enu([links[k]], [frames[k]], grid_frame)
-            return flown is not None and flown[0][2] >= z
-        return done
+            def high_enough(k=k, gain=gain) -> bool:
+                flown = flown_enu(links, frames, grid_frame)
+                return flown is not None and flown[k][2] >= gain
 
-    for k, l in enumerate(links):  # climbs: the next starts once this one is high enough above it
-        gain = min(legs[k][0].b[2] - 1.0, ups[k][2] + NEAR_GROUND_M + opts.safe_distance_m + 4.0)
-        await _reposition([l], [frames[k]], grid_frame, [legs[k][0].b], what=f"vehicle {l.system_id} climbing",
-                          done=high_enough(k, gain), **watch)
-    await _reposition(links, frames, grid_frame, [x[0].b for x in legs], what="climbing to staggered heights", **watch)
-    await _reposition(links, frames, grid_frame, [x[1].b for x in legs], what="crossing to the starts", **watch)
-    await _reposition(links, frames, grid_frame, [x[2].b for x in legs], what="going down to the starts", **watch)
+            await _reposition(links, frames, grid_frame, [k], [legs[k][0].b], what=f"vehicle {l.system_id} climbing",
+                              done=high_enough, **watch)
+    await _reposition(links, frames, grid_frame, everyone, [x[0].b for x in legs], what="climbing", **watch)
+    await _reposition(links, frames, grid_frame, everyone, [x[1].b for x in legs], what="crossing to the starts", **watch)
+    await _reposition(links, frames, grid_frame, everyone, [x[2].b for x in legs], what="going down to the starts",
+                      **watch)
 
 
 async def fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
@@ -145,4 +151,5 @@ async def fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
     await _watch_until(links, frames, grid_frame, opts, log,
                        lambda: all(l.telemetry.landed_state is LandedState.ON_GROUND for l in links), budget,
                        "the missions", planned=lambda flown: np.array([nearest_on_path(p, f) for p, f in zip(paths, flown)]),
-                       in_formation=True, bound_m=opts.tracking_bound_m(plan.grid.cell_m))
+                       in_formation=lambda: all(l.telemetry.mode is FlightMode.MISSION for l in links),
+                       bound_m=opts.tracking_bound_m(plan.grid.cell_m))

@@ -29,7 +29,7 @@ def transfers_enu(links, frames, plan, grid_frame, safe_m: float):
 
 async def fly_offboard(links, frames, plan, grid_frame, opts, log, say) -> None:
     """Stream every vehicle's transfer then its part of the formation, in step; watch every sample."""
-    legs = transfers_enu(links, frames, plan, grid_frame, opts.safe_distance_m)
+    legs = transfers_enu(links, frames, plan, grid_frame, plan.params.safe_distance_cells * plan.grid.cell_m)
     transfers = spread_trajectories(legs)
     how = "one after another to staggered heights" if any(l[0].t0_s > 0 for l in legs) else "all together"
     full = [chain_trajectories(trajectory_to_vehicle_ned(a, grid_frame, f), trajectory_to_vehicle_ned(b, grid_frame, f))

@@ -121,6 +121,12 @@ def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, 
     ups = []
     for k, (link, tr) in enumerate(zip(links, plan.trajectories)):
         who, home = f"vehicle {link.system_id} ({plan.vehicle_names[k]})", link.telemetry.home
+        home_enu = frame.from_geodetic([home.lat_deg, home.lon_deg, home.alt_amsl_m])
+        start = tr.position_enu_m[0]
+        gap = float(np.linalg.norm(start[:2] - home_enu[:2]))
+        if gap > opts.max_distance_m:
+            raise PreflightRefused(f"{who}: its start is {gap:.0f} m from its home (at most {opts.max_distance_m:g} m; "
+                                   f"{place.how})")
         ground, inside = ground_amsl_m(g, frame, [home.lat_deg, home.lon_deg, home.alt_amsl_m])
         if not inside:
             raise PreflightRefused(f"{who}: its home is off the map ({place.how})")
@@ -128,12 +134,6 @@ def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, 
             raise PreflightRefused(f"{who}: its home at {home.alt_amsl_m:.1f} m AMSL is {home.alt_amsl_m - ground:+.1f} m "
                                    f"from the map's ground there ({ground:.1f} m; tolerance {tol:g} m): the terrain "
                                    f"does not match where it stands ({place.how})")
-        home_enu = frame.from_geodetic([home.lat_deg, home.lon_deg, home.alt_amsl_m])
-        start = tr.position_enu_m[0]
-        gap = float(np.linalg.norm(start[:2] - home_enu[:2]))
-        if gap > opts.max_distance_m:
-            raise PreflightRefused(f"{who}: its start is {gap:.0f} m from its home (at most {opts.max_distance_m:g} m; "
-                                   f"{place.how})")
         _check_over_ground(g, frame, tr.position_enu_m, clearance_m, f"{who}: its trajectory")
         ups.append(home_enu + [0.0, 0.0, takeoff_m])
     # the transfers as they will be flown (gcs.flight.spread): their crossings over the map and the ground

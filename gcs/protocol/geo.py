@@ -1,9 +1,12 @@
 """Geodesy: the planner's ENU grid <-> WGS84 <-> each vehicle's own local NED frame (pyproj).
 
 Altitudes are named: ``alt_amsl_m`` (above mean sea level, as PX4's GLOBAL_POSITION_INT.alt),
-``alt_rel_m`` (above the vehicle's home), ``agl`` (above ground). Over the few kilometres of a
-flight the geoid is taken as parallel to the ellipsoid, so AMSL differences equal ellipsoidal
-height differences (no geoid model is needed, and none ships).
+``alt_rel_m`` (above the vehicle's home), ``agl`` (above ground). One vertical datum throughout:
+AMSL, as PX4 reports it. The ENU transforms below hand those AMSL altitudes to pyproj's WGS84
+(EPSG:4979) as if they were ellipsoidal heights, and read them back the same way. Over the few
+kilometres of a flight the geoid is parallel to the ellipsoid to centimetres, so every height
+difference keeps its AMSL meaning; the only effect of the undulation N (about 48 m in Zurich) is a
+horizontal scale error of N / R (8 mm per km), far below GPS. No geoid model is needed, and none ships.
 
 * :class:`EnuFrame`: the exact local tangent plane at an origin (WGS84 ellipsoid, via ECEF).
 * :class:`NedFrame`: a vehicle's local frame as PX4 computes it: azimuthal equidistant projection

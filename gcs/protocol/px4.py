@@ -207,6 +207,7 @@ PX4_PARAMS: dict[str, tuple[float, int]] = {
     "MPC_Z_VEL_MAX_UP": (3.0, mavlink.MAV_PARAM_TYPE_REAL32),
     "MPC_Z_V_AUTO_DN": (1.5, mavlink.MAV_PARAM_TYPE_REAL32),
     "NAV_ACC_RAD": (2.0, mavlink.MAV_PARAM_TYPE_REAL32),
+    "NAV_MC_ALT_RAD": (0.8, mavlink.MAV_PARAM_TYPE_REAL32),
     "NAV_RCL_ACT": (2, mavlink.MAV_PARAM_TYPE_INT32),
     "RTL_RETURN_ALT": (30.0, mavlink.MAV_PARAM_TYPE_REAL32),
     "SYS_AUTOSTART": (10040, mavlink.MAV_PARAM_TYPE_INT32),

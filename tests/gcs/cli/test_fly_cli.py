@@ -66,7 +66,7 @@ def test_ctrl_c_holds_lands_and_reports(sim_three, tmp_path):
     while time.monotonic() < end:
         line = proc.stdout.readline()
         lines.append(line)
-        if "flying to the start" in line:
+        if "spreading out to the starts" in line:
             break
     else:
         proc.kill()

@@ -51,7 +51,7 @@ def test_demo_writes_the_run_folder(demo_run):
 
 @pytest.mark.parametrize("fault, why", [("cut", "link to vehicle 3 lost"), ("hold", "vehicle 2 left offboard"),
                                         ("separation", "apart (safe distance 1000 m)"),
-                                        ("tracking", "off its trajectory (bound 0.2 m)"),
+                                        ("tracking", "off its trajectory (bound 0.2 m"),
                                         ("hold-then-return", "vehicle 2 left offboard")])
 async def test_a_fault_holds_and_lands_everyone(fault, why):
     plan = plan_case("case2", SHORT_GOAL)
@@ -61,7 +61,7 @@ async def test_a_fault_holds_and_lands_everyone(fault, why):
     async with Simulator(cfg) as sim, MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
         links = await sock.wait_vehicles(3, timeout_s=10)
         # the watch's own bounds, set so that the real flight crosses them once in formation
-        bounds = {"separation": dict(safe_distance_m=1000.0), "tracking": dict(max_tracking_error_m=0.2)}
+        bounds = {"separation": dict(safe_distance_m=1000.0), "tracking": dict(max_tracking_cells=0.2 / 15.0)}
         opts = FlightOptions(time_scale=10.0, rate_hz=40.0, **{"safe_distance_m": 30.0, **bounds.get(fault, {})})
         if fault == "hold-then-return":
             opts = replace(opts, abort_action=AbortAction.RETURN)
@@ -76,8 +76,10 @@ async def test_a_fault_holds_and_lands_everyone(fault, why):
             sim.vehicles[1].ap._set_mode(FlightMode.HOLD, user=True)  # as a pilot's switch would
         log = await asyncio.wait_for(task, 120)
     assert log.aborted is not None and why in log.aborted, log.aborted
-    if fault in bounds:
-        assert log.in_formation[-1]  # tripped by the formation's flight, not before
+    if fault == "tracking":
+        assert log.in_formation[-1]  # tracking is watched in the formation's flight
+    if fault == "separation":  # separation from take-off to touch-down: tripped once two are above 12 m
+        assert not log.in_formation[-1]
     assert all(log.landed_disarmed)
     assert not any(v.ap.armed for v in sim.vehicles)
     if fault == "hold-then-return":  # each flew back to its own home and landed there

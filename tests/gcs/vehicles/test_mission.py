@@ -135,3 +135,20 @@ async def test_plan_file_to_vehicle_and_back(gcs_and_sim, tmp_path):
                 await mission.download(link, MissionType.RALLY))
     assert plan_to_json(back)["geoFence"] == plan_to_json(plan)["geoFence"]
     assert plan_to_json(back)["mission"]["items"] == plan_to_json(plan)["mission"]["items"]
+
+
+async def test_px4_refuses_a_terrain_frame_item_and_keeps_the_old_mission(gcs_and_sim):
+    from gcs.vehicles.errors import MissionError
+
+    sock, sim, link = gcs_and_sim
+    home = link.telemetry.home
+    good = mission.waypoint_mission([home], land=False)
+    await mission.upload_verified(link, good)
+    bad = [MissionItem(M.MAV_CMD_NAV_WAYPOINT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT, (0.0, 2.0, 0.0, float("nan")),
+                       good[0].x, good[0].y, 30.0)]
+    with pytest.raises(MissionError) as e:
+        await mission.upload(link, bad)
+    assert e.value.result == M.MAV_MISSION_UNSUPPORTED_FRAME and not e.value.retryable  # ACK 2, as PX4
+    back = await mission.download(link)
+    assert len(back) == 1 and good[0].kept_as(back[0])
+    assert back[0].frame == M.MAV_FRAME_GLOBAL_INT  # handed back in the _INT form of the frame sent (0)

@@ -1,0 +1,160 @@
+"""Every way out of ``fm2gcs fly`` leaves every vehicle down, or in its own failsafe and named so:
+the simulator (``fm2gcs sim``) in one process, the ground station in another, a second ground
+station (``fm2gcs status``) checking the end state; and refusals before anything arms."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
+from gcs.jobs.flights import plan_case
+from tests.gcs.conftest import sim_process
+from tests.sim.conftest import free_udp_port
+
+SHORT_GOAL = (48, 40, 26)
+SPEED = 10.0
+
+
+def _sim(*faults: str, spacing: float = 5.0, home=None):
+    home = home or homes_under_start(plan_case("case2", SHORT_GOAL), DEFAULT_ORIGIN)[0]
+    gcs_port = free_udp_port()
+    extra = [x for f in faults for x in ("--fault", f)]
+    proc = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5",
+                       "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", str(spacing),
+                       "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(gcs_port),
+                       "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()), *extra)
+    return proc, f"udpin://127.0.0.1:{gcs_port}"
+
+
+@pytest.fixture
+def sim_factory():
+    procs = []
+
+    def start(*faults, **kw):
+        proc, url = _sim(*faults, **kw)
+        procs.append(proc)
+        return url
+
+    yield start
+    for p in procs:
+        p.terminate()
+        p.wait(timeout=10)
+
+
+def _fly(url, out, *extra):
+    return [sys.executable, "-m", "gcs.cli", "fly", "--connect", url, "--goal", ",".join(map(str, SHORT_GOAL)),
+            "--speed", str(SPEED), "--rate", "40", "--out", str(out), *extra]
+
+
+def _status(url, sysid):
+    st = subprocess.run([sys.executable, "-m", "gcs.cli", "status", url, "--sysid", str(sysid), "--duration", "1.0"],
+                        capture_output=True, text=True, timeout=60)
+    assert st.returncode == 0, st.stderr
+    return st.stdout
+
+
+def _assert_all_down(url, sysids=(1, 2, 3)):
+    for sysid in sysids:  # the vehicles themselves say so, to another ground station
+        text = _status(url, sysid)
+        assert "disarmed" in text and "landed ON_GROUND" in text, text
+
+
+def test_sigterm_holds_lands_and_reports(sim_factory, tmp_path):
+    url = sim_factory()
+    out = tmp_path / "sigterm"
+    proc = subprocess.Popen(_fly(url, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines, end = [], time.monotonic() + 60
+    while time.monotonic() < end:
+        lines.append(proc.stdout.readline())
+        if "spreading out to the starts" in lines[-1]:
+            break
+    else:
+        proc.kill()
+        pytest.fail("the flight did not start: " + "".join(lines))
+    time.sleep(3.0)  # in the air, on the transfer
+    proc.send_signal(signal.SIGTERM)  # what a service manager or `timeout` sends
+    stdout, stderr = proc.communicate(timeout=240)
+    assert proc.returncode == 143, stdout[-2000:] + stderr[-2000:]
+    assert "Traceback" not in stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["aborted"] == "cancelled (SIGTERM)" and s["all_landed_disarmed"], s
+    assert s["samples"] > 0 and s["max_tracking_error_m"] is None  # what was flown, no placeholder figures
+    _assert_all_down(url)
+
+
+def test_a_refused_arm_disarms_the_others(sim_factory, tmp_path):
+    url = sim_factory("1:vehicle:deny_arm=1")
+    out = tmp_path / "deny"
+    run = subprocess.run(_fly(url, out), capture_output=True, text=True, timeout=240)
+    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert "vehicle 2 did not arm" in s["aborted"] and "TEMPORARILY_REJECTED" in s["aborted"], s["aborted"]
+    assert s["all_landed_disarmed"] and s["end_states"] == ["landed and disarmed"] * 3
+    _assert_all_down(url)
+
+
+def test_a_take_off_that_does_not_climb_ends_the_flight(sim_factory, tmp_path):
+    url = sim_factory("2:vehicle:no_climb=1")
+    out = tmp_path / "noclimb"
+    run = subprocess.run(_fly(url, out, "--mode", "mission"), capture_output=True, text=True, timeout=240)
+    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert "vehicle 3 did not climb" in s["aborted"] and "Landing detected" in s["aborted"], s["aborted"]
+    assert s["all_landed_disarmed"], s["end_states"]
+    assert s["max_tracking_error_m"] is None and "not measured" in (out / "summary.txt").read_text()
+    _assert_all_down(url)
+
+
+def test_a_link_lost_on_the_transfer_leaves_that_vehicle_to_its_failsafe(sim_factory, tmp_path):
+    url = sim_factory("2:gcs:cut_after_arming_s=25")
+    out = tmp_path / "cut"
+    run = subprocess.run(_fly(url, out), capture_output=True, text=True, timeout=300)
+    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["aborted"] == "link to vehicle 3 lost", s["aborted"]
+    assert s["end_states"][:2] == ["landed and disarmed"] * 2
+    assert s["end_states"][2].startswith("link lost: left to its own failsafe"), s["end_states"]
+    assert not s["all_landed_disarmed"]
+    assert "follower 2: link lost" in run.stdout
+    _assert_all_down(url, (1, 2))
+
+
+@pytest.mark.parametrize("origin, why", [
+    ("47.3600,8.5000,0", "from its home (at most 1000 m"),              # the plan 2-3 km away
+    (None, "from the map's ground there"),                              # anchored, but a home 60 m up a roof
+])
+def test_preflight_refuses_before_anything_arms_or_is_written(sim_factory, tmp_path, origin, why):
+    if origin is None:  # the vehicles 45 m below the map's ground, except the anchor: the others are refused
+        base = homes_under_start(plan_case("case2", SHORT_GOAL), DEFAULT_ORIGIN)[0]
+        url = sim_factory(spacing=40.0, home=base)
+        extra = ["--anchor", "1", "--max-distance-m", "5000", "--flight-level", "7", "--heightmap", str(_cliff(tmp_path)),
+                 "--cell-m", "15", "--nz", "40", "--start", "30,40,25"]
+    else:
+        url = sim_factory()
+        extra = ["--origin", origin]
+    out = tmp_path / "refused"
+    run = subprocess.run(_fly(url, out, *extra), capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2, run.stdout[-2000:] + run.stderr[-2000:]
+    err = run.stderr.strip().splitlines()
+    assert len(err) == 1 and why in err[0] and "vehicle" in err[0], run.stderr
+    assert not out.exists()
+    for sysid in (1, 2, 3):
+        assert "disarmed" in _status(url, sysid)
+
+
+def _cliff(tmp_path):
+    """A heightmap whose ground rises 45 m from two cells east of the start column: homes there stand below it."""
+    import numpy as np
+
+    from planner.scenarios import paper_scenario
+
+    g = paper_scenario().grid
+    h = (g.surface.astype(float) + 1.0) * g.cell_m
+    h[32:40, 35:46] += 45.0
+    path = tmp_path / "cliff.npy"
+    np.save(path, h)
+    return path
