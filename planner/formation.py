@@ -83,6 +83,7 @@ class _CycleLoop:
         first = heading_ahead_xy(route, self.s, self.sh, self.at, self.ahead)
         self.heading = first if first is not None else np.array([1.0, 0.0])
         self.last_step = np.zeros(self.n)
+        self.step_fraction = 1.0  # of the route step this cycle; below 1 when vehicles lag their level
 
     def initial_positions(self) -> np.ndarray:
         """Leader at its start, followers at their nominal places (snapped to free cells), checked."""
@@ -107,7 +108,7 @@ class _CycleLoop:
     def cycle(self, c: int, positions: np.ndarray) -> CycleRecord:
         """Cycle ``c`` (from 1) from ``positions``: its record, with the new positions."""
         tc = time.perf_counter()
-        self.at = min(self.at + self.step_leader, self.s[-1])
+        self.at = min(self.at + self.step_leader * self.step_fraction, self.s[-1])
         route_goal = point_at(self.route, self.s, self.at)
         self.heading = turn_towards(self.heading, heading_ahead_xy(self.route, self.s, self.sh, self.at, self.ahead),
                                     self.max_turn)
@@ -122,8 +123,21 @@ class _CycleLoop:
         goals[fol] = self.goals.for_followers(route_goal if lead is None else positions[lead], self.heading, b, taken,
                                               cells)
         new = np.array([self._advance(c, i, cells, positions[i], goals[i]) for i in range(self.n)])
-        return cycle_record(self.maps, self.params, c, new, goals, b, route_goal, self.heading, fol, lead,
-                            time.perf_counter() - tc, self.names)
+        rec = cycle_record(self.maps, self.params, c, new, goals, b, route_goal, self.heading, fol, lead,
+                           time.perf_counter() - tc, self.names)
+        self._slow_for_level(rec)
+        return rec
+
+    def _slow_for_level(self, rec: CycleRecord) -> None:
+        """The next cycle's share of the route step: slowed while a vehicle is more than a cell off its
+        flight level or short of its partial goal's height (PX4's climb and descent limits hold it)."""
+        p, level = self.params, self.params.fm2.flight_level
+        if level is None or p.level_slowdown_gain <= 0:
+            return
+        lag = np.maximum(np.abs(rec.partial_goals[:, 2] - rec.positions[:, 2]),
+                         np.abs(rec.height_above_ground_cells - level.level_cells))
+        excess = max(0.0, float(lag.max()) - 0.5)
+        self.step_fraction = float(np.clip(1.0 / (1.0 + p.level_slowdown_gain * excess), p.min_step_fraction, 1.0))
 
     def _advance(self, c: int, i: int, cells: np.ndarray, here: np.ndarray, goal: np.ndarray) -> np.ndarray:
         if np.linalg.norm(goal - here) < 0.5:

@@ -105,8 +105,12 @@ class Grid:
         return p[..., 2] - self._surface[i, j]
 
     def with_obstacles(self, extra: np.ndarray) -> "Grid":
-        """A copy with the cells of the bool mask ``extra`` (shape as the grid) also occupied."""
-        return Grid(self.occupied | extra, self.cell_m, self.origin_enu_m)
+        """A copy with the cells of the bool mask ``extra`` (shape as the grid) also occupied. The
+        terrain's ``Surface`` stays the terrain's: obstacles (a clearance layer, other vehicles) are not
+        ground, and a flight level is measured from the ground."""
+        out = Grid(self.occupied | extra, self.cell_m, self.origin_enu_m)
+        object.__setattr__(out, "_surface", self._surface)
+        return out
 
 
 def grid_from_heightmap(

@@ -12,6 +12,7 @@ import numpy as np
 
 from gcs.report.figures import plot_profile, plot_top_view, plt
 from planner.formation import Engine, FormationPlan, plan_formation, vehicle_speed_map
+from planner.metrics import level_stats
 from planner.route_geometry import arc_length, direction_xy
 from planner.scenarios import PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_START_IJK, case_params, paper_scenario
 
@@ -181,6 +182,17 @@ def write_trajectories(out: FsPath, fp: FormationPlan) -> FsPath:
     return f
 
 
+def level_shares(fp: FormationPlan) -> dict[str, float]:
+    """Each vehicle's share of cycle positions within +-1 cell of the flight level, start and goal
+    transitions excluded (as :func:`planner.metrics.level_stats`); empty without a flight level."""
+    level = fp.params.fm2.flight_level
+    if level is None:
+        return {}
+    pos = np.concatenate([[fp.initial_positions], fp.positions])
+    return {name: level_stats(fp.grid, pos[:, i], level.level_cells).share_within_1
+            for i, name in enumerate(fp.vehicle_names)}
+
+
 def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, timed_cycles: int = 20) -> CaseReport:
     """Run a case with both engines, write the figures, the table and the metrics; report lines."""
     out = FsPath(out)
@@ -234,10 +246,14 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
         "min_height_above_ground_cells": float(min(c.height_above_ground_cells.min() for c in fast.cycles)),
         "max_formation_error_cells": max(c.formation_error_cells for c in fast.cycles),
         "mean_formation_error_cells": float(np.mean([c.formation_error_cells for c in fast.cycles])),
+        "within_level_share": level_shares(fast),
     }
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     lines = [f"{name}: {n} cycles of {fast.params.cycle_s:g} s, flight {fast.cycles[-1].t_s:.0f} s", *table, *refusals, totals,
              agree, f"least separation {metrics['min_separation_cells']:.2f} cells, least height above ground "
              f"{metrics['min_height_above_ground_cells']:.2f} cells, formation error mean "
              f"{metrics['mean_formation_error_cells']:.2f} / max {metrics['max_formation_error_cells']:.2f} cells"]
+    if metrics["within_level_share"]:
+        lines.append("within +-1 cell of the flight level (cycle positions, start and goal transitions excluded): "
+                     + ", ".join(f"{k} {v:.0%}" for k, v in metrics["within_level_share"].items()))
     return CaseReport(case, n, fast.total_seconds, faithful.total_seconds, worst, per_cycle, lines)
