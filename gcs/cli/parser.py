@@ -50,7 +50,8 @@ def _latlonalt(text: str):
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT_AMSL_M, got {text!r}") from None
     if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt)):
-        raise argparse.ArgumentTypeError(f"latitude or longitude out of range in {text!r}")
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT_AMSL_M with a latitude in -90..90, a longitude in "
+                                         f"-180..180 and a finite altitude, got {text!r}")
     return GeoPoint(lat, lon, alt)
 
 

@@ -21,3 +21,18 @@ def test_demo_with_a_goal_off_the_map_is_one_line_and_writes_nothing(tmp_path):
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "outside the grid" in out.stderr, out.stderr
     assert not run_dir.exists()
+
+
+@pytest.mark.parametrize("args, why", [
+    (["--connect", "tcp://127.0.0.1:1"], "only UDP is supported"),
+    (["--connect", "udpin://127.0.0.1:0", "--rate", "nan"], "--rate must be a positive number"),
+    (["--connect", "udpin://127.0.0.1:0", "--max-distance-m", "-5"], "--max-distance-m must be a positive number"),
+    (["--connect", "udpin://127.0.0.1:0", "--origin", "47.3,8.5,nan"], "LAT,LON,ALT"),
+])
+def test_fly_with_a_bad_option_is_one_line_and_writes_nothing(tmp_path, args, why):
+    run_dir = tmp_path / "run"
+    out = subprocess.run([sys.executable, "-m", "gcs.cli", "fly", *args, "--out", str(run_dir)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and why in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr
+    assert not run_dir.exists()
