@@ -57,10 +57,11 @@ class FormationParams:
         level_slowdown_gain: with a flight level, how strongly the leader's goal slows when a vehicle is
             off its level by more than a cell or short of its partial goal's height (its climb and descent
             limits hold it back): the next cycle's route step is ``1 / (1 + gain * excess_cells)`` of the
-            full one, at least ``min_step_fraction``. 0 keeps the paper's constant speed. The default 16
-            holds every vehicle of Case 2 within +-1 cell of the level for >= 90 % of the route (measured
-            on the cycle positions: leader 100 %, followers 90.8 % and 90.5 %; the flight takes 4.6x as
-            long: PX4's 1.5 m/s descent cannot follow the terrain's drops at the leader's 5 m/s).
+            full one, at least ``min_step_fraction``. 0 (the default) keeps the paper's constant speed;
+            :data:`planner.scenarios.LEVEL_SLOWDOWN_GAIN` (16) holds every vehicle of Case 2 within +-1 cell
+            of the level for >= 90 % of the route (measured on the cycle positions: leader 100 %, followers
+            91 % and 91 %), and the flight takes 4.3x as long: PX4's 1.5 m/s descent cannot follow the
+            terrain's drops at the leader's 5 m/s.
         min_step_fraction: the least share of the route step a cycle keeps when slowed.
     """
 
@@ -74,7 +75,7 @@ class FormationParams:
     engine: Engine = Engine.FAST
     window_margin_cells: int = 6
     max_cycles: int = 2000
-    level_slowdown_gain: float = 16.0
+    level_slowdown_gain: float = 0.0
     min_step_fraction: float = 0.05
 
     def validate(self) -> None:

@@ -101,9 +101,16 @@ def shape_for(followers: int) -> Shape:
     return paper_shape(followers) if followers <= 4 else block(followers, BLOCK_SPACING_CELLS)
 
 
-def case_params(case: str, followers: int = 2, engine: Engine = Engine.FAST) -> FormationParams:
-    """Case 1: no flight level; Case 2: flight level 7 cells (our Algorithm 1 defaults)."""
+#: How strongly Case 2 slows its leader while a vehicle is off its level (FormationParams.level_slowdown_gain).
+LEVEL_SLOWDOWN_GAIN = 16.0
+
+
+def case_params(case: str, followers: int = 2, engine: Engine = Engine.FAST, hold_level: bool = True) -> FormationParams:
+    """Case 1: no flight level; Case 2: flight level 7 cells (our Algorithm 1 defaults), slowed where a
+    vehicle could not hold it within its climb and descent limits (``hold_level``; False: the paper's
+    constant speed)."""
     if case not in CASES:
         raise ValueError(f"unknown case {case!r}: choose case1 or case2")
     fm2 = FM2Params(flight_level=FlightLevel(PAPER_FLIGHT_LEVEL_CELLS)) if case == "case2" else FM2Params()
-    return FormationParams(shape_for(followers), fm2=fm2, engine=engine)
+    gain = LEVEL_SLOWDOWN_GAIN if case == "case2" and hold_level else 0.0
+    return FormationParams(shape_for(followers), fm2=fm2, engine=engine, level_slowdown_gain=gain)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import asyncio
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from gcs.protocol.geo import EnuFrame, GeoPoint, NedFrame
 from gcs.protocol.px4 import (SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE, SITL_GCS_LOCAL_PORT_BASE,
@@ -42,6 +42,7 @@ class SimConfig:
 
     Attributes:
         homes: each vehicle's home.
+        battery_s: seconds of flight on a full battery.
         origin_offset_ned_m: where each vehicle's EKF origin (GPS_GLOBAL_ORIGIN, the reference of its
             LOCAL_POSITION_NED) lies from its home, NED metres: PX4's differ too (measured 0.23 m in height).
         ports: each vehicle's ports.
@@ -60,6 +61,7 @@ class SimConfig:
     host: str = "127.0.0.1"
     terrain: object = None
     origin_offset_ned_m: tuple[float, float, float] = (2.0, -1.5, 0.23)
+    battery_s: float = 1500.0
 
 
 def line_of_homes(n: int, first: GeoPoint = DEFAULT_HOME, spacing_m: float = 5.0) -> tuple[GeoPoint, ...]:
@@ -84,6 +86,7 @@ class Simulator:
             origin = GeoPoint(*map(float, NedFrame(home).to_geodetic(config.origin_offset_ned_m)))
             ap = Autopilot(i + 1, home, self.now(), preflight_s=config.preflight_s, terrain=config.terrain,
                            origin=origin)
+            ap.battery = replace(ap.battery, capacity_s=config.battery_s)
             api_local = (h, ports.api_local) if ports.api_local is not None else None
             api_remote = (h, ports.api_remote) if ports.api_remote is not None else None
             self.vehicles.append(SimVehicle(ap, (h, ports.gcs_local), (h, ports.gcs_remote), api_local, api_remote, self.now))

@@ -204,7 +204,9 @@ def cmd_fly(a: argparse.Namespace) -> int:
         sc = paper_scenario()
         level = a.flight_level if a.flight_level is not None else (PAPER_FLIGHT_LEVEL_CELLS if a.case == "case2" else None)
     fm2 = FM2Params(flight_level=FlightLevel(level)) if level else FM2Params()
-    params = FormationParams(parse_shape(a.shape, sc.grid.cell_m), fm2=fm2)
+    if not (a.hold_level_gain == a.hold_level_gain and a.hold_level_gain >= 0):
+        raise GcsError(f"--hold-level-gain must be >= 0, got {a.hold_level_gain}")
+    params = FormationParams(parse_shape(a.shape, sc.grid.cell_m), fm2=fm2, level_slowdown_gain=a.hold_level_gain)
     opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, max_tracking_cells=a.tracking_bound_cells,
                          abort_action=AbortAction(a.on_abort))
     checks = PreflightOptions(max_distance_m=a.max_distance_m, endurance_s=a.endurance_s)

@@ -112,7 +112,7 @@ def _add_demo(sub) -> None:
     dm = _sub(sub, "demo", "the main job: plan Case 2 and fly it on 3 simulated vehicles, with a report",
               commands.cmd_demo, "fm2gcs demo", "fm2gcs demo --goal 48,40,26 --speed 10 --out runs/short")
     dm.add_argument("--out", default="runs/demo", metavar="DIR")
-    dm.add_argument("--speed", type=float, default=8.0, help="simulator speed-up (default 8x)")
+    dm.add_argument("--speed", type=float, default=16.0, help="simulator speed-up (default 16x)")
     dm.add_argument("--goal", type=_triple, default=None, metavar="I,J,K", help="a nearer goal for a shorter flight")
 
 
@@ -129,6 +129,9 @@ def _add_fly(sub) -> None:
                     help="on the paper's terrain: case2 holds the flight level 7, case1 none")
     _terrain_options(fl)
     fl.add_argument("--flight-level", type=int, default=None, metavar="CELLS", help="hold CELLS above the ground")
+    fl.add_argument("--hold-level-gain", type=float, default=0.0, metavar="G",
+                    help="slow the formation while a vehicle is off its level (0: the paper's constant speed; "
+                         "16 holds Case 2 within +-1 cell for >= 90 %% of the route, 4.3x slower)")
     fl.add_argument("--shape", default="triangle", metavar="SPEC", help=f"the formation: {SHAPE_HELP}")
     fl.add_argument("--start", type=_triple, default=None, metavar="I,J,K", help="the leader's start (default the paper's)")
     fl.add_argument("--goal", type=_triple, default=None, metavar="I,J,K", help="the leader's goal (default the paper's)")

@@ -34,14 +34,18 @@ from planner.scenarios import PAPER_GOAL_IJK, PAPER_START_IJK, case_params, pape
 
 logger = logging.getLogger(__name__)
 
-DEMO_SPEED = 8.0
+DEMO_SPEED = 16.0
+#: The demo's simulated vehicles carry a battery for an hour of flight (Case 2 holding its level takes 32 min).
+DEMO_ENDURANCE_S = 3600.0
 SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
-def plan_case(case: str = "case2", goal_ijk=PAPER_GOAL_IJK, start_ijk=PAPER_START_IJK) -> FormationPlan:
-    """The paper's case (flight level 7 for case 2) on the paper's terrain, fast engine."""
+def plan_case(case: str = "case2", goal_ijk=PAPER_GOAL_IJK, start_ijk=PAPER_START_IJK,
+              hold_level: bool = True) -> FormationPlan:
+    """The paper's case (flight level 7 for case 2) on the paper's terrain, fast engine; ``hold_level``
+    slows the formation where a vehicle could not hold the level (False: the paper's constant speed)."""
     sc = paper_scenario()
-    return plan_formation(sc.grid, tuple(start_ijk), tuple(goal_ijk), case_params(case))
+    return plan_formation(sc.grid, tuple(start_ijk), tuple(goal_ijk), case_params(case, hold_level=hold_level))
 
 
 def start_run_folder(out, plan: FormationPlan, place: Placement) -> FsPath:
@@ -137,7 +141,7 @@ def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, param
 
 
 def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, progress=None,
-             opts: FlightOptions | None = None) -> tuple[FlightSummary, list[str]]:
+             opts: FlightOptions | None = None, hold_level: bool = True) -> tuple[FlightSummary, list[str]]:
     """The main job: plan Case 2, fly it on three simulated vehicles standing under the starts (the
     paper's terrain placed at :data:`DEFAULT_ORIGIN`), write the run folder."""
     from sim.server import SimConfig, Simulator, VehiclePorts
@@ -145,7 +149,7 @@ def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, pr
     say = progress or logger.info
     t0 = time.monotonic()
     say("planning Case 2 (flight level 7) on the paper's terrain")
-    plan = plan_case("case2", goal_ijk)  # a plan refused writes nothing
+    plan = plan_case("case2", goal_ijk, hold_level=hold_level)  # a plan refused writes nothing
     say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, in {plan.total_seconds:.1f} s")
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
     opts = opts or FlightOptions(time_scale=speed, rate_hz=40.0)
@@ -157,11 +161,11 @@ def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, pr
         # the GCS socket first, on a port the OS picks; the simulated vehicles send to it
         async with MavlinkSocket("udpin://127.0.0.1:0", tlog=tlog) as sock:
             cfg = SimConfig(homes, tuple(VehiclePorts(0, sock.local_port, None, None) for _ in homes), speed=speed,
-                            preflight_s=2.0, terrain=terrain_function(plan, DEFAULT_ORIGIN))
+                            preflight_s=2.0, terrain=terrain_function(plan, DEFAULT_ORIGIN), battery_s=DEMO_ENDURANCE_S)
             async with Simulator(cfg):
                 say(f"simulator: {len(homes)} vehicles at {speed:g}x on the paper's terrain, under the start")
-                await _fly_job(run, None, [sock], DEFAULT_ORIGIN, None, opts, PreflightOptions(), FsPath(out), tlog,
-                               progress)
+                await _fly_job(run, None, [sock], DEFAULT_ORIGIN, None, opts, PreflightOptions(endurance_s=DEMO_ENDURANCE_S),
+                               FsPath(out), tlog, progress)
 
     try:
         return _run_job(run, job, opts, lambda: [f"wall time {time.monotonic() - t0:.0f} s (simulator at {speed:g}x)"])

@@ -25,7 +25,7 @@ SHORT_GOAL = (48, 40, 26)
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
-    summary, lines = run_demo(out, speed=10.0, goal_ijk=SHORT_GOAL)
+    summary, lines = run_demo(out, speed=10.0, goal_ijk=SHORT_GOAL, hold_level=False)
     return out, summary, lines
 
 
@@ -54,7 +54,7 @@ def test_demo_writes_the_run_folder(demo_run):
                                         ("tracking", "off its trajectory (bound 0.2 m"),
                                         ("hold-then-return", "vehicle 2 left offboard")])
 async def test_a_fault_holds_and_lands_everyone(fault, why):
-    plan = plan_case("case2", SHORT_GOAL)
+    plan = plan_case("case2", SHORT_GOAL, hold_level=False)
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
     port = free_udp_port()
     cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=10.0, preflight_s=0.5)
