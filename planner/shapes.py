@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.errors import PlanningError
+from planner.metrics import pairwise_distances
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,7 @@ class Shape:
         """Largest nominal extent (B = 1) of the formation, leader included, in cells."""
         o = self.offsets_cells
         pts = np.vstack([o[:, :2], [[0.0, 0.0]]])
-        return float(np.max(np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)))
+        return float(pairwise_distances(pts).max())
 
 
 def triangle(d1_cells: float, d2_cells: float, followers: int = 2) -> Shape:

@@ -87,8 +87,8 @@ def plan_spread(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndar
         over = np.array([starts_enu[k][0], starts_enu[k][1], top[2]])
         legs[k].append(_leg(top, over, climb.end_s, TRANSFER_ACROSS))
     t_down = max(l[-1].end_s for l in legs)
-    apart = n < 2 or min(np.linalg.norm(starts_enu[a, :2] - starts_enu[b, :2])
-                         for a in range(n) for b in range(a + 1, n)) >= safe_m
+    flat = np.column_stack([starts_enu[:, :2], np.zeros(n)])  # horizontal distances between the starts
+    apart = n < 2 or float(least_separation(flat)) >= safe_m
     for k in sorted(range(n), key=lambda k: heights[k]):  # one after another: the lowest first
         legs[k].append(_leg(legs[k][-1].b, starts_enu[k], t_down, TRANSFER_DOWN if starts_enu[k][2] < legs[k][-1].b[2]
                             else TRANSFER_UP))

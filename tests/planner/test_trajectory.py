@@ -56,17 +56,21 @@ def test_tighter_limits_read_from_a_vehicle_slow_the_plan_more(case_plan):
         assert np.linalg.norm(a[:, :2], axis=1).max() <= 0.8 * 1.05
 
 
-def test_case_2_holds_every_vehicle_at_its_level(case_plan):
+def test_case_2_holds_every_vehicle_at_its_level():
     """The formation slows where a vehicle could not hold its level (PX4's descent is 1.5 m/s): on Case 2
     every vehicle within +-1 cell of the level for >= 90 % of the route, start and goal transitions
-    excluded, at the cycles and along the trajectories sent."""
+    excluded, at the cycles and along the trajectories sent; at the paper's constant speed they are not."""
     from planner.metrics import level_stats
 
-    level = case_plan.params.fm2.flight_level
-    if level is None:
-        pytest.skip("Case 1 has no flight level")
-    g = case_plan.grid
-    cycles = np.concatenate([[case_plan.initial_positions], case_plan.positions])
-    for i, tr in enumerate(case_plan.trajectories):
-        assert level_stats(g, cycles[:, i], level.level_cells).share_within_1 >= 0.90
-        assert level_stats(g, g.enu_to_index(tr.position_enu_m), level.level_cells).share_within_1 >= 0.90
+    sc = paper_scenario()
+    g = sc.grid
+    for hold, least in ((True, 0.90), (False, None)):
+        plan = plan_formation(g, PAPER_START_IJK, PAPER_GOAL_IJK, case_params("case2", hold_level=hold))
+        level = plan.params.fm2.flight_level.level_cells
+        cycles = np.concatenate([[plan.initial_positions], plan.positions])
+        shares = [level_stats(g, cycles[:, i], level).share_within_1 for i in range(cycles.shape[1])]
+        sent = [level_stats(g, g.enu_to_index(tr.position_enu_m), level).share_within_1 for tr in plan.trajectories]
+        if least is not None:
+            assert min(shares) >= least and min(sent) >= least, (shares, sent)
+        else:
+            assert min(shares) < 0.90  # what the slowing is for
