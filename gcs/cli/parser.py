@@ -112,7 +112,7 @@ def _add_demo(sub) -> None:
     dm = _sub(sub, "demo", "the main job: plan Case 2 and fly it on 3 simulated vehicles, with a report",
               commands.cmd_demo, "fm2gcs demo", "fm2gcs demo --goal 48,40,26 --speed 10 --out runs/short")
     dm.add_argument("--out", default="runs/demo", metavar="DIR")
-    dm.add_argument("--speed", type=float, default=16.0, help="simulator speed-up (default 16x)")
+    dm.add_argument("--speed", type=float, default=12.0, help="simulator speed-up (default 12x)")
     dm.add_argument("--goal", type=_triple, default=None, metavar="I,J,K", help="a nearer goal for a shorter flight")
 
 

@@ -34,7 +34,7 @@ from planner.scenarios import PAPER_GOAL_IJK, PAPER_START_IJK, case_params, pape
 
 logger = logging.getLogger(__name__)
 
-DEMO_SPEED = 16.0
+DEMO_SPEED = 12.0
 #: The demo's simulated vehicles carry a battery for an hour of flight (Case 2 holding its level takes 32 min).
 DEMO_ENDURANCE_S = 3600.0
 SIGNALS = (signal.SIGTERM, signal.SIGHUP)
@@ -152,7 +152,7 @@ def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, pr
     plan = plan_case("case2", goal_ijk, hold_level=hold_level)  # a plan refused writes nothing
     say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, in {plan.total_seconds:.1f} s")
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
-    opts = opts or FlightOptions(time_scale=speed, rate_hz=40.0)
+    opts = opts or FlightOptions(time_scale=speed, rate_hz=60.0)
     opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
     run = _Run(plan)
     tlog = TlogWriter(None)

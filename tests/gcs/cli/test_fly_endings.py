@@ -63,9 +63,10 @@ def _assert_all_down(url, sysids=(1, 2, 3)):
         assert "disarmed" in text and "landed ON_GROUND" in text, text
 
 
-def test_sigterm_holds_lands_and_reports(sim_factory, tmp_path):
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_a_signal_holds_lands_and_reports(sim_factory, tmp_path, sig, code):
     url = sim_factory()
-    out = tmp_path / "sigterm"
+    out = tmp_path / sig.name
     proc = subprocess.Popen(_fly(url, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines, end = [], time.monotonic() + 60
     while time.monotonic() < end:
@@ -76,12 +77,12 @@ def test_sigterm_holds_lands_and_reports(sim_factory, tmp_path):
         proc.kill()
         pytest.fail("the flight did not start: " + "".join(lines))
     time.sleep(3.0)  # in the air, on the transfer
-    proc.send_signal(signal.SIGTERM)  # what a service manager or `timeout` sends
+    proc.send_signal(sig)  # SIGTERM: what a service manager or `timeout` sends; SIGHUP: a closed terminal
     stdout, stderr = proc.communicate(timeout=240)
-    assert proc.returncode == 143, stdout[-2000:] + stderr[-2000:]
+    assert proc.returncode == code, stdout[-2000:] + stderr[-2000:]
     assert "Traceback" not in stderr
     s = json.loads((out / "summary.json").read_text())
-    assert s["aborted"] == "cancelled (SIGTERM)" and s["all_landed_disarmed"], s
+    assert s["aborted"] == f"cancelled ({sig.name})" and s["all_landed_disarmed"], s
     assert s["samples"] > 0 and s["max_tracking_error_m"] is None  # what was flown, no placeholder figures
     _assert_all_down(url)
 
