@@ -12,7 +12,7 @@ import numpy as np
 
 from gcs.flight.errors import FlightAborted
 from gcs.errors import GcsError
-from gcs.flight.spread import NEAR_GROUND_M, crossing_floors_z, plan_spread
+from gcs.flight.spread import NEAR_GROUND_M, crossing_floors_z, plan_spread, starts_apart
 from gcs.flight.watch import check_sample, flown_enu
 from gcs.protocol.geo import EnuFrame, GeoPoint, deg_to_e7
 from gcs.protocol.mission_item import MissionItem
@@ -132,8 +132,13 @@ async def _transfer(links, frames, plan, grid_frame, opts, log) -> None:
                               done=high_enough, **watch)
     await _reposition(links, frames, grid_frame, everyone, [x[0].b for x in legs], what="climbing", **watch)
     await _reposition(links, frames, grid_frame, everyone, [x[1].b for x in legs], what="crossing to the starts", **watch)
-    await _reposition(links, frames, grid_frame, everyone, [x[2].b for x in legs], what="going down to the starts",
-                      **watch)
+    if starts_apart(starts, plan.params.safe_distance_cells * plan.grid.cell_m + 2.0):
+        await _reposition(links, frames, grid_frame, everyone, [x[2].b for x in legs], what="going down to the starts",
+                          **watch)
+    else:  # one after another, the lowest first (as the offboard transfer does)
+        for k in sorted(everyone, key=lambda k: legs[k][1].b[2]):
+            await _reposition(links, frames, grid_frame, [k], [legs[k][2].b], what=f"vehicle {links[k].system_id} "
+                              f"going down to its start", **watch)
 
 
 async def fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:

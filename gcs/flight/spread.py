@@ -66,6 +66,12 @@ def paths_apart(ups_enu: np.ndarray, starts_enu: np.ndarray, safe_m: float, samp
                for a in range(len(ways)) for b in range(a + 1, len(ways)))
 
 
+def starts_apart(starts_enu: np.ndarray, safe_m: float) -> bool:
+    """True when every two starts are ``safe_m`` apart horizontally (then the vehicles may go down together)."""
+    flat = np.column_stack([starts_enu[:, :2], np.zeros(len(starts_enu))])
+    return len(starts_enu) < 2 or float(least_separation(flat)) >= safe_m
+
+
 def plan_spread(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndarray, safe_m: float) -> list[list[Leg]]:
     """Each vehicle's legs from ``ups_enu[k]`` (hovering over its home after take-off) to ``starts_enu[k]``.
     When their ways cross or run close (:func:`paths_apart`), vehicle 0 climbs first and highest, to
@@ -87,8 +93,7 @@ def plan_spread(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndar
         over = np.array([starts_enu[k][0], starts_enu[k][1], top[2]])
         legs[k].append(_leg(top, over, climb.end_s, TRANSFER_ACROSS))
     t_down = max(l[-1].end_s for l in legs)
-    flat = np.column_stack([starts_enu[:, :2], np.zeros(n)])  # horizontal distances between the starts
-    apart = n < 2 or float(least_separation(flat)) >= safe_m
+    apart = starts_apart(starts_enu, safe_m)
     for k in sorted(range(n), key=lambda k: heights[k]):  # one after another: the lowest first
         legs[k].append(_leg(legs[k][-1].b, starts_enu[k], t_down, TRANSFER_DOWN if starts_enu[k][2] < legs[k][-1].b[2]
                             else TRANSFER_UP))
