@@ -202,7 +202,7 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
     t0 = time.perf_counter()
     fast = run_case(case)
     fast_s = time.perf_counter() - t0
-    say(f"{case}: faithful engine, 2 followers (whole-map FMMs, as the paper; about a minute)")
+    say(f"{case}: faithful engine, 2 followers (whole-map FMMs, as the paper; Case 2 holding its level: about 4 minutes)")
     faithful = run_case(case, engine=Engine.FAITHFUL)
     worst, at = engines_worst_difference_cells(fast, faithful)
     per_cycle, refusals = {}, []
