@@ -12,9 +12,10 @@ from dataclasses import dataclass
 
 from gcs.protocol.geo import GeoPoint, NedFrame
 from gcs.protocol.mission_item import MissionItem
-from gcs.protocol.px4 import PX4_PARAMS, FlightMode, LandedState, OffboardLossAction, SystemStatus, TypeMask
+from gcs.protocol.px4 import PX4_PARAMS, FlightMode, LandedState, OffboardLossAction, SystemStatus
 from gcs.protocol.px4 import MAVLINK as M
 from sim.mission_navigation import MissionNavigation
+from sim.offboard_control import OffboardControl, OffboardSetpoint
 from sim.kinematics import Battery, KinematicLimits, KinematicState, MotionTarget, step
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
@@ -46,17 +47,7 @@ class VehicleFaults:
     no_climb: bool = False
 
 
-@dataclass
-class OffboardSetpoint:
-    """The latest valid offboard setpoint in the vehicle's NED frame."""
-
-    position_ned_m: tuple[float, float, float] | None
-    velocity_ned_mps: tuple[float, float, float] | None
-    yaw_rad: float | None
-    time_s: float
-
-
-class Autopilot(MissionNavigation):
+class Autopilot(MissionNavigation, OffboardControl):
     """One simulated PX4 vehicle's flight logic and state."""
 
     def __init__(self, system_id: int, home: GeoPoint, now_s: float = 0.0, *, preflight_s: float = 3.0,
@@ -289,37 +280,6 @@ class Autopilot(MissionNavigation):
         self._reposition = (float(n), float(e), float(d))
         self._hold_ned = self._reposition
         return ACCEPTED
-
-    # ----- offboard ------------------------------------------------------------------------
-    def offboard_local(self, type_mask: int, pos, vel, yaw: float, now_s: float) -> bool:
-        """SET_POSITION_TARGET_LOCAL_NED (NED frame); False when the setpoint is refused."""
-        use_pos = not (type_mask & TypeMask.IGNORE_POSITION)
-        use_vel = not (type_mask & TypeMask.IGNORE_VELOCITY)
-        values = (list(pos) if use_pos else []) + (list(vel) if use_vel else [])
-        if not (use_pos or use_vel) or not all(math.isfinite(v) and abs(v) < 1e6 for v in values):
-            return False
-        y = None if (type_mask & TypeMask.IGNORE_YAW) or not math.isfinite(yaw) else float(yaw)
-        self.setpoint = OffboardSetpoint(tuple(map(float, pos)) if use_pos else None,
-                                         tuple(map(float, vel)) if use_vel else None, y, now_s)
-        if self.failsafe and self.user_mode is FlightMode.OFFBOARD and self.armed:
-            self.failsafe = False
-            self._set_mode(FlightMode.OFFBOARD)
-        return True
-
-    def offboard_global(self, frame: int, type_mask: int, lat_e7: int, lon_e7: int, alt_m: float, vel, yaw: float,
-                        now_s: float) -> bool:
-        """SET_POSITION_TARGET_GLOBAL_INT, frames 5 (AMSL) and 6 (above home, PX4's sign quirk kept out)."""
-        if frame not in (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
-            self.say(f"SET_POSITION_TARGET_GLOBAL_INT invalid coordinate frame {frame}", SEVERITY_WARNING)
-            return False
-        if type_mask & TypeMask.IGNORE_POSITION:
-            return self.offboard_local(type_mask, (0.0, 0.0, 0.0), vel, yaw, now_s)
-        lat, lon = lat_e7 / 1e7, lon_e7 / 1e7
-        if not (math.isfinite(alt_m) and abs(lat) <= 90 and abs(lon) <= 180):
-            return False
-        alt_amsl = alt_m if frame == M.MAV_FRAME_GLOBAL_INT else self.home.alt_amsl_m + alt_m
-        ned = self.frame.from_geodetic((lat, lon, alt_amsl))
-        return self.offboard_local(type_mask, tuple(float(v) for v in ned), vel, yaw, now_s)
 
     # ----- the clock -----------------------------------------------------------------------
     def tick(self, now_s: float, dt_s: float) -> None:
