@@ -134,7 +134,7 @@ def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, 
             raise PreflightRefused(f"{who}: its home at {home.alt_amsl_m:.1f} m AMSL is {home.alt_amsl_m - ground:+.1f} m "
                                    f"from the map's ground there ({ground:.1f} m; tolerance {tol:g} m): the terrain "
                                    f"does not match where it stands ({place.how})")
-        _check_over_ground(g, frame, tr.position_enu_m, clearance_m, f"{who}: its trajectory")
+        _check_over_ground(g, tr.position_enu_m, clearance_m, f"{who}: its trajectory")
         ups.append(home_enu + [0.0, 0.0, takeoff_m])
     # the transfers as they will be flown (gcs.flight.spread): their crossings over the map and the ground
     ups_a, starts = np.array(ups), np.array([tr.position_enu_m[0] for tr in plan.trajectories])
@@ -143,12 +143,12 @@ def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, 
     for k, legs in enumerate(spread):
         crossing = legs[1]
         pts = _samples(crossing.a, crossing.b, g.cell_m / 2)
-        _check_over_ground(g, frame, pts, clearance_m, f"vehicle {links[k].system_id} ({plan.vehicle_names[k]}): "
+        _check_over_ground(g, pts, clearance_m, f"vehicle {links[k].system_id} ({plan.vehicle_names[k]}): "
                                                        f"its transfer")
     return max(legs[-1].end_s for legs in spread)
 
 
-def _check_over_ground(g, frame: EnuFrame, pts_enu: np.ndarray, clearance_m: float, what: str) -> None:
+def _check_over_ground(g, pts_enu: np.ndarray, clearance_m: float, what: str) -> None:
     cells = g.enu_to_cell(pts_enu)
     inside = np.all((cells[:, :2] >= 0) & (cells[:, :2] < np.array(g.shape[:2])), axis=1)
     if not inside.all():
