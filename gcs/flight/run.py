@@ -58,7 +58,8 @@ async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: 
         check_vehicle(link, transfer_s + plan.trajectories[0].duration_s, checks)
     if opts.mode is FlyMode.OFFBOARD:
         loss = min(p.offboard_loss_s for p in params)
-        if opts.rate_hz * loss < 5.0:
-            raise PreflightRefused(f"setpoints at {opts.rate_hz:g} Hz are too slow for COM_OF_LOSS_T = {loss:g} s "
-                                   f"(want 5 setpoints within it)")
+        needed = 5.0 * opts.time_scale / loss  # five setpoints within the vehicles' COM_OF_LOSS_T, in wall time
+        if opts.rate_hz < needed:
+            raise PreflightRefused(f"setpoints at {opts.rate_hz:g} Hz are too slow for COM_OF_LOSS_T = {loss:g} s at "
+                                   f"{opts.time_scale:g}x (five within it): use --rate {needed:.0f} or more")
     return plan, place
