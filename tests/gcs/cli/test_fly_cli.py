@@ -34,7 +34,7 @@ def sim_three():
 
 def _fly_args(url, out, *extra):
     return [sys.executable, "-m", "gcs.cli.main", "fly", "--connect", url, "--goal", ",".join(map(str, SHORT_GOAL)),
-            "--speed", str(SPEED), "--rate", "40", "--out", str(out), *extra]
+            "--speed", str(SPEED), "--rate", "60", "--out", str(out), *extra]
 
 
 @pytest.mark.parametrize("mode", ["offboard", "mission"])

@@ -47,7 +47,7 @@ def sim_factory():
 
 def _fly(url, out, *extra):
     return [sys.executable, "-m", "gcs.cli", "fly", "--connect", url, "--goal", ",".join(map(str, SHORT_GOAL)),
-            "--speed", str(SPEED), "--rate", "40", "--out", str(out), *extra]
+            "--speed", str(SPEED), "--rate", "60", "--out", str(out), *extra]
 
 
 def _status(url, sysid):
