@@ -45,7 +45,7 @@ def homes_z_m(links: list[VehicleLink], grid_frame: EnuFrame) -> np.ndarray:
                      for h in (l.telemetry.home for l in links)])
 
 
-async def _arm_all(links: list[VehicleLink], opts: FlightOptions, log: FlightLog) -> None:
+async def _arm_all(links: list[VehicleLink], opts: FlightOptions) -> None:
     """Arm every vehicle (offboard) or start each one's take-off mission (mission: PX4 arms itself, as
     QGroundControl's "start mission" from the ground); FlightAborted naming the first that refused."""
     if opts.mode is FlyMode.MISSION:
@@ -110,7 +110,7 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
         frames = [NedFrame(l.telemetry.local_origin) for l in links]  # each vehicle's own, built once
         log.homes_z_m = homes_z_m(links, grid_frame)
         say(f"arming and taking off to {TAKEOFF_ALT_M:g} m")
-        await _arm_all(links, opts, log)
+        await _arm_all(links, opts)
         await _climbed(links, opts)
         if opts.mode is FlyMode.MISSION:
             await fly_missions(links, frames, plan, grid_frame, opts, log, say)

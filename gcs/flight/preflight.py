@@ -16,7 +16,8 @@ import numpy as np
 from gcs.flight.errors import PreflightRefused
 from gcs.flight.limits import VehicleParams, read_vehicle_params
 from gcs.flight.placement import anchored_origin, ground_amsl_m
-from gcs.flight.spread import crossing_floors_z, plan_spread
+from gcs.flight.spread import (NEAR_GROUND_M, crossing_floors_z, least_separation_above_ground, plan_spread,
+                               spread_trajectories)
 from gcs.protocol.geo import EnuFrame, GeoPoint
 from gcs.protocol.px4 import SystemStatus
 from gcs.vehicles import commands
@@ -145,6 +146,10 @@ def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, 
         pts = _samples(crossing.a, crossing.b, g.cell_m / 2)
         _check_over_ground(g, pts, clearance_m, f"vehicle {links[k].system_id} ({plan.vehicle_names[k]}): "
                                                        f"its transfer")
+    sep = least_separation_above_ground(spread_trajectories(spread), ups_a[:, 2] - takeoff_m)
+    if sep < safe_m - 2.0:  # the spread keeps them apart by construction: this would be our own fault
+        raise PreflightRefused(f"the transfers bring two vehicles within {sep:.1f} m above {NEAR_GROUND_M:g} m "
+                               f"(safe distance {safe_m - 2.0:g} m)")
     return max(legs[-1].end_s for legs in spread)
 
 
