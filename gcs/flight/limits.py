@@ -58,9 +58,14 @@ async def read_vehicle_params(link: VehicleLink) -> VehicleParams:
                          float(dist) if dist is not None and math.isfinite(float(dist)) and dist > 0 else None)
 
 
+#: Share of a vehicle's own limit the trajectories may use: a controller at its limit cannot make up a lag.
+HEADROOM = 0.9
+
+
 def formation_limits(planned: VehicleLimits, vehicles: list[VehicleParams]) -> VehicleLimits:
-    """The tightest of the planner's limits and every vehicle's, field by field."""
+    """The tightest of the planner's limits and :data:`HEADROOM` of every vehicle's, field by field."""
     out = planned
     for v in vehicles:
-        out = replace(out, **{f.name: min(getattr(out, f.name), getattr(v.limits, f.name)) for f in fields(out)})
+        out = replace(out, **{f.name: min(getattr(out, f.name), HEADROOM * getattr(v.limits, f.name))
+                              for f in fields(out)})
     return out
