@@ -5,11 +5,25 @@ Every value carries the time it was last updated (``*_t_s``), so its age can be 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from gcs.protocol.geo import GeoPoint
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import FlightMode, LandedState, is_armed
+
+
+#: Farther than this from its origin, a local position is not a vehicle's (PX4's local frame spans kilometres).
+MAX_LOCAL_M = 1.0e6
+
+
+def _geo_or_none(lat_e7: int, lon_e7: int, alt_mm: int) -> GeoPoint | None:
+    """A geodetic point from MAVLink's integers, None when it is no place on Earth (|lat| > 90, |lon| > 180,
+    or the INT32_MAX PX4 sends for "unknown")."""
+    lat, lon = lat_e7 / 1e7, lon_e7 / 1e7
+    if not (abs(lat) <= 90 and abs(lon) <= 180):
+        return None
+    return GeoPoint(lat, lon, alt_mm / 1000)
 
 
 def is_vehicle_heartbeat(msg) -> bool:
@@ -62,6 +76,7 @@ class VehicleTelemetry:
     statustexts: list[tuple[float, int, str]] = field(default_factory=list)
     mode_changes: list[ModeChange] = field(default_factory=list)
     messages: int = 0
+    rejected: int = 0                      # messages whose values were no place or state a vehicle can have
     _text_chunks: dict[int, dict[int, str]] = field(default_factory=dict, repr=False)
 
     @property
@@ -122,6 +137,9 @@ class VehicleTelemetry:
             self.velocity_ned_mps = (msg.vx / 100, msg.vy / 100, msg.vz / 100)
             self.position_t_s = t_s
         elif kind == "LOCAL_POSITION_NED":
+            if not all(math.isfinite(v) and abs(v) < MAX_LOCAL_M for v in (msg.x, msg.y, msg.z)):
+                self.rejected += 1  # a position no vehicle can have: dropped, counted, never flown against
+                return
             self.local_ned_m = (msg.x, msg.y, msg.z)
             self.local_t_s = t_s
         elif kind == "ATTITUDE":
@@ -139,10 +157,17 @@ class VehicleTelemetry:
             self.battery_voltage_v = msg.voltage_battery / 1000
             self.battery_t_s = t_s
         elif kind == "HOME_POSITION":
-            self.home = GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000)
-            self.home_t_s = t_s
+            home = _geo_or_none(msg.latitude, msg.longitude, msg.altitude)
+            if home is None:
+                self.rejected += 1
+                return
+            self.home, self.home_t_s = home, t_s
         elif kind == "GPS_GLOBAL_ORIGIN":
-            self.ekf_origin = GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000)
+            origin = _geo_or_none(msg.latitude, msg.longitude, msg.altitude)
+            if origin is None:
+                self.rejected += 1
+                return
+            self.ekf_origin = origin
         elif kind == "GPS_RAW_INT":
             self.gps_fix, self.gps_satellites = msg.fix_type, msg.satellites_visible
         elif kind == "STATUSTEXT":

@@ -17,3 +17,20 @@ def test_statustext_chunks_reassemble(text):
         state.update(rx.decode(bytearray(m.pack(tx))), 1.0)
     assert [t for _, _, t in state.statustexts] == [text.rstrip("\x00")]
     assert (len(msgs) == 1) == (len(text) <= 50)
+
+
+def test_positions_no_vehicle_can_have_are_dropped_and_counted():
+    state = VehicleTelemetry(1)
+    tx, rx = M.MAVLink(None, 1, 1), M.MAVLink(None)
+
+    def feed(msg):
+        state.update(rx.decode(bytearray(msg.pack(tx))), 1.0)
+
+    feed(M.MAVLink_local_position_ned_message(0, 1.0, 2.0, -3.0, 0, 0, 0))
+    feed(M.MAVLink_local_position_ned_message(0, float("nan"), 2.0, -3.0, 0, 0, 0))
+    feed(M.MAVLink_local_position_ned_message(0, 1e9, 2.0, -3.0, 0, 0, 0))
+    assert state.local_ned_m == (1.0, 2.0, -3.0) and state.rejected == 2
+    feed(M.MAVLink_home_position_message(473977420, 85455940, 488000, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0))
+    feed(M.MAVLink_home_position_message(2147483647, 2147483647, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0))  # "unknown"
+    feed(M.MAVLink_gps_global_origin_message(950000000, 85455940, 0))
+    assert state.home.lat_deg == 47.397742 and state.ekf_origin is None and state.rejected == 4
