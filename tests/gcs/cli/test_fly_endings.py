@@ -50,6 +50,13 @@ def _fly(url, out, *extra):
             "--speed", str(SPEED), "--rate", "60", "--out", str(out), *extra]
 
 
+def _aborted_flight(url, out, *extra, timeout=240):
+    """Run ``fm2gcs fly`` to its end, expect exit 1 (aborted), return (run, summary.json)."""
+    run = subprocess.run(_fly(url, out, *extra), capture_output=True, text=True, timeout=timeout)
+    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
+    return run, json.loads((out / "summary.json").read_text())
+
+
 def _status(url, sysid):
     st = subprocess.run([sys.executable, "-m", "gcs.cli", "status", url, "--sysid", str(sysid), "--duration", "1.0"],
                         capture_output=True, text=True, timeout=60)
@@ -89,10 +96,7 @@ def test_a_signal_holds_lands_and_reports(sim_factory, tmp_path, sig, code):
 
 def test_a_refused_arm_disarms_the_others(sim_factory, tmp_path):
     url = sim_factory("1:vehicle:deny_arm=1")
-    out = tmp_path / "deny"
-    run = subprocess.run(_fly(url, out), capture_output=True, text=True, timeout=240)
-    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
-    s = json.loads((out / "summary.json").read_text())
+    _, s = _aborted_flight(url, tmp_path / "deny")
     assert "vehicle 2 did not arm" in s["aborted"] and "TEMPORARILY_REJECTED" in s["aborted"], s["aborted"]
     assert s["all_landed_disarmed"] and s["end_states"] == ["landed and disarmed"] * 3
     _assert_all_down(url)
@@ -101,9 +105,7 @@ def test_a_refused_arm_disarms_the_others(sim_factory, tmp_path):
 def test_a_take_off_that_does_not_climb_ends_the_flight(sim_factory, tmp_path):
     url = sim_factory("2:vehicle:no_climb=1")
     out = tmp_path / "noclimb"
-    run = subprocess.run(_fly(url, out, "--mode", "mission"), capture_output=True, text=True, timeout=240)
-    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
-    s = json.loads((out / "summary.json").read_text())
+    _, s = _aborted_flight(url, out, "--mode", "mission")
     assert "vehicle 3 did not climb" in s["aborted"] and "Landing detected" in s["aborted"], s["aborted"]
     assert s["all_landed_disarmed"], s["end_states"]
     assert s["max_tracking_error_m"] is None and "not measured" in (out / "summary.txt").read_text()
@@ -112,10 +114,7 @@ def test_a_take_off_that_does_not_climb_ends_the_flight(sim_factory, tmp_path):
 
 def test_a_link_lost_on_the_transfer_leaves_that_vehicle_to_its_failsafe(sim_factory, tmp_path):
     url = sim_factory("2:gcs:cut_after_arming_s=25")
-    out = tmp_path / "cut"
-    run = subprocess.run(_fly(url, out), capture_output=True, text=True, timeout=300)
-    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
-    s = json.loads((out / "summary.json").read_text())
+    run, s = _aborted_flight(url, tmp_path / "cut", timeout=300)
     assert s["aborted"] == "link to vehicle 3 lost", s["aborted"]
     assert s["end_states"][:2] == ["landed and disarmed"] * 2
     assert s["end_states"][2].startswith("link lost: left to its own failsafe"), s["end_states"]
