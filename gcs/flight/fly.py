@@ -52,16 +52,19 @@ async def _arm_all(links: list[VehicleLink], opts: FlightOptions) -> None:
         results = await asyncio.gather(*(takeoff_by_mission(l, TAKEOFF_ALT_M) for l in links), return_exceptions=True)
     else:
         results = await asyncio.gather(*(commands.arm(l) for l in links), return_exceptions=True)
+    _abort_on_first(links, results, "did not arm")
+    if opts.mode is FlyMode.OFFBOARD:
+        results = await asyncio.gather(*(commands.takeoff(l, TAKEOFF_ALT_M) for l in links), return_exceptions=True)
+        _abort_on_first(links, results, "did not take off")
+
+
+def _abort_on_first(links: list[VehicleLink], results: list, what: str) -> None:
+    """FlightAborted naming the first vehicle whose answer was a refusal or silence; a bug of ours propagates."""
     for l, r in zip(links, results):
         if isinstance(r, BaseException):
             if not isinstance(r, GcsError):
                 raise r
-            raise FlightAborted(f"vehicle {l.system_id} did not arm: {r}")
-    if opts.mode is FlyMode.OFFBOARD:
-        results = await asyncio.gather(*(commands.takeoff(l, TAKEOFF_ALT_M) for l in links), return_exceptions=True)
-        for l, r in zip(links, results):
-            if isinstance(r, BaseException):
-                raise r if not isinstance(r, GcsError) else FlightAborted(f"vehicle {l.system_id}: take-off: {r}")
+            raise FlightAborted(f"vehicle {l.system_id} {what}: {r}")
 
 
 async def _climbed(links: list[VehicleLink], opts: FlightOptions) -> None:
@@ -70,16 +73,13 @@ async def _climbed(links: list[VehicleLink], opts: FlightOptions) -> None:
     budget = TAKEOFF_ALT_M / 1.0 / opts.time_scale + 20.0  # PX4's MPC_TKO_SPEED is 1.5 m/s
     end = time.monotonic() + budget
     airborne: set[int] = set()
-    armed: set[int] = set()  # the heartbeat shows arming a little after the ack
     while True:
         for l in links:
             t = l.telemetry
-            if t.armed:
-                armed.add(l.system_id)
             if t.landed_state in (LandedState.TAKEOFF, LandedState.IN_AIR):
                 airborne.add(l.system_id)
             came_down = l.system_id in airborne and t.landed_state is LandedState.ON_GROUND
-            if (l.system_id in armed and not t.armed) or came_down:
+            if not t.armed or came_down:
                 texts = "; ".join(x for _, _, x in t.statustexts[-3:])
                 raise FlightAborted(f"vehicle {l.system_id} did not climb: it is "
                                     f"{'disarmed' if not t.armed else 'back on the ground'} ({texts})")

@@ -12,7 +12,8 @@ import numpy as np
 
 from gcs.flight.errors import FlightAborted
 from gcs.errors import GcsError
-from gcs.flight.spread import NEAR_GROUND_M, crossing_floors_z, plan_spread, starts_apart
+from gcs.flight.offboard_flight import transfers_from_here
+from gcs.flight.spread import NEAR_GROUND_M, SAFE_MARGIN_M, starts_apart
 from gcs.flight.watch import check_sample, flown_enu
 from gcs.protocol.geo import EnuFrame, GeoPoint, deg_to_e7
 from gcs.protocol.mission_item import MissionItem
@@ -67,6 +68,7 @@ async def takeoff_by_mission(link: VehicleLink, alt_rel_m: float) -> None:
                        deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg), float(alt_rel_m))
     await mission.upload_verified(link, [item])
     await commands.start_mission(link)
+    await link.wait_until(lambda t: t.armed, commands.MODE_CONFIRM_S, "armed by mission start")
 
 
 async def _watch_until(links, frames, grid_frame, opts, log, done, budget_s: float, what: str, planned=None,
@@ -115,9 +117,8 @@ async def _transfer(links, frames, plan, grid_frame, opts, log) -> None:
     """The spread transfer (:mod:`gcs.flight.spread`) flown with DO_REPOSITION: climbs one after another
     (each next one once the last is high enough above it), crossings at staggered heights, then down."""
     ups = flown_enu(links, frames, grid_frame)
-    starts = np.array([tr.position_enu_m[0] for tr in plan.trajectories])
-    floors = crossing_floors_z(plan.grid, ups, starts, plan.params.min_clearance_cells * plan.grid.cell_m)
-    legs = plan_spread(ups, starts, floors, plan.params.safe_distance_cells * plan.grid.cell_m + 2.0)
+    legs = transfers_from_here(links, frames, plan, grid_frame)
+    starts = np.array([x[-1].b for x in legs])
     watch = dict(opts=opts, log=log)
     everyone = list(range(len(links)))
     if any(x[0].t0_s > 0 for x in legs):  # staggered: one climb after another
@@ -132,7 +133,7 @@ async def _transfer(links, frames, plan, grid_frame, opts, log) -> None:
                               done=high_enough, **watch)
     await _reposition(links, frames, grid_frame, everyone, [x[0].b for x in legs], what="climbing", **watch)
     await _reposition(links, frames, grid_frame, everyone, [x[1].b for x in legs], what="crossing to the starts", **watch)
-    if starts_apart(starts, plan.params.safe_distance_cells * plan.grid.cell_m + 2.0):
+    if starts_apart(starts, plan.params.safe_distance_cells * plan.grid.cell_m + SAFE_MARGIN_M):
         await _reposition(links, frames, grid_frame, everyone, [x[2].b for x in legs], what="going down to the starts",
                           **watch)
     else:  # one after another, the lowest first (as the offboard transfer does)

@@ -11,25 +11,23 @@ import numpy as np
 
 from gcs.flight.errors import FlightAborted
 from gcs.flight.frames import trajectory_to_vehicle_ned
-from gcs.flight.spread import crossing_floors_z, plan_spread, spread_trajectories
+from gcs.flight.spread import plan_transfers, spread_trajectories
 from gcs.flight.transfer import chain_trajectories
 from gcs.flight.watch import check_sample, flown_enu
 from gcs.protocol.geo import ned_to_enu
 from gcs.vehicles.offboard import Follow, OffboardStreamer, start_offboard
 
-def transfers_enu(links, frames, plan, grid_frame, safe_m: float):
+def transfers_from_here(links, frames, plan, grid_frame):
     """Each vehicle's spread transfer (grid ENU, one clock) from where it hovers now to its start."""
     ups = flown_enu(links, frames, grid_frame)
     if ups is None:
         raise FlightAborted("a vehicle reports no local position")
-    starts = np.array([tr.position_enu_m[0] for tr in plan.trajectories])
-    clearance_m = plan.params.min_clearance_cells * plan.grid.cell_m
-    return plan_spread(ups, starts, crossing_floors_z(plan.grid, ups, starts, clearance_m), safe_m + 2.0)
+    return plan_transfers(plan, ups)
 
 
 async def fly_offboard(links, frames, plan, grid_frame, opts, log, say) -> None:
     """Stream every vehicle's transfer then its part of the formation, in step; watch every sample."""
-    legs = transfers_enu(links, frames, plan, grid_frame, plan.params.safe_distance_cells * plan.grid.cell_m)
+    legs = transfers_from_here(links, frames, plan, grid_frame)
     transfers = spread_trajectories(legs)
     how = "one after another to staggered heights" if any(l[0].t0_s > 0 for l in legs) else "all together"
     full = [chain_trajectories(trajectory_to_vehicle_ned(a, grid_frame, f), trajectory_to_vehicle_ned(b, grid_frame, f))

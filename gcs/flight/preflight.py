@@ -16,7 +16,7 @@ import numpy as np
 from gcs.flight.errors import PreflightRefused
 from gcs.flight.limits import VehicleParams, read_vehicle_params
 from gcs.flight.placement import anchored_origin, ground_amsl_m
-from gcs.flight.spread import (NEAR_GROUND_M, crossing_floors_z, least_separation_above_ground, plan_spread,
+from gcs.flight.spread import (NEAR_GROUND_M, least_separation_above_ground, plan_transfers, segment_points,
                                spread_trajectories)
 from gcs.protocol.geo import EnuFrame, GeoPoint
 from gcs.protocol.px4 import SystemStatus
@@ -105,12 +105,7 @@ async def vehicles_ready(links: list[VehicleLink], opts: PreflightOptions) -> li
     return list(await asyncio.gather(*(read_vehicle_params(l) for l in links)))
 
 
-def _samples(a: np.ndarray, b: np.ndarray, step_m: float) -> np.ndarray:
-    n = max(2, int(np.ceil(np.linalg.norm(b - a) / step_m)) + 1)
-    return a[None, :] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None, :]
-
-
-def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, takeoff_m: float, safe_m: float,
+def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, takeoff_m: float,
                opts: PreflightOptions) -> float:
     """Every home on the map and on its ground, within reach of its start; every crossing of the
     transfers and every trajectory sample inside the map and at least the planner's clearance above
@@ -138,18 +133,18 @@ def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, 
         _check_over_ground(g, tr.position_enu_m, clearance_m, f"{who}: its trajectory")
         ups.append(home_enu + [0.0, 0.0, takeoff_m])
     # the transfers as they will be flown (gcs.flight.spread): their crossings over the map and the ground
-    ups_a, starts = np.array(ups), np.array([tr.position_enu_m[0] for tr in plan.trajectories])
-    floors = crossing_floors_z(g, ups_a, starts, plan.params.min_clearance_cells * g.cell_m)
-    spread = plan_spread(ups_a, starts, floors, safe_m)
+    ups_a = np.array(ups)
+    spread = plan_transfers(plan, ups_a)
     for k, legs in enumerate(spread):
         crossing = legs[1]
-        pts = _samples(crossing.a, crossing.b, g.cell_m / 2)
+        pts = segment_points(crossing.a, crossing.b, g.cell_m / 2)
         _check_over_ground(g, pts, clearance_m, f"vehicle {links[k].system_id} ({plan.vehicle_names[k]}): "
                                                        f"its transfer")
     sep = least_separation_above_ground(spread_trajectories(spread), ups_a[:, 2] - takeoff_m)
-    if sep < safe_m - 2.0:  # the spread keeps them apart by construction: this would be our own fault
+    safe_m = plan.params.safe_distance_cells * g.cell_m
+    if sep < safe_m:  # the spread keeps them apart by construction: this would be our own fault
         raise PreflightRefused(f"the transfers bring two vehicles within {sep:.1f} m above {NEAR_GROUND_M:g} m "
-                               f"(safe distance {safe_m - 2.0:g} m)")
+                               f"(safe distance {safe_m:g} m)")
     return max(legs[-1].end_s for legs in spread)
 
 

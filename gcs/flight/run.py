@@ -52,8 +52,7 @@ async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: 
         if slowdown > 1.0 + 1e-6:
             logger.info("the vehicles' limits (%s) slow the formation %.2fx", limits, slowdown)
         plan = replace(plan, trajectories=trajectories, slowdown=plan.slowdown * slowdown)
-    transfer_s = check_plan(plan, links, place, TAKEOFF_ALT_M, plan.params.safe_distance_cells * plan.grid.cell_m + 2.0,
-                            checks)
+    transfer_s = check_plan(plan, links, place, TAKEOFF_ALT_M, checks)
     for link in links:
         check_vehicle(link, transfer_s + plan.trajectories[0].duration_s, checks)
     if opts.mode is FlyMode.OFFBOARD:

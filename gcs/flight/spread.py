@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.flight.transfer import TRANSFER_ACROSS, TRANSFER_DOWN, TRANSFER_UP, trapezoid_min_s, trapezoid_profile
+from planner.formation import FormationPlan
 from planner.grid import Grid
 from planner.metrics import least_separation
 from planner.trajectory import Trajectory
@@ -132,16 +133,35 @@ def _accel(leg: Leg) -> float:
     return (TRANSFER_UP if d[2] > 0 else TRANSFER_DOWN)[1]
 
 
+def segment_points(a: np.ndarray, b: np.ndarray, step_m: float) -> np.ndarray:
+    """Points ``(m, 3)`` from ``a`` to ``b`` (both included) at most ``step_m`` apart."""
+    n = max(2, int(np.ceil(np.linalg.norm(b - a) / step_m)) + 1)
+    return a[None, :] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None, :]
+
+
 def crossing_floors_z(grid: Grid, ups_enu: np.ndarray, starts_enu: np.ndarray, clearance_m: float) -> np.ndarray:
     """``(n,)`` the least height (grid ENU z) at which each vehicle may cross from above its home to above
     its start: not below either end, and ``clearance_m`` over the ground all along its way."""
     out = np.maximum(starts_enu[:, 2], ups_enu[:, 2]).astype(float)
     for k, (a, b) in enumerate(zip(ups_enu, starts_enu)):
-        n = max(2, int(np.ceil(np.linalg.norm((b - a)[:2]) / (grid.cell_m / 2))) + 1)
-        pts = a[None, :] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None, :]
+        flat_b = np.array([b[0], b[1], a[2]])  # sampled by horizontal distance
+        pts = segment_points(a, flat_b, grid.cell_m / 2)
         cells = np.clip(grid.enu_to_cell(pts), 0, np.array(grid.shape) - 1)
         out[k] = max(out[k], float(grid.ground_top_m(cells).max()) + clearance_m)
     return out
+
+
+#: Metres added to the plan's safe distance between staggered heights (the watch's bound stays the plan's).
+SAFE_MARGIN_M = 2.0
+
+
+def plan_transfers(plan: FormationPlan, ups_enu: np.ndarray) -> list[list[Leg]]:
+    """The spread transfers of ``plan``'s vehicles from ``ups_enu (n, 3)`` (hovering after take-off) to
+    their trajectories' starts, crossing with the plan's clearance, staggered by its safe distance."""
+    g, p = plan.grid, plan.params
+    starts = np.array([tr.position_enu_m[0] for tr in plan.trajectories])
+    floors = crossing_floors_z(g, ups_enu, starts, p.min_clearance_cells * g.cell_m)
+    return plan_spread(ups_enu, starts, floors, p.safe_distance_cells * g.cell_m + SAFE_MARGIN_M)
 
 
 def least_separation_above_ground(trajs: list[Trajectory], homes_z_m: np.ndarray) -> float:

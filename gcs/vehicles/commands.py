@@ -81,14 +81,20 @@ async def send_command(link: VehicleLink, command: int, params=(), *, position: 
     raise LinkTimeout(f"vehicle {link.system_id}: no answer to {name} after {retries + 1} tries of {timeout_s:g} s")
 
 
-async def arm(link: VehicleLink, force: bool = False) -> None:
-    """Arm (``force`` skips the pre-arm checks: PX4's magic 21196)."""
-    await send_command(link, M.MAV_CMD_COMPONENT_ARM_DISARM, (1, 21196 if force else 0))
+async def _arm_disarm(link: VehicleLink, armed: bool, force: bool, timeout_s: float) -> None:
+    await send_command(link, M.MAV_CMD_COMPONENT_ARM_DISARM, (1 if armed else 0, 21196 if force else 0))
+    # done when a heartbeat says so (PX4 acks first), so the telemetry agrees with the vehicle
+    await link.wait_until(lambda t: t.armed is armed, timeout_s, "armed" if armed else "disarmed")
 
 
-async def disarm(link: VehicleLink, force: bool = False) -> None:
-    """Disarm (PX4 refuses in the air unless forced)."""
-    await send_command(link, M.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196 if force else 0))
+async def arm(link: VehicleLink, force: bool = False, timeout_s: float = MODE_CONFIRM_S) -> None:
+    """Arm, done when a heartbeat shows it armed (``force`` skips the pre-arm checks: PX4's magic 21196)."""
+    await _arm_disarm(link, True, force, timeout_s)
+
+
+async def disarm(link: VehicleLink, force: bool = False, timeout_s: float = MODE_CONFIRM_S) -> None:
+    """Disarm, done when a heartbeat shows it disarmed (PX4 refuses in the air unless forced)."""
+    await _arm_disarm(link, False, force, timeout_s)
 
 
 async def takeoff(link: VehicleLink, alt_rel_m: float | None = None) -> None:
