@@ -80,6 +80,7 @@ class Autopilot(MissionNavigation, OffboardControl):
         self.mission_id = 0
         self.mission_seq = 0
         self.mission_finished = False
+        self.mission_valid = False  # PX4's feasibility check on the stored mission passed
         self.mission_speed_mps: float | None = None  # set by DO_CHANGE_SPEED items; None: MPC_XY_CRUISE
         self.reached: list[int] = []  # MISSION_ITEM_REACHED to send
         self.setpoint: OffboardSetpoint | None = None
@@ -194,7 +195,7 @@ class Autopilot(MissionNavigation, OffboardControl):
         if command == M.MAV_CMD_DO_REPOSITION:
             return [self._cmd_reposition(p, frame)]
         if command == M.MAV_CMD_MISSION_START:
-            if not self.missions[M.MAV_MISSION_TYPE_MISSION]:
+            if not self.mission_valid:
                 self.say("Mission start denied! No valid mission", SEVERITY_CRITICAL)
                 return [DENIED]
             if not self.armed:
@@ -255,7 +256,7 @@ class Autopilot(MissionNavigation, OffboardControl):
         if mode is FlightMode.OFFBOARD and self.armed and not self._stream_recent(now_s):
             self.say("Switching to Offboard is currently not available", SEVERITY_CRITICAL)
             return TEMPORARILY_REJECTED
-        if mode is FlightMode.MISSION and not self.missions[M.MAV_MISSION_TYPE_MISSION]:
+        if mode is FlightMode.MISSION and not self.mission_valid:
             self.say("Switching to Mission is currently not available", SEVERITY_CRITICAL)
             return TEMPORARILY_REJECTED
         if mode in (FlightMode.LAND, FlightMode.RETURN) and not self.armed:

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import math
 
-from gcs.protocol.mission_item import MissionItem
+from gcs.protocol.geo import ground_distance_m
+from gcs.protocol.mission_item import MissionItem, first_position
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import FlightMode
 from sim.kinematics import MotionTarget
@@ -14,6 +15,33 @@ from sim.kinematics import MotionTarget
 
 class MissionNavigation:
     """The mission part of :class:`sim.autopilot.Autopilot` (which supplies the state it reads)."""
+
+    def store_mission(self, mission_type: int, items: list[MissionItem]) -> None:
+        """Keep an uploaded mission, fence or rally list; a new mission starts at its first item once
+        PX4's feasibility check passes."""
+        self.missions[mission_type] = list(items)
+        if mission_type == M.MAV_MISSION_TYPE_MISSION:
+            self.mission_id = (self.mission_id + 1) & 0xFFFFFFFF
+            self.mission_seq, self.mission_finished = 0, False
+            self.mission_valid = self.mission_feasible(items)
+
+    def mission_feasible(self, items: list[MissionItem]) -> bool:
+        """PX4's feasibility check on a new mission (navigator FeasibilityChecker): not empty, and with
+        MIS_DIST_1WP > 0 the first item with a position lies within it of where the vehicle is (PX4
+        reads x, y = 0, 0 as latitude and longitude 0 here). A failed check says why and leaves the
+        mission stored but not startable."""
+        if not items:
+            return False
+        limit = self.param("MIS_DIST_1WP")
+        first = first_position(items)
+        if limit <= 0 or first is None:
+            return True
+        lat, lon, _ = self.frame.to_geodetic(self.position_ned)
+        dist = ground_distance_m(lat, lon, first.x / 1e7, first.y / 1e7)
+        if dist < limit:
+            return True
+        self.say(f"First waypoint too far away: {int(dist)}m, {int(limit)} max", M.MAV_SEVERITY_CRITICAL)
+        return False
 
     def _item_ned(self, it: MissionItem) -> tuple[float, float, float]:
         if it.x == 0 and it.y == 0:
@@ -73,3 +101,4 @@ class MissionNavigation:
             self._set_mode(FlightMode.HOLD)
         else:
             self.mission_seq += 1
+

@@ -104,10 +104,7 @@ class MissionServer:
             self._request_item(link, tr, now)
 
     def _commit(self, mission_type: int, items: list) -> None:
-        self.vehicle.ap.missions[mission_type] = list(items)
-        if mission_type == M.MAV_MISSION_TYPE_MISSION:
-            self.vehicle.ap.mission_id = (self.vehicle.ap.mission_id + 1) & 0xFFFFFFFF
-            self.vehicle.ap.mission_seq, self.vehicle.ap.mission_finished = 0, False
+        self.vehicle.ap.store_mission(mission_type, items)
 
     def on_mission_request_list(self, link, msg, now) -> None:
         if self._busy(link):

@@ -49,6 +49,7 @@ def upload_plan(path: Path, url: str, sysid: int | None = None,
 
     async def job(sock, link) -> list[str]:
         lines = []
+        await mission.check_first_waypoint(link, plan.mission)  # before anything is sent
         for kind, items in ((MissionType.MISSION, plan.mission), (MissionType.FENCE, plan.fence),
                             (MissionType.RALLY, plan.rally)):
             await mission.upload_verified(link, items, kind)

@@ -20,20 +20,19 @@ LIMIT_PARAMS = {
     "MPC_ACC_UP_MAX": "max_accel_up_mps2",
     "MPC_ACC_DOWN_MAX": "max_accel_down_mps2",
 }
-#: Read too: the offboard loss time, the waypoint acceptance radius, the first-waypoint distance check.
-OTHER_PARAMS = ("COM_OF_LOSS_T", "NAV_ACC_RAD", "MIS_DIST_1WP")
+#: Read too: the offboard loss time. NAV_ACC_RAD is the vehicle's own (our waypoints carry an acceptance
+#: radius of 0, which PX4 reads as "use NAV_ACC_RAD"); MIS_DIST_1WP is read before every mission upload
+#: (:func:`gcs.vehicles.mission.check_first_waypoint`).
+OTHER_PARAMS = ("COM_OF_LOSS_T",)
 
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """What one vehicle says of itself: its limits, COM_OF_LOSS_T, NAV_ACC_RAD, MIS_DIST_1WP (None where
-    the vehicle has no such parameter, or <= 0: the check is off)."""
+    """What one vehicle says of itself: its limits and its offboard loss time (COM_OF_LOSS_T)."""
 
     system_id: int
     limits: VehicleLimits
     offboard_loss_s: float
-    acceptance_radius_m: float
-    first_waypoint_max_m: float | None
 
 
 def _checked(system_id: int, name: str, value) -> float:
@@ -47,15 +46,12 @@ async def read_vehicle_params(link: VehicleLink) -> VehicleParams:
     """Read a vehicle's limits; PreflightRefused naming the vehicle and the parameter when one is missing
     (not a PX4 multicopter) or not a positive number."""
     values = await read_params(link, [*LIMIT_PARAMS, *OTHER_PARAMS])
-    missing = [n for n in (*LIMIT_PARAMS, "COM_OF_LOSS_T", "NAV_ACC_RAD") if n not in values]
+    missing = [n for n in (*LIMIT_PARAMS, *OTHER_PARAMS) if n not in values]
     if missing:
         raise PreflightRefused(f"vehicle {link.system_id}: no answer for parameter(s) {', '.join(missing)} "
                                f"(a PX4 multicopter has them)")
     limits = VehicleLimits(**{field: _checked(link.system_id, name, values[name]) for name, field in LIMIT_PARAMS.items()})
-    dist = values.get("MIS_DIST_1WP")
-    return VehicleParams(link.system_id, limits, _checked(link.system_id, "COM_OF_LOSS_T", values["COM_OF_LOSS_T"]),
-                         _checked(link.system_id, "NAV_ACC_RAD", values["NAV_ACC_RAD"]),
-                         float(dist) if dist is not None and math.isfinite(float(dist)) and dist > 0 else None)
+    return VehicleParams(link.system_id, limits, _checked(link.system_id, "COM_OF_LOSS_T", values["COM_OF_LOSS_T"]))
 
 
 #: Share of a vehicle's own limit the trajectories may use: a controller at its limit cannot make up a lag.

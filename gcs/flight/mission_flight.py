@@ -44,10 +44,10 @@ def leg_speeds_mps(traj: Trajectory, max_points: int = 60, least_mps: float = 0.
 
 
 def formation_mission(traj: Trajectory, grid_frame: EnuFrame, max_points: int = 60) -> list:
-    """A vehicle's part of the formation as a PX4 mission: its waypoints, each leg at the speed that
-    keeps the plan's timing, then land at the goal."""
+    """A vehicle's part of the formation as a PX4 mission: its waypoints (each reached within the
+    vehicle's own NAV_ACC_RAD), each leg at the speed that keeps the plan's timing, then land at the goal."""
     return mission.waypoint_mission(geodetic_waypoints(traj, grid_frame, max_points), land=True,
-                                    acceptance_radius_m=5.0, leg_speeds_mps=leg_speeds_mps(traj, max_points))
+                                    acceptance_radius_m=0.0, leg_speeds_mps=leg_speeds_mps(traj, max_points))
 
 
 def nearest_on_path(points_enu: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -149,7 +149,12 @@ async def fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
     await _transfer(links, frames, plan, grid_frame, opts, log)
     # uploaded at the start: PX4's feasibility check measures the first waypoint from where the vehicle is
     for l, tr in zip(links, plan.trajectories):
-        await mission.upload_verified(l, formation_mission(tr, grid_frame))
+        items = formation_mission(tr, grid_frame)
+        try:
+            await mission.check_first_waypoint(l, items)
+        except GcsError as e:
+            raise FlightAborted(str(e)) from None
+        await mission.upload_verified(l, items)
     say("every vehicle at its start, missions uploaded and verified; starting the missions together")
     await asyncio.gather(*(commands.set_mode(l, FlightMode.MISSION) for l in links))
     paths = [tr.position_enu_m for tr in plan.trajectories]

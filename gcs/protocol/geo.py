@@ -18,6 +18,7 @@ All functions take and return numpy arrays with the last axis the coordinate, ve
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,3 +114,10 @@ def enu_velocity_to_ned(v_enu) -> np.ndarray:
     """A velocity ``(..., 3)`` ENU -> NED (over a few km the frames' axes agree to < 0.1 degree)."""
     v = np.asarray(v_enu, dtype=float)
     return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
+
+
+def ground_distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    """Great-circle distance on PX4's sphere (PX4's get_distance_to_next_waypoint), in metres."""
+    p1, p2 = math.radians(lat1), math.radians(lat2)
+    a = math.sin((p2 - p1) / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(math.radians(lon2 - lon1) / 2) ** 2
+    return 2.0 * PX4_EARTH_RADIUS_M * math.atan2(math.sqrt(a), math.sqrt(max(0.0, 1.0 - a)))

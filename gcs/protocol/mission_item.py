@@ -80,6 +80,17 @@ class MissionItem:
                 and all(_same_f32(a, b) for a, b in zip(self.params, other.params)))
 
 
+#: Commands whose item carries a position (PX4's MissionBlock::item_contains_position).
+POSITION_COMMANDS = frozenset((M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TIME,
+                               M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LOITER_TO_ALT,
+                               M.MAV_CMD_NAV_VTOL_TAKEOFF, M.MAV_CMD_NAV_VTOL_LAND))
+
+
+def first_position(items) -> "MissionItem | None":
+    """The first item that carries a position (PX4's first waypoint), or None."""
+    return next((it for it in items if it.command in POSITION_COMMANDS), None)
+
+
 def item_from_message(msg) -> MissionItem:
     """A MissionItem from a MISSION_ITEM_INT, or from a legacy MISSION_ITEM (degrees as floats)."""
     if msg.get_type() == "MISSION_ITEM":

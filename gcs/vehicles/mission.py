@@ -12,9 +12,10 @@ from collections.abc import Sequence
 from enum import IntEnum
 
 from gcs.vehicles.errors import LinkTimeout, MissionError, mission_result_name
-from gcs.protocol.geo import GeoPoint, deg_to_e7
-from gcs.protocol.mission_item import MissionItem, item_from_message, item_message
+from gcs.protocol.geo import GeoPoint, deg_to_e7, ground_distance_m
+from gcs.protocol.mission_item import MissionItem, first_position, item_from_message, item_message
 from gcs.vehicles.link import VehicleLink
+from gcs.vehicles.params import read_param
 from gcs.protocol.px4 import MAVLINK as M
 
 #: The protocol's default time-out for one step, and how often a step is retried.
@@ -159,6 +160,22 @@ async def clear(link: VehicleLink, mission_type: MissionType = MissionType.MISSI
         "MISSION_ACK", _is(mission_type), timeout_s, retries, f"answer to the {kind} clear")
     if ack.type != M.MAV_MISSION_ACCEPTED:
         raise MissionError(f"vehicle {link.system_id}: {kind} clear refused: {mission_result_name(ack.type)}", ack.type)
+
+
+async def check_first_waypoint(link: VehicleLink, items: Sequence[MissionItem], timeout_s: float = 5.0) -> None:
+    """What PX4's feasibility check will say of ``items``, before they are sent: with the vehicle's
+    MIS_DIST_1WP > 0, the first item with a position must lie within it of where the vehicle is, or
+    PX4 stores the mission and refuses to start it. MissionError naming the vehicle and the distance."""
+    first = first_position(items)
+    limit = await read_param(link, "MIS_DIST_1WP")
+    if first is None or limit is None or not limit > 0:
+        return
+    await link.wait_until(lambda t: t.position is not None, timeout_s, "a position")
+    here = link.telemetry.position
+    dist = ground_distance_m(here.lat_deg, here.lon_deg, first.x / 1e7, first.y / 1e7)
+    if dist >= limit:
+        raise MissionError(f"vehicle {link.system_id}: the first waypoint is {dist:.0f} m from the vehicle, beyond "
+                           f"its MIS_DIST_1WP of {limit:g} m: PX4 would store the mission and refuse to start it")
 
 
 async def upload_verified(link: VehicleLink, items: Sequence[MissionItem],

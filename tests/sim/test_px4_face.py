@@ -137,3 +137,38 @@ async def test_legacy_mission_item_switches_to_mission_request(airborne):
     assert [i.command for i in items] == [M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LAND]
     # MISSION_ITEM carries degrees in a float32: one ulp at 47 deg is 3.8e-6 deg (38 units of 1e-7)
     assert abs(items[1].x - round((home.lat_deg + 1e-4) * 1e7)) <= 38
+
+
+async def _upload(c, items):
+    c.mav.mission_count_send(1, 1, len(items), M.MAV_MISSION_TYPE_MISSION)
+    for seq in range(len(items)):
+        req = await c.wait("MISSION_REQUEST_INT", lambda m, s=seq: m.seq == s)
+        assert req is not None
+        c.mav.send(items[seq])
+    return await c.wait("MISSION_ACK")
+
+
+async def test_a_first_waypoint_beyond_mis_dist_1wp_is_stored_but_never_started(flying):
+    sim, c = flying
+    c.mav.param_set_send(1, 1, b"MIS_DIST_1WP", 300.0, M.MAV_PARAM_TYPE_REAL32)
+    assert await c.wait("PARAM_VALUE", lambda m: m.param_id == "MIS_DIST_1WP") is not None
+    home = sim.vehicles[0].ap.home
+
+    def waypoint(north_m):
+        lat = home.lat_deg + north_m / 111_200
+        return M.MAVLink_mission_item_int_message(1, 1, 0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT,
+                                                  0, 1, 0, 0, 0, math.nan, int(lat * 1e7), int(home.lon_deg * 1e7), 10)
+
+    ack = await _upload(c, [waypoint(500.0)])
+    assert ack.type == M.MAV_MISSION_ACCEPTED  # PX4 stores it, then its feasibility check says no
+    text = await c.wait("STATUSTEXT", lambda m: m.text.startswith("First waypoint too far away"), timeout=3)
+    assert text is not None and text.text.endswith("m, 300 max") and text.severity == M.MAV_SEVERITY_CRITICAL
+    c.cmd(M.MAV_CMD_MISSION_START, 0, 0)
+    ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_MISSION_START)
+    assert ack.result == M.MAV_RESULT_DENIED and not sim.vehicles[0].ap.armed
+    await c.collect(None, 0.3)  # what queued up (repeated requests and acks of the first upload)
+    ack = await _upload(c, [waypoint(100.0)])  # within the limit: startable
+    assert ack.type == M.MAV_MISSION_ACCEPTED
+    c.cmd(M.MAV_CMD_MISSION_START, 0, 0)
+    ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_MISSION_START)
+    assert ack.result == M.MAV_RESULT_ACCEPTED

@@ -158,3 +158,34 @@ def _cliff(tmp_path):
     path = tmp_path / "cliff.npy"
     np.save(path, h)
     return path
+
+
+_BUGGY_WATCH = """
+import sys
+import gcs.flight.offboard_flight as flight
+calls = [0]
+real = flight.check_sample
+def check_sample(*a, **kw):  # a bug of ours, in the middle of the transfer
+    calls[0] += 1
+    if calls[0] == 150:
+        raise ZeroDivisionError("injected bug in the watch")
+    return real(*a, **kw)
+flight.check_sample = check_sample
+from gcs.cli.main import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_an_exception_in_our_own_code_is_logged_and_lands_everyone(sim_factory, tmp_path):
+    url = sim_factory()
+    out = tmp_path / "bug"
+    argv = _fly(url, out)
+    run = subprocess.run([sys.executable, "-c", _BUGGY_WATCH, *argv[3:]], capture_output=True, text=True, timeout=240)
+    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "Traceback" not in run.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["aborted"] == "internal error: ZeroDivisionError: injected bug in the watch", s["aborted"]
+    assert s["all_landed_disarmed"] and s["samples"] > 0, s
+    log = (out / "run.log").read_text()
+    assert "Traceback" in log and "injected bug in the watch" in log and "check_sample" in log
+    _assert_all_down(url)

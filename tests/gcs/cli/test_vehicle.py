@@ -1,5 +1,6 @@
 """``fm2gcs status`` and ``fm2gcs mission`` as a user runs them: separate processes, real UDP."""
 
+import copy
 import json
 import subprocess
 import sys
@@ -48,6 +49,19 @@ def test_mission_upload_and_download_plan_files(sim_one, tmp_path):
     for x, y in zip(a.mission + a.fence + a.rally, b.mission + b.fence + b.rally):
         assert x.kept_as(y)
     assert len(b.mission) == 3 and len(b.fence) == 5 and len(b.rally) == 1
+
+
+def test_a_first_waypoint_beyond_mis_dist_1wp_is_refused_before_anything_is_sent(sim_one, tmp_path):
+    far = copy.deepcopy(QGC_PLAN)
+    for item in far["mission"]["items"][:2]:
+        item["params"][4] += 0.2  # 22 km north: beyond PX4's MIS_DIST_1WP of 10 km
+    src = tmp_path / "far.plan"
+    src.write_text(json.dumps(far))
+    up = _fm2gcs("mission", "upload", str(src), "--to", sim_one)
+    assert up.returncode == 2 and up.stderr.count("\n") == 1, up.stderr
+    assert "vehicle 1: the first waypoint is 22" in up.stderr and "MIS_DIST_1WP of 10000 m" in up.stderr
+    down = _fm2gcs("mission", "download", str(tmp_path / "held.plan"), "--from", sim_one)
+    assert down.returncode == 0 and load_plan(tmp_path / "held.plan").fence == []  # nothing was sent
 
 
 def test_cli_errors_are_one_line(tmp_path):
