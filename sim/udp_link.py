@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import random
+import time
 from typing import TYPE_CHECKING
 from dataclasses import dataclass
 
@@ -16,6 +17,12 @@ from sim.messages import BUILDERS
 
 if TYPE_CHECKING:
     from sim.endpoint import SimVehicle
+
+
+#: A link answers its peer (the first sender of a valid MAVLink frame) and no one else until that peer
+#: has been silent this long (wall seconds: a ground station that restarts on a new port is answered
+#: again, one that speaks keeps its link; a forged sender is kept out by signing, not by this).
+PEER_SILENCE_S = 3.0
 
 
 @dataclass
@@ -48,6 +55,7 @@ class SimLink(asyncio.DatagramProtocol):
         self.legacy_items = False
         self.last_upload: tuple[int, int] | None = None  # (mission type, count) of the last completed upload
         self.peer = (255, 190)  # system and component of whoever spoke last (acks go to them)
+        self._peer_heard_s: float | None = None  # wall time of the peer's last valid frame
 
     # transport
     def connection_made(self, transport) -> None:
@@ -64,9 +72,17 @@ class SimLink(asyncio.DatagramProtocol):
             self._receive(data, addr)
 
     def _receive(self, data: bytes, addr) -> None:
-        self.remote = addr  # PX4 answers whoever talks to it
         msgs, bad = parse_datagram(self.parser, data)
         self.counters.bad_frames += bad
+        if not msgs:
+            return  # what does not parse never changes who the link answers
+        now = time.monotonic()
+        if addr != self.remote:
+            if self._peer_heard_s is not None and now - self._peer_heard_s < PEER_SILENCE_S:
+                self.counters.foreign += len(msgs)  # another sender while the peer speaks: not ours
+                return
+            self.remote = addr  # the first peer with a valid frame, or a new one once the last fell silent
+        self._peer_heard_s = now
         for msg in msgs:
             self.counters.rx_packets += 1
             try:

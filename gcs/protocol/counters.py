@@ -13,7 +13,8 @@ class LinkCounters:
     ``bad_frames``: datagrams or frames that did not parse (dropped); ``dropped``: packets a fault
     or a cut link swallowed; ``ignored``: messages addressed to another system, or that could not
     be handled; ``refused_setpoints``: offboard setpoints refused as invalid; ``foreign``: packets
-    from systems that are not vehicles (other ground stations) or not yet heard.
+    from systems that are not vehicles (other ground stations) or not yet heard; ``impostors``:
+    packets claiming the system id of a vehicle that is heard from another address.
     """
 
     rx_packets: int = 0
@@ -23,3 +24,4 @@ class LinkCounters:
     ignored: int = 0
     refused_setpoints: int = 0
     foreign: int = 0
+    impostors: int = 0

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs.protocol.px4 import MAVLINK as M
 from gcs.report.figures import plt
 from gcs.vehicles.telemetry import FleetTelemetry
 from gcs.vehicles.tlog import read_tlog
@@ -19,9 +20,26 @@ def replay_with_tracks(path: Path):
     for t, msg in read_tlog(path):
         packets += 1
         v = fleet.update(msg, t)
-        if v is not None and msg.get_type() == "GLOBAL_POSITION_INT":
+        if v is not None and msg.get_type() == "GLOBAL_POSITION_INT" and v.position_t_s == t:  # accepted
             tracks.setdefault(v.system_id, []).append((t, msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000))
     return fleet, {k: np.array(v) for k, v in tracks.items()}, packets
+
+
+def armed_time_s(v) -> float:
+    """Seconds armed, from the heartbeats: each armed stretch between changes, the last one up to the
+    last heartbeat (a log armed throughout has one change and is armed all along)."""
+    ends = [c.t_s for c in v.mode_changes[1:]] + [v.heartbeat_t_s or 0.0]
+    return sum(max(0.0, end - c.t_s) for c, end in zip(v.mode_changes, ends) if c.armed)
+
+
+def _enum_name(enum: str, value) -> str:
+    entry = M.enums[enum].get(value) if value is not None else None
+    return entry.name.removeprefix(enum + "_").lower() if entry is not None else f"{enum.lower()} {value}"
+
+
+def vehicle_kind(v) -> str:
+    """The vehicle's type and autopilot as its heartbeats say (``quadrotor, ardupilotmega``)."""
+    return f"{_enum_name('MAV_TYPE', v.vehicle_type)}, {_enum_name('MAV_AUTOPILOT', v.autopilot)}"
 
 
 def write_replay_report(path: Path, out_dir: Path) -> list[str]:
@@ -35,10 +53,9 @@ def write_replay_report(path: Path, out_dir: Path) -> list[str]:
     fig3, ax3 = plt.subplots(figsize=(10, 1 + 0.6 * max(1, len(fleet.vehicles))))
     for row, (sysid, v) in enumerate(sorted(fleet.vehicles.items())):
         tr = tracks.get(sysid)
-        armed_s = sum(b.t_s - a.t_s for a, b in zip(v.mode_changes, v.mode_changes[1:]) if a.armed)
-        names = [c.mode.name if c.mode else f"custom {c.custom_mode}" for c in v.mode_changes]
+        names = [c.name for c in v.mode_changes]
         seq = [n for i, n in enumerate(names) if i == 0 or n != names[i - 1]]
-        lines.append(f"  system {sysid}: armed {armed_s:.0f} s, modes {' > '.join(seq)}")
+        lines.append(f"  system {sysid}: {vehicle_kind(v)}, armed {armed_time_s(v):.0f} s, modes {' > '.join(seq)}")
         if tr is not None and len(tr):
             lines.append(f"    last position {tr[-1, 1]:.6f}, {tr[-1, 2]:.6f}; highest {tr[:, 3].max():.1f} m above home")
             lat0 = tr[0, 1]
@@ -49,12 +66,14 @@ def write_replay_report(path: Path, out_dir: Path) -> list[str]:
         for a, b in zip(v.mode_changes, v.mode_changes[1:] + [None]):
             end = b.t_s if b is not None else (tr[-1, 0] if tr is not None and len(tr) else a.t_s)
             ax3.barh(row, end - a.t_s, left=a.t_s - t0, color="tab:red" if a.armed else "tab:gray", alpha=0.6)
-            ax3.text(a.t_s - t0, row, (a.mode.name if a.mode else str(a.custom_mode))[:8], fontsize=6, va="center")
+            ax3.text(a.t_s - t0, row, a.name[:8], fontsize=6, va="center")
     ax1.set(xlabel="east of first fix (m)", ylabel="north of first fix (m)", title="track")
     ax1.axis("equal")
-    ax1.legend()
+    if tracks:
+        ax1.legend()
     ax2.set(xlabel="time (s)", ylabel="altitude above home (m)", title="altitude")
-    ax2.legend()
+    if tracks:
+        ax2.legend()
     ax3.set(xlabel="time (s)", title="modes (red: armed)")
     ax3.set_yticks(range(len(fleet.vehicles)), [f"sys {s}" for s in sorted(fleet.vehicles)])
     for name, fig in (("track.png", fig1), ("altitude.png", fig2), ("modes.png", fig3)):

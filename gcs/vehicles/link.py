@@ -8,6 +8,7 @@ arrives, demultiplexes it by system id into :class:`VehicleLink` objects, sends 
 from __future__ import annotations
 
 import asyncio
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,6 +27,10 @@ from gcs.protocol.tasks import cancel_and_wait
 #: PX4 and QGroundControl call a link lost after this long without a heartbeat.
 LINK_LOSS_S = 3.0
 GCS_HEARTBEAT_HZ = 1.0
+#: Senders whose parser state is kept (a spray of source ports cannot grow the memory without bound).
+MAX_SENDERS = 256
+
+logger = logging.getLogger(__name__)
 
 
 class LinkMode(Enum):
@@ -214,7 +219,8 @@ class MavlinkSocket:
         self.counters = LinkCounters()
         self.send_errors = 0
         self._mav = new_parser(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
-        self._parsers: dict[tuple[str, int], M.MAVLink] = {}
+        self._parsers: dict[tuple[str, int], M.MAVLink] = {}  # per sender, at most MAX_SENDERS
+        self._impostors_seen: set[tuple[int, tuple]] = set()
         self._transport = None
         self._tasks: list[asyncio.Task] = []
         self._new_vehicle = asyncio.Event()
@@ -290,12 +296,18 @@ class MavlinkSocket:
                     v.losses += 1
 
     # ----- receiving ---------------------------------------------------------------------------
+    def _parser(self, addr) -> M.MAVLink:
+        parser = self._parsers.pop(addr, None)  # most recent last: the oldest unknown sender goes first
+        if parser is None:
+            parser = new_parser()
+            while len(self._parsers) >= MAX_SENDERS:
+                del self._parsers[next(iter(self._parsers))]
+        self._parsers[addr] = parser
+        return parser
+
     def _datagram(self, data: bytes, addr) -> None:
         t = self.now()
-        parser = self._parsers.get(addr)
-        if parser is None:
-            parser = self._parsers[addr] = new_parser()
-        msgs, bad = parse_datagram(parser, data)
+        msgs, bad = parse_datagram(self._parser(addr), data)
         self.counters.bad_frames += bad
         if self.tlog is not None:
             self.tlog.write(data)
@@ -310,7 +322,16 @@ class MavlinkSocket:
                 v = self.vehicles[sysid] = VehicleLink(self, sysid, addr)
                 v.component_id = msg.get_srcComponent()
                 self._new_vehicle.set()
-            v.remote = addr  # answer from where the vehicle speaks
+            if addr != v.remote:
+                if v.connected:  # a second source claiming a vehicle that is heard: dropped, counted, said
+                    self.counters.impostors += 1
+                    if (sysid, addr) not in self._impostors_seen and len(self._impostors_seen) < MAX_SENDERS:
+                        self._impostors_seen.add((sysid, addr))
+                        logger.warning("vehicle %d: packets claiming its system id from %s:%s (it speaks from "
+                                       "%s:%s): dropped", sysid, *addr[:2], *v.remote[:2])
+                    continue
+                logger.info("vehicle %d: heard again, now from %s:%s", sysid, *addr[:2])
+                v.remote = addr  # the vehicle was lost and speaks again from elsewhere (a reboot, a new radio)
             v._deliver(msg, t)
 
     async def _wait_heard(self, done: Callable[[], bool], timeout_s: float, what: Callable[[], str]) -> None:

@@ -74,12 +74,12 @@ def landed_state(link: "VehicleLink") -> AsyncIterator[LandedState | None]:
 
 def status_text(link: "VehicleLink") -> AsyncIterator[tuple[int, str]]:
     """(severity, text) of each whole STATUSTEXT (a long text's chunks reassembled first)."""
-    seen = [len(link.telemetry.statustexts)]
+    seen = [link.telemetry.texts_received]
 
     def read(msg, t: VehicleTelemetry):
-        if len(t.statustexts) == seen[0]:
+        if t.texts_received == seen[0]:
             return None  # a chunk of a text not yet whole
-        seen[0] = len(t.statustexts)
+        seen[0] = t.texts_received
         return t.statustexts[-1][1:]
 
     return values(link, ("STATUSTEXT",), read)

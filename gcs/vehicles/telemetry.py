@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from pymavlink import mavutil
+
 from gcs.protocol.geo import GeoPoint
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import FlightMode, LandedState, is_armed
@@ -15,6 +17,20 @@ from gcs.protocol.px4 import FlightMode, LandedState, is_armed
 
 #: Farther than this from its origin, a local position is not a vehicle's (PX4's local frame spans kilometres).
 MAX_LOCAL_M = 1.0e6
+#: Kept at most: the latest texts and mode changes (a vehicle spamming them cannot grow the ground
+#: station's memory without bound), and texts still being reassembled from chunks.
+MAX_TEXTS, MAX_MODE_CHANGES, MAX_PENDING_TEXTS = 1000, 10000, 8
+
+
+def printable(text: str) -> str:
+    """``text`` with every control character escaped (``\\x1b``), so a vehicle's STATUSTEXT cannot clear
+    the operator's screen or retitle the window."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
+
+
+def _keep_last(items: list, n: int) -> None:
+    if len(items) > n:
+        del items[: len(items) - n]
 
 
 def _geo_or_none(lat_e7: int, lon_e7: int, alt_mm: int) -> GeoPoint | None:
@@ -39,6 +55,7 @@ class ModeChange:
     armed: bool
     custom_mode: int
     mode: FlightMode | None
+    name: str = ""  #: the mode as its own autopilot names it (PX4's or ArduPilot's scheme, by pymavlink)
 
 
 @dataclass
@@ -47,6 +64,7 @@ class VehicleTelemetry:
 
     system_id: int
     autopilot: int | None = None
+    vehicle_type: int | None = None        # HEARTBEAT.type (MAV_TYPE)
     heartbeat_t_s: float | None = None
     armed: bool = False
     custom_mode: int | None = None
@@ -76,6 +94,7 @@ class VehicleTelemetry:
     statustexts: list[tuple[float, int, str]] = field(default_factory=list)
     mode_changes: list[ModeChange] = field(default_factory=list)
     messages: int = 0
+    texts_received: int = 0                # whole STATUSTEXTs so far (``statustexts`` keeps the last MAX_TEXTS)
     rejected: int = 0                      # messages whose values were no place or state a vehicle can have
     _text_chunks: dict[int, dict[int, str]] = field(default_factory=dict, repr=False)
 
@@ -127,12 +146,17 @@ class VehicleTelemetry:
             if armed != self.armed or msg.custom_mode != self.custom_mode or not self.mode_changes:
                 self.autopilot = msg.autopilot
                 mode = FlightMode.from_custom_mode(msg.custom_mode) if msg.autopilot == M.MAV_AUTOPILOT_PX4 else None
-                self.mode_changes.append(ModeChange(t_s, armed, msg.custom_mode, mode))
-            self.autopilot, self.armed = msg.autopilot, armed
+                self.mode_changes.append(ModeChange(t_s, armed, msg.custom_mode, mode, _mode_name(msg)))
+                _keep_last(self.mode_changes, MAX_MODE_CHANGES)
+            self.autopilot, self.armed, self.vehicle_type = msg.autopilot, armed, msg.type
             self.custom_mode, self.base_mode, self.system_status = msg.custom_mode, msg.base_mode, msg.system_status
             self.heartbeat_t_s = t_s
         elif kind == "GLOBAL_POSITION_INT":
-            self.position = GeoPoint(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000)
+            position = _geo_or_none(msg.lat, msg.lon, msg.alt)
+            if position is None:
+                self.rejected += 1
+                return
+            self.position = position
             self.alt_rel_m = msg.relative_alt / 1000
             self.velocity_ned_mps = (msg.vx / 100, msg.vy / 100, msg.vz / 100)
             self.position_t_s = t_s
@@ -171,18 +195,31 @@ class VehicleTelemetry:
         elif kind == "GPS_RAW_INT":
             self.gps_fix, self.gps_satellites = msg.fix_type, msg.satellites_visible
         elif kind == "STATUSTEXT":
-            text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "ignore")
-            text = text.rstrip("\x00")
-            text_id = getattr(msg, "id", 0)
-            if not text_id:
-                self.statustexts.append((t_s, msg.severity, text))
-                return
-            # a long text in 50-byte chunks sharing an id; a chunk shorter than 50 ends it
+            self._statustext(msg, t_s)
+
+    def _statustext(self, msg, t_s: float) -> None:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "ignore")
+        text = text.rstrip("\x00")
+        text_id = getattr(msg, "id", 0)  # MAVLink 1 (ArduPilot) has neither id nor chunk_seq
+        if text_id:  # a long text in 50-byte chunks sharing an id; a chunk shorter than 50 ends it
             parts = self._text_chunks.setdefault(text_id, {})
-            parts[msg.chunk_seq] = text
-            if len(text.encode("utf-8")) < 50:
-                del self._text_chunks[text_id]
-                self.statustexts.append((t_s, msg.severity, "".join(parts[k] for k in sorted(parts))))
+            parts[getattr(msg, "chunk_seq", 0)] = text
+            if len(text.encode("utf-8")) >= 50:
+                while len(self._text_chunks) > MAX_PENDING_TEXTS:
+                    del self._text_chunks[next(iter(self._text_chunks))]
+                return
+            del self._text_chunks[text_id]
+            text = "".join(parts[k] for k in sorted(parts))
+        self.statustexts.append((t_s, msg.severity, printable(text)))
+        self.texts_received += 1
+        _keep_last(self.statustexts, MAX_TEXTS)
+
+
+def _mode_name(msg) -> str:
+    try:
+        return mavutil.mode_string_v10(msg)
+    except Exception:  # a hostile or unknown heartbeat: the number is still a name
+        return f"Mode({msg.custom_mode})"
 
 
 class FleetTelemetry:

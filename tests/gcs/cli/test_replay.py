@@ -1,5 +1,7 @@
 from pathlib import Path
 
+import pytest
+
 from gcs.cli.main import main
 
 DATA = Path(__file__).resolve().parents[2] / "data"
@@ -9,9 +11,38 @@ def test_replay_summary_and_plots(tmp_path, capsys):
     assert main(["replay", str(DATA / "px4_sitl_three_vehicles.tlog"), "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0] == "px4_sitl_three_vehicles.tlog: 14669 packets, 0 corrupt frames skipped, 3 vehicle(s)"
-    assert sum("modes HOLD > TAKEOFF > HOLD > OFFBOARD > LAND > OFFBOARD" in l for l in out) == 3
+    # PX4's own names for its modes (pymavlink's map: AUTO.LOITER is LOITER, QGroundControl's "Hold")
+    assert sum("quadrotor, px4, armed 6" in l and "modes LOITER > TAKEOFF > LOITER > OFFBOARD > LAND > OFFBOARD" in l
+               for l in out) == 3
     for png in ("track.png", "altitude.png", "modes.png"):
         assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("name, expected", [
+    ("ardupilot_real_quad_dronekit_flight_replay.tlog",  # MAVLink 1 STATUSTEXT: no id, no chunk_seq
+     "system 1: quadrotor, ardupilotmega, armed 430 s, modes STABILIZE > LOITER > AUTO > LOITER > STABILIZE"),
+    ("px4_2014_bench_heartbeat_aau.tlog", "system 1: quadrotor, px4, armed 0 s, modes MANUAL"),
+    ("px4_sitl_offboard_mission.tlog", "system 1: quadrotor, px4, armed 135 s, modes LOITER > TAKEOFF > LOITER > "
+     "OFFBOARD > MISSION > LOITER > RTL > LOITER"),
+])
+def test_every_real_log_reads(tmp_path, capsys, name, expected):
+    assert main(["replay", str(DATA / name), "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert expected in out, out
+
+
+def test_a_log_armed_throughout_counts_its_whole_time(tmp_path, capsys):
+    from pymavlink.dialects.v20 import common as M
+
+    from gcs.vehicles.tlog import TlogWriter
+
+    mav, path = M.MAVLink(None, 1, 1), tmp_path / "plane.tlog"
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_PX4, 128 | 1, 0x04040000, 4, 3)
+    with TlogWriter(path) as w:  # a PX4 plane armed from its first heartbeat to its last, in MISSION
+        for k in range(31):
+            w.write(hb.pack(mav), 1_700_000_000.0 + k)
+    assert main(["replay", str(path), "--out", str(tmp_path / "o")]) == 0
+    assert "system 1: fixed_wing, px4, armed 30 s, modes MISSION" in capsys.readouterr().out
 
 
 def test_replay_of_a_corrupt_file_is_one_line(tmp_path, capsys):

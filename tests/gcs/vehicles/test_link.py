@@ -100,3 +100,28 @@ async def test_every_packet_in_and_out_is_recorded_as_tlog(tmp_path):
     out = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "HEARTBEAT", str(path)],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.count("HEARTBEAT") >= 4
+
+
+async def test_a_second_source_claiming_a_vehicles_id_is_dropped_and_counted(gcs_and_sim):
+    import socket
+
+    from pymavlink.dialects.v20 import common as M
+
+    sock, sim, link = gcs_and_sim
+    real = link.remote
+    fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    fake.bind(("127.0.0.1", 0))
+    mav = M.MAVLink(None, 1, 1)  # claims to be vehicle 1
+    try:
+        for _ in range(10):
+            fake.sendto(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 129, 0x04040000, 4, 3)
+                        .pack(mav), ("127.0.0.1", sock.local_port))
+            fake.sendto(M.MAVLink_global_position_int_message(0, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav),
+                        ("127.0.0.1", sock.local_port))
+            await asyncio.sleep(0.05)
+        await asyncio.sleep(0.3)
+    finally:
+        fake.close()
+    assert link.remote == real and sock.counters.impostors == 20
+    assert not link.telemetry.armed and abs(link.telemetry.position.lat_deg - sim.vehicles[0].ap.home.lat_deg) < 1e-3
+    assert sorted(sock.vehicles) == [1]

@@ -34,3 +34,23 @@ def test_positions_no_vehicle_can_have_are_dropped_and_counted():
     feed(M.MAVLink_home_position_message(2147483647, 2147483647, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0))  # "unknown"
     feed(M.MAVLink_gps_global_origin_message(950000000, 85455940, 0))
     assert state.home.lat_deg == 47.397742 and state.ekf_origin is None and state.rejected == 4
+    feed(M.MAVLink_global_position_int_message(0, 2140000000, 85455940, 488000, 0, 0, 0, 0, 0))  # latitude 214
+    assert state.position is None and state.rejected == 5
+
+
+def test_vehicle_texts_are_escaped_bounded_and_mavlink1_reads():
+    state = VehicleTelemetry(1)
+    tx1 = M.MAVLink(None, 1, 1)
+    tx1.WIRE_PROTOCOL_VERSION = "1.0"
+    rx = M.MAVLink(None)
+    raw = M.MAVLink_statustext_message(4, b"\x1b]0;pwned\x07\x1b[2Jclear")
+    msg = rx.decode(bytearray(raw.pack(tx1, force_mavlink1=True)))  # as ArduPilot sends it: no id, no chunk_seq
+    assert not hasattr(msg, "chunk_seq") or msg.chunk_seq == 0
+    state.update(msg, 1.0)
+    assert state.statustexts[-1][2] == "\\x1b]0;pwned\\x07\\x1b[2Jclear"  # shown, never executed by a terminal
+    tx2 = M.MAVLink(None, 1, 1)
+    for k in range(3000):  # spam: whole texts and long texts never finished, each under its own id
+        state.update(rx.decode(bytearray(M.MAVLink_statustext_message(6, b"spam %d" % k).pack(tx2))), 2.0)
+        state.update(rx.decode(bytearray(M.MAVLink_statustext_message(6, b"x" * 50, k % 60000 + 1, 0).pack(tx2))), 2.0)
+    assert len(state.statustexts) == 1000 and state.statustexts[-1][2] == "spam 2999"
+    assert state.texts_received == 3001 and len(state._text_chunks) <= 8
