@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-import logging
 import asyncio
+import logging
+import math
 import time
 from dataclasses import dataclass, replace
 
 from gcs.protocol.geo import EnuFrame, GeoPoint, NedFrame
-from gcs.protocol.px4 import (SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE, SITL_GCS_LOCAL_PORT_BASE,
-                     SITL_GCS_REMOTE_PORT)
+from gcs.protocol.px4 import MAVLINK as M
+from gcs.protocol.px4 import (PX4_PARAMS, SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE,
+                              SITL_GCS_LOCAL_PORT_BASE, SITL_GCS_REMOTE_PORT)
 from gcs.protocol.tasks import cancel_and_wait
 from sim.autopilot import Autopilot
 from sim.endpoint import SimVehicle
@@ -123,6 +125,17 @@ class Simulator:
             if k not in type(current).__dataclass_fields__:
                 raise ValueError(f"unknown fault {k!r}: choose from {', '.join(type(current).__dataclass_fields__)}")
             setattr(current, k, type(getattr(current, k))(val))
+
+    def set_param(self, name: str, value: float) -> None:
+        """Set a parameter on every vehicle (as a user's PARAM_SET would); ValueError for a name the
+        vehicles do not have or a value that is not a finite number."""
+        if name not in PX4_PARAMS:
+            raise ValueError(f"no parameter {name!r}: the simulated vehicles have {', '.join(sorted(PX4_PARAMS))}")
+        if not math.isfinite(value):
+            raise ValueError(f"parameter {name} must be a finite number, got {value}")
+        for v in self.vehicles:
+            kind = v.ap.params[name][1]
+            v.ap.params[name] = (int(value) if kind != M.MAV_PARAM_TYPE_REAL32 else float(value), kind)
 
     async def run(self) -> None:
         """The physics loop: every vehicle ticks at ``physics_hz`` of simulated time."""

@@ -28,13 +28,15 @@ PEER_SILENCE_S = 3.0
 @dataclass
 class LinkFaults:
     """Faults injected on one link, both directions: loss probability, delay, duplication, a cut (now,
-    or ``cut_after_arming_s`` simulated seconds after the vehicle armed; 0: never)."""
+    or ``cut_after_arming_s`` simulated seconds after the vehicle armed; 0: never) that lasts
+    ``cut_for_s`` simulated seconds (0: for good, as a radio out of range)."""
 
     loss: float = 0.0
     delay_s: float = 0.0
     duplicate: float = 0.0
     cut: bool = False
     cut_after_arming_s: float = 0.0
+    cut_for_s: float = 0.0
 
 
 class SimLink(asyncio.DatagramProtocol):
@@ -56,6 +58,7 @@ class SimLink(asyncio.DatagramProtocol):
         self.last_upload: tuple[int, int] | None = None  # (mission type, count) of the last completed upload
         self.peer = (255, 190)  # system and component of whoever spoke last (acks go to them)
         self._peer_heard_s: float | None = None  # wall time of the peer's last valid frame
+        self._cut_since_s: float | None = None   # simulated time the current cut began
 
     # transport
     def connection_made(self, transport) -> None:
@@ -92,13 +95,19 @@ class SimLink(asyncio.DatagramProtocol):
                 self.vehicle.ap.say(f"sim: ignored {msg.get_type()}: {type(e).__name__}", M.MAV_SEVERITY_WARNING)
 
     def is_cut(self) -> bool:
-        """The link is cut now (its fault says so, or the vehicle has been armed long enough)."""
+        """The link is cut now (its fault says so, or the vehicle has been armed long enough, and the
+        cut has not yet lasted ``cut_for_s``)."""
         f = self.faults
-        if f.cut:
-            return True
+        now = self.vehicle.clock()
         armed_at = self.vehicle.ap.armed_at_s
-        if f.cut_after_arming_s > 0 and armed_at is not None and self.vehicle.clock() - armed_at >= f.cut_after_arming_s:
-            f.cut = True  # stays cut, as a radio out of range
+        if not f.cut and f.cut_after_arming_s > 0 and armed_at is not None and now - armed_at >= f.cut_after_arming_s:
+            f.cut, f.cut_after_arming_s = True, 0.0  # once per fault
+        if f.cut and self._cut_since_s is None:
+            self._cut_since_s = now
+        if f.cut and f.cut_for_s > 0 and now - self._cut_since_s >= f.cut_for_s:
+            f.cut, f.cut_for_s = False, 0.0  # the radio is back
+        if not f.cut:
+            self._cut_since_s = None
         return f.cut
 
     def send(self, msg) -> None:

@@ -80,6 +80,12 @@ def cmd_sim(a: argparse.Namespace) -> int:
 
     async def run():
         async with Simulator(cfg) as sim:
+            for spec in a.param or []:
+                name, _, value = spec.partition("=")
+                try:
+                    sim.set_param(name.strip(), float(value))
+                except ValueError as e:
+                    raise GcsError(f"bad --param {spec!r}: {e}") from None
             for spec in a.fault or []:
                 idx, link, kv = _fault_spec(spec)
                 try:
@@ -114,7 +120,7 @@ def _fault_spec(spec: str):
         return int(idx), link, kv
     except ValueError:
         raise GcsError(f"bad --fault {spec!r}: expected I:LINK:loss=0.1,delay_s=0.2,duplicate=0.05,cut=0,"
-                       f"cut_after_arming_s=30 or I:vehicle:deny_arm=1,no_climb=1") from None
+                       f"cut_after_arming_s=30,cut_for_s=20 or I:vehicle:deny_arm=1,no_climb=1") from None
 
 
 def cmd_replay(a: argparse.Namespace) -> int:
@@ -168,7 +174,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
     summary, lines = run_demo(FsPath(a.out), a.speed, a.goal or PAPER_GOAL_IJK)
     for line in lines:
         print(line)
-    return 0 if summary.ok else 1
+    return fly_exit_status(summary)
 
 
 def _positive(a: argparse.Namespace, *names: str) -> None:
@@ -196,7 +202,7 @@ def cmd_fly(a: argparse.Namespace) -> int:
 
     for url in a.connect:  # a bad connection string is refused before anything is planned or written
         parse_connection(url)
-    _positive(a, "rate", "speed", "max_distance_m", "tracking_bound_cells", "endurance_s")
+    _positive(a, "rate", "speed", "max_distance_m", "tracking_bound_cells", "endurance_s", "lost_link_wait_s")
     if a.grid or a.heightmap:
         sc = scenario_from_files(a.grid, a.heightmap, a.cell_m, a.nz, a.start, a.goal)
         level = a.flight_level
@@ -208,12 +214,24 @@ def cmd_fly(a: argparse.Namespace) -> int:
         raise GcsError(f"--hold-level-gain must be >= 0, got {a.hold_level_gain}")
     params = FormationParams(parse_shape(a.shape, sc.grid.cell_m), fm2=fm2, level_slowdown_gain=a.hold_level_gain)
     opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, max_tracking_cells=a.tracking_bound_cells,
-                         abort_action=AbortAction(a.on_abort))
+                         abort_action=AbortAction(a.on_abort), lost_link_wait_s=a.lost_link_wait_s)
     checks = PreflightOptions(max_distance_m=a.max_distance_m, endurance_s=a.endurance_s)
     summary, lines = run_fly(a.connect, FsPath(a.out), sc.grid, a.start or PAPER_START_IJK, a.goal or PAPER_GOAL_IJK,
                              params, a.origin, opts, anchor=a.anchor, checks=checks)
     for line in lines:
         print(line)
+    return fly_exit_status(summary)
+
+
+#: A vehicle not known to be landed and disarmed at the end (in its own failsafe, or still in the air).
+EXIT_VEHICLE_LEFT = 3
+
+
+def fly_exit_status(summary) -> int:
+    """0 flown and all down; 3 a vehicle was left (its failsafe or the air: see the summary); else the
+    signal's status for a cancel, 1 for an abort."""
+    if not summary.all_landed_disarmed:
+        return EXIT_VEHICLE_LEFT
     if summary.aborted in CANCEL_EXITS:
         return CANCEL_EXITS[summary.aborted]
     return 0 if summary.ok else 1

@@ -99,6 +99,8 @@ def _add_sim(sub) -> None:
     s.add_argument("--api-port-base", type=int, default=0, help="API link listen port of vehicle 0 (default 14580)")
     s.add_argument("--api-remote-base", type=int, default=0, help="API link destination port of vehicle 0 (default 14540)")
     s.add_argument("--fault", action="append", metavar="I:LINK:k=v,...", help="inject faults, e.g. 0:gcs:loss=0.2,delay_s=0.1")
+    s.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="set a parameter on every vehicle at boot, e.g. COM_OBL_RC_ACT=5 (hold on offboard loss)")
 
 
 def _add_replay(sub) -> None:
@@ -118,6 +120,7 @@ def _add_demo(sub) -> None:
 
 def _add_fly(sub) -> None:
     from gcs.files.shape_spec import SHAPE_HELP
+    from gcs.flight.options import LOST_LINK_WAIT_S
 
     fl = _sub(sub, "fly", "fly a planned formation on MAVLink vehicles (simulator or PX4 SITL)", commands.cmd_fly,
               "fm2gcs fly --connect udpin://0.0.0.0:14550                      # PX4 SITL instances, plan at the leader",
@@ -152,6 +155,9 @@ def _add_fly(sub) -> None:
     fl.add_argument("--rate", type=float, default=20.0, help="setpoint rate in Hz (offboard)")
     fl.add_argument("--speed", type=float, default=1.0, help="the vehicles' time scale (SITL speed factor)")
     fl.add_argument("--on-abort", choices=["land", "return"], default="land")
+    fl.add_argument("--lost-link-wait-s", type=float, default=LOST_LINK_WAIT_S, metavar="S",
+                    help="a vehicle whose link is lost is still commanded down, with back-off, for S seconds "
+                         f"(of the vehicles' time), waiting to hear it again (default {LOST_LINK_WAIT_S:g})")
     fl.add_argument("--out", default="runs/fly", metavar="DIR")
 
 

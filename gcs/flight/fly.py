@@ -117,14 +117,16 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
         else:
             await fly_offboard(links, frames, plan, grid_frame, opts, log, say)
         say("landing at the goal")
-        await safe_end(links, AbortAction.LAND, log, hold_first=False, time_scale=opts.time_scale)
+        await safe_end(links, AbortAction.LAND, log, hold_first=False, time_scale=opts.time_scale,
+                       lost_wait_s=opts.lost_link_wait_s)
     except (Exception, asyncio.CancelledError) as e:
         log.aborted = cancelled(log.cancelled_by) if isinstance(e, asyncio.CancelledError) else str(e)
         if not isinstance(e, (asyncio.CancelledError, GcsError)):  # a bug of ours: its traceback, then the safe end
             logger.exception("flight failed in our own code")
             log.aborted = f"internal error: {type(e).__name__}: {e}"
         say(f"ABORT: {log.aborted}: holding, then {opts.abort_action.value}")
-        await asyncio.shield(safe_end(links, opts.abort_action, log, hold_first=True, time_scale=opts.time_scale))
+        await asyncio.shield(safe_end(links, opts.abort_action, log, hold_first=True, time_scale=opts.time_scale,
+                                      lost_wait_s=opts.lost_link_wait_s))
         if isinstance(e, asyncio.CancelledError):
             raise
     return log

@@ -19,13 +19,19 @@ class AbortAction(Enum):
     RETURN = "return"
 
 
+#: How long a vehicle that cannot be heard is still commanded down (simulated seconds): PX4's own
+#: failsafe return from a few hundred metres takes about this long.
+LOST_LINK_WAIT_S = 180.0
+
+
 @dataclass(frozen=True)
 class FlightOptions:
     """How to fly: rates, bounds, the vehicles' time scale (a simulator's speed factor).
 
     ``safe_distance_m``: least distance between two vehicles both above the take-off zone (the plan's
     safe distance when the job sets it); ``max_tracking_cells``: how far off its trajectory a vehicle may
-    be, in cells of the plan's grid (metres = cells * the grid's cell size).
+    be, in cells of the plan's grid (metres = cells * the grid's cell size); ``lost_link_wait_s``: how
+    long a vehicle whose link is lost is still commanded down, with back-off, waiting to hear it again.
     """
 
     mode: FlyMode = FlyMode.OFFBOARD
@@ -34,6 +40,7 @@ class FlightOptions:
     safe_distance_m: float = 30.0
     max_tracking_cells: float = 3.0
     abort_action: AbortAction = AbortAction.LAND
+    lost_link_wait_s: float = LOST_LINK_WAIT_S
 
     def tracking_bound_m(self, cell_m: float) -> float:
         """The tracking bound in metres on a grid of ``cell_m`` cells."""

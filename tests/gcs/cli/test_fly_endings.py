@@ -19,10 +19,10 @@ SHORT_GOAL = (48, 40, 26)
 SPEED = 10.0
 
 
-def _sim(*faults: str, spacing: float = 5.0, home=None):
+def _sim(*faults: str, spacing: float = 5.0, home=None, params=()):
     home = home or homes_under_start(plan_case("case2", SHORT_GOAL), DEFAULT_ORIGIN)[0]
     gcs_port = free_udp_port()
-    extra = [x for f in faults for x in ("--fault", f)]
+    extra = [x for f in faults for x in ("--fault", f)] + [x for p in params for x in ("--param", p)]
     proc = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5",
                        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", str(spacing),
                        "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(gcs_port),
@@ -112,15 +112,38 @@ def test_a_take_off_that_does_not_climb_ends_the_flight(sim_factory, tmp_path):
     _assert_all_down(url)
 
 
-def test_a_link_lost_on_the_transfer_leaves_that_vehicle_to_its_failsafe(sim_factory, tmp_path):
+def test_a_link_lost_for_good_is_commanded_down_then_named_with_exit_3(sim_factory, tmp_path):
     url = sim_factory("2:gcs:cut_after_arming_s=25")
-    run, s = _aborted_flight(url, tmp_path / "cut", timeout=300)
+    run = subprocess.run(_fly(url, tmp_path / "cut", "--lost-link-wait-s", "60"), capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 3, run.stdout[-2000:] + run.stderr[-2000:]  # a vehicle left: not a plain abort
+    s = json.loads((tmp_path / "cut" / "summary.json").read_text())
     assert s["aborted"] == "link to vehicle 3 lost", s["aborted"]
     assert s["end_states"][:2] == ["landed and disarmed"] * 2
-    assert s["end_states"][2].startswith("link lost: left to its own failsafe"), s["end_states"]
+    assert s["end_states"][2].startswith("link lost: left to its own failsafe (last seen ARMED"), s["end_states"]
     assert not s["all_landed_disarmed"]
     assert "follower 2: link lost" in run.stdout
+    log = (tmp_path / "cut" / "run.log").read_text()
+    assert "vehicle 3: link lost; sending land with back-off" in log
     _assert_all_down(url, (1, 2))
+
+
+@pytest.mark.parametrize("cut_s, action, px4", [
+    (10.0, 0, "RETURN"),   # COM_OBL_RC_ACT 0 (position) without RC: PX4 returns
+    (30.0, 4, "LAND"),
+    (120.0, 5, "HOLD"),    # hovers where the stream stopped until someone brings it down
+])
+def test_a_cut_link_that_comes_back_ends_with_everyone_down(sim_factory, tmp_path, cut_s, action, px4):
+    url = sim_factory(f"2:gcs:cut_after_arming_s=25,cut_for_s={cut_s}", params=(f"COM_OBL_RC_ACT={action}",))
+    out = tmp_path / px4
+    run = subprocess.run(_fly(url, out), capture_output=True, text=True, timeout=300)
+    assert run.returncode in (0, 1), run.stdout[-2000:] + run.stderr[-2000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["all_landed_disarmed"] and s["end_states"] == ["landed and disarmed"] * 3, s
+    if cut_s > 3.0 * SPEED:  # longer than the ground station's 3 s (wall) of silence: lost, then heard again
+        assert s["aborted"] == "link to vehicle 3 lost", s["aborted"]
+        assert "vehicle 3: heard again" in (out / "run.log").read_text()
+    _assert_all_down(url)
 
 
 @pytest.mark.parametrize("origin, why", [
