@@ -32,9 +32,13 @@ SEVERITY_WARNING = M.MAV_SEVERITY_WARNING
 SEVERITY_CRITICAL = M.MAV_SEVERITY_CRITICAL
 
 
+#: Highest take-off or reposition the simulated vehicle accepts (metres from home's altitude).
+MAX_TAKEOFF_M = 1000.0
+
+
 def _int(value: float, default: int = 0) -> int:
     """A command parameter as an integer; NaN (unused, as MAVSDK sends) reads as ``default``."""
-    return int(value) if math.isfinite(value) else default
+    return int(value) if math.isfinite(value) and abs(value) < 2**31 else default
 
 
 @dataclass
@@ -173,6 +177,9 @@ class Autopilot(MissionNavigation, OffboardControl):
         if command == M.MAV_CMD_NAV_TAKEOFF:
             alt_amsl = p[6]
             rel = self.param("MIS_TAKEOFF_ALT") if math.isnan(alt_amsl) else alt_amsl - self.home.alt_amsl_m
+            if not (math.isfinite(rel) and rel <= MAX_TAKEOFF_M):  # +inf: no endless climb
+                self.say(f"Takeoff denied: altitude {alt_amsl} m", SEVERITY_CRITICAL)
+                return [DENIED]
             if math.isnan(alt_amsl):
                 self.say(f"Using default takeoff altitude: {rel:.2f} m")
             self._takeoff_down_m = self.home_ned[2] - max(1.0, rel)
@@ -276,6 +283,8 @@ class Autopilot(MissionNavigation, OffboardControl):
         if not self.armed or self.kin.on_ground:
             return ACCEPTED  # PX4: accepted, nothing happens on the ground
         alt = p[6] if math.isfinite(p[6]) else self.alt_amsl_m
+        if abs(alt - self.home.alt_amsl_m) > MAX_TAKEOFF_M:
+            return DENIED
         n, e, d = self.frame.from_geodetic((lat, lon, alt))
         self._set_mode(FlightMode.HOLD, user=True)
         self._reposition = (float(n), float(e), float(d))

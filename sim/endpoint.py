@@ -8,7 +8,7 @@ from __future__ import annotations
 import asyncio
 import math
 
-from gcs.protocol.px4 import CommandResult, param_float_to_value, param_value_to_float
+from gcs.protocol.px4 import PX4_PARAM_RANGES, CommandResult, param_float_to_value, param_value_to_float
 from gcs.protocol.px4 import MAVLINK as M
 from sim.autopilot import ACCEPTED, DENIED, FAILED, Autopilot, _int
 from sim.messages import API_STREAMS_HZ, BUILDERS, GCS_STREAMS_HZ, REQUESTABLE, build_statustext_chunks
@@ -187,8 +187,11 @@ class SimVehicle:
             return  # PX4: unknown name, no reply
         ptype = self.ap.params[name][1]
         value = param_float_to_value(msg.param_value, ptype)
-        if not math.isfinite(float(value)):
-            self.ap.say(f"param {name}: refused non-finite value", M.MAV_SEVERITY_WARNING)
-            return
-        self.ap.params[name] = (value, ptype)
+        low, high = PX4_PARAM_RANGES[name]
+        if not (math.isfinite(float(value)) and low <= value <= high):  # refused: the kept value answers
+            link.counters.ignored += 1
+            self.ap.say(f"param {name}: {value} refused, outside {low:g}..{high:g}", M.MAV_SEVERITY_WARNING)
+            self._send_texts()
+        else:
+            self.ap.params[name] = (value, ptype)
         link.send(self._param_msg(name, sorted(self.ap.params).index(name)))

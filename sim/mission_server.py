@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from gcs.protocol.mission_item import item_from_message, item_message, legacy_item_message
+from gcs.protocol.mission_item import item_from_message, item_refusal, item_message, legacy_item_message
 from gcs.protocol.px4 import PX4_MISSION_FRAMES
 from gcs.protocol.px4 import MAVLINK as M
 from sim.messages import build_mission_current
@@ -86,13 +86,16 @@ class MissionServer:
             return
         if tr.direction != "up" or msg.seq != tr.expected:
             return  # out of order: ignored, re-requested by the timer
+        item = item_from_message(msg)
         refusal = (M.MAV_MISSION_UNSUPPORTED if msg.command not in _KNOWN_ITEMS
-                   else M.MAV_MISSION_UNSUPPORTED_FRAME if msg.frame not in PX4_MISSION_FRAMES else None)
+                   else M.MAV_MISSION_UNSUPPORTED_FRAME if msg.frame not in PX4_MISSION_FRAMES
+                   else item_refusal(item))
         if refusal is not None:  # PX4: refused at once, the old mission kept
+            link.counters.ignored += 1
             self._mission_ack(link, refusal, tr.mission_type)
             link.transfer = None
             return
-        tr.items.append(item_from_message(msg))
+        tr.items.append(item)
         tr.expected += 1
         tr.last_progress_s = now
         if tr.expected == tr.count:

@@ -51,7 +51,7 @@ class OffboardControl:
         if type_mask & TypeMask.IGNORE_POSITION:
             return self.offboard_local(type_mask, (0.0, 0.0, 0.0), vel, yaw, now_s)
         lat, lon = lat_e7 / 1e7, lon_e7 / 1e7
-        if not (math.isfinite(alt_m) and abs(lat) <= 90 and abs(lon) <= 180):
+        if not (math.isfinite(alt_m) and abs(alt_m) < 1e5 and abs(lat) <= 90 and abs(lon) <= 180):
             return False
         alt_amsl = alt_m if frame == M.MAV_FRAME_GLOBAL_INT else self.home.alt_amsl_m + alt_m
         ned = self.frame.from_geodetic((lat, lon, alt_amsl))

@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 
 from gcs.protocol.geo import EnuFrame, GeoPoint, NedFrame
 from gcs.protocol.px4 import MAVLINK as M
-from gcs.protocol.px4 import (PX4_PARAMS, SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE,
+from gcs.protocol.px4 import (PX4_PARAM_RANGES, PX4_PARAMS, SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE,
                               SITL_GCS_LOCAL_PORT_BASE, SITL_GCS_REMOTE_PORT)
 from gcs.protocol.tasks import cancel_and_wait
 from sim.autopilot import Autopilot
@@ -131,8 +131,9 @@ class Simulator:
         vehicles do not have or a value that is not a finite number."""
         if name not in PX4_PARAMS:
             raise ValueError(f"no parameter {name!r}: the simulated vehicles have {', '.join(sorted(PX4_PARAMS))}")
-        if not math.isfinite(value):
-            raise ValueError(f"parameter {name} must be a finite number, got {value}")
+        low, high = PX4_PARAM_RANGES[name]
+        if not (math.isfinite(value) and low <= value <= high):
+            raise ValueError(f"parameter {name} must be a number from {low:g} to {high:g}, got {value}")
         for v in self.vehicles:
             kind = v.ap.params[name][1]
             v.ap.params[name] = (int(value) if kind != M.MAV_PARAM_TYPE_REAL32 else float(value), kind)

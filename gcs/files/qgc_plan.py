@@ -13,7 +13,8 @@ from pathlib import Path
 
 from gcs.files.errors import FileFormatError
 from gcs.protocol.geo import GeoPoint, deg_to_e7
-from gcs.protocol.mission_item import MissionItem, plain_frame
+from gcs.protocol.mission_item import (POSITION_COMMANDS, MissionItem, item_refusal, plain_frame,
+                                       refusal_text)
 from gcs.protocol.px4 import MAVLINK as M
 
 #: Frames whose x, y are latitude and longitude.
@@ -45,14 +46,36 @@ def _json_num(v: float):
     return None if math.isnan(v) else (int(v) if float(v).is_integer() and abs(v) < 2**31 else v)
 
 
+def _int_field(d: dict, name: str, limit: int) -> int:
+    v = d[name]
+    if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v < limit:
+        raise ValueError(f"{name} {v!r} is not an integer from 0 to {limit - 1}")
+    return v
+
+
 def _item_from_simple(d: dict) -> MissionItem:
+    if not isinstance(d, dict):
+        raise ValueError(f"{d!r} is not an item object")
+    if not isinstance(d["params"], list) or len(d["params"]) != 7:
+        raise ValueError(f"an item needs a list of 7 params, this one has {d['params']!r}")
     params = [_num(p) for p in d["params"]]
-    if len(params) != 7:
-        raise ValueError(f"an item needs 7 params, this one has {len(params)}")
-    frame, command = int(d["frame"]), int(d["command"])
+    frame, command = _int_field(d, "frame", 256), _int_field(d, "command", 65536)
+    if command in POSITION_COMMANDS and frame in _GLOBAL_FRAMES and not all(map(math.isfinite, params[4:6])):
+        raise ValueError(f"command {command} needs a latitude and longitude, got {params[4]}, {params[5]}")
     p5, p6, z = (0.0 if math.isnan(v) else v for v in params[4:7])  # null: not used by the command
-    x, y = (deg_to_e7(p5), deg_to_e7(p6)) if frame in _GLOBAL_FRAMES else (int(p5), int(p6))
-    return MissionItem(command, frame, tuple(params[:4]), x, y, z, bool(d.get("autoContinue", True)))
+    if frame in _GLOBAL_FRAMES:
+        if not (abs(p5) <= 90 and abs(p6) <= 180):
+            raise ValueError(f"latitude {p5}, longitude {p6} is no place on Earth")
+        x, y = deg_to_e7(p5), deg_to_e7(p6)
+    else:
+        if not (math.isfinite(p5) and math.isfinite(p6) and abs(p5) < 2**31 and abs(p6) < 2**31):
+            raise ValueError(f"x {p5}, y {p6} do not fit MAVLink's 32-bit integers")
+        x, y = int(p5), int(p6)
+    item = MissionItem(command, frame, tuple(params[:4]), x, y, z, bool(d.get("autoContinue", True)))
+    why = item_refusal(item)
+    if why is not None:
+        raise ValueError(f"{refusal_text(why)} (params {d['params']})")
+    return item
 
 
 def _simple_from_item(item: MissionItem, jump_id: int) -> dict:
@@ -65,49 +88,94 @@ def _simple_from_item(item: MissionItem, jump_id: int) -> dict:
             "type": "SimpleItem"}
 
 
+def _section(doc: dict, name: str) -> dict:
+    v = doc.get(name)
+    if v is None:
+        return {}
+    if not isinstance(v, dict):
+        raise ValueError(f"{name} is a {type(v).__name__}, not an object")
+    return v
+
+
+def _list(section: dict, name: str) -> list:
+    v = section.get(name, [])
+    if not isinstance(v, list):
+        raise ValueError(f"{name} is a {type(v).__name__}, not a list")
+    return v
+
+
+def _e7(deg) -> int:
+    v = _num(deg)
+    if not math.isfinite(v):
+        raise ValueError(f"coordinate {deg!r} is not a number")
+    return deg_to_e7(v) if abs(v) <= 1000 else 2**31 - 1  # out of range: refused by the check
+
+
+def _checked(item: MissionItem) -> MissionItem:
+    why = item_refusal(item)
+    if why is not None:
+        raise ValueError(f"{refusal_text(why)} (latitude {item.x / 1e7:g}, longitude {item.y / 1e7:g}, "
+                         f"altitude {item.z:g})")
+    return item
+
+
 def parse_plan(text: str, source: str = "plan") -> Plan:
     """A Plan from the text of a ``.plan`` file; FileFormatError with the reason for anything it cannot use."""
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as e:
         raise FileFormatError(f"{source}: not JSON ({e.msg} at line {e.lineno})") from None
+    except RecursionError:
+        raise FileFormatError(f"{source}: not a QGroundControl plan (JSON nested too deeply)") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise FileFormatError(f"{source}: not a QGroundControl plan (fileType is not 'Plan')")
+    where = "the plan"
     try:
         mission, home = [], None
-        m = doc.get("mission") or {}
-        for i, d in enumerate(m.get("items", [])):
-            if d.get("type") != "SimpleItem":
-                raise ValueError(f"mission item {i} is a {d.get('type')!r}: only simple items can be flown "
+        m = _section(doc, "mission")
+        for i, d in enumerate(_list(m, "items")):
+            where = f"mission item {i}"
+            if not isinstance(d, dict) or d.get("type") != "SimpleItem":
+                kind = repr(d.get("type")) if isinstance(d, dict) else f"{d!r}, not an item object"
+                raise ValueError(f"is {kind}: only simple items can be flown "
                                  "(convert surveys to waypoints in QGroundControl first)")
             mission.append(_item_from_simple(d))
+        where = "mission plannedHomePosition"
         if m.get("plannedHomePosition"):
             lat, lon, alt = (_num(v) for v in m["plannedHomePosition"])
             home = GeoPoint(lat, lon, alt)
         fence = []
-        g = doc.get("geoFence") or {}
-        for poly in g.get("polygons", []):
+        g = _section(doc, "geoFence")
+        for k, poly in enumerate(_list(g, "polygons")):
+            where = f"geoFence polygon {k}"
             verts = poly["polygon"]
             if len(verts) < 3:
                 raise ValueError(f"a fence polygon needs 3 vertices, this one has {len(verts)}")
             cmd = (M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION if poly.get("inclusion", True)
                    else M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
             for lat, lon in verts:
-                fence.append(MissionItem(cmd, M.MAV_FRAME_GLOBAL, (float(len(verts)), 0.0, 0.0, 0.0),
-                                         deg_to_e7(_num(lat)), deg_to_e7(_num(lon)), 0.0))
-        for c in g.get("circles", []):
+                fence.append(_checked(MissionItem(cmd, M.MAV_FRAME_GLOBAL, (float(len(verts)), 0.0, 0.0, 0.0),
+                                                  _e7(lat), _e7(lon), 0.0)))
+        for k, c in enumerate(_list(g, "circles")):
+            where = f"geoFence circle {k}"
             circle = c["circle"]
             cmd = M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION if c.get("inclusion", True) else M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
             lat, lon = circle["center"]
-            fence.append(MissionItem(cmd, M.MAV_FRAME_GLOBAL, (_num(circle["radius"]), 0.0, 0.0, 0.0),
-                                     deg_to_e7(_num(lat)), deg_to_e7(_num(lon)), 0.0))
+            radius = _num(circle["radius"])
+            if not (math.isfinite(radius) and radius > 0):
+                raise ValueError(f"radius {radius} is not a positive number of metres")
+            fence.append(_checked(MissionItem(cmd, M.MAV_FRAME_GLOBAL, (radius, 0.0, 0.0, 0.0), _e7(lat), _e7(lon), 0.0)))
         rally = []
-        for lat, lon, alt in (doc.get("rallyPoints") or {}).get("points", []):
-            rally.append(MissionItem(M.MAV_CMD_NAV_RALLY_POINT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, 0.0),
-                                     deg_to_e7(_num(lat)), deg_to_e7(_num(lon)), _num(alt)))
-    except (KeyError, TypeError, ValueError) as e:
+        for k, point in enumerate(_list(_section(doc, "rallyPoints"), "points")):
+            where = f"rally point {k}"
+            if not isinstance(point, list) or len(point) != 3:
+                raise ValueError(f"{point!r} is not [latitude, longitude, altitude]")
+            lat, lon, alt = point
+            rally.append(_checked(MissionItem(M.MAV_CMD_NAV_RALLY_POINT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                              (0.0, 0.0, 0.0, 0.0), _e7(lat), _e7(lon), _num(alt))))
+    except (KeyError, TypeError, ValueError, OverflowError) as e:
         what = f"missing {e}" if isinstance(e, KeyError) else str(e)
-        raise FileFormatError(f"{source}: bad plan: {what}") from None
+        raise FileFormatError(f"{source}: {where}: {what}") from None
     return Plan(mission, fence, rally, home)
 
 

@@ -91,10 +91,49 @@ def first_position(items) -> "MissionItem | None":
     return next((it for it in items if it.command in POSITION_COMMANDS), None)
 
 
+#: Frames whose x, y are latitude and longitude (degrees * 1e7) and z an altitude.
+GLOBAL_FRAMES = frozenset((*INT_FRAME, *INT_FRAME.values()))
+#: Farther than this from sea level no multicopter flies (metres, either way).
+MAX_ALT_M = 100_000.0
+
+
+def item_refusal(item: "MissionItem") -> int | None:
+    """The MAV_MISSION_RESULT an item deserves (INVALID_PARAM1..4 for an infinite parameter,
+    INVALID_PARAM5_X / PARAM6_Y for a latitude or longitude that is no place on Earth, INVALID_PARAM7
+    for an altitude that is not finite or beyond 100 km), None when every field is in range. NaN
+    parameters are allowed: MAVLink's "unused"."""
+    for k, v in enumerate(item.params):
+        if math.isinf(v):
+            return M.MAV_MISSION_INVALID_PARAM1 + k
+    if item.frame in GLOBAL_FRAMES:
+        if not abs(item.x) <= 90 * 10**7:
+            return M.MAV_MISSION_INVALID_PARAM5_X
+        if not abs(item.y) <= 180 * 10**7:
+            return M.MAV_MISSION_INVALID_PARAM6_Y
+        if not (math.isfinite(item.z) and abs(item.z) <= MAX_ALT_M):
+            return M.MAV_MISSION_INVALID_PARAM7
+    return None
+
+
+def refusal_text(result: int) -> str:
+    """What :func:`item_refusal`'s answer says, in words."""
+    if M.MAV_MISSION_INVALID_PARAM1 <= result <= M.MAV_MISSION_INVALID_PARAM4:
+        return f"param{result - M.MAV_MISSION_INVALID_PARAM1 + 1} is infinite"
+    return {M.MAV_MISSION_INVALID_PARAM5_X: "the latitude is no place on Earth",
+            M.MAV_MISSION_INVALID_PARAM6_Y: "the longitude is no place on Earth",
+            M.MAV_MISSION_INVALID_PARAM7: f"the altitude is not finite or beyond {MAX_ALT_M / 1000:g} km"}.get(
+        result, f"MAV_MISSION_RESULT {result}")
+
+
+def _e7(deg: float) -> int:
+    """Degrees as MAVLink's integer degrees * 1e7; a value that is not finite becomes one out of range."""
+    return int(round(deg * 1e7)) if math.isfinite(deg) and abs(deg) < 1e4 else 2**31 - 1
+
+
 def item_from_message(msg) -> MissionItem:
     """A MissionItem from a MISSION_ITEM_INT, or from a legacy MISSION_ITEM (degrees as floats)."""
     if msg.get_type() == "MISSION_ITEM":
-        x, y = int(round(msg.x * 1e7)), int(round(msg.y * 1e7))
+        x, y = _e7(msg.x), _e7(msg.y)
     else:
         x, y = int(msg.x), int(msg.y)
     return MissionItem(int(msg.command), int(msg.frame), (msg.param1, msg.param2, msg.param3, msg.param4),

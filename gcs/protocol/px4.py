@@ -214,6 +214,22 @@ PX4_PARAMS: dict[str, tuple[float, int]] = {
 }
 
 
+#: The values the simulator accepts by PARAM_SET (inclusive): PX4's documented min and max where the
+#: parameter reference gives them, else what keeps a vehicle physical. Real PX4 stores any value sent
+#: over MAVLink (px4-behaviour.md, MPC_XY_CRUISE -1 measured), so the GCS checks what it reads too.
+PX4_PARAM_RANGES: dict[str, tuple[float, float]] = {
+    "COM_DISARM_PRFLT": (-1.0, 20.0), "COM_DISARM_LAND": (-1.0, 20.0), "COM_OBL_RC_ACT": (0, 7),
+    "COM_OF_LOSS_T": (0.0, 60.0), "COM_RC_IN_MODE": (0, 4), "MIS_TAKEOFF_ALT": (0.0, 1000.0),
+    "MIS_DIST_1WP": (-1.0, 100000.0), "MPC_ACC_DOWN_MAX": (0.5, 15.0), "MPC_ACC_HOR": (0.5, 15.0),
+    "MPC_ACC_HOR_MAX": (0.5, 15.0), "MPC_ACC_UP_MAX": (0.5, 15.0), "MPC_LAND_ALT1": (0.0, 122.0),
+    "MPC_LAND_ALT2": (0.0, 122.0), "MPC_LAND_SPEED": (0.1, 10.0), "MPC_TKO_SPEED": (0.1, 10.0),
+    "MPC_XY_CRUISE": (0.5, 20.0), "MPC_XY_VEL_MAX": (0.5, 20.0), "MPC_YAWRAUTO_MAX": (5.0, 360.0),
+    "MPC_Z_VEL_MAX_DN": (0.1, 8.0), "MPC_Z_VEL_MAX_UP": (0.1, 8.0), "MPC_Z_V_AUTO_DN": (0.1, 8.0),
+    "NAV_ACC_RAD": (0.05, 200.0), "NAV_MC_ALT_RAD": (0.05, 200.0), "NAV_RCL_ACT": (0, 6),
+    "RTL_RETURN_ALT": (0.0, 1000.0), "SYS_AUTOSTART": (0, 9999999),
+}
+
+
 class OffboardLossAction(IntEnum):
     """COM_OBL_RC_ACT: what PX4 does when the offboard stream stops."""
 

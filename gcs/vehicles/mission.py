@@ -13,7 +13,8 @@ from enum import IntEnum
 
 from gcs.vehicles.errors import LinkTimeout, MissionError, mission_result_name
 from gcs.protocol.geo import GeoPoint, deg_to_e7, ground_distance_m
-from gcs.protocol.mission_item import MissionItem, first_position, item_from_message, item_message
+from gcs.protocol.mission_item import (MissionItem, first_position, item_from_message, item_message, item_refusal,
+                                       refusal_text)
 from gcs.vehicles.link import VehicleLink
 from gcs.vehicles.params import read_param
 from gcs.protocol.px4 import MAVLINK as M
@@ -83,6 +84,10 @@ async def upload(link: VehicleLink, items: Sequence[MissionItem], mission_type: 
     vehicle gets the COUNT again; a request for an item not in the plan fails the upload.
     """
     kind = mission_type.name.lower()
+    for i, it in enumerate(items):  # never send what a vehicle must refuse (or, worse, keep)
+        why = item_refusal(it)
+        if why is not None:
+            raise MissionError(f"vehicle {link.system_id}: {kind} item {i}: {refusal_text(why)}: {it}", why)
     queue: asyncio.Queue = asyncio.Queue()
     wanted = {"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"}
     is_type = _is(mission_type)

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from gcs.files.qgc_plan import load_plan
-from tests.gcs.vehicles.test_mission import QGC_PLAN
+from tests.gcs.files.test_qgc_plan import QGC_PLAN
 from tests.gcs.conftest import sim_process
 from tests.sim.conftest import free_udp_port
 

@@ -1,7 +1,6 @@
-"""Mission client and QGroundControl .plan files against the simulator over real UDP."""
+"""The mission client against the simulator over real UDP (a QGroundControl .plan up and back)."""
 
 import json
-import math
 
 import pytest
 
@@ -11,7 +10,8 @@ from gcs.protocol.geo import EnuFrame, GeoPoint
 from gcs.protocol.mission_item import MissionItem
 from gcs.vehicles.mission import MissionType
 from gcs.protocol.px4 import MAVLINK as M
-from gcs.files.qgc_plan import Plan, load_plan, parse_plan, plan_to_json, save_plan
+from gcs.files.qgc_plan import Plan, parse_plan, plan_to_json
+from tests.gcs.files.test_qgc_plan import QGC_PLAN
 
 
 def _square(home: GeoPoint, side_m: float = 20.0, alt_m: float = 10.0) -> list[GeoPoint]:
@@ -69,60 +69,6 @@ async def test_refused_item_is_a_clear_error(gcs_and_sim):
 def test_waypoint_mission_needs_a_point():
     with pytest.raises(GcsError, match="at least one waypoint"):
         mission.waypoint_mission([])
-
-
-QGC_PLAN = {
-    "fileType": "Plan", "groundStation": "QGroundControl", "version": 1,
-    "geoFence": {"circles": [{"circle": {"center": [47.3979, 8.5457], "radius": 30.5}, "inclusion": False,
-                              "version": 1}],
-                 "polygons": [{"inclusion": True, "polygon": [[47.397, 8.544], [47.399, 8.544], [47.399, 8.547],
-                                                              [47.397, 8.547]], "version": 1}],
-                 "version": 2},
-    "mission": {"cruiseSpeed": 15, "firmwareType": 12, "globalPlanAltitudeMode": 1, "hoverSpeed": 5,
-                "items": [
-                    {"AMSLAltAboveTerrain": None, "Altitude": 15, "AltitudeMode": 1, "autoContinue": True,
-                     "command": 22, "doJumpId": 1, "frame": 3, "params": [0, 0, 0, None, 47.3978, 8.5456, 15],
-                     "type": "SimpleItem"},
-                    {"AMSLAltAboveTerrain": None, "Altitude": 15, "AltitudeMode": 1, "autoContinue": True,
-                     "command": 16, "doJumpId": 2, "frame": 3, "params": [0, 0, 0, None, 47.3981, 8.5459, 15],
-                     "type": "SimpleItem"},
-                    {"autoContinue": True, "command": 20, "doJumpId": 3, "frame": 2,
-                     "params": [0, 0, 0, 0, 0, 0, 0], "type": "SimpleItem"}],
-                "plannedHomePosition": [47.397742, 8.545594, 488.0], "vehicleType": 2, "version": 2},
-    "rallyPoints": {"points": [[47.3985, 8.5461, 25.0]], "version": 2},
-}
-
-
-def test_plan_import_export_round_trip(tmp_path):
-    plan = parse_plan(json.dumps(QGC_PLAN))
-    assert [i.command for i in plan.mission] == [22, 16, 20] and math.isnan(plan.mission[0].params[3])
-    assert plan.mission[1].x == 473981000 and plan.mission[1].frame == 3 and plan.mission[1].z == 15
-    assert [i.command for i in plan.fence] == [5001] * 4 + [5004] and plan.fence[-1].params[0] == 30.5
-    assert plan.rally[0].z == 25.0 and plan.home == GeoPoint(47.397742, 8.545594, 488.0)
-    path = save_plan(plan, tmp_path / "out.plan")
-    again = load_plan(path)
-    for a, b in zip(plan.mission + plan.fence + plan.rally, again.mission + again.fence + again.rally):
-        assert a.kept_as(b)
-    doc = plan_to_json(again)
-    assert doc["geoFence"]["polygons"][0]["polygon"] == QGC_PLAN["geoFence"]["polygons"][0]["polygon"]
-    assert doc["geoFence"]["circles"][0]["circle"] == QGC_PLAN["geoFence"]["circles"][0]["circle"]
-    assert doc["rallyPoints"]["points"] == QGC_PLAN["rallyPoints"]["points"]
-    assert [i["params"] for i in doc["mission"]["items"]] == [i["params"] for i in QGC_PLAN["mission"]["items"]]
-
-
-@pytest.mark.parametrize("text, why", [
-    ("{not json", "not JSON"),
-    ('{"fileType": "Mission"}', "not a QGroundControl plan"),
-    (json.dumps({**QGC_PLAN, "mission": {"items": [{"type": "ComplexItem", "complexItemType": "survey"}]}}),
-     "only simple items"),
-    (json.dumps({**QGC_PLAN, "mission": {"items": [{"type": "SimpleItem", "command": 16, "frame": 3}]}}),
-     "missing 'params'"),
-    (json.dumps({**QGC_PLAN, "geoFence": {"polygons": [{"polygon": [[1, 2]]}]}}), "needs 3 vertices"),
-])
-def test_bad_plans_are_one_line_errors(text, why):
-    with pytest.raises(GcsError, match=why) as e:
-        parse_plan(text, "x.plan")
-    assert "\n" not in str(e.value)
 
 
 async def test_plan_file_to_vehicle_and_back(gcs_and_sim, tmp_path):

@@ -1,5 +1,6 @@
 """Telemetry state from messages, without a socket."""
 
+import pytest
 from hypothesis import given, strategies as st
 
 from gcs.protocol.px4 import MAVLINK as M
@@ -54,3 +55,34 @@ def test_vehicle_texts_are_escaped_bounded_and_mavlink1_reads():
         state.update(rx.decode(bytearray(M.MAVLink_statustext_message(6, b"x" * 50, k % 60000 + 1, 0).pack(tx2))), 2.0)
     assert len(state.statustexts) == 1000 and state.statustexts[-1][2] == "spam 2999"
     assert state.texts_received == 3001 and len(state._text_chunks) <= 8
+
+
+_NAN, _INF = float("nan"), float("inf")
+# (message with hostile fields, what the state must hold after it) for every message the GCS reads
+GCS_TABLE = [
+    (M.MAVLink_heartbeat_message(2, 12, 129, 0xFFFFFFFF, 4, 3), lambda s: s.armed and s.mode is None),
+    (M.MAVLink_heartbeat_message(2, 3, 0, 12345, 255, 3), lambda s: s.mode is None and s.mode_changes[-1].name),
+    (M.MAVLink_global_position_int_message(0, -2147483648, 2147483647, 0, 0, 0, 0, 0, 0),
+     lambda s: s.position is None and s.rejected == 1),
+    (M.MAVLink_local_position_ned_message(0, _INF, 0, 0, 0, 0, 0), lambda s: s.local_ned_m is None and s.rejected == 1),
+    (M.MAVLink_local_position_ned_message(0, 0, _NAN, 0, 0, 0, 0), lambda s: s.local_ned_m is None and s.rejected == 1),
+    (M.MAVLink_home_position_message(950000000, 0, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0),
+     lambda s: s.home is None and s.rejected == 1),
+    (M.MAVLink_gps_global_origin_message(0, 1900000000, 0), lambda s: s.ekf_origin is None and s.rejected == 1),
+    (M.MAVLink_extended_sys_state_message(0, 200), lambda s: s.landed_state.name == "UNDEFINED"),
+    (M.MAVLink_sys_status_message(0, 0, 0, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0), lambda s: s.battery_remaining is None),
+    (M.MAVLink_statustext_message(0, b"\x1b[2J\x9b31m"), lambda s: "\\x1b[2J" in s.statustexts[-1][2]),
+    (M.MAVLink_statustext_message(255, b"\xff\xfe not utf-8", 7, 255),  # the short last chunk of text 7
+     lambda s: s.statustexts[-1][2].endswith(" not utf-8") and s.texts_received == 1),
+    (M.MAVLink_mission_current_message(65535), lambda s: s.mission_seq == 65535),
+    (M.MAVLink_attitude_message(0, _NAN, _INF, 0, 0, 0, 0), lambda s: True),
+    (M.MAVLink_gps_raw_int_message(0, 255, 0, 0, 0, 0, 0, 0, 0, 255), lambda s: s.gps_fix == 255),
+]
+
+
+@pytest.mark.parametrize("msg, holds", GCS_TABLE, ids=[m.get_type() + str(i) for i, (m, _) in enumerate(GCS_TABLE)])
+def test_every_message_the_gcs_reads_survives_hostile_fields(msg, holds):
+    state = VehicleTelemetry(1)
+    tx, rx = M.MAVLink(None, 1, 1), M.MAVLink(None)
+    state.update(rx.decode(bytearray(msg.pack(tx))), 1.0)  # never raises
+    assert holds(state)
