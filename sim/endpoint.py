@@ -10,6 +10,7 @@ import math
 
 from gcs.protocol.px4 import PX4_PARAM_RANGES, CommandResult, param_float_to_value, param_value_to_float
 from gcs.protocol.px4 import MAVLINK as M
+from gcs.protocol.signing import SigningKey, SigningState
 from sim.autopilot import ACCEPTED, DENIED, FAILED, Autopilot, _int
 from sim.messages import API_STREAMS_HZ, BUILDERS, GCS_STREAMS_HZ, REQUESTABLE, build_statustext_chunks
 from sim.mission_server import MissionServer
@@ -33,6 +34,7 @@ class SimVehicle:
         if api_local is not None and api_remote is not None:
             self.links["api"] = SimLink(self, "api", api_remote, API_STREAMS_HZ)
         self.missions = MissionServer(self)
+        self.signing_key: SigningKey | None = None
         self._origin_sent = False  # PX4 sends GPS_GLOBAL_ORIGIN once, at boot (and then only on request)
 
     async def open(self) -> None:
@@ -154,6 +156,33 @@ class SimVehicle:
         if not self.ap.offboard_global(msg.coordinate_frame, msg.type_mask, msg.lat_int, msg.lon_int, msg.alt,
                                        (msg.vx, msg.vy, msg.vz), msg.yaw, now):
             link.counters.refused_setpoints += 1
+
+    # ----- signing (PX4: a key set by SETUP_SIGNING on any link when none is set; once set, only a
+    # SETUP_SIGNING signed with it gets through, to change the key or, all zeros, to turn signing off)
+    def enable_signing(self, key: SigningKey) -> None:
+        """Sign on every link with ``key``; packets not signed with it are refused and counted per link."""
+        streams: dict = {}
+        self.signing_key = key
+        for link in self.links.values():
+            SigningState(key, link.counters, streams=streams).attach(link.parser)
+
+    def disable_signing(self) -> None:
+        """Signing off: nothing signed, everything accepted."""
+        self.signing_key = None
+        for link in self.links.values():
+            SigningState.detach(link.parser)
+
+    def _on_setup_signing(self, link, msg, now) -> None:
+        if msg.target_system not in (0, self.ap.system_id):
+            return
+        secret = bytes(msg.secret_key)
+        if secret == bytes(32) and msg.initial_timestamp == 0:
+            if self.signing_key is not None:  # it got here, so it was signed with the key: off
+                self.disable_signing()
+                self.ap.say("MAVLink signing disabled")
+            return
+        self.enable_signing(SigningKey(secret))
+        self.ap.say(f"MAVLink signing enabled: key id {self.signing_key.key_id}")
 
     def _on_ping(self, link, msg, now) -> None:
         if msg.target_system == 0:

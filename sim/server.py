@@ -12,6 +12,7 @@ from gcs.protocol.geo import EnuFrame, GeoPoint, NedFrame
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import (PX4_PARAM_RANGES, PX4_PARAMS, SITL_API_LOCAL_PORT_BASE, SITL_API_REMOTE_PORT_BASE,
                               SITL_GCS_LOCAL_PORT_BASE, SITL_GCS_REMOTE_PORT)
+from gcs.protocol.signing import SigningKey
 from gcs.protocol.tasks import cancel_and_wait
 from sim.autopilot import Autopilot
 from sim.endpoint import SimVehicle
@@ -53,6 +54,8 @@ class SimConfig:
         preflight_s: seconds after boot before pre-arm checks pass (PX4: about 3-4 s).
         host: address the sockets bind to and send to.
         terrain: ``(lat_deg, lon_deg) -> ground AMSL m`` under the vehicles (None: flat, at each home).
+        signing_key: a MAVLink 2 signing key every vehicle holds from boot (PX4's key on its SD card);
+            None: no key until a SETUP_SIGNING sets one.
     """
 
     homes: tuple[GeoPoint, ...]
@@ -64,6 +67,7 @@ class SimConfig:
     terrain: object = None
     origin_offset_ned_m: tuple[float, float, float] = (2.0, -1.5, 0.23)
     battery_s: float = 1500.0
+    signing_key: SigningKey | None = None
 
 
 def line_of_homes(n: int, first: GeoPoint = DEFAULT_HOME, spacing_m: float = 5.0) -> tuple[GeoPoint, ...]:
@@ -91,7 +95,10 @@ class Simulator:
             ap.battery = replace(ap.battery, capacity_s=config.battery_s)
             api_local = (h, ports.api_local) if ports.api_local is not None else None
             api_remote = (h, ports.api_remote) if ports.api_remote is not None else None
-            self.vehicles.append(SimVehicle(ap, (h, ports.gcs_local), (h, ports.gcs_remote), api_local, api_remote, self.now))
+            vehicle = SimVehicle(ap, (h, ports.gcs_local), (h, ports.gcs_remote), api_local, api_remote, self.now)
+            if config.signing_key is not None:
+                vehicle.enable_signing(config.signing_key)
+            self.vehicles.append(vehicle)
         self.ticks = 0
         self.late_ticks = 0
         self.tick_errors = 0

@@ -36,7 +36,7 @@ def test_simulator_imports_only_the_protocol_part_of_gcs():
 def test_protocol_and_vehicles_know_nothing_of_planner_or_flights():
     def allowed(mod, name):
         if mod.startswith("gcs/protocol"):
-            return name.startswith("gcs.protocol")
+            return name.startswith(("gcs.protocol", "gcs.errors"))  # gcs.errors: the root error, a leaf
         if mod.startswith("gcs/vehicles"):
             return name.startswith(("gcs.protocol", "gcs.vehicles", "gcs.errors"))
         return True

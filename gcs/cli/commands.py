@@ -76,7 +76,10 @@ def cmd_sim(a: argparse.Namespace) -> int:
         ports.append(VehiclePorts(a.gcs_port_base + i if a.gcs_port_base else p.gcs_local, a.gcs_remote or p.gcs_remote,
                                   a.api_port_base + i if a.api_port_base else p.api_local,
                                   a.api_remote_base + i if a.api_remote_base else p.api_remote))
-    cfg = SimConfig(line_of_homes(a.vehicles, home, a.spacing), tuple(ports), speed=a.speed, preflight_s=a.preflight_s)
+    from gcs.protocol.signing import key_from_options
+
+    cfg = SimConfig(line_of_homes(a.vehicles, home, a.spacing), tuple(ports), speed=a.speed, preflight_s=a.preflight_s,
+                    signing_key=key_from_options(a.signing_key_file))
 
     async def run():
         async with Simulator(cfg) as sim:
@@ -138,18 +141,34 @@ def cmd_status(a: argparse.Namespace) -> int:
     """``fm2gcs status URL``."""
     from gcs.cli.vehicle import status
 
-    return status(a.url, a.sysid, a.duration, connect_timeout_s=a.connect_timeout)
+    from gcs.protocol.signing import key_from_options
+
+    return status(a.url, a.sysid, a.duration, connect_timeout_s=a.connect_timeout,
+                  signing=key_from_options(a.signing_key_file))
 
 
 def cmd_mission(a: argparse.Namespace) -> int:
     """``fm2gcs mission upload|download``."""
     from gcs.cli.vehicle import download_plan, upload_plan
+    from gcs.protocol.signing import key_from_options
 
+    key = key_from_options(a.signing_key_file)
     if a.action == "upload":
-        lines = upload_plan(FsPath(a.file), a.to, a.sysid, a.connect_timeout)
+        lines = upload_plan(FsPath(a.file), a.to, a.sysid, a.connect_timeout, key)
     else:
-        lines = download_plan(getattr(a, "from"), FsPath(a.file), a.sysid, a.connect_timeout)
+        lines = download_plan(getattr(a, "from"), FsPath(a.file), a.sysid, a.connect_timeout, key)
     for line in lines:
+        print(line)
+    return 0
+
+
+def cmd_signing(a: argparse.Namespace) -> int:
+    """``fm2gcs signing setup``: give a vehicle a signing key."""
+    from gcs.cli.vehicle import setup_signing
+    from gcs.protocol.signing import SigningKey, key_from_options
+
+    for line in setup_signing(a.to, SigningKey.from_file(a.key_file), a.sysid, key_from_options(a.signing_key_file),
+                              a.connect_timeout):
         print(line)
     return 0
 
@@ -216,8 +235,11 @@ def cmd_fly(a: argparse.Namespace) -> int:
     opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, max_tracking_cells=a.tracking_bound_cells,
                          abort_action=AbortAction(a.on_abort), lost_link_wait_s=a.lost_link_wait_s)
     checks = PreflightOptions(max_distance_m=a.max_distance_m, endurance_s=a.endurance_s)
+    from gcs.protocol.signing import key_from_options
+
+    key = key_from_options(a.signing_key_file)  # before anything is planned: a bad key is bad input
     summary, lines = run_fly(a.connect, FsPath(a.out), sc.grid, a.start or PAPER_START_IJK, a.goal or PAPER_GOAL_IJK,
-                             params, a.origin, opts, anchor=a.anchor, checks=checks)
+                             params, a.origin, opts, anchor=a.anchor, checks=checks, signing=key)
     for line in lines:
         print(line)
     return fly_exit_status(summary)

@@ -99,6 +99,7 @@ def _add_sim(sub) -> None:
     s.add_argument("--api-port-base", type=int, default=0, help="API link listen port of vehicle 0 (default 14580)")
     s.add_argument("--api-remote-base", type=int, default=0, help="API link destination port of vehicle 0 (default 14540)")
     s.add_argument("--fault", action="append", metavar="I:LINK:k=v,...", help="inject faults, e.g. 0:gcs:loss=0.2,delay_s=0.1")
+    _signing_option(s, "every vehicle holds this key from boot (as PX4 with a key on its SD card)")
     s.add_argument("--param", action="append", metavar="NAME=VALUE",
                    help="set a parameter on every vehicle at boot, e.g. COM_OBL_RC_ACT=5 (hold on offboard loss)")
 
@@ -159,6 +160,7 @@ def _add_fly(sub) -> None:
                     help="a vehicle whose link is lost is still commanded down, with back-off, for S seconds "
                          f"(of the vehicles' time), waiting to hear it again (default {LOST_LINK_WAIT_S:g})")
     fl.add_argument("--out", default="runs/fly", metavar="DIR")
+    _signing_option(fl)
 
 
 def _add_reproduce(sub) -> None:
@@ -188,6 +190,23 @@ def _add_vehicle_commands(sub) -> None:
     for q in (up, down):
         q.add_argument("--sysid", type=int, default=None, help="which vehicle (default: the first heard)")
         q.add_argument("--connect-timeout", type=float, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
+        _signing_option(q)
+    _signing_option(st)
+    sg = _sub(sub, "signing", "give a vehicle a MAVLink 2 signing key (SETUP_SIGNING), over a link you trust",
+              commands.cmd_signing, "fm2gcs signing setup --to udpin://0.0.0.0:14550 --key-file fleet.key",
+              "FM2GCS_SIGNING_KEY=$(cat old.key) fm2gcs signing setup --to udpout://127.0.0.1:18570 --key-file new.key")
+    sg.add_argument("action", choices=["setup"])
+    sg.add_argument("--to", required=True, metavar="URL")
+    sg.add_argument("--key-file", required=True, metavar="FILE", help="the new key: 32 bytes or 64 hex digits")
+    sg.add_argument("--sysid", type=int, default=None, help="which vehicle (default: the first heard)")
+    sg.add_argument("--connect-timeout", type=float, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
+    _signing_option(sg, "the vehicle's current key, when it has one")
+
+
+def _signing_option(p, what: str = "sign every packet and hear only packets signed with this key") -> None:
+    p.add_argument("--signing-key-file", default=None, metavar="FILE",
+                   help=f"MAVLink 2 signing: {what}; 32 bytes or 64 hex digits in FILE (default $FM2GCS_SIGNING_KEY; "
+                        "never on the command line)")
 
 
 def _add_bench(sub) -> None:

@@ -6,6 +6,8 @@ import asyncio
 import sys
 from pathlib import Path
 
+from gcs.protocol.px4 import MAVLINK as M
+from gcs.protocol.signing import SigningKey, signing_timestamp_now
 from gcs.vehicles import mission
 from gcs.vehicles.link import MavlinkSocket, VehicleLink
 from gcs.vehicles.mission import MissionType
@@ -15,14 +17,15 @@ from gcs.report.status_view import render_status
 CONNECT_TIMEOUT_S = 10.0
 
 
-async def _with_vehicle(url: str, sysid: int | None, job, timeout_s: float = CONNECT_TIMEOUT_S):
-    async with MavlinkSocket(url) as sock:
+async def _with_vehicle(url: str, sysid: int | None, job, timeout_s: float = CONNECT_TIMEOUT_S,
+                        signing: SigningKey | None = None):
+    async with MavlinkSocket(url, signing=signing) as sock:
         link = await sock.vehicle(sysid, timeout_s)
         return await job(sock, link)
 
 
 def status(url: str, sysid: int | None = None, duration_s: float | None = None, refresh_hz: float = 2.0,
-           out=sys.stdout, connect_timeout_s: float = CONNECT_TIMEOUT_S) -> int:
+           out=sys.stdout, connect_timeout_s: float = CONNECT_TIMEOUT_S, signing: SigningKey | None = None) -> int:
     """Show a vehicle's state, refreshed until Ctrl-C (or ``duration_s``); on a terminal the screen is redrawn."""
     tty = out.isatty()
 
@@ -39,11 +42,11 @@ def status(url: str, sysid: int | None = None, duration_s: float | None = None, 
                 return 0
             await asyncio.sleep(1.0 / refresh_hz if tty else 1.0)
 
-    return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s))
+    return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s, signing))
 
 
 def upload_plan(path: Path, url: str, sysid: int | None = None,
-                connect_timeout_s: float = CONNECT_TIMEOUT_S) -> list[str]:
+                connect_timeout_s: float = CONNECT_TIMEOUT_S, signing: SigningKey | None = None) -> list[str]:
     """Upload a ``.plan``'s mission, fence and rally points, each verified by a download; report lines."""
     plan = load_plan(path)
 
@@ -56,11 +59,11 @@ def upload_plan(path: Path, url: str, sysid: int | None = None,
             lines.append(f"vehicle {link.system_id}: {kind.name.lower()}: {len(items)} items uploaded and verified")
         return lines
 
-    return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s))
+    return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s, signing))
 
 
 def download_plan(url: str, path: Path, sysid: int | None = None,
-                  connect_timeout_s: float = CONNECT_TIMEOUT_S) -> list[str]:
+                  connect_timeout_s: float = CONNECT_TIMEOUT_S, signing: SigningKey | None = None) -> list[str]:
     """Download a vehicle's mission, fence and rally points into a ``.plan``; report lines."""
     async def job(sock, link) -> list[str]:
         got = {k: await mission.download(link, k) for k in MissionType}
@@ -69,4 +72,20 @@ def download_plan(url: str, path: Path, sysid: int | None = None,
         return [f"vehicle {link.system_id}: {len(got[MissionType.MISSION])} mission items, "
                 f"{len(got[MissionType.FENCE])} fence items, {len(got[MissionType.RALLY])} rally points -> {path}"]
 
-    return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s))
+    return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s, signing))
+
+
+def setup_signing(url: str, key: SigningKey, sysid: int | None = None, current: SigningKey | None = None,
+                  connect_timeout_s: float = CONNECT_TIMEOUT_S) -> list[str]:
+    """Give a vehicle the signing key ``key`` with SETUP_SIGNING (signed with ``current`` when the vehicle
+    has a key already), then hear it sign with the new key; run it over a link you trust, the key
+    travels in the clear."""
+    async def job(sock: MavlinkSocket, link: VehicleLink) -> list[str]:
+        link.send(M.MAVLink_setup_signing_message(link.system_id, link.component_id, list(key.secret),
+                                                  signing_timestamp_now()))
+        sock.enable_signing(key)  # from now on only packets signed with the new key are heard
+        heard = link.telemetry.heartbeat_t_s
+        await link.wait_until(lambda t: t.heartbeat_t_s != heard, 5.0, "heartbeat signed with the new key")
+        return [f"vehicle {link.system_id}: signing on, key id {key.key_id}"]
+
+    return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s, current))

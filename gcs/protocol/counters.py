@@ -14,7 +14,9 @@ class LinkCounters:
     or a cut link swallowed; ``ignored``: messages addressed to another system, or that could not
     be handled; ``refused_setpoints``: offboard setpoints refused as invalid; ``foreign``: packets
     from systems that are not vehicles (other ground stations) or not yet heard; ``impostors``:
-    packets claiming the system id of a vehicle that is heard from another address.
+    packets claiming the system id of a vehicle that is heard from another address. With signing on
+    (:mod:`gcs.protocol.signing`): ``unsigned``, ``bad_signature`` (another key, or forged),
+    ``replayed`` (a timestamp not newer than its stream's last), ``stale`` (more than a minute old).
     """
 
     rx_packets: int = 0
@@ -25,3 +27,7 @@ class LinkCounters:
     refused_setpoints: int = 0
     foreign: int = 0
     impostors: int = 0
+    unsigned: int = 0
+    bad_signature: int = 0
+    replayed: int = 0
+    stale: int = 0

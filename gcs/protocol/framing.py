@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from gcs.protocol.px4 import MAVLINK as M
+from gcs.protocol.signing import signing_timestamp_now
 
 
 def new_parser(system_id: int = 0, component_id: int = 0) -> M.MAVLink:
@@ -13,7 +14,10 @@ def new_parser(system_id: int = 0, component_id: int = 0) -> M.MAVLink:
 
 
 def encode(mav: M.MAVLink, msg) -> bytes:
-    """``msg`` as one frame from ``mav``'s system and component, advancing its sequence number."""
+    """``msg`` as one frame from ``mav``'s system and component, advancing its sequence number (signed,
+    with a timestamp never behind the clock, when ``mav`` signs)."""
+    if mav.signing.sign_outgoing:
+        mav.signing.timestamp = max(mav.signing.timestamp, signing_timestamp_now())
     buf = msg.pack(mav)
     mav.seq = (mav.seq + 1) % 256
     return buf

@@ -19,6 +19,7 @@ from gcs.protocol.framing import encode, new_parser, parse_datagram
 from gcs.vehicles.errors import LinkTimeout, VehicleError
 from gcs.protocol.px4 import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.protocol.px4 import MAVLINK as M
+from gcs.protocol.signing import SigningKey, SigningState
 from gcs.vehicles import streams
 from gcs.vehicles.telemetry import VehicleTelemetry, is_vehicle_heartbeat
 from gcs.vehicles.tlog import TlogWriter
@@ -210,7 +211,8 @@ class MavlinkSocket:
     """
 
     def __init__(self, spec: ConnectionSpec | str, tlog: TlogWriter | None = None,
-                 heartbeat_hz: float = GCS_HEARTBEAT_HZ, link_loss_s: float = LINK_LOSS_S) -> None:
+                 heartbeat_hz: float = GCS_HEARTBEAT_HZ, link_loss_s: float = LINK_LOSS_S,
+                 signing: SigningKey | None = None) -> None:
         self.spec = parse_connection(spec) if isinstance(spec, str) else spec
         self.tlog = tlog
         self.heartbeat_hz = heartbeat_hz
@@ -221,6 +223,9 @@ class MavlinkSocket:
         self._mav = new_parser(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
         self._parsers: dict[tuple[str, int], M.MAVLink] = {}  # per sender, at most MAX_SENDERS
         self._impostors_seen: set[tuple[int, tuple]] = set()
+        self._signing: SigningState | None = None
+        if signing is not None:
+            self.enable_signing(signing)
         self._transport = None
         self._tasks: list[asyncio.Task] = []
         self._new_vehicle = asyncio.Event()
@@ -296,10 +301,20 @@ class MavlinkSocket:
                     v.losses += 1
 
     # ----- receiving ---------------------------------------------------------------------------
+    def enable_signing(self, key: SigningKey) -> None:
+        """Sign everything sent and accept only packets signed with ``key`` (MAVLink 2 signing; the
+        streams' timestamps are shared by every sender's parser, so a replay from elsewhere is one too)."""
+        self._signing = SigningState(key, self.counters)
+        for mav in (self._mav, *self._parsers.values()):
+            self._signing.attach(mav)
+        logger.info("signing on: key id %s", key.key_id)
+
     def _parser(self, addr) -> M.MAVLink:
         parser = self._parsers.pop(addr, None)  # most recent last: the oldest unknown sender goes first
         if parser is None:
             parser = new_parser()
+            if self._signing is not None:
+                self._signing.attach(parser)
             while len(self._parsers) >= MAX_SENDERS:
                 del self._parsers[next(iter(self._parsers))]
         self._parsers[addr] = parser

@@ -1,0 +1,113 @@
+"""MAVLink 2 signing on a simulated vehicle over real UDP: unsigned, another key, replayed and stale
+commands are refused and counted; SETUP_SIGNING sets, changes and clears the key as PX4 does."""
+
+import asyncio
+import dataclasses
+import subprocess
+import sys
+
+import pytest
+from pymavlink.dialects.v20 import common as M
+
+from gcs.protocol.counters import LinkCounters
+from gcs.protocol.signing import MAX_AGE_TICKS, SigningKey, SigningState, signing_timestamp_now
+from gcs.vehicles import commands
+from gcs.vehicles.link import MavlinkSocket
+from sim.server import Simulator
+from tests.gcs.conftest import sim_process
+from tests.sim.conftest import free_udp_port, sim_config
+from tests.sim.test_pymavlink_client import Client
+
+KEY = SigningKey(bytes(range(32)))
+OTHER = SigningKey(bytes(range(100, 132)))
+
+
+def _arm(mav, arm=1):
+    return M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, arm, 0, 0, 0, 0, 0, 0).pack(mav)
+
+
+@pytest.fixture
+async def signed():
+    cfg = dataclasses.replace(sim_config(speed=4.0, preflight_s=0.2), signing_key=KEY)
+    async with Simulator(cfg) as sim:
+        c = Client(cfg.ports[0].gcs_local)
+        c.mav = c.conn.mav = M.MAVLink(c.conn, 255, 190)  # MAVLink 2: signing needs it (mavutil speaks 1.0 here)
+        c.mav.robust_parsing = True
+        SigningState(KEY, LinkCounters()).attach(c.mav)
+        await c.hello()  # the vehicle's answers are signed, and heard
+        yield sim, c
+        c.close()
+
+
+async def _armed_after(c, packet) -> bool:
+    c.conn.write(packet)
+    await c.collect(None, 0.5)
+    hb = await c.wait("HEARTBEAT", lambda m: m.get_srcSystem() == 1)
+    return bool(hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+async def test_only_commands_signed_with_the_key_and_fresh_are_executed(signed):
+    sim, c = signed
+    link = sim.vehicles[0].links["gcs"]
+    plain = M.MAVLink(None, 255, 190)
+    assert not await _armed_after(c, _arm(plain)) and link.counters.unsigned >= 1
+    wrong = M.MAVLink(None, 255, 190)
+    SigningState(OTHER, LinkCounters()).attach(wrong)
+    assert not await _armed_after(c, _arm(wrong)) and link.counters.bad_signature >= 1
+    stale = M.MAVLink(None, 255, 190)
+    SigningState(KEY, LinkCounters(), link_id=7).attach(stale)
+    stale.signing.timestamp = signing_timestamp_now() - MAX_AGE_TICKS - 10 * 100_000
+    assert not await _armed_after(c, _arm(stale)) and link.counters.stale >= 1
+    good = _arm(c.mav)  # signed with the key: executed once
+    assert await _armed_after(c, good)
+    assert not await _armed_after(c, _arm(c.mav, 0))
+    assert not await _armed_after(c, good) and link.counters.replayed >= 1  # the same packet again: a replay
+
+
+async def test_the_ground_station_flies_with_the_key_and_hears_nothing_unsigned(signed):
+    sim, _ = signed
+    gcs_port = sim.config.ports[0].gcs_local
+    async with MavlinkSocket(f"udpout://127.0.0.1:{gcs_port}", signing=KEY) as sock:
+        await asyncio.sleep(3.2)  # the pymavlink client falls silent: the ground station becomes the peer
+        link = await sock.vehicle(1, 5.0)
+        await commands.wait_ready(link, 10.0)
+        await commands.arm(link)
+        assert sim.vehicles[0].ap.armed
+        await commands.disarm(link)
+    refused = sim.vehicles[0].links["gcs"].counters.bad_signature
+    async with MavlinkSocket(f"udpout://127.0.0.1:{gcs_port}", signing=OTHER) as sock:
+        with pytest.raises(Exception, match="no heartbeat"):
+            await sock.vehicle(1, 4.0)  # a station with another key: refused, so never the vehicle's peer
+    assert sim.vehicles[0].links["gcs"].counters.bad_signature > refused
+
+
+def test_signing_setup_sets_and_the_key_is_then_required(tmp_path):
+    ports = [free_udp_port() for _ in range(4)]
+    proc = sim_process("--vehicles", "1", "--preflight-s", "0.3", "--gcs-port-base", str(ports[0]),
+                       "--gcs-remote", str(ports[1]), "--api-port-base", str(ports[2]), "--api-remote-base", str(ports[3]))
+    url = f"udpout://127.0.0.1:{ports[0]}"
+    key = tmp_path / "fleet.key"
+    key.write_text(KEY.secret.hex())
+
+    def fm2gcs(*args, env=None):
+        return subprocess.run([sys.executable, "-m", "gcs.cli", *args], capture_output=True, text=True, timeout=60,
+                              env=env)
+    try:
+        up = fm2gcs("signing", "setup", "--to", url, "--key-file", str(key))
+        assert up.returncode == 0 and f"vehicle 1: signing on, key id {KEY.key_id}" in up.stdout, up.stderr
+        assert KEY.secret.hex() not in up.stdout + up.stderr
+        st = fm2gcs("status", url, "--duration", "1", "--signing-key-file", str(key))
+        assert st.returncode == 0 and "LINK OK" in st.stdout, st.stderr
+        again = fm2gcs("signing", "setup", "--to", url, "--key-file", str(key), "--connect-timeout", "3")
+        assert again.returncode == 2  # unsigned SETUP_SIGNING: the vehicle keeps its key, and its packets fail ours
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+async def test_a_signing_ground_station_never_takes_an_unsigned_vehicle():
+    cfg = sim_config(speed=4.0, preflight_s=0.2)  # a vehicle without a key, or someone pretending to be one
+    async with Simulator(cfg), MavlinkSocket(f"udpout://127.0.0.1:{cfg.ports[0].gcs_local}", signing=KEY) as sock:
+        with pytest.raises(Exception, match="no heartbeat"):
+            await sock.vehicle(1, 3.0)
+        assert sock.counters.unsigned > 0 and sock.vehicles == {}
