@@ -50,8 +50,13 @@ class MissionServer:
 
     def on_mission_count(self, link, msg, now) -> None:
         mtype = msg.mission_type
-        if link.transfer is not None and link.transfer.direction == "up":
-            self._mission_ack(link, M.MAV_MISSION_ERROR, mtype)  # new COUNT mid-upload
+        tr = link.transfer
+        if tr is not None and tr.direction == "up":
+            if tr.expected == 0:  # PX4: "looks like our MISSION_REQUEST was lost, try again"
+                self._request_item(link, tr, now)
+                return
+            self.vehicle.ap.say("WPM: REJ. CMD: Busy", M.MAV_SEVERITY_CRITICAL)
+            self._mission_ack(link, M.MAV_MISSION_ERROR, mtype)  # a new COUNT mid-upload
             link.transfer = None
             return
         if self._busy(link):
@@ -110,6 +115,9 @@ class MissionServer:
         self.vehicle.ap.store_mission(mission_type, items)
 
     def on_mission_request_list(self, link, msg, now) -> None:
+        tr = link.transfer
+        if tr is not None and tr.direction == "down" and tr.mission_type == msg.mission_type:
+            link.transfer = None  # PX4: a new list request restarts its own download (SENDLIST)
         if self._busy(link):
             self.vehicle.ap.say("WPM: REJ. CMD: Busy", M.MAV_SEVERITY_CRITICAL)
             self._mission_ack(link, M.MAV_MISSION_ERROR, msg.mission_type)

@@ -131,7 +131,12 @@ class Simulator:
         for k, val in faults.items():
             if k not in type(current).__dataclass_fields__:
                 raise ValueError(f"unknown fault {k!r}: choose from {', '.join(type(current).__dataclass_fields__)}")
-            setattr(current, k, type(getattr(current, k))(val))
+            kind = type(getattr(current, k))
+            value = float(val)
+            share = k in ("loss", "duplicate")
+            if not (math.isfinite(value) and value >= 0 and (value <= 1 or not share)):
+                raise ValueError(f"fault {k} must be {'a share from 0 to 1' if share else 'a number >= 0'}, got {val}")
+            setattr(current, k, kind(value))
 
     def set_param(self, name: str, value: float) -> None:
         """Set a parameter on every vehicle (as a user's PARAM_SET would); ValueError for a name the

@@ -218,7 +218,8 @@ async def _stream_to_fleet(n: int, seconds: float, rate_hz: float) -> dict:
 
 def bench_link(args) -> dict:
     """One GCS process streaming 20 Hz setpoints to 10 and 50 simulated vehicles (the simulator in another
-    process), while it also takes in all their telemetry: the period's jitter and the GCS's CPU."""
+    process), while it also takes in all their telemetry: the period's jitter and the GCS's CPU; then
+    verified mission uploads over a clean and a lossy link (:mod:`gcs.cli.bench_uploads`)."""
     import asyncio
 
     seconds, rate = 10.0, 20.0
@@ -239,6 +240,9 @@ def bench_link(args) -> dict:
     if not quiet:
         print(f"p99 at 50 vehicles / target 10 ms = {out['p99_over_target_at_50']:.2f}: "
               f"{'met' if out['target_met'] else 'NOT met'}")
+    from gcs.cli.bench_uploads import bench_lossy_uploads
+
+    out["mission_uploads"] = bench_lossy_uploads(getattr(args, "uploads", 50), quiet)
     return out
 
 

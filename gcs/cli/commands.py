@@ -67,8 +67,6 @@ def cmd_sim(a: argparse.Namespace) -> int:
 
     from sim.server import DEFAULT_HOME, SimConfig, Simulator, VehiclePorts, line_of_homes, sitl_ports
 
-    if a.vehicles < 1:
-        raise GcsError(f"--vehicles must be at least 1, got {a.vehicles}")
     home = a.home or DEFAULT_HOME
     ports = []
     for i in range(a.vehicles):
@@ -117,9 +115,7 @@ def _fault_spec(spec: str):
         kv = {}
         for item in kvs.split(","):
             k, v = item.split("=")
-            kv[k] = words[v.lower()] if v.lower() in words else float(v)
-            if not kv[k] == kv[k] or kv[k] < 0:
-                raise ValueError(k)
+            kv[k] = words[v.lower()] if v.lower() in words else float(v)  # ranges: Simulator.set_faults
         return int(idx), link, kv
     except ValueError:
         raise GcsError(f"bad --fault {spec!r}: expected I:LINK:loss=0.1,delay_s=0.2,duplicate=0.05,cut=0,"
@@ -196,13 +192,6 @@ def cmd_demo(a: argparse.Namespace) -> int:
     return fly_exit_status(summary)
 
 
-def _positive(a: argparse.Namespace, *names: str) -> None:
-    for name in names:
-        v = getattr(a, name)
-        if not (v == v and 0 < v < float("inf")):
-            raise GcsError(f"--{name.replace('_', '-')} must be a positive number, got {v}")
-
-
 #: Exit status of a flight cancelled by each signal (128 + the signal's number, as a shell reports it).
 CANCEL_EXITS = {"cancelled (Ctrl-C)": EXIT_INTERRUPTED, "cancelled (SIGTERM)": 143, "cancelled (SIGHUP)": 129}
 
@@ -221,7 +210,6 @@ def cmd_fly(a: argparse.Namespace) -> int:
 
     for url in a.connect:  # a bad connection string is refused before anything is planned or written
         parse_connection(url)
-    _positive(a, "rate", "speed", "max_distance_m", "tracking_bound_cells", "endurance_s", "lost_link_wait_s")
     if a.grid or a.heightmap:
         sc = scenario_from_files(a.grid, a.heightmap, a.cell_m, a.nz, a.start, a.goal)
         level = a.flight_level
@@ -229,8 +217,6 @@ def cmd_fly(a: argparse.Namespace) -> int:
         sc = paper_scenario()
         level = a.flight_level if a.flight_level is not None else (PAPER_FLIGHT_LEVEL_CELLS if a.case == "case2" else None)
     fm2 = FM2Params(flight_level=FlightLevel(level)) if level else FM2Params()
-    if not (a.hold_level_gain == a.hold_level_gain and a.hold_level_gain >= 0):
-        raise GcsError(f"--hold-level-gain must be >= 0, got {a.hold_level_gain}")
     params = FormationParams(parse_shape(a.shape, sc.grid.cell_m), fm2=fm2, level_slowdown_gain=a.hold_level_gain)
     opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, max_tracking_cells=a.tracking_bound_cells,
                          abort_action=AbortAction(a.on_abort), lost_link_wait_s=a.lost_link_wait_s)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from gcs.cli import arg_types as at
 from gcs.cli import commands
 
 EXIT_BAD_INPUT = 2
@@ -24,14 +25,14 @@ def _add_fm2_options(p: argparse.ArgumentParser) -> None:
     from planner.fm2 import DEFAULT_SATURATION_M, FlightLevel
 
     d = FlightLevel(7)
-    p.add_argument("--flight-level", type=int, default=None, metavar="CELLS", help="Algorithm 1: hold CELLS above ground")
-    p.add_argument("--p1", type=float, default=d.p1, help=f"exponent of the level cells (default {d.p1})")
-    p.add_argument("--p2", type=float, default=d.p2, help=f"exponent of the other cells (default {d.p2})")
-    p.add_argument("--band", type=int, default=d.band_cells, help=f"level band half-width in cells (default {d.band_cells})")
-    p.add_argument("--w-max", type=float, default=d.w_max, help=f"headroom: W scaled into [0, w_max] (default {d.w_max})")
+    p.add_argument("--flight-level", type=at.count, default=None, metavar="CELLS", help="Algorithm 1: hold CELLS above ground")
+    p.add_argument("--p1", type=at.exponent, default=d.p1, help=f"exponent of the level cells (default {d.p1})")
+    p.add_argument("--p2", type=at.exponent, default=d.p2, help=f"exponent of the other cells (default {d.p2})")
+    p.add_argument("--band", type=at.int_in(0, 1000, "a number of cells"), default=d.band_cells, help=f"level band half-width in cells (default {d.band_cells})")
+    p.add_argument("--w-max", type=at.positive, default=d.w_max, help=f"headroom: W scaled into [0, w_max] (default {d.w_max})")
     p.add_argument("--paper-literal", action="store_true", help="Algorithm 1 exactly as printed: p1=1, p2=0.5, one layer, no headroom")
-    p.add_argument("--alpha", type=float, default=1.0, help="adjustment exponent of W (default 1)")
-    p.add_argument("--saturation-m", type=float, default=DEFAULT_SATURATION_M,
+    p.add_argument("--alpha", type=at.exponent, default=1.0, help="adjustment exponent of W (default 1)")
+    p.add_argument("--saturation-m", type=at.positive, default=DEFAULT_SATURATION_M,
                    help=f"distance beyond which the speed is full (default {DEFAULT_SATURATION_M:g} m; 0 for none)")
 
 
@@ -69,8 +70,8 @@ def _sub(sub, name: str, help_text: str, func, *examples: str) -> argparse.Argum
 def _terrain_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid", default=None, metavar="FILE.npz", help="terrain: a grid.npz written by fm2gcs plan")
     p.add_argument("--heightmap", default=None, metavar="FILE.npy", help="terrain: ground heights in metres, float (nx, ny)")
-    p.add_argument("--cell-m", type=float, default=None, help="cell size for --heightmap")
-    p.add_argument("--nz", type=int, default=None, help="layers for --heightmap")
+    p.add_argument("--cell-m", type=at.positive, default=None, help="cell size for --heightmap")
+    p.add_argument("--nz", type=at.count, default=None, help="layers for --heightmap")
 
 
 def _add_plan(sub) -> None:
@@ -81,7 +82,7 @@ def _add_plan(sub) -> None:
     p.add_argument("--start", type=_triple, default=None, metavar="I,J,K")
     p.add_argument("--goal", type=_triple, default=None, metavar="I,J,K")
     _terrain_options(p)
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, type=at.out_dir, metavar="DIR")
     _add_fm2_options(p)
 
 
@@ -89,15 +90,15 @@ def _add_sim(sub) -> None:
     s = _sub(sub, "sim", "run PX4-like simulated vehicles on PX4 SITL's UDP ports", commands.cmd_sim,
              "fm2gcs sim --vehicles 3 --speed 4",
              "fm2gcs sim --vehicles 2 --home 47.397742,8.545594,488 --spacing 20 --fault 1:gcs:loss=0.2")
-    s.add_argument("--vehicles", type=int, default=1)
+    s.add_argument("--vehicles", type=at.int_in(1, 255, "a number of vehicles"), default=1)
     s.add_argument("--home", type=_latlonalt, default=None, metavar="LAT,LON,ALT", help="first vehicle's home (AMSL)")
-    s.add_argument("--spacing", type=float, default=5.0, metavar="M", help="homes this far apart, eastward")
-    s.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
-    s.add_argument("--preflight-s", type=float, default=3.0, help="seconds before pre-arm checks pass")
-    s.add_argument("--gcs-port-base", type=int, default=0, help="GCS link listen port of vehicle 0 (default 18570)")
-    s.add_argument("--gcs-remote", type=int, default=0, help="GCS link destination port (default 14550)")
-    s.add_argument("--api-port-base", type=int, default=0, help="API link listen port of vehicle 0 (default 14580)")
-    s.add_argument("--api-remote-base", type=int, default=0, help="API link destination port of vehicle 0 (default 14540)")
+    s.add_argument("--spacing", type=at.non_negative, default=5.0, metavar="M", help="homes this far apart, eastward")
+    s.add_argument("--speed", type=at.positive, default=1.0, help="simulated seconds per wall second")
+    s.add_argument("--preflight-s", type=at.non_negative, default=3.0, help="seconds before pre-arm checks pass")
+    s.add_argument("--gcs-port-base", type=at.port, default=0, help="GCS link listen port of vehicle 0 (default 18570)")
+    s.add_argument("--gcs-remote", type=at.port, default=0, help="GCS link destination port (default 14550)")
+    s.add_argument("--api-port-base", type=at.port, default=0, help="API link listen port of vehicle 0 (default 14580)")
+    s.add_argument("--api-remote-base", type=at.port, default=0, help="API link destination port of vehicle 0 (default 14540)")
     s.add_argument("--fault", action="append", metavar="I:LINK:k=v,...", help="inject faults, e.g. 0:gcs:loss=0.2,delay_s=0.1")
     _signing_option(s, "every vehicle holds this key from boot (as PX4 with a key on its SD card)")
     s.add_argument("--param", action="append", metavar="NAME=VALUE",
@@ -108,14 +109,14 @@ def _add_replay(sub) -> None:
     r = _sub(sub, "replay", "summary and plots (track, altitude, modes) of a .tlog", commands.cmd_replay,
              "fm2gcs replay runs/demo/flight.tlog --out runs/demo/replay")
     r.add_argument("file", metavar="FILE.tlog")
-    r.add_argument("--out", default=None, metavar="DIR", help="where the PNGs go (default: beside the log)")
+    r.add_argument("--out", default=None, type=at.out_dir, metavar="DIR", help="where the PNGs go (default: beside the log)")
 
 
 def _add_demo(sub) -> None:
     dm = _sub(sub, "demo", "the main job: plan Case 2 and fly it on 3 simulated vehicles, with a report",
               commands.cmd_demo, "fm2gcs demo", "fm2gcs demo --goal 48,40,26 --speed 10 --out runs/short")
-    dm.add_argument("--out", default="runs/demo", metavar="DIR")
-    dm.add_argument("--speed", type=float, default=12.0, help="simulator speed-up (default 12x)")
+    dm.add_argument("--out", default="runs/demo", type=at.out_dir, metavar="DIR")
+    dm.add_argument("--speed", type=at.positive, default=12.0, help="simulator speed-up (default 12x)")
     dm.add_argument("--goal", type=_triple, default=None, metavar="I,J,K", help="a nearer goal for a shorter flight")
 
 
@@ -132,8 +133,8 @@ def _add_fly(sub) -> None:
     fl.add_argument("--case", choices=["case1", "case2"], default="case2",
                     help="on the paper's terrain: case2 holds the flight level 7, case1 none")
     _terrain_options(fl)
-    fl.add_argument("--flight-level", type=int, default=None, metavar="CELLS", help="hold CELLS above the ground")
-    fl.add_argument("--hold-level-gain", type=float, default=0.0, metavar="G",
+    fl.add_argument("--flight-level", type=at.count, default=None, metavar="CELLS", help="hold CELLS above the ground")
+    fl.add_argument("--hold-level-gain", type=at.non_negative, default=0.0, metavar="G",
                     help="slow the formation while a vehicle is off its level (0: the paper's constant speed; "
                          "16 holds Case 2 within +-1 cell for >= 90 %% of the route, 4.3x slower)")
     fl.add_argument("--shape", default="triangle", metavar="SPEC", help=f"the formation: {SHAPE_HELP}")
@@ -142,24 +143,24 @@ def _add_fly(sub) -> None:
     fl.add_argument("--origin", type=_latlonalt, default=None, metavar="LAT,LON,ALT",
                     help="where the grid's corner cell (0,0,0) is; default: the plan anchored at the vehicles "
                          "(the leader's start over its home, the ground there at the home's altitude)")
-    fl.add_argument("--anchor", type=int, default=None, metavar="SYSID",
+    fl.add_argument("--anchor", type=at.sysid, default=None, metavar="SYSID",
                     help="anchor the plan at this vehicle's home instead of the leader's (system id)")
-    fl.add_argument("--max-distance-m", type=float, default=1000.0, metavar="M",
+    fl.add_argument("--max-distance-m", type=at.positive, default=1000.0, metavar="M",
                     help="refuse a plan whose start is farther than M metres from a vehicle (default 1000)")
-    fl.add_argument("--tracking-bound-cells", type=float, default=3.0, metavar="CELLS",
+    fl.add_argument("--tracking-bound-cells", type=at.positive, default=3.0, metavar="CELLS",
                     help="abort when a vehicle is farther than CELLS cells of the plan's grid off its trajectory "
                          "(default 3)")
-    fl.add_argument("--endurance-s", type=float, default=1200.0, metavar="S",
+    fl.add_argument("--endurance-s", type=at.positive, default=1200.0, metavar="S",
                     help="flight time on a full battery; the preflight wants the plan's time plus 25 %% reserve "
                          "(default 1200)")
     fl.add_argument("--mode", choices=["offboard", "mission"], default="offboard")
-    fl.add_argument("--rate", type=float, default=20.0, help="setpoint rate in Hz (offboard)")
-    fl.add_argument("--speed", type=float, default=1.0, help="the vehicles' time scale (SITL speed factor)")
+    fl.add_argument("--rate", type=at.positive, default=20.0, help="setpoint rate in Hz (offboard)")
+    fl.add_argument("--speed", type=at.positive, default=1.0, help="the vehicles' time scale (SITL speed factor)")
     fl.add_argument("--on-abort", choices=["land", "return"], default="land")
-    fl.add_argument("--lost-link-wait-s", type=float, default=LOST_LINK_WAIT_S, metavar="S",
+    fl.add_argument("--lost-link-wait-s", type=at.positive, default=LOST_LINK_WAIT_S, metavar="S",
                     help="a vehicle whose link is lost is still commanded down, with back-off, for S seconds "
                          f"(of the vehicles' time), waiting to hear it again (default {LOST_LINK_WAIT_S:g})")
-    fl.add_argument("--out", default="runs/fly", metavar="DIR")
+    fl.add_argument("--out", default="runs/fly", type=at.out_dir, metavar="DIR")
     _signing_option(fl)
 
 
@@ -167,16 +168,16 @@ def _add_reproduce(sub) -> None:
     rp = _sub(sub, "reproduce", "the paper's formation cases: figures 8-11 and Table 1, both engines",
               commands.cmd_reproduce, "fm2gcs reproduce case2 --out runs/case2")
     rp.add_argument("case", choices=["case1", "case2"])
-    rp.add_argument("--out", required=True, metavar="DIR")
+    rp.add_argument("--out", required=True, type=at.out_dir, metavar="DIR")
 
 
 def _add_vehicle_commands(sub) -> None:
     st = _sub(sub, "status", "live one-screen view of a vehicle", commands.cmd_status,
               "fm2gcs status udpin://0.0.0.0:14550 --sysid 2", "fm2gcs status udpout://127.0.0.1:18570 --duration 10")
     st.add_argument("url", help="connection: udpin://0.0.0.0:14550 (listen) or udpout://127.0.0.1:18570 (send to)")
-    st.add_argument("--sysid", type=int, default=None, help="which vehicle (default: the first heard)")
-    st.add_argument("--connect-timeout", type=float, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
-    st.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    st.add_argument("--sysid", type=at.sysid, default=None, help="which vehicle (default: the first heard)")
+    st.add_argument("--connect-timeout", type=at.positive, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
+    st.add_argument("--duration", type=at.positive, default=None, metavar="S", help="stop after S seconds (default: Ctrl-C)")
     m = _sub(sub, "mission", "upload or download a QGroundControl .plan (mission, fence, rally)", commands.cmd_mission,
              "fm2gcs mission upload survey.plan --to udpin://0.0.0.0:14550",
              "fm2gcs mission download back.plan --from udpin://0.0.0.0:14550 --sysid 1")
@@ -185,11 +186,11 @@ def _add_vehicle_commands(sub) -> None:
     up.add_argument("file", metavar="FILE.plan")
     up.add_argument("--to", required=True, metavar="URL")
     down = msub.add_parser("download", help="download a vehicle's plan into FILE.plan")
-    down.add_argument("file", metavar="FILE.plan")
+    down.add_argument("file", type=at.out_file, metavar="FILE.plan")
     down.add_argument("--from", required=True, metavar="URL")
     for q in (up, down):
-        q.add_argument("--sysid", type=int, default=None, help="which vehicle (default: the first heard)")
-        q.add_argument("--connect-timeout", type=float, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
+        q.add_argument("--sysid", type=at.sysid, default=None, help="which vehicle (default: the first heard)")
+        q.add_argument("--connect-timeout", type=at.positive, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
         _signing_option(q)
     _signing_option(st)
     sg = _sub(sub, "signing", "give a vehicle a MAVLink 2 signing key (SETUP_SIGNING), over a link you trust",
@@ -198,8 +199,8 @@ def _add_vehicle_commands(sub) -> None:
     sg.add_argument("action", choices=["setup"])
     sg.add_argument("--to", required=True, metavar="URL")
     sg.add_argument("--key-file", required=True, metavar="FILE", help="the new key: 32 bytes or 64 hex digits")
-    sg.add_argument("--sysid", type=int, default=None, help="which vehicle (default: the first heard)")
-    sg.add_argument("--connect-timeout", type=float, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
+    sg.add_argument("--sysid", type=at.sysid, default=None, help="which vehicle (default: the first heard)")
+    sg.add_argument("--connect-timeout", type=at.positive, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
     _signing_option(sg, "the vehicle's current key, when it has one")
 
 
@@ -216,7 +217,8 @@ def _add_bench(sub) -> None:
              "fm2gcs bench planner", "fm2gcs bench formation --json")
     b.add_argument("what", choices=sorted(bench.BENCHES))
     b.add_argument("--json", action="store_true", help="print one JSON object")
-    b.add_argument("--repeat", type=int, default=3, help="runs per measure; the best is kept")
+    b.add_argument("--repeat", type=at.int_in(1, 100, "a number of runs"), default=3, help="runs per measure; the best is kept")
+    b.add_argument("--uploads", type=at.int_in(1, 10000, "a number of uploads"), default=50, help="link: verified mission uploads per link (default 50)")
 
 
 def build_parser() -> argparse.ArgumentParser:

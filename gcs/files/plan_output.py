@@ -7,6 +7,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
+from gcs.files.atomic import atomic_path, write_text
 from planner.grid import Grid
 from planner.metrics import PathMetrics
 from planner.path import Path
@@ -22,9 +23,9 @@ def write_path_files(out_dir: FsPath, path: Path, metrics: PathMetrics, meta: di
     rows = ["i,j,k,x_east_m,y_north_m,z_up_m"] + [
         f"{a:.4f},{b:.4f},{c:.4f},{x:.3f},{y:.3f},{z:.3f}" for (a, b, c), (x, y, z) in zip(ijk, enu)
     ]
-    csv.write_text("\n".join(rows) + "\n")
+    write_text(csv, "\n".join(rows) + "\n")
     js = out_dir / "path.json"
-    js.write_text(json.dumps({
+    write_text(js, json.dumps({
         "frame": "local ENU (x east, y north, z up), metres; indices (i, j, k) with integers at cell centres",
         "cell_m": grid.cell_m,
         "origin_enu_m": list(grid.origin_enu_m),
@@ -33,7 +34,7 @@ def write_path_files(out_dir: FsPath, path: Path, metrics: PathMetrics, meta: di
         "points_enu_m": np.round(enu, 3).tolist(),
     }, indent=1))
     mj = out_dir / "metrics.json"
-    mj.write_text(json.dumps(metrics.to_dict(), indent=2))
+    write_text(mj, json.dumps(metrics.to_dict(), indent=2))
     npz = out_dir / "grid.npz"
     save_grid(npz, grid)
     return [csv, js, mj, npz]
@@ -41,8 +42,9 @@ def write_path_files(out_dir: FsPath, path: Path, metrics: PathMetrics, meta: di
 
 def save_grid(file: FsPath, grid: Grid) -> None:
     """The grid in one ``.npz``: occupancy (bool nx, ny, nz), surface (int nx, ny), cell_m, origin_enu_m."""
-    np.savez_compressed(file, occupancy=grid.occupied, surface=grid.surface,
-                        cell_m=np.float64(grid.cell_m), origin_enu_m=np.asarray(grid.origin_enu_m))
+    with atomic_path(file) as tmp_npz:
+        np.savez_compressed(tmp_npz, occupancy=grid.occupied, surface=grid.surface,
+                            cell_m=np.float64(grid.cell_m), origin_enu_m=np.asarray(grid.origin_enu_m))
 
 
 def load_grid(file: FsPath) -> Grid:

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from gcs.files.atomic import write_text
 from gcs.files.errors import FileFormatError
 from gcs.protocol.geo import GeoPoint, deg_to_e7
 from gcs.protocol.mission_item import (POSITION_COMMANDS, MissionItem, item_refusal, plain_frame,
@@ -223,5 +224,5 @@ def save_plan(plan: Plan, path: Path) -> Path:
     """Write a ``.plan`` file."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(plan_to_json(plan), indent=4))
+    write_text(p, json.dumps(plan_to_json(plan), indent=4))
     return p

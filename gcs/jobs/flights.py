@@ -17,6 +17,7 @@ from contextlib import AsyncExitStack
 from dataclasses import replace
 from pathlib import Path as FsPath
 
+from gcs.files.atomic import write_text
 from gcs.flight.fly import cancelled, fly_formation
 from gcs.flight.log import FlightLog
 from gcs.flight.options import FlightOptions
@@ -54,7 +55,7 @@ def start_run_folder(out, plan: FormationPlan, place: Placement) -> FsPath:
     out = FsPath(out)
     out.mkdir(parents=True, exist_ok=True)
     write_plan_files(out, plan, place.origin)
-    (out / "placement.json").write_text(json.dumps({"how": place.how, "slowdown": plan.slowdown}, indent=2))
+    write_text(out / "placement.json", json.dumps({"how": place.how, "slowdown": plan.slowdown}, indent=2))
     return out
 
 

@@ -10,8 +10,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from gcs.files.atomic import atomic_path  # noqa: E402
 from planner.route_geometry import horizontal_arc_length  # noqa: E402
 from planner.grid import Grid  # noqa: E402
+
+
+def save_png(fig, path: FsPath, dpi: int = 100) -> FsPath:
+    """Write ``fig`` to ``path`` as PNG, whole or not at all (:mod:`gcs.files.atomic`)."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
+    return FsPath(path)
 
 
 def _terrain_axes_3d(ax, grid: Grid, stride: int) -> None:
@@ -43,7 +51,7 @@ def plot_paths_3d(file: FsPath, grid: Grid, tracks: dict[str, np.ndarray], title
     top = fig.add_subplot(1, 2, 2)
     plot_top_view(top, grid, tracks)
     fig.tight_layout()
-    fig.savefig(file, dpi=110)
+    save_png(fig, file, 110)
     plt.close(fig)
 
 
@@ -100,5 +108,5 @@ def plot_profile(file: FsPath, grid: Grid, tracks: dict[str, np.ndarray], title:
         ax.grid(alpha=0.3)
     axes[0, 0].set_title(title)
     fig.tight_layout()
-    fig.savefig(file, dpi=110)
+    save_png(fig, file, 110)
     plt.close(fig)

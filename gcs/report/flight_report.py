@@ -8,12 +8,13 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
+from gcs.files.atomic import write_text
 from gcs.files.qgc_plan import Plan, save_plan
 from gcs.flight.log import FlightLog
 from gcs.flight.mission_flight import geodetic_waypoints
 from gcs.flight.options import FlightOptions
 from gcs.protocol.geo import EnuFrame, GeoPoint
-from gcs.report.figures import draw_ground_and_level, plot_top_view, plt
+from gcs.report.figures import draw_ground_and_level, plot_top_view, plt, save_png
 from gcs.report.formation_report import write_trajectories
 from gcs.vehicles.mission import waypoint_mission
 from planner.formation import FormationPlan
@@ -107,7 +108,7 @@ def write_flight_report(out: FsPath, log: FlightLog, plan: FormationPlan, safe_m
     ax.legend(fontsize=8)
     ax.set_title("planned (dashed) and flown tracks")
     fig.tight_layout()
-    fig.savefig(out / "tracks.png", dpi=100)
+    save_png(fig, out / "tracks.png", 100)
     plt.close(fig)
     files.append(out / "tracks.png")
     level = plan.params.fm2.flight_level
@@ -123,7 +124,7 @@ def write_flight_report(out: FsPath, log: FlightLog, plan: FormationPlan, safe_m
         ax.legend(fontsize=7, loc="upper right")
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "altitude.png", dpi=100)
+    save_png(fig, out / "altitude.png", 100)
     plt.close(fig)
     files.append(out / "altitude.png")
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
@@ -140,7 +141,7 @@ def write_flight_report(out: FsPath, log: FlightLog, plan: FormationPlan, safe_m
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "separation_tracking.png", dpi=100)
+    save_png(fig, out / "separation_tracking.png", 100)
     plt.close(fig)
     files.append(out / "separation_tracking.png")
     return files
@@ -153,7 +154,7 @@ def write_plan_files(out: FsPath, plan: FormationPlan, origin: GeoPoint) -> None
     for name, tr in zip(plan.vehicle_names, plan.trajectories):
         pts = geodetic_waypoints(tr, frame)
         save_plan(Plan(waypoint_mission(pts, land=True)), out / f"waypoints_{name.replace(' ', '_')}.plan")
-    (out / "origin.json").write_text(json.dumps({"grid_corner_lat_deg": origin.lat_deg,
+    write_text(out / "origin.json", json.dumps({"grid_corner_lat_deg": origin.lat_deg,
                                                  "grid_corner_lon_deg": origin.lon_deg,
                                                  "grid_corner_alt_amsl_m": origin.alt_amsl_m,
                                                  "cell_m": plan.grid.cell_m}))
@@ -168,6 +169,6 @@ def report_flight(out: FsPath, log: FlightLog, plan: FormationPlan, opts: Flight
              f"separation_tracking.png, summary.json",
              *summary.lines(log.names, plan.grid.cell_m, opts.safe_distance_m, opts.max_tracking_cells),
              *extra_lines]
-    (out / "summary.json").write_text(json.dumps({**summary.__dict__, "events": log.events}, indent=2, default=str))
-    (out / "summary.txt").write_text("\n".join(lines) + "\n")
+    write_text(out / "summary.json", json.dumps({**summary.__dict__, "events": log.events}, indent=2, default=str))
+    write_text(out / "summary.txt", "\n".join(lines) + "\n")
     return summary, lines

@@ -10,7 +10,8 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from gcs.report.figures import plot_profile, plot_top_view, plt
+from gcs.files.atomic import write_text
+from gcs.report.figures import plot_profile, plot_top_view, plt, save_png
 from planner.formation import Engine, FormationPlan, plan_formation, vehicle_speed_map
 from planner.metrics import level_stats
 from planner.route_geometry import arc_length, direction_xy
@@ -117,7 +118,7 @@ def plot_frames(file: FsPath, fp: FormationPlan, frames: list[int], title: str, 
     axes[0, 0].legend(loc="lower right", fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(file, dpi=100)
+    save_png(fig, file, 100)
     plt.close(fig)
 
 
@@ -167,19 +168,18 @@ def plot_metrics(file: FsPath, fp: FormationPlan, title: str) -> None:
         ax.grid(alpha=0.3)
     axes[0].set_title(title)
     fig.tight_layout()
-    fig.savefig(file, dpi=100)
+    save_png(fig, file, 100)
     plt.close(fig)
 
 
 def write_trajectories(out: FsPath, fp: FormationPlan) -> FsPath:
     """``trajectories.csv``: vehicle, t_s, ENU x, y, z (m), velocity (m/s)."""
     f = out / "trajectories.csv"
-    with open(f, "w") as fh:
-        fh.write("vehicle,t_s,x_m,y_m,z_m,vx_mps,vy_mps,vz_mps\n")
-        for name, tr in zip(fp.vehicle_names, fp.trajectories):
-            for t, p, v in zip(tr.t_s, tr.position_enu_m, tr.velocity_enu_mps):
-                fh.write(f"{name},{t:.2f},{p[0]:.3f},{p[1]:.3f},{p[2]:.3f},{v[0]:.3f},{v[1]:.3f},{v[2]:.3f}\n")
-    return f
+    rows = ["vehicle,t_s,x_m,y_m,z_m,vx_mps,vy_mps,vz_mps"]
+    for name, tr in zip(fp.vehicle_names, fp.trajectories):
+        for t, p, v in zip(tr.t_s, tr.position_enu_m, tr.velocity_enu_mps):
+            rows.append(f"{name},{t:.2f},{p[0]:.3f},{p[1]:.3f},{p[2]:.3f},{v[0]:.3f},{v[1]:.3f},{v[2]:.3f}")
+    return write_text(f, "\n".join(rows) + "\n")
 
 
 def level_shares(fp: FormationPlan) -> dict[str, float]:
@@ -235,7 +235,7 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
     totals = (f"whole {case}: fast {fast.total_seconds:.2f} s of planning ({fast_s:.2f} s wall), faithful "
               f"{faithful.total_seconds:.1f} s; paper {PAPER_TOTAL_S[case]} s")
     agree = f"fast vs faithful: worst difference {worst:.2e} cells (cycle {at} of {n}); tolerance 1 cell"
-    (out / "table.md").write_text("\n".join([f"# {name}", "", *table, "", *refusals, "", totals, "", agree, ""]))
+    write_text(out / "table.md", "\n".join([f"# {name}", "", *table, "", *refusals, "", totals, "", agree, ""]))
     metrics = {
         "case": case, "cycles": n, "cycle_s": fast.params.cycle_s,
         "flight_time_s": fast.cycles[-1].t_s,
@@ -248,7 +248,7 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
         "mean_formation_error_cells": float(np.mean([c.formation_error_cells for c in fast.cycles])),
         "within_level_share": level_shares(fast),
     }
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    write_text(out / "metrics.json", json.dumps(metrics, indent=2))
     lines = [f"{name}: {n} cycles of {fast.params.cycle_s:g} s, flight {fast.cycles[-1].t_s:.0f} s", *table, *refusals, totals,
              agree, f"least separation {metrics['min_separation_cells']:.2f} cells, least height above ground "
              f"{metrics['min_height_above_ground_cells']:.2f} cells, formation error mean "

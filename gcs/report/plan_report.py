@@ -44,7 +44,10 @@ def scenario_from_files(grid_npz: str | None, heightmap_npy: str | None, cell_m:
             if cell_m is None or nz is None:
                 raise PlanningError("a heightmap needs --cell-m and --nz")
             heights = np.load(heightmap_npy, allow_pickle=False)
-            grid = grid_from_heightmap(heights, cell_m, nz)
+            try:
+                grid = grid_from_heightmap(heights, cell_m, nz)
+            except PlanningError as e:
+                raise PlanningError(f"{heightmap_npy}: {e}") from None
             name = FsPath(heightmap_npy).name
     except PlanningError:
         raise

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.protocol.px4 import MAVLINK as M
-from gcs.report.figures import plt
+from gcs.report.figures import plt, save_png
 from gcs.vehicles.telemetry import FleetTelemetry
 from gcs.vehicles.tlog import read_tlog
 
@@ -78,6 +78,6 @@ def write_replay_report(path: Path, out_dir: Path) -> list[str]:
     ax3.set_yticks(range(len(fleet.vehicles)), [f"sys {s}" for s in sorted(fleet.vehicles)])
     for name, fig in (("track.png", fig1), ("altitude.png", fig2), ("modes.png", fig3)):
         fig.tight_layout()
-        fig.savefig(out_dir / name, dpi=100)
+        save_png(fig, out_dir / name, 100)
         plt.close(fig)
     return lines

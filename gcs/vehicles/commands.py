@@ -17,7 +17,7 @@ from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import CommandResult, FlightMode, LandedState, SystemStatus
 
 ACK_TIMEOUT_S = 1.0
-RETRIES = 3
+RETRIES = 5
 IN_PROGRESS_TIMEOUT_S = 30.0
 #: PX4 acks DO_SET_MODE twice; the second (commander's) answer or the heartbeat follows within this.
 MODE_CONFIRM_S = 3.0
@@ -59,16 +59,22 @@ async def send_command(link: VehicleLink, command: int, params=(), *, position: 
     """
     name = label or command_name(command)
     sent_s = link.now()
-    for attempt in range(retries + 1):
+    budget = timeout_s * (retries + 1)  # the tries together; each waits a few round trips of this link
+    end, attempt = sent_s + budget, 0
+    while link.now() < end:
         if position is None:
             msg = build_command_long(link, command, params, confirmation=min(attempt, 255))
         else:
             msg = build_command_int(link, command, params, position.lat_deg, position.lon_deg, position.alt_amsl_m)
+        attempt += 1
+        tried = link.now()
         link.send(msg)
         try:
-            ack = await link.wait_for("COMMAND_ACK", lambda m: m.command == command, timeout_s)
+            ack = await link.wait_for("COMMAND_ACK", lambda m: m.command == command,
+                                      min(link.answer_wait_s(timeout_s), max(0.01, end - link.now())))
         except LinkTimeout:
             continue
+        link.note_round_trip(link.now() - tried)
         while ack.result == CommandResult.IN_PROGRESS:
             try:
                 ack = await link.wait_for("COMMAND_ACK", lambda m: m.command == command, in_progress_timeout_s)
@@ -78,7 +84,7 @@ async def send_command(link: VehicleLink, command: int, params=(), *, position: 
         if ack.result != CommandResult.ACCEPTED:
             raise CommandRefused(link.system_id, command, name, ack.result, _recent_text(link, sent_s))
         return ack
-    raise LinkTimeout(f"vehicle {link.system_id}: no answer to {name} after {retries + 1} tries of {timeout_s:g} s")
+    raise LinkTimeout(f"vehicle {link.system_id}: no answer to {name} after {attempt} tries in {budget:g} s")
 
 
 async def _arm_disarm(link: VehicleLink, armed: bool, force: bool, timeout_s: float) -> None:

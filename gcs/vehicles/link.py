@@ -28,6 +28,12 @@ from gcs.protocol.tasks import cancel_and_wait
 #: PX4 and QGroundControl call a link lost after this long without a heartbeat.
 LINK_LOSS_S = 3.0
 GCS_HEARTBEAT_HZ = 1.0
+#: The shortest wait for an answer (a loopback round trip is well under a millisecond).
+MIN_ANSWER_WAIT_S = 0.1
+#: Loss estimate: each packet's weight decays by this per packet (about the last 200 packets count).
+SEQ_DECAY = 0.995
+#: Above this loss share a link is lossy (mission steps go twice).
+LOSSY_RATIO = 0.05
 #: Senders whose parser state is kept (a spray of source ports cannot grow the memory without bound).
 MAX_SENDERS = 256
 
@@ -105,6 +111,9 @@ class VehicleLink:
         self.connected = True
         self.losses = 0          # times the link was lost
         self.recoveries = 0      # times it came back
+        self.rtt_s: float | None = None  # smoothed request-answer round trip (mission and parameter steps)
+        self._last_seq: dict[int, int] = {}      # per component: the last MAVLink sequence number heard
+        self._seq_seen = self._seq_lost = 0.0    # decayed counts of packets heard and missing
         self._listeners: list[Callable] = []
 
     def now(self) -> float:
@@ -134,6 +143,15 @@ class VehicleLink:
         """Wait until the telemetry satisfies ``condition`` (checked on every message)."""
         if not condition(self.telemetry):
             await self.wait_for_any(lambda m: condition(self.telemetry), timeout_s, what)
+
+    def answer_wait_s(self, longest_s: float) -> float:
+        """How long to wait for an answer before asking again: three measured round trips, at least
+        :data:`MIN_ANSWER_WAIT_S`, at most ``longest_s`` (and ``longest_s`` before any is measured)."""
+        return longest_s if self.rtt_s is None else min(longest_s, max(MIN_ANSWER_WAIT_S, 3.0 * self.rtt_s))
+
+    def note_round_trip(self, rtt_s: float) -> None:
+        """Fold one measured request-answer time into :attr:`rtt_s` (RFC 6298's smoothing, 1/8)."""
+        self.rtt_s = rtt_s if self.rtt_s is None else 0.875 * self.rtt_s + 0.125 * rtt_s
 
     def expect(self, predicate) -> asyncio.Future:
         """A future for the next message for which ``predicate(msg)`` holds, listening from now on
@@ -183,7 +201,33 @@ class VehicleLink:
         """``async for severity, text in link.status_text()``: each whole STATUSTEXT."""
         return streams.status_text(self)
 
+    @property
+    def loss_ratio(self) -> float:
+        """The share of this vehicle's packets lost on the way here lately, from the gaps in their MAVLink
+        sequence numbers (as QGroundControl's link quality; duplicates and reordering are not losses)."""
+        total = self._seq_seen + self._seq_lost
+        return self._seq_lost / total if total > 0 else 0.0
+
+    def _count_sequence(self, msg) -> None:
+        comp, seq = msg.get_srcComponent(), msg.get_seq()
+        last = self._last_seq.get(comp)
+        self._last_seq[comp] = seq
+        if last is None:
+            return
+        gap = (seq - last - 1) % 256
+        if gap >= 128:  # a duplicate or a late packet, not a loss
+            return
+        self._seq_seen = self._seq_seen * SEQ_DECAY + 1.0
+        self._seq_lost = self._seq_lost * SEQ_DECAY + gap
+
+    def copies(self) -> int:
+        """How many copies of each mission step to send: two on a link that loses more than
+        :data:`LOSSY_RATIO` of its packets (each step's answer then fails less than a third as often),
+        one otherwise."""
+        return 2 if self.loss_ratio > LOSSY_RATIO else 1
+
     def _deliver(self, msg, t_s: float) -> None:
+        self._count_sequence(msg)
         self.telemetry.update(msg, t_s)
         if msg.get_type() == "HEARTBEAT" and not self.connected:
             self.connected = True

@@ -19,9 +19,12 @@ from gcs.vehicles.link import VehicleLink
 from gcs.vehicles.params import read_param
 from gcs.protocol.px4 import MAVLINK as M
 
-#: The protocol's default time-out for one step, and how often a step is retried.
-ITEM_TIMEOUT_S = 1.5
-RETRIES = 5
+#: One step's wait, and how often a step is retried: 9 x 0.5 s stays inside PX4's 5 s transfer time-out
+#: (a vehicle that hears nothing for 5 s drops the transfer), on a link that loses a third of its packets.
+ITEM_TIMEOUT_S = 0.5
+RETRIES = 9
+#: Whole transfers tried when the vehicle is busy (an earlier transfer not closed) or dropped this one.
+ATTEMPTS = 4
 
 
 class MissionType(IntEnum):
@@ -119,24 +122,49 @@ async def upload(link: VehicleLink, items: Sequence[MissionItem], mission_type: 
             if not 0 <= m.seq < len(items):
                 raise MissionError(f"vehicle {link.system_id}: {kind} upload: vehicle asked for item {m.seq} of {len(items)}")
             last_sent, tries = m.seq, 0
-            link.send(build_item_message(link, m.seq, items[m.seq], mission_type))
+            for _ in range(link.copies()):  # the vehicle keeps the first, ignores the second
+                link.send(build_item_message(link, m.seq, items[m.seq], mission_type))
     finally:
         stop()
 
 
 async def _request(link: VehicleLink, send, msg_type: str, predicate, timeout_s: float, retries: int, what: str):
-    for _ in range(retries + 1):
-        send()
+    """Send and wait for the answer, again while none comes. Each wait is three round trips as this
+    link has measured them (at most ``timeout_s``), and the waits together last ``timeout_s * (retries
+    + 1)`` at most, whatever the round trip: a lossy link costs lost round trips, not lost time-outs."""
+    budget = timeout_s * (retries + 1)
+    wait = link.answer_wait_s(timeout_s)
+    end = link.now() + budget
+    tries = 0
+    while link.now() < end:
+        tries += 1
+        sent = link.now()
+        for _ in range(link.copies()):
+            send()
         try:
-            return await link.wait_for(msg_type, predicate, timeout_s)
+            msg = await link.wait_for(msg_type, predicate, min(wait, max(0.01, end - link.now())))
         except LinkTimeout:
             continue
-    raise LinkTimeout(f"vehicle {link.system_id}: no {what} after {retries + 1} tries of {timeout_s:g} s")
+        link.note_round_trip(link.now() - sent)
+        return msg
+    raise LinkTimeout(f"vehicle {link.system_id}: no {what} after {tries} tries in {budget:g} s")
 
 
 async def download(link: VehicleLink, mission_type: MissionType = MissionType.MISSION,
                    timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES) -> list[MissionItem]:
-    """The vehicle's plan of ``mission_type``."""
+    """The vehicle's plan of ``mission_type`` (the whole download tried again, up to :data:`ATTEMPTS`
+    times, when the vehicle drops it on a lossy link)."""
+    for attempt in range(ATTEMPTS):
+        try:
+            return await _download_once(link, mission_type, timeout_s, retries)
+        except LinkTimeout:
+            if attempt == ATTEMPTS - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
+async def _download_once(link: VehicleLink, mission_type: MissionType, timeout_s: float,
+                         retries: int) -> list[MissionItem]:
     kind = mission_type.name.lower()
     is_type = _is(mission_type)
     count_msg = await _request(
@@ -150,9 +178,15 @@ async def download(link: VehicleLink, mission_type: MissionType = MissionType.MI
                                                                                   int(mission_type))),
             "MISSION_ITEM_INT", lambda m, s=seq: m.seq == s and is_type(m), timeout_s, retries, f"{kind} item {seq}")
         items.append(item_from_message(msg))
-    link.send(M.MAVLink_mission_ack_message(link.system_id, link.component_id, M.MAV_MISSION_ACCEPTED,
-                                            int(mission_type)))
+    _close_download(link, mission_type)
     return items
+
+
+def _close_download(link: VehicleLink, mission_type: MissionType) -> None:
+    """The ack that ends a download, sent twice: a lost one leaves the vehicle busy for 5 s."""
+    ack = M.MAVLink_mission_ack_message(link.system_id, link.component_id, M.MAV_MISSION_ACCEPTED, int(mission_type))
+    link.send(ack)
+    link.send(ack)
 
 
 async def clear(link: VehicleLink, mission_type: MissionType = MissionType.MISSION,
@@ -186,10 +220,23 @@ async def check_first_waypoint(link: VehicleLink, items: Sequence[MissionItem], 
 async def upload_verified(link: VehicleLink, items: Sequence[MissionItem],
                           mission_type: MissionType = MissionType.MISSION) -> None:
     """Upload, download again and compare item by item as the vehicle keeps them (PX4 hands frames back in
-    their ``_INT`` form: :meth:`MissionItem.kept_as`); MissionError naming the first difference."""
-    await upload(link, items, mission_type)
-    back = await download(link, mission_type)
+    their ``_INT`` form: :meth:`MissionItem.kept_as`); MissionError naming the first difference.
+
+    On a lossy link the whole upload is tried again (up to :data:`ATTEMPTS` times) when the vehicle is
+    busy with a transfer whose end it never heard (the ack that closes it is sent first) or a step
+    times out; a vehicle that refuses an item, or holds something else, is not asked twice.
+    """
     kind = mission_type.name.lower()
+    for attempt in range(ATTEMPTS):
+        try:
+            await upload(link, items, mission_type)
+            back = await download(link, mission_type)
+            break
+        except (LinkTimeout, MissionError) as e:
+            if attempt == ATTEMPTS - 1 or (isinstance(e, MissionError) and not e.retryable):
+                raise
+            _close_download(link, mission_type)  # a download of ours the vehicle still waits to end
+            await asyncio.sleep(0.2 * (attempt + 1))
     if len(back) != len(items):
         raise MissionError(f"vehicle {link.system_id}: {kind} verify: uploaded {len(items)} items, vehicle holds {len(back)}")
     for i, (a, b) in enumerate(zip(items, back)):

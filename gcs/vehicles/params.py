@@ -16,7 +16,9 @@ from gcs.vehicles.errors import LinkTimeout
 from gcs.vehicles.link import VehicleLink
 
 READ_TIMEOUT_S = 0.5
-READ_RETRIES = 2
+#: PX4 does not answer a name it has not: "missing" is told from "lost" only by asking often enough
+#: (six tries fail together on a link losing 30 % each way once in 55).
+READ_RETRIES = 5
 
 
 def param_name(raw) -> str:
@@ -31,11 +33,14 @@ async def read_param(link: VehicleLink, name: str, timeout_s: float = READ_TIMEO
     if not 0 < len(name) <= 16:
         raise ValueError(f"a parameter name has 1 to 16 characters, got {name!r}")
     for _ in range(retries + 1):
+        sent = link.now()
         link.send(M.MAVLink_param_request_read_message(link.system_id, link.component_id, name.encode("ascii"), -1))
         try:
-            msg = await link.wait_for("PARAM_VALUE", lambda m: param_name(m.param_id) == name, timeout_s)
+            msg = await link.wait_for("PARAM_VALUE", lambda m: param_name(m.param_id) == name,
+                                      link.answer_wait_s(timeout_s))
         except LinkTimeout:
             continue
+        link.note_round_trip(link.now() - sent)
         return param_float_to_value(msg.param_value, msg.param_type)
     return None
 

@@ -25,8 +25,8 @@ def test_demo_with_a_goal_off_the_map_is_one_line_and_writes_nothing(tmp_path):
 
 @pytest.mark.parametrize("args, why", [
     (["--connect", "tcp://127.0.0.1:1"], "only UDP is supported"),
-    (["--connect", "udpin://127.0.0.1:0", "--rate", "nan"], "--rate must be a positive number"),
-    (["--connect", "udpin://127.0.0.1:0", "--max-distance-m", "-5"], "--max-distance-m must be a positive number"),
+    (["--connect", "udpin://127.0.0.1:0", "--rate", "nan"], "argument --rate: must be a finite number"),
+    (["--connect", "udpin://127.0.0.1:0", "--max-distance-m", "-5"], "argument --max-distance-m: must be a positive"),
     (["--connect", "udpin://127.0.0.1:0", "--origin", "47.3,8.5,nan"], "LAT,LON,ALT"),
 ])
 def test_fly_with_a_bad_option_is_one_line_and_writes_nothing(tmp_path, args, why):

@@ -45,9 +45,9 @@ def _heightmap(tmp_path, h):
     (["--start", "30,40,2"], "inside terrain"),
     (["--goal", "130,40,30"], "outside the grid"),
     (["--start", "112,40,30", "--goal", "112,40,30"], "same cell"),
-    (["--flight-level", "7", "--p1", "0"], "exponents must be > 0"),
-    (["--flight-level", "7", "--p2", "-1"], "exponents must be > 0"),
-    (["--alpha", "0"], "alpha must be > 0"),
+    (["--flight-level", "7", "--p1", "0"], "argument --p1: must be a positive number"),
+    (["--flight-level", "7", "--p2", "-1"], "argument --p2: must be a positive number"),
+    (["--alpha", "0"], "argument --alpha: must be a positive number"),
     (["--start", "1,2"], "expected i,j,k"),
 ])
 def test_plan_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, args, words):
@@ -62,8 +62,8 @@ def test_plan_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, args, 
     (lambda: np.array([[10.0, np.nan], [5.0, 5.0]]), ["--cell-m", "10", "--nz", "8"], "NaN"),
     (lambda: np.full((3, 3), 500.0), ["--cell-m", "10", "--nz", "8"], "vertical extent"),
     (lambda: np.zeros((0, 0)), ["--cell-m", "10", "--nz", "8"], "non-empty"),
-    (lambda: np.zeros((3, 3)), ["--cell-m", "0", "--nz", "8"], "cell size"),
-    (lambda: np.zeros((3, 3)), ["--cell-m", "-5", "--nz", "8"], "cell size"),
+    (lambda: np.zeros((3, 3)), ["--cell-m", "0", "--nz", "8"], "argument --cell-m: must be a positive number"),
+    (lambda: np.zeros((3, 3)), ["--cell-m", "-5", "--nz", "8"], "argument --cell-m: must be a positive number"),
 ])
 def test_heightmap_bad_input(tmp_path, capsys, make, extra, words):
     out = tmp_path / "never"

@@ -53,7 +53,8 @@ async def test_retries_survive_loss_and_silence_times_out(gcs_and_sim):
         await commands.send_command(link, 512, (148,), timeout_s=0.3, retries=15)  # REQUEST_MESSAGE AUTOPILOT_VERSION
     sim.set_faults(0, "gcs", loss=0.0, cut=True)
     t0 = sock.now()
-    with pytest.raises(LinkTimeout, match=r"no answer to COMPONENT_ARM_DISARM after 3 tries"):
+    # the tries share 3 x 0.2 s; each waits a few measured round trips (loopback: the 0.1 s floor)
+    with pytest.raises(LinkTimeout, match=r"no answer to COMPONENT_ARM_DISARM after [3-9] tries in 0.6 s"):
         await commands.send_command(link, 400, (1,), timeout_s=0.2, retries=2)
     assert 0.55 < sock.now() - t0 < 1.5
     assert not sim.vehicles[0].ap.armed

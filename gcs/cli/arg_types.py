@@ -1,0 +1,79 @@
+"""Checked types for the command line's numbers and paths: a bad value is refused by the parser itself,
+in one line naming the option, before anything is planned, armed or written."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+
+def _number(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return v
+
+
+def positive(text: str) -> float:
+    """A finite number > 0 (rates, speeds, sizes, times)."""
+    v = _number(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def non_negative(text: str) -> float:
+    """A finite number >= 0 (gains, delays)."""
+    v = _number(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return v
+
+
+def exponent(text: str) -> float:
+    """A finite number > 0 and at most 100 (FM²'s exponents and saturations: beyond, W is all 0 or 1)."""
+    v = positive(text)
+    if v > 100:
+        raise argparse.ArgumentTypeError(f"must be at most 100, got {text!r}")
+    return v
+
+
+def int_in(low: int, high: int, what: str = "an integer"):
+    """An integer ``low..high``."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what} from {low} to {high}, got {text!r}") from None
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"must be {what} from {low} to {high}, got {text!r}")
+        return v
+    parse.__name__ = what
+    return parse
+
+
+#: MAVLink system ids (0 is broadcast, never a vehicle).
+sysid = int_in(1, 255, "a MAVLink system id")
+#: A UDP port, 0 for the default.
+port = int_in(0, 65535, "a UDP port")
+#: A count of things (vehicles, repeats, uploads, layers, cells).
+count = int_in(1, 1_000_000, "a whole number")
+
+
+def out_dir(text: str) -> str:
+    """A folder to write into: it may not exist yet, but it is not a file."""
+    p = Path(text)
+    if p.exists() and not p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a file, not a folder")
+    return text
+
+
+def out_file(text: str) -> str:
+    """A file to write: it may exist (it is replaced whole), but it is not a folder."""
+    if Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+    return text

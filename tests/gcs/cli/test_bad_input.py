@@ -1,0 +1,104 @@
+"""Bad input everywhere a user types: each command, option and file reader answers one line on stderr
+naming what and where, exit status 2, no traceback, and nothing written (``fm2gcs`` in its own process)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+def _files(tmp):
+    """Bad files of each kind a command reads."""
+    (tmp / "folder").mkdir()
+    (tmp / "text.txt").write_text("not a grid")
+    np.save(tmp / "nan.npy", np.full((20, 20), np.nan))
+    np.save(tmp / "flat1d.npy", np.zeros(20))
+    (tmp / "items1.plan").write_text(json.dumps({"fileType": "Plan", "mission": {"items": [1]}}))
+    (tmp / "inf.plan").write_text('{"fileType": "Plan", "mission": {"items": [{"type": "SimpleItem", "command": 16, '
+                                  '"frame": 3, "params": [Infinity, 0, 0, 0, 47.4, 8.5, 10]}]}}')
+    (tmp / "lat95.plan").write_text(json.dumps({"fileType": "Plan", "mission": {"items": [
+        {"type": "SimpleItem", "command": 16, "frame": 3, "params": [0, 0, 0, 0, 95, 8.5, 10]}]}}))
+    (tmp / "nested.plan").write_text('{"fileType": "Plan", "mission": ' + "[" * 100000 + "]" * 100000 + "}")
+    (tmp / "junk.key").write_text("0123")
+    (tmp / "shape.csv").write_text("forward,left,up\nx,1,2\n")
+
+
+UDP = "udpin://127.0.0.1:0"
+# (arguments, a piece of the one line that names the problem); {t} is the test's folder
+TABLE = [
+    (["sim", "--speed", "0"], "argument --speed: must be a positive number"),
+    (["sim", "--speed", "nan"], "argument --speed: must be a finite number"),
+    (["sim", "--vehicles", "0"], "argument --vehicles: must be a number of vehicles from 1 to 255"),
+    (["sim", "--vehicles", "100000"], "from 1 to 255"),
+    (["sim", "--spacing", "nan"], "argument --spacing: must be a finite number"),
+    (["sim", "--preflight-s", "-1"], "argument --preflight-s: must be a number >= 0"),
+    (["sim", "--gcs-port-base", "70000"], "argument --gcs-port-base: must be a UDP port"),
+    (["sim", "--home", "95,8,0"], "argument --home"),
+    (["sim", "--home", "47,8,nan"], "argument --home"),
+    (["sim", "--fault", "0:gcs:bogus=1"], "unknown fault 'bogus'"),
+    (["sim", "--fault", "0:gcs:loss=2"], "fault loss must be a share from 0 to 1"),
+    (["sim", "--fault", "0:gcs:delay_s=-1"], "fault delay_s must be a number >= 0"),
+    (["sim", "--fault", "9:gcs:loss=0.1"], "no vehicle 9"),
+    (["sim", "--fault", "x"], "bad --fault 'x'"),
+    (["sim", "--param", "MPC_XY_CRUISE=-1"], "MPC_XY_CRUISE must be a number from 0.5 to 20"),
+    (["sim", "--param", "NOPE=1"], "no parameter 'NOPE'"),
+    (["sim", "--signing-key-file", "{t}/junk.key"], "junk.key: a signing key is 32 raw bytes or 64 hexadecimal"),
+    (["plan", "--out", "{t}/text.txt"], "argument --out: '{t}/text.txt' is a file, not a folder"),
+    (["plan", "--out", "{t}/p", "--p1", "nan"], "argument --p1: must be a finite number"),
+    (["plan", "--out", "{t}/p", "--p2", "1e9"], "argument --p2: must be at most 100"),
+    (["plan", "--out", "{t}/p", "--flight-level", "-3"], "argument --flight-level"),
+    (["plan", "--out", "{t}/p", "--start", "1,2"], "argument --start"),
+    (["plan", "--out", "{t}/p", "--heightmap", "{t}/nan.npy", "--cell-m", "15", "--nz", "40", "--start", "1,1,5",
+      "--goal", "10,10,5"], "nan.npy"),
+    (["plan", "--out", "{t}/p", "--heightmap", "{t}/flat1d.npy", "--cell-m", "15", "--nz", "40", "--start", "1,1,5",
+      "--goal", "10,10,5"], "flat1d.npy"),
+    (["plan", "--out", "{t}/p", "--heightmap", "{t}/text.txt", "--cell-m", "15", "--nz", "40", "--start", "1,1,5",
+      "--goal", "10,10,5"], "text.txt"),
+    (["plan", "--out", "{t}/p", "--grid", "{t}/text.txt", "--start", "1,1,5", "--goal", "10,10,5"], "text.txt"),
+    (["plan", "--out", "{t}/p", "--cell-m", "-1"], "argument --cell-m: must be a positive number"),
+    (["status", UDP, "--connect-timeout", "nan"], "argument --connect-timeout: must be a finite number"),
+    (["status", UDP, "--sysid", "300"], "argument --sysid: must be a MAVLink system id from 1 to 255"),
+    (["status", "tcp://x:1"], "only UDP is supported"),
+    (["mission", "upload", "{t}/items1.plan", "--to", UDP], "mission item 0: is 1, not an item object"),
+    (["mission", "upload", "{t}/inf.plan", "--to", UDP], "mission item 0: param1 is infinite"),
+    (["mission", "upload", "{t}/lat95.plan", "--to", UDP], "is no place on Earth"),
+    (["mission", "upload", "{t}/nested.plan", "--to", UDP], "nested too deeply"),
+    (["mission", "upload", "{t}/folder", "--to", UDP], "Is a directory"),
+    (["mission", "download", "{t}/folder", "--from", UDP], "is a folder, not a file"),
+    (["replay", "{t}/folder"], "no such telemetry log"),
+    (["replay", "{t}/nan.npy", "--out", "{t}/text.txt"], "is a file, not a folder"),
+    (["fly", "--connect", UDP, "--rate", "0"], "argument --rate: must be a positive number"),
+    (["fly", "--connect", UDP, "--speed", "inf"], "argument --speed: must be a finite number"),
+    (["fly", "--connect", UDP, "--hold-level-gain", "nan"], "argument --hold-level-gain: must be a finite number"),
+    (["fly", "--connect", UDP, "--anchor", "-1"], "argument --anchor: must be a MAVLink system id"),
+    (["fly", "--connect", UDP, "--out", "{t}/text.txt"], "argument --out: '{t}/text.txt' is a file"),
+    (["fly", "--connect", UDP, "--lost-link-wait-s", "nan"], "argument --lost-link-wait-s: must be a finite"),
+    (["fly", "--connect", UDP, "--signing-key-file", "{t}/junk.key"], "junk.key: a signing key is"),
+    (["fly", "--connect", UDP, "--signing-key-file", "{t}/none.key"], "cannot read the signing key file"),
+    (["fly", "--connect", UDP, "--shape", "offsets:{t}/shape.csv"], "shape.csv"),
+    (["fly", "--connect", UDP, "--shape", "polygon:2,100"], "at least 3 sides"),
+    (["fly", "--connect", UDP, "--goal", "500,40,20"], "outside the grid"),
+    (["fly", "--connect", UDP, "--origin", "47.3,8.5,nan"], "LAT,LON,ALT"),
+    (["demo", "--speed", "0"], "argument --speed: must be a positive number"),
+    (["demo", "--out", "{t}/text.txt"], "is a file, not a folder"),
+    (["reproduce", "case2", "--out", "{t}/text.txt"], "is a file, not a folder"),
+    (["bench", "planner", "--repeat", "0"], "argument --repeat: must be a number of runs from 1 to 100"),
+    (["bench", "link", "--uploads", "-1"], "argument --uploads"),
+    (["signing", "setup", "--to", UDP, "--key-file", "{t}/none.key"], "cannot read the signing key file"),
+    (["nonsense"], "invalid choice"),
+]
+
+
+@pytest.mark.parametrize("args, why", TABLE, ids=[" ".join(a)[:60] for a, _ in TABLE])
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, why):
+    _files(tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    argv = [a.replace("{t}", str(tmp_path)) for a in args]
+    run = subprocess.run([sys.executable, "-m", "gcs.cli", *argv], capture_output=True, text=True, timeout=60,
+                         cwd=tmp_path)
+    err = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(err) == 1, run.stderr[-2000:]
+    assert why.replace("{t}", str(tmp_path)) in err[0] and "Traceback" not in run.stderr, err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written, no run folder
