@@ -17,6 +17,8 @@ from sim.mission_server import MissionServer
 from sim.udp_link import SimLink
 
 DUPLICATE_WINDOW_S = 1.0
+#: The longest message interval a ground station may ask for (MESSAGE_INTERVAL.interval_us is an int32).
+MAX_INTERVAL_US = 2**31 - 1
 #: PX4 starts its streams 0-2.4 s after boot, the heartbeat first; GPS_GLOBAL_ORIGIN comes once among them.
 ORIGIN_SENT_AFTER_S = 1.0
 
@@ -133,6 +135,8 @@ class SimVehicle:
             mid, us = _int(p[0], -1), p[1]
             if mid not in BUILDERS or mid == M.MAVLINK_MSG_ID_HEARTBEAT or mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
                 return [FAILED]
+            if not (math.isfinite(us) and -1 <= us <= MAX_INTERVAL_US):
+                return [DENIED]  # an interval that is no rate
             if us < 0:
                 link.intervals_s[mid] = 0.0
             elif us > 0:
@@ -141,6 +145,8 @@ class SimVehicle:
             return [ACCEPTED]
         if command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             mid = _int(p[0], -1)
+            if not 0 <= mid <= 0xFFFF:
+                return [FAILED]
             iv = link.intervals_s.get(mid, 0.0)
             link.send(M.MAVLink_message_interval_message(mid, int(iv * 1e6) if iv > 0 else -1))
             return [ACCEPTED]

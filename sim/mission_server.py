@@ -165,7 +165,7 @@ class MissionServer:
             self.vehicle.ap.say("WPM: WP CURR CMD: Not in list", M.MAV_SEVERITY_CRITICAL)
             return
         self.vehicle.ap.mission_seq, self.vehicle.ap.mission_finished = msg.seq, False
-        link.send(build_mission_current(self.ap, now))
+        link.send(build_mission_current(self.vehicle.ap, now))
 
     def timers(self, link: SimLink, now: float) -> None:
         tr = link.transfer

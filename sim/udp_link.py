@@ -4,6 +4,7 @@ streams and the faults injected on it (loss, delay, duplication, a cut)."""
 from __future__ import annotations
 
 import asyncio
+import logging
 import random
 import time
 from typing import TYPE_CHECKING
@@ -18,6 +19,8 @@ from sim.messages import BUILDERS
 if TYPE_CHECKING:
     from sim.endpoint import SimVehicle
 
+
+logger = logging.getLogger(__name__)
 
 #: A link answers its peer (the first sender of a valid MAVLink frame) and no one else until that peer
 #: has been silent this long (wall seconds: a ground station that restarts on a new port is answered
@@ -90,8 +93,10 @@ class SimLink(asyncio.DatagramProtocol):
             self.counters.rx_packets += 1
             try:
                 self.vehicle.handle(self, msg)
-            except Exception as e:  # never let one message crash the vehicle
-                self.counters.ignored += 1
+            except Exception as e:  # never let one message crash the vehicle; a bug of ours, said once
+                self.counters.handler_errors += 1
+                if self.counters.handler_errors == 1:
+                    logger.exception("vehicle %d: handling %s failed", self.vehicle.ap.system_id, msg.get_type())
                 self.vehicle.ap.say(f"sim: ignored {msg.get_type()}: {type(e).__name__}", M.MAV_SEVERITY_WARNING)
 
     def is_cut(self) -> bool:

@@ -296,4 +296,11 @@ def bench_formation(args) -> dict:
     return out
 
 
-BENCHES = {"planner": bench_planner, "sim": bench_sim, "link": bench_link, "formation": bench_formation}
+def _bench_fuzz(args) -> dict:
+    from gcs.cli.bench_fuzz import bench_fuzz
+
+    return bench_fuzz(args)
+
+
+BENCHES = {"planner": bench_planner, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
+           "fuzz": _bench_fuzz}

@@ -17,6 +17,7 @@ class LinkCounters:
     packets claiming the system id of a vehicle that is heard from another address. With signing on
     (:mod:`gcs.protocol.signing`): ``unsigned``, ``bad_signature`` (another key, or forged),
     ``replayed`` (a timestamp not newer than its stream's last), ``stale`` (more than a minute old).
+    ``handler_errors``: messages whose handling raised (a bug of ours, logged with its traceback).
     """
 
     rx_packets: int = 0
@@ -31,3 +32,4 @@ class LinkCounters:
     bad_signature: int = 0
     replayed: int = 0
     stale: int = 0
+    handler_errors: int = 0

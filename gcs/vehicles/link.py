@@ -241,7 +241,12 @@ class _Protocol(asyncio.DatagramProtocol):
         self.owner = owner
 
     def datagram_received(self, data: bytes, addr) -> None:
-        self.owner._datagram(data, addr)
+        try:
+            self.owner._datagram(data, addr)
+        except Exception:  # a bug of ours on one datagram must not stop the link: said once, counted
+            self.owner.counters.handler_errors += 1
+            if self.owner.counters.handler_errors == 1:
+                logger.exception("handling a datagram from %s failed", addr)
 
     def error_received(self, exc) -> None:  # ICMP port unreachable while a vehicle is down: not fatal
         self.owner.send_errors += 1

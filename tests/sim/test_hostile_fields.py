@@ -64,6 +64,9 @@ TABLE = [
      ("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_REPOSITION and m.result == M.MAV_RESULT_DENIED)),
     ("SET_MESSAGE_INTERVAL of message 1e30", [_cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, 1e30, 1000)],
      ("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_SET_MESSAGE_INTERVAL and m.result == M.MAV_RESULT_FAILED)),
+    ("SET_MESSAGE_INTERVAL of +inf us (found by the fuzzer: GET_MESSAGE_INTERVAL crashed)",
+     [_cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, 33, math.inf), _cmd(M.MAV_CMD_GET_MESSAGE_INTERVAL, 33)],
+     ("MESSAGE_INTERVAL", lambda m: m.message_id == 33 and m.interval_us > 0)),
     ("an unknown command", [_cmd(31999)],
      ("COMMAND_ACK", lambda m: m.command == 31999 and m.result == M.MAV_RESULT_UNSUPPORTED)),
     ("local setpoint x = +inf", [_local(math.inf)], None),
@@ -91,4 +94,16 @@ async def test_a_hostile_field_is_refused_and_the_vehicle_flies_on(flying, what,
     assert not v.ap.armed and v.ap.kin.on_ground  # nothing took it anywhere
     # and it goes on: heartbeats, positions, no tick error
     assert await c.wait("GLOBAL_POSITION_INT", lambda m: abs(m.lat / 1e7 - v.ap.home.lat_deg) < 1e-4) is not None
-    assert sim.tick_errors == 0
+    assert sim.tick_errors == 0 and link.counters.handler_errors == 0
+
+
+async def test_mission_set_current_answers_with_mission_current(flying):
+    # found by the fuzzer (gcs.protocol.fuzz): the handler raised on any mission it could set
+    sim, c = flying
+    c.mav.send(M.MAVLink_mission_count_message(1, 1, 1, 0))
+    assert await c.wait("MISSION_REQUEST_INT") is not None
+    c.mav.send(_item())
+    assert (await c.wait("MISSION_ACK")).type == M.MAV_MISSION_ACCEPTED
+    c.mav.send(M.MAVLink_mission_set_current_message(1, 1, 0))
+    assert await c.wait("MISSION_CURRENT", lambda m: m.seq == 0 and m.total == 1) is not None
+    assert sim.vehicles[0].links["gcs"].counters.handler_errors == 0
