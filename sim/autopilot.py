@@ -321,6 +321,10 @@ class Autopilot(MissionNavigation, OffboardControl):
             self._set_mode(FlightMode.LAND)
         elif action == OffboardLossAction.HOLD:
             self._set_mode(FlightMode.HOLD)
+        elif action in (OffboardLossAction.TERMINATE, OffboardLossAction.DISARM):
+            self.say("Flight termination active" if action == OffboardLossAction.TERMINATE else "Disarming",
+                     SEVERITY_CRITICAL)
+            self._disarm("offboard loss failsafe")  # unpowered: it comes down at once (tick)
         else:
             self._set_mode(FlightMode.RETURN)
             self.say(f"RTL: start return at {self.alt_amsl_m:.0f} m")

@@ -24,15 +24,19 @@ LIMIT_PARAMS = {
 #: radius of 0, which PX4 reads as "use NAV_ACC_RAD"); MIS_DIST_1WP is read before every mission upload
 #: (:func:`gcs.vehicles.mission.check_first_waypoint`).
 OTHER_PARAMS = ("COM_OF_LOSS_T",)
+#: Read where present: what PX4 does when the offboard stream stops.
+OFFBOARD_LOSS_ACTION = "COM_OBL_RC_ACT"
 
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """What one vehicle says of itself: its limits and its offboard loss time (COM_OF_LOSS_T)."""
+    """What one vehicle says of itself: its limits, its offboard loss time (COM_OF_LOSS_T) and what it
+    then does (COM_OBL_RC_ACT; None where it has no such parameter)."""
 
     system_id: int
     limits: VehicleLimits
     offboard_loss_s: float
+    offboard_loss_action: int | None = None
 
 
 def _checked(system_id: int, name: str, value) -> float:
@@ -45,13 +49,15 @@ def _checked(system_id: int, name: str, value) -> float:
 async def read_vehicle_params(link: VehicleLink) -> VehicleParams:
     """Read a vehicle's limits; PreflightRefused naming the vehicle and the parameter when one is missing
     (not a PX4 multicopter) or not a positive number."""
-    values = await read_params(link, [*LIMIT_PARAMS, *OTHER_PARAMS])
+    values = await read_params(link, [*LIMIT_PARAMS, *OTHER_PARAMS, OFFBOARD_LOSS_ACTION])
     missing = [n for n in (*LIMIT_PARAMS, *OTHER_PARAMS) if n not in values]
     if missing:
         raise PreflightRefused(f"vehicle {link.system_id}: no answer for parameter(s) {', '.join(missing)} "
                                f"(a PX4 multicopter has them)")
     limits = VehicleLimits(**{field: _checked(link.system_id, name, values[name]) for name, field in LIMIT_PARAMS.items()})
-    return VehicleParams(link.system_id, limits, _checked(link.system_id, "COM_OF_LOSS_T", values["COM_OF_LOSS_T"]))
+    action = values.get(OFFBOARD_LOSS_ACTION)
+    return VehicleParams(link.system_id, limits, _checked(link.system_id, "COM_OF_LOSS_T", values["COM_OF_LOSS_T"]),
+                         int(action) if action is not None and math.isfinite(float(action)) else None)
 
 
 #: Share of a vehicle's own limit the trajectories may use: a controller at its limit cannot make up a lag.

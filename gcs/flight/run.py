@@ -14,6 +14,7 @@ from gcs.flight.limits import formation_limits
 from gcs.flight.options import FlightOptions, FlyMode
 from gcs.flight.preflight import Placement, PreflightOptions, check_plan, check_vehicle, place_plan, vehicles_ready
 from gcs.protocol.geo import GeoPoint
+from gcs.protocol.px4 import OffboardLossAction
 from gcs.vehicles.errors import LinkTimeout
 from gcs.vehicles.link import MavlinkSocket, VehicleLink
 from planner.formation import FormationPlan
@@ -56,6 +57,11 @@ async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: 
     for link in links:
         check_vehicle(link, transfer_s + plan.trajectories[0].duration_s, checks)
     if opts.mode is FlyMode.OFFBOARD:
+        for p in params:
+            if p.offboard_loss_action in (OffboardLossAction.TERMINATE, OffboardLossAction.DISARM):
+                raise PreflightRefused(f"vehicle {p.system_id}: COM_OBL_RC_ACT = {p.offboard_loss_action} "
+                                       f"({OffboardLossAction(p.offboard_loss_action).name.lower()}) would drop it "
+                                       f"out of the sky on a gap in the setpoints: set 0-5 (5: hold)")
         loss = min(p.offboard_loss_s for p in params)
         needed = 5.0 * opts.time_scale / loss  # five setpoints within the vehicles' COM_OF_LOSS_T, in wall time
         if opts.rate_hz < needed:

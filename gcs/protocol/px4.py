@@ -239,6 +239,8 @@ class OffboardLossAction(IntEnum):
     RETURN = 3
     LAND = 4
     HOLD = 5
+    TERMINATE = 6   # motors off: the vehicle falls
+    DISARM = 7      # the same, by disarming
 
 
 _INT_PARAM_TYPES = frozenset({

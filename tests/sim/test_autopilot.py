@@ -60,3 +60,16 @@ def test_land_descends_fast_high_and_slowly_near_the_ground():
     assert abs(rates[40] - ap.param("MPC_Z_V_AUTO_DN")) < 0.05  # above MPC_LAND_ALT1
     assert abs(rates[3] - ap.param("MPC_LAND_SPEED")) < 0.05    # below MPC_LAND_ALT2
     assert ap.param("MPC_LAND_SPEED") < rates[7] < ap.param("MPC_Z_V_AUTO_DN")
+
+
+def test_offboard_loss_with_terminate_or_disarm_drops_the_vehicle():
+    from gcs.protocol.px4 import OffboardLossAction
+
+    for action in (OffboardLossAction.TERMINATE, OffboardLossAction.DISARM):
+        ap, now = _airborne(20.0)
+        ap.params["COM_OBL_RC_ACT"] = (int(action), ap.params["COM_OBL_RC_ACT"][1])
+        ap.mode, ap.user_mode = FlightMode.OFFBOARD, FlightMode.OFFBOARD  # in offboard, and no setpoint comes
+        for _ in range(100):
+            now += DT
+            ap.tick(now, DT)
+        assert not ap.armed and ap.kin.vd_mps > 0  # unpowered: coming down, as PX4's termination does

@@ -169,6 +169,17 @@ def test_preflight_refuses_before_anything_arms_or_is_written(sim_factory, tmp_p
         assert "disarmed" in _status(url, sysid)
 
 
+@pytest.mark.parametrize("action, name", [(6, "terminate"), (7, "disarm")])
+def test_preflight_refuses_an_offboard_loss_action_that_drops_the_vehicle(sim_factory, tmp_path, action, name):
+    url = sim_factory(params=(f"COM_OBL_RC_ACT={action}",))
+    out = tmp_path / "refused"
+    run = subprocess.run(_fly(url, out), capture_output=True, text=True, timeout=120)
+    err = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(err) == 1, run.stderr
+    assert f"vehicle 1: COM_OBL_RC_ACT = {action} ({name}) would drop it out of the sky" in err[0]
+    assert not out.exists() and "disarmed" in _status(url, 1)
+
+
 def _cliff(tmp_path):
     """A heightmap whose ground rises 45 m from two cells east of the start column: homes there stand below it."""
     import numpy as np

@@ -25,7 +25,8 @@ SHORT_GOAL = (48, 40, 26)
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
-    summary, lines = run_demo(out, speed=10.0, goal_ijk=SHORT_GOAL, hold_level=False)
+    # 6x: the simulator shares the event loop with the ground station, and the cores with another test
+    summary, lines = run_demo(out, speed=6.0, goal_ijk=SHORT_GOAL, hold_level=False)
     return out, summary, lines
 
 
