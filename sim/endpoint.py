@@ -213,8 +213,12 @@ class SimVehicle:
         if msg.param_index >= 0:
             if msg.param_index < len(names):
                 link.send(self._param_msg(names[msg.param_index], msg.param_index))
+            else:
+                link.counters.ignored += 1  # PX4: no answer
         elif name in self.ap.params:
             link.send(self._param_msg(name, names.index(name)))
+        else:
+            link.counters.ignored += 1
 
     def _on_param_set(self, link, msg, now) -> None:
         name = self._param_name(msg.param_id)

@@ -29,6 +29,11 @@ class _Transfer:
 
 
 
+#: Items a plan of any type may have. PX4 answers NO_SPACE beyond its dataman's room (its size depends
+#: on the build; this is the simulator's, not a measured PX4 figure): a count of 65535 takes no memory.
+MAX_ITEMS = 2000
+
+
 class MissionServer:
     """Mission transfers of one vehicle over any of its links (one transfer at a time, as PX4)."""
 
@@ -39,6 +44,8 @@ class MissionServer:
         return any(l.transfer is not None for l in self.vehicle.links.values())
 
     def _mission_ack(self, link, result: int, mission_type: int) -> None:
+        if result != M.MAV_MISSION_ACCEPTED:
+            link.counters.ignored += 1  # every refusal is counted
         link.send(M.MAVLink_mission_ack_message(*link.peer, result, mission_type))
 
     def _request_item(self, link, tr: _Transfer, now: float) -> None:
@@ -62,6 +69,9 @@ class MissionServer:
         if self._busy(link):
             self.vehicle.ap.say("WPM: REJ. CMD: Busy", M.MAV_SEVERITY_CRITICAL)
             self._mission_ack(link, M.MAV_MISSION_ERROR, mtype)
+            return
+        if msg.count > MAX_ITEMS:  # PX4: more than its storage holds
+            self._mission_ack(link, M.MAV_MISSION_NO_SPACE, mtype)
             return
         if msg.count == 0:
             self._commit(mtype, [])
@@ -96,7 +106,6 @@ class MissionServer:
                    else M.MAV_MISSION_UNSUPPORTED_FRAME if msg.frame not in PX4_MISSION_FRAMES
                    else item_refusal(item))
         if refusal is not None:  # PX4: refused at once, the old mission kept
-            link.counters.ignored += 1
             self._mission_ack(link, refusal, tr.mission_type)
             link.transfer = None
             return

@@ -6,6 +6,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
+from gcs.protocol.px4 import CommandResult
+
 from tests.sim.test_pymavlink_client import flying  # noqa: F401  (fixture)
 
 
@@ -67,6 +69,24 @@ TABLE = [
     ("SET_MESSAGE_INTERVAL of +inf us (found by the fuzzer: GET_MESSAGE_INTERVAL crashed)",
      [_cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, 33, math.inf), _cmd(M.MAV_CMD_GET_MESSAGE_INTERVAL, 33)],
      ("MESSAGE_INTERVAL", lambda m: m.message_id == 33 and m.interval_us > 0)),
+    ("COMMAND_INT in frame 3", [M.MAVLink_command_int_message(1, 1, 3, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0,
+                                                              math.nan, 473977420, 85455940, 20.0)],
+     ("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_REPOSITION and m.result == CommandResult.UNSUPPORTED_MAV_FRAME)),
+    ("COMMAND_INT DO_REPOSITION latitude 214", [M.MAVLink_command_int_message(
+        1, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, math.nan, 2140000000, 85455940, 500.0)],
+     ("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_REPOSITION and m.result == M.MAV_RESULT_DENIED)),
+    ("MISSION_COUNT 65535", [M.MAVLink_mission_count_message(1, 1, 65535, 0)],
+     ("MISSION_ACK", lambda m: m.type == M.MAV_MISSION_NO_SPACE)),
+    ("MISSION_REQUEST_INT 65535 with no download", [M.MAVLink_mission_request_int_message(1, 1, 65535, 0)],
+     ("MISSION_ACK", lambda m: m.type == M.MAV_MISSION_ERROR)),
+    ("legacy MISSION_REQUEST 7 with no download", [M.MAVLink_mission_request_message(1, 1, 7, 0)],
+     ("MISSION_ACK", lambda m: m.type == M.MAV_MISSION_ERROR)),
+    ("PARAM_REQUEST_READ index 30000", [M.MAVLink_param_request_read_message(1, 1, b"", 30000),
+                                        M.MAVLink_param_request_read_message(1, 1, b"MPC_XY_CRUISE", -1)],
+     ("PARAM_VALUE", lambda m: m.param_id == "MPC_XY_CRUISE" and m.param_value == 5.0)),
+    ("SETUP_SIGNING for another system", [M.MAVLink_setup_signing_message(99, 1, list(range(32)), 1),
+                                          M.MAVLink_ping_message(0, 5, 0, 0)],
+     ("PING", lambda m: m.seq == 5)),  # still unsigned: the key was not taken
     ("an unknown command", [_cmd(31999)],
      ("COMMAND_ACK", lambda m: m.command == 31999 and m.result == M.MAV_RESULT_UNSUPPORTED)),
     ("local setpoint x = +inf", [_local(math.inf)], None),
