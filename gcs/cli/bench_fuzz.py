@@ -64,6 +64,7 @@ async def _fuzz(frames: int, seed: int, quiet: bool) -> dict:
                 vehicle_hears_gcs = sim_link.counters.rx_packets > served  # the stream still arrives
             seconds = time.monotonic() - t0
             rss1 = _rss_mb()
+            spam = _spam(sock, vehicle_addr)
             if not quiet and sys.stderr.isatty():
                 print(file=sys.stderr)
             return {"frames": frames, "seed": seed, "seconds": round(seconds, 1),
@@ -75,7 +76,27 @@ async def _fuzz(frames: int, seed: int, quiet: bool) -> dict:
                                        "handler_errors": sock.counters.handler_errors,
                                        "impostors": sock.counters.impostors, "foreign": sock.counters.foreign,
                                        "hears_the_vehicle": heard, "texts_kept": len(link.telemetry.statustexts)},
-                    "peak_rss_mb_before": round(rss0, 1), "peak_rss_mb_after": round(rss1, 1)}
+                    "peak_rss_mb_before": round(rss0, 1), "peak_rss_mb_after": round(rss1, 1), "spam": spam}
+
+
+def _spam(sock, vehicle_addr, texts: int = 200_000, ports: int = 20_000) -> dict:
+    """The issue's memory cases: 200k STATUSTEXTs from the vehicle, one packet from each of 20k source
+    ports; what is kept after each, and the peak memory."""
+    from gcs.protocol.px4 import MAVLINK as M
+
+    mav = M.MAVLink(None, 1, 1)
+    rss0 = _rss_mb()
+    for k in range(texts):
+        sock._datagram(M.MAVLink_statustext_message(6, b"spam %d" % k, k % 60000 + 1, 0).pack(mav), vehicle_addr)
+    rss1 = _rss_mb()
+    hb = M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(M.MAVLink(None, 200, 1))
+    for k in range(ports):
+        sock._datagram(hb, ("127.0.0.2", 1024 + k))
+    rss2 = _rss_mb()
+    link = sock.vehicles[1]
+    return {"statustexts_sent": texts, "texts_kept": len(link.telemetry.statustexts),
+            "rss_growth_mb_texts": round(rss1 - rss0, 1), "source_ports": ports,
+            "parsers_kept": len(sock._parsers), "rss_growth_mb_ports": round(rss2 - rss1, 1)}
 
 
 def bench_fuzz(args) -> dict:
@@ -95,6 +116,9 @@ def bench_fuzz(args) -> dict:
         print(f"ground station: {g['bad_frames']} dropped as bad, {g['handled']} handled, {g['handler_errors']} "
               f"handler errors, {g['impostors']} impostors; hears the vehicle: {g['hears_the_vehicle']}; "
               f"{g['texts_kept']} texts kept")
+        sp = out["spam"]
+        print(f"spam: {sp['statustexts_sent']} STATUSTEXTs -> {sp['texts_kept']} kept, peak memory +{sp['rss_growth_mb_texts']:.1f} "
+              f"MB; {sp['source_ports']} source ports -> {sp['parsers_kept']} parsers kept, +{sp['rss_growth_mb_ports']:.1f} MB")
         print(f"peak memory {out['peak_rss_mb_before']:.0f} MB before, {out['peak_rss_mb_after']:.0f} MB after: "
               f"{'survived' if ok else 'FAILED'}")
     return out
