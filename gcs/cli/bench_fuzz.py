@@ -117,8 +117,9 @@ def bench_fuzz(args) -> dict:
               f"handler errors, {g['impostors']} impostors; hears the vehicle: {g['hears_the_vehicle']}; "
               f"{g['texts_kept']} texts kept")
         sp = out["spam"]
-        print(f"spam: {sp['statustexts_sent']} STATUSTEXTs -> {sp['texts_kept']} kept, peak memory +{sp['rss_growth_mb_texts']:.1f} "
-              f"MB; {sp['source_ports']} source ports -> {sp['parsers_kept']} parsers kept, +{sp['rss_growth_mb_ports']:.1f} MB")
+        print(f"spam: {sp['statustexts_sent']} STATUSTEXTs -> {sp['texts_kept']} kept, peak memory "
+              f"+{sp['rss_growth_mb_texts']:.1f} MB; {sp['source_ports']} source ports -> {sp['parsers_kept']} "
+              f"parsers kept, +{sp['rss_growth_mb_ports']:.1f} MB")
         print(f"peak memory {out['peak_rss_mb_before']:.0f} MB before, {out['peak_rss_mb_after']:.0f} MB after: "
               f"{'survived' if ok else 'FAILED'}")
     return out
