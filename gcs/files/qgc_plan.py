@@ -73,10 +73,7 @@ def _item_from_simple(d: dict) -> MissionItem:
             raise ValueError(f"x {p5}, y {p6} do not fit MAVLink's 32-bit integers")
         x, y = int(p5), int(p6)
     item = MissionItem(command, frame, tuple(params[:4]), x, y, z, bool(d.get("autoContinue", True)))
-    why = item_refusal(item)
-    if why is not None:
-        raise ValueError(f"{refusal_text(why)} (params {d['params']})")
-    return item
+    return _checked(item, f"params {d['params']}")
 
 
 def _simple_from_item(item: MissionItem, jump_id: int) -> dict:
@@ -112,11 +109,13 @@ def _e7(deg) -> int:
     return deg_to_e7(v) if abs(v) <= 1000 else 2**31 - 1  # out of range: refused by the check
 
 
-def _checked(item: MissionItem) -> MissionItem:
+def _checked(item: MissionItem, shown: str | None = None) -> MissionItem:
+    """``item`` if a vehicle would keep it (:func:`item_refusal`), else ValueError with ``shown`` (what the
+    file says; by default the item's position)."""
     why = item_refusal(item)
     if why is not None:
-        raise ValueError(f"{refusal_text(why)} (latitude {item.x / 1e7:g}, longitude {item.y / 1e7:g}, "
-                         f"altitude {item.z:g})")
+        shown = shown or f"latitude {item.x / 1e7:g}, longitude {item.y / 1e7:g}, altitude {item.z:g}"
+        raise ValueError(f"{refusal_text(why)} ({shown})")
     return item
 
 

@@ -11,12 +11,10 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 
 from gcs.flight.log import FlightLog
 from gcs.flight.options import LOST_LINK_WAIT_S, AbortAction
 from gcs.protocol.geo import NedFrame
-from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import LandedState
 from gcs.vehicles import commands
 from gcs.vehicles.errors import VehicleError
@@ -126,8 +124,7 @@ async def _while_lost(link: VehicleLink, action: AbortAction, time_scale: float,
     log.events.append(f"vehicle {link.system_id}: link lost while bringing it down")
     end = link.now() + lost_wait_s / time_scale
     pause = LOST_FIRST_S
-    code = M.MAV_CMD_NAV_LAND if action is AbortAction.LAND else M.MAV_CMD_NAV_RETURN_TO_LAUNCH
-    params = (0, 0, 0, math.nan, math.nan, math.nan, math.nan) if action is AbortAction.LAND else ()
+    code, params = commands.LAND if action is AbortAction.LAND else commands.RETURN_TO_LAUNCH
     while link.now() < end:
         link.send(commands.build_command_long(link, code, params))
         try:

@@ -60,31 +60,26 @@ async def send_command(link: VehicleLink, command: int, params=(), *, position: 
     name = label or command_name(command)
     sent_s = link.now()
     budget = timeout_s * (retries + 1)  # the tries together; each waits a few round trips of this link
-    end, attempt = sent_s + budget, 0
-    while link.now() < end:
+
+    def send(attempt: int) -> None:
         if position is None:
-            msg = build_command_long(link, command, params, confirmation=min(attempt, 255))
+            link.send(build_command_long(link, command, params, confirmation=min(attempt, 255)))
         else:
-            msg = build_command_int(link, command, params, position.lat_deg, position.lon_deg, position.alt_amsl_m)
-        attempt += 1
-        tried = link.now()
-        link.send(msg)
+            link.send(build_command_int(link, command, params, position.lat_deg, position.lon_deg,
+                                        position.alt_amsl_m))
+
+    ack, tries = await link.ask(send, "COMMAND_ACK", lambda m: m.command == command, timeout_s, budget)
+    if ack is None:
+        raise LinkTimeout(f"vehicle {link.system_id}: no answer to {name} after {tries} tries in {budget:g} s")
+    while ack.result == CommandResult.IN_PROGRESS:
         try:
-            ack = await link.wait_for("COMMAND_ACK", lambda m: m.command == command,
-                                      min(link.answer_wait_s(timeout_s), max(0.01, end - link.now())))
+            ack = await link.wait_for("COMMAND_ACK", lambda m: m.command == command, in_progress_timeout_s)
         except LinkTimeout:
-            continue
-        link.note_round_trip(link.now() - tried)
-        while ack.result == CommandResult.IN_PROGRESS:
-            try:
-                ack = await link.wait_for("COMMAND_ACK", lambda m: m.command == command, in_progress_timeout_s)
-            except LinkTimeout:
-                raise LinkTimeout(f"vehicle {link.system_id}: {name} still in progress after "
-                                  f"{in_progress_timeout_s:g} s") from None
-        if ack.result != CommandResult.ACCEPTED:
-            raise CommandRefused(link.system_id, command, name, ack.result, _recent_text(link, sent_s))
-        return ack
-    raise LinkTimeout(f"vehicle {link.system_id}: no answer to {name} after {attempt} tries in {budget:g} s")
+            raise LinkTimeout(f"vehicle {link.system_id}: {name} still in progress after "
+                              f"{in_progress_timeout_s:g} s") from None
+    if ack.result != CommandResult.ACCEPTED:
+        raise CommandRefused(link.system_id, command, name, ack.result, _recent_text(link, sent_s))
+    return ack
 
 
 async def _arm_disarm(link: VehicleLink, armed: bool, force: bool, timeout_s: float) -> None:
@@ -115,14 +110,19 @@ async def takeoff(link: VehicleLink, alt_rel_m: float | None = None) -> None:
     await send_command(link, M.MAV_CMD_NAV_TAKEOFF, (math.nan,) * 6 + (alt_amsl,))
 
 
+#: (command, params) of landing where the vehicle is, and of returning home to land.
+LAND = (M.MAV_CMD_NAV_LAND, (0, 0, 0, math.nan, math.nan, math.nan, math.nan))
+RETURN_TO_LAUNCH = (M.MAV_CMD_NAV_RETURN_TO_LAUNCH, ())
+
+
 async def land(link: VehicleLink) -> None:
     """Land where it is."""
-    await send_command(link, M.MAV_CMD_NAV_LAND, (0, 0, 0, math.nan, math.nan, math.nan, math.nan))
+    await send_command(link, *LAND)
 
 
 async def return_to_launch(link: VehicleLink) -> None:
     """Return to home and land."""
-    await send_command(link, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    await send_command(link, *RETURN_TO_LAUNCH)
 
 
 async def reposition(link: VehicleLink, target: GeoPoint) -> None:

@@ -153,6 +153,25 @@ class VehicleLink:
         """Fold one measured request-answer time into :attr:`rtt_s` (RFC 6298's smoothing, 1/8)."""
         self.rtt_s = rtt_s if self.rtt_s is None else 0.875 * self.rtt_s + 0.125 * rtt_s
 
+    async def ask(self, send: Callable[[int], None], msg_type: str, predicate, longest_s: float, budget_s: float,
+                  max_tries: int | None = None):
+        """Send (``send(try_number)``, from 0) and wait for the answer, again while none comes: each wait
+        a few measured round trips (:meth:`answer_wait_s`, at most ``longest_s``), the waits together at
+        most ``budget_s``, at most ``max_tries`` sends. Returns (the answer or None, the sends made)."""
+        end = self.now() + budget_s
+        tries = 0
+        while self.now() < end and (max_tries is None or tries < max_tries):
+            sent = self.now()
+            send(tries)
+            tries += 1
+            try:
+                msg = await self.wait_for(msg_type, predicate, min(self.answer_wait_s(longest_s), max(0.01, end - self.now())))
+            except LinkTimeout:
+                continue
+            self.note_round_trip(self.now() - sent)
+            return msg, tries
+        return None, tries
+
     def expect(self, predicate) -> asyncio.Future:
         """A future for the next message for which ``predicate(msg)`` holds, listening from now on
         (so an answer that arrives before the caller awaits is not missed). Cancel it to stop."""

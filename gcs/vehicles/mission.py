@@ -129,25 +129,15 @@ async def upload(link: VehicleLink, items: Sequence[MissionItem], mission_type: 
 
 
 async def _request(link: VehicleLink, send, msg_type: str, predicate, timeout_s: float, retries: int, what: str):
-    """Send and wait for the answer, again while none comes. Each wait is three round trips as this
-    link has measured them (at most ``timeout_s``), and the waits together last ``timeout_s * (retries
-    + 1)`` at most, whatever the round trip: a lossy link costs lost round trips, not lost time-outs."""
+    """Send (twice on a lossy link) and wait for the answer, again while none comes (:meth:`VehicleLink.ask`):
+    the waits together last ``timeout_s * (retries + 1)`` at most, whatever the round trip, so a lossy
+    link costs lost round trips, not lost time-outs."""
     budget = timeout_s * (retries + 1)
-    wait = link.answer_wait_s(timeout_s)
-    end = link.now() + budget
-    tries = 0
-    while link.now() < end:
-        tries += 1
-        sent = link.now()
-        for _ in range(link.copies()):
-            send()
-        try:
-            msg = await link.wait_for(msg_type, predicate, min(wait, max(0.01, end - link.now())))
-        except LinkTimeout:
-            continue
-        link.note_round_trip(link.now() - sent)
-        return msg
-    raise LinkTimeout(f"vehicle {link.system_id}: no {what} after {tries} tries in {budget:g} s")
+    msg, tries = await link.ask(lambda _: [send() for _ in range(link.copies())], msg_type, predicate, timeout_s,
+                                budget)
+    if msg is None:
+        raise LinkTimeout(f"vehicle {link.system_id}: no {what} after {tries} tries in {budget:g} s")
+    return msg
 
 
 async def download(link: VehicleLink, mission_type: MissionType = MissionType.MISSION,

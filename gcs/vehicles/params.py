@@ -12,7 +12,6 @@ from collections.abc import Iterable
 
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import param_float_to_value
-from gcs.vehicles.errors import LinkTimeout
 from gcs.vehicles.link import VehicleLink
 
 READ_TIMEOUT_S = 0.5
@@ -32,17 +31,10 @@ async def read_param(link: VehicleLink, name: str, timeout_s: float = READ_TIMEO
     """The value of parameter ``name`` (an int for integer types), or None when the vehicle does not answer."""
     if not 0 < len(name) <= 16:
         raise ValueError(f"a parameter name has 1 to 16 characters, got {name!r}")
-    for _ in range(retries + 1):
-        sent = link.now()
-        link.send(M.MAVLink_param_request_read_message(link.system_id, link.component_id, name.encode("ascii"), -1))
-        try:
-            msg = await link.wait_for("PARAM_VALUE", lambda m: param_name(m.param_id) == name,
-                                      link.answer_wait_s(timeout_s))
-        except LinkTimeout:
-            continue
-        link.note_round_trip(link.now() - sent)
-        return param_float_to_value(msg.param_value, msg.param_type)
-    return None
+    request = M.MAVLink_param_request_read_message(link.system_id, link.component_id, name.encode("ascii"), -1)
+    msg, _ = await link.ask(lambda _: link.send(request), "PARAM_VALUE", lambda m: param_name(m.param_id) == name,
+                            timeout_s, timeout_s * (retries + 1), max_tries=retries + 1)
+    return None if msg is None else param_float_to_value(msg.param_value, msg.param_type)
 
 
 async def read_params(link: VehicleLink, names: Iterable[str]) -> dict[str, float]:
