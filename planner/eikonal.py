@@ -34,6 +34,11 @@ def travel_time(
     the march at that time (scikit-fmm's narrow band). Returns a float array of the same shape,
     ``inf`` at blocked cells and cells the wave never reaches.
     """
+    if _isolated(blocked, source_ijk):
+        # every neighbour of the source is an obstacle: no front to march (scikit-fmm refuses it)
+        t = np.full(speed.shape, np.inf)
+        t[source_ijk] = 0.0
+        return t
     phi = np.ones(speed.shape)
     phi[source_ijk] = -1.0
     masked = np.ma.MaskedArray(phi, mask=blocked)
@@ -42,3 +47,14 @@ def travel_time(
     t = t.filled(np.inf) if isinstance(t, np.ma.MaskedArray) else np.asarray(t)
     t[np.isnan(t)] = np.inf
     return t
+
+
+def _isolated(blocked: np.ndarray, cell: tuple[int, ...]) -> bool:
+    """True when no face neighbour of ``cell`` inside the array is free."""
+    for axis in range(blocked.ndim):
+        for step in (-1, 1):
+            n = list(cell)
+            n[axis] += step
+            if 0 <= n[axis] < blocked.shape[axis] and not blocked[tuple(n)]:
+                return False
+    return True

@@ -26,6 +26,47 @@ def _fm2_params(a: argparse.Namespace):
     return FM2Params(alpha=a.alpha, saturation_m=sat, flight_level=level)
 
 
+def _indices_only(a: argparse.Namespace) -> None:
+    from gcs.maps.scenario import GeoEndpoint
+
+    for name in ("start", "goal"):
+        if isinstance(getattr(a, name), GeoEndpoint):
+            raise GcsError(f"--{name} as LAT,LON,HEIGHT_AGL_M needs --dem (a grid without one has no place on Earth)")
+    if a.zones:
+        raise GcsError("--zones needs --dem (zones are placed on the DEM's ground)")
+
+
+def _map_scenario(a: argparse.Namespace):
+    """The DEM scenario of ``--dem`` and its options."""
+    from gcs.maps.scenario import MapOptions, map_scenario
+
+    if a.start is None or a.goal is None:
+        raise GcsError("--dem needs --start and --goal (LAT,LON,HEIGHT_AGL_M or I,J,K)")
+    if (a.centre is None) != (a.size_m is None) and not all(hasattr(p, "lat_deg") for p in (a.start, a.goal)):
+        raise GcsError("grid indices on a DEM need --centre and --size-m (the grid they index)")
+    opts = MapOptions(cell_m=a.cell_m or MapOptions.cell_m, headroom_m=a.headroom_m, centre=a.centre, size_m=a.size_m,
+                      margin_m=a.margin_m, clearance_m=a.zone_clearance_m, max_void_px=a.max_void_px)
+    return map_scenario(a.dem, a.start, a.goal, opts, a.zones, progress=print)
+
+
+def _plan_on_map(a: argparse.Namespace, params) -> int:
+    from gcs.files.shape_spec import parse_shape
+    from gcs.report.map_report import run_map_plan_job
+    from planner.formation import FormationParams
+
+    ms = _map_scenario(a)
+    formation = None
+    if a.shape:
+        formation = FormationParams(parse_shape(a.shape, ms.zoned.grid.cell_m), fm2=params)
+    res = run_map_plan_job(ms, params, FsPath(a.out), formation, progress=print)
+    m = res.metrics
+    print(f"leader path {m.length_m:.0f} m, least clearance {m.min_clearance_m:.1f} m; zones entered: "
+          f"{sum(res.zone_hits.values())} points")
+    print(f"wrote {len(res.files)} files to {a.out} (path.csv in indices, ENU and WGS84; plan.kml, plan.geojson, "
+          f"*.plan; map.png, profile.png)")
+    return 0
+
+
 def cmd_plan(a: argparse.Namespace) -> int:
     """``fm2gcs plan``."""
     from gcs.report.plan_report import run_plan_job, scenario_by_name
@@ -34,6 +75,13 @@ def cmd_plan(a: argparse.Namespace) -> int:
 
     params = _fm2_params(a)
     params.validate()
+    if a.dem:
+        if a.grid or a.heightmap:
+            raise GcsError("give one terrain: --dem, --grid or --heightmap")
+        return _plan_on_map(a, params)
+    _indices_only(a)
+    if a.shape:
+        raise GcsError("--shape plans a formation over a --dem; fm2gcs reproduce flies the paper's")
     if a.grid or a.heightmap:
         scenario = scenario_from_files(a.grid, a.heightmap, a.cell_m, a.nz, a.start, a.goal)
     else:

@@ -21,6 +21,69 @@ def _triple(text: str) -> tuple[int, int, int]:
         raise argparse.ArgumentTypeError(f"expected i,j,k (three integers), got {text!r}") from None
 
 
+def _endpoint(text: str):
+    """``I,J,K`` (three integers: grid indices) or ``LAT,LON,HEIGHT_AGL_M`` (with a decimal point)."""
+    from gcs.maps.scenario import GeoEndpoint
+
+    parts = text.split(",")
+    if len(parts) == 3 and all(p.strip().lstrip("-").isdigit() for p in parts):
+        return tuple(int(p) for p in parts)
+    try:
+        lat, lon, agl = (float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected I,J,K (grid indices) or LAT,LON,HEIGHT_AGL_M, got {text!r}") from None
+    if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(agl) and 0 <= agl <= 10000):
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,HEIGHT_AGL_M with a latitude in -90..90, a longitude in "
+                                         f"-180..180 and a height of 0..10000 m above the ground, got {text!r}")
+    return GeoEndpoint(lat, lon, agl)
+
+
+def _latlon(text: str) -> tuple[float, float]:
+    try:
+        lat, lon = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON, got {text!r}") from None
+    if not (abs(lat) <= 90 and abs(lon) <= 180):
+        raise argparse.ArgumentTypeError(f"expected LAT,LON with a latitude in -90..90 and a longitude in -180..180, "
+                                         f"got {text!r}")
+    return lat, lon
+
+
+def _size(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    try:
+        vals = [at.positive(p) for p in parts]
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected METRES or EAST_M,NORTH_M (positive), got {text!r}") from None
+    if len(vals) not in (1, 2) or max(vals) > 100_000:
+        raise argparse.ArgumentTypeError(f"expected METRES or EAST_M,NORTH_M up to 100000, got {text!r}")
+    return (vals[0], vals[-1])
+
+
+def _map_options(p: argparse.ArgumentParser) -> None:
+    from gcs.maps.dem import MAX_VOID_PX
+    from gcs.maps.scenario import MapOptions
+
+    d = MapOptions()
+    p.add_argument("--dem", default=None, metavar="FILE",
+                   help="terrain from an elevation model: GeoTIFF or SRTM .hgt (plain or .zip), any CRS; start and "
+                        "goal may then be LAT,LON,HEIGHT_AGL_M")
+    p.add_argument("--zones", action="append", default=[], metavar="FILE",
+                   help="no-fly zones and fences: GeoJSON or a QGroundControl .plan geoFence (repeatable)")
+    p.add_argument("--centre", type=_latlon, default=None, metavar="LAT,LON",
+                   help="the DEM grid's centre (default: the middle of start and goal)")
+    p.add_argument("--size-m", type=_size, default=None, metavar="M[,M]",
+                   help="the DEM grid's extent east,north (default: start and goal plus --margin-m)")
+    p.add_argument("--margin-m", type=at.non_negative, default=d.margin_m,
+                   help=f"around start and goal (default {d.margin_m:g})")
+    p.add_argument("--headroom-m", type=at.positive, default=d.headroom_m,
+                   help=f"the grid's height above the highest ground (default {d.headroom_m:g})")
+    p.add_argument("--zone-clearance-m", type=at.non_negative, default=d.clearance_m,
+                   help=f"keep this far from every zone (default {d.clearance_m:g})")
+    p.add_argument("--max-void-px", type=at.int_in(0, 10**6, "a number of posts"), default=MAX_VOID_PX,
+                   help=f"fill DEM voids up to this many posts from their neighbours, refuse larger (default {MAX_VOID_PX})")
+
+
 def _add_fm2_options(p: argparse.ArgumentParser) -> None:
     from planner.fm2 import DEFAULT_SATURATION_M, FlightLevel
 
@@ -70,18 +133,22 @@ def _sub(sub, name: str, help_text: str, func, *examples: str) -> argparse.Argum
 def _terrain_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid", default=None, metavar="FILE.npz", help="terrain: a grid.npz written by fm2gcs plan")
     p.add_argument("--heightmap", default=None, metavar="FILE.npy", help="terrain: ground heights in metres, float (nx, ny)")
-    p.add_argument("--cell-m", type=at.positive, default=None, help="cell size for --heightmap")
+    p.add_argument("--cell-m", type=at.positive, default=None, help="cell size for --heightmap or --dem (default 15)")
     p.add_argument("--nz", type=at.count, default=None, help="layers for --heightmap")
 
 
 def _add_plan(sub) -> None:
     p = _sub(sub, "plan", "plan an FM² path and write path, metrics, grid and figures", commands.cmd_plan,
              "fm2gcs plan --scenario paper --flight-level 7 --out runs/plan",
-             "fm2gcs plan --heightmap hills.npy --cell-m 10 --nz 40 --start 5,5,12 --goal 90,60,15 --out runs/hills")
+             "fm2gcs plan --heightmap hills.npy --cell-m 10 --nz 40 --start 5,5,12 --goal 90,60,15 --out runs/hills",
+             "fm2gcs plan --dem zurich.tif --zones nofly.geojson --start 47.3977,8.5456,40 --goal 47.3990,8.5700,40 "
+             "--shape triangle:30,60 --flight-level 3 --out runs/zurich")
     p.add_argument("--scenario", default="paper", help="built-in scenario: paper or paper-x2")
-    p.add_argument("--start", type=_triple, default=None, metavar="I,J,K")
-    p.add_argument("--goal", type=_triple, default=None, metavar="I,J,K")
+    p.add_argument("--start", type=_endpoint, default=None, metavar="I,J,K|LAT,LON,AGL")
+    p.add_argument("--goal", type=_endpoint, default=None, metavar="I,J,K|LAT,LON,AGL")
+    p.add_argument("--shape", default=None, metavar="SPEC", help="plan a formation of this shape (with --dem)")
     _terrain_options(p)
+    _map_options(p)
     p.add_argument("--out", required=True, type=at.out_dir, metavar="DIR")
     _add_fm2_options(p)
 
@@ -138,8 +205,11 @@ def _add_fly(sub) -> None:
                     help="slow the formation while a vehicle is off its level (0: the paper's constant speed; "
                          "16 holds Case 2 within +-1 cell for >= 90 %% of the route, 4.3x slower)")
     fl.add_argument("--shape", default="triangle", metavar="SPEC", help=f"the formation: {SHAPE_HELP}")
-    fl.add_argument("--start", type=_triple, default=None, metavar="I,J,K", help="the leader's start (default the paper's)")
-    fl.add_argument("--goal", type=_triple, default=None, metavar="I,J,K", help="the leader's goal (default the paper's)")
+    fl.add_argument("--start", type=_endpoint, default=None, metavar="I,J,K|LAT,LON,AGL",
+                    help="the leader's start (default the paper's)")
+    fl.add_argument("--goal", type=_endpoint, default=None, metavar="I,J,K|LAT,LON,AGL",
+                    help="the leader's goal (default the paper's)")
+    _map_options(fl)
     fl.add_argument("--origin", type=_latlonalt, default=None, metavar="LAT,LON,ALT",
                     help="where the grid's corner cell (0,0,0) is; default: the plan anchored at the vehicles "
                          "(the leader's start over its home, the ground there at the home's altitude)")

@@ -13,16 +13,21 @@ from planner.metrics import PathMetrics
 from planner.path import Path
 
 
-def write_path_files(out_dir: FsPath, path: Path, metrics: PathMetrics, meta: dict) -> list[FsPath]:
-    """Write ``path.csv``, ``path.json``, ``metrics.json`` and ``grid.npz`` into ``out_dir``."""
+def write_path_files(out_dir: FsPath, path: Path, metrics: PathMetrics, meta: dict,
+                     lla: np.ndarray | None = None) -> list[FsPath]:
+    """Write ``path.csv``, ``path.json``, ``metrics.json`` and ``grid.npz`` into ``out_dir``; with ``lla``
+    (float ``(N, 3)``: lat_deg, lon_deg, alt_amsl_m of each point) the WGS84 columns too."""
     out_dir.mkdir(parents=True, exist_ok=True)
     grid = path.grid
     ijk = path.points_ijk
     enu = path.points_enu_m
     csv = out_dir / "path.csv"
-    rows = ["i,j,k,x_east_m,y_north_m,z_up_m"] + [
+    head = "i,j,k,x_east_m,y_north_m,z_up_m" + (",lat_deg,lon_deg,alt_amsl_m" if lla is not None else "")
+    rows = [head] + [
         f"{a:.4f},{b:.4f},{c:.4f},{x:.3f},{y:.3f},{z:.3f}" for (a, b, c), (x, y, z) in zip(ijk, enu)
     ]
+    if lla is not None:
+        rows[1:] = [f"{r},{la:.8f},{lo:.8f},{al:.2f}" for r, (la, lo, al) in zip(rows[1:], lla)]
     write_text(csv, "\n".join(rows) + "\n")
     js = out_dir / "path.json"
     write_text(js, json.dumps({
@@ -32,6 +37,7 @@ def write_path_files(out_dir: FsPath, path: Path, metrics: PathMetrics, meta: di
         **meta,
         "points_ijk": np.round(ijk, 4).tolist(),
         "points_enu_m": np.round(enu, 3).tolist(),
+        **({"points_wgs84_amsl": np.round(lla, 8).tolist()} if lla is not None else {}),
     }, indent=1))
     mj = out_dir / "metrics.json"
     write_text(mj, json.dumps(metrics.to_dict(), indent=2))
@@ -51,3 +57,8 @@ def load_grid(file: FsPath) -> Grid:
     """The grid written by :func:`save_grid`."""
     with np.load(file) as z:
         return Grid(z["occupancy"], float(z["cell_m"]), tuple(z["origin_enu_m"].tolist()))
+
+
+def path_of_points(grid: Grid, points_ijk: np.ndarray) -> Path:
+    """A :class:`planner.path.Path` of index-space points ``(N, 3)`` over ``grid``."""
+    return Path(np.asarray(points_ijk, dtype=float), grid)
