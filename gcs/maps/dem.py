@@ -59,7 +59,7 @@ class Dem:
 
         tr = Transformer.from_crs(CRS.from_epsg(4326), CRS.from_wkt(self.crs_wkt), always_xy=True)
         x, y = tr.transform(np.asarray(lon_deg, dtype=float), np.asarray(lat_deg, dtype=float))
-        col, row = ~self.transform * (np.asarray(x), np.asarray(y))
+        col, row = ~self.transform @ (np.asarray(x), np.asarray(y))
         # pixel centres sit at half-integers of (col, row)
         coords = np.stack([np.asarray(row) - 0.5, np.asarray(col) - 0.5])
         rows, cols = self.heights_m.shape
@@ -169,7 +169,7 @@ def read_dem(path: Path | str, bounds_lonlat: tuple[float, float, float, float],
     def where(r: int, c: int) -> str:
         from pyproj import CRS, Transformer
 
-        x, y = transform * (c + 0.5, r + 0.5)
+        x, y = transform @ (c + 0.5, r + 0.5)
         lon, lat = Transformer.from_crs(CRS.from_wkt(crs.to_wkt()), CRS.from_epsg(4326), always_xy=True).transform(x, y)
         return f"{lat:.5f} N, {lon:.5f} E"
 

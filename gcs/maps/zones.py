@@ -143,6 +143,10 @@ def _zone_from_feature(f: dict, k: int) -> list[Zone]:
     return out
 
 
+#: Feature roles of our own plan.geojson that are not zones.
+_NOT_ZONES = ("track", "start", "goal")
+
+
 def zones_from_geojson_text(text: str, source: str) -> list[Zone]:
     """The zones of a GeoJSON document; FileFormatError naming ``source`` and the feature."""
     try:
@@ -160,6 +164,8 @@ def zones_from_geojson_text(text: str, source: str) -> list[Zone]:
     out = []
     try:
         for k, f in enumerate(features):
+            if isinstance(f, dict) and isinstance(f.get("properties"), dict) and f["properties"].get("role") in _NOT_ZONES:
+                continue  # the tracks and endpoints of a plan.geojson we wrote: it reads back as its zones
             out.extend(_zone_from_feature(f, k))
     except (ValueError, TypeError) as e:
         raise FileFormatError(f"{source}: {e}") from None
