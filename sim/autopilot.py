@@ -14,6 +14,7 @@ from gcs.protocol.geo import GeoPoint, NedFrame
 from gcs.protocol.mission_item import MissionItem
 from gcs.protocol.px4 import PX4_PARAMS, FlightMode, LandedState, OffboardLossAction, SystemStatus
 from gcs.protocol.px4 import MAVLINK as M
+from sim.geofence import FenceZone, GeofenceGuard
 from sim.mission_navigation import MissionNavigation
 from sim.offboard_control import OffboardControl, OffboardSetpoint
 from sim.kinematics import Battery, KinematicLimits, KinematicState, MotionTarget, step
@@ -51,7 +52,7 @@ class VehicleFaults:
     no_climb: bool = False
 
 
-class Autopilot(MissionNavigation, OffboardControl):
+class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
     """One simulated PX4 vehicle's flight logic and state."""
 
     def __init__(self, system_id: int, home: GeoPoint, now_s: float = 0.0, *, preflight_s: float = 3.0,
@@ -82,6 +83,8 @@ class Autopilot(MissionNavigation, OffboardControl):
         self.missions: dict[int, list[MissionItem]] = {M.MAV_MISSION_TYPE_MISSION: [], M.MAV_MISSION_TYPE_FENCE: [],
                                                        M.MAV_MISSION_TYPE_RALLY: []}
         self.mission_id = 0
+        self.fence: list[FenceZone] = []
+        self.fence_breach: FenceZone | None = None  # the zone breached now (the action is taken once per breach)
         self.mission_seq = 0
         self.mission_finished = False
         self.mission_valid = False  # PX4's feasibility check on the stored mission passed
@@ -303,6 +306,7 @@ class Autopilot(MissionNavigation, OffboardControl):
         self._landing_logic(now_s)
 
     def _mode_logic(self, now_s: float) -> None:
+        self.geofence_logic()
         if self.mode is FlightMode.OFFBOARD and self.armed and not self.failsafe:
             last = self.setpoint.time_s if self.setpoint else -math.inf
             if now_s - last > self.param("COM_OF_LOSS_T"):

@@ -9,6 +9,7 @@ import math
 from gcs.protocol.geo import ground_distance_m
 from gcs.protocol.mission_item import MissionItem, first_position
 from gcs.protocol.px4 import MAVLINK as M
+from sim.geofence import fence_zones
 from gcs.protocol.px4 import FlightMode
 from sim.kinematics import MotionTarget
 
@@ -20,6 +21,8 @@ class MissionNavigation:
         """Keep an uploaded mission, fence or rally list; a new mission starts at its first item once
         PX4's feasibility check passes."""
         self.missions[mission_type] = list(items)
+        if mission_type == M.MAV_MISSION_TYPE_FENCE:
+            self.fence = fence_zones(items)
         if mission_type == M.MAV_MISSION_TYPE_MISSION:
             self.mission_id = (self.mission_id + 1) & 0xFFFFFFFF
             self.mission_seq, self.mission_finished = 0, False

@@ -190,6 +190,7 @@ PX4_PARAMS: dict[str, tuple[float, int]] = {
     "COM_OBL_RC_ACT": (0, mavlink.MAV_PARAM_TYPE_INT32),
     "COM_OF_LOSS_T": (1.0, mavlink.MAV_PARAM_TYPE_REAL32),
     "COM_RC_IN_MODE": (1, mavlink.MAV_PARAM_TYPE_INT32),
+    "GF_ACTION": (2, mavlink.MAV_PARAM_TYPE_INT32),
     "MIS_TAKEOFF_ALT": (2.5, mavlink.MAV_PARAM_TYPE_REAL32),
     "MIS_DIST_1WP": (10000.0, mavlink.MAV_PARAM_TYPE_REAL32),
     "MPC_ACC_DOWN_MAX": (3.0, mavlink.MAV_PARAM_TYPE_REAL32),
@@ -219,7 +220,7 @@ PX4_PARAMS: dict[str, tuple[float, int]] = {
 #: over MAVLink (px4-behaviour.md, MPC_XY_CRUISE -1 measured), so the GCS checks what it reads too.
 PX4_PARAM_RANGES: dict[str, tuple[float, float]] = {
     "COM_DISARM_PRFLT": (-1.0, 20.0), "COM_DISARM_LAND": (-1.0, 20.0), "COM_OBL_RC_ACT": (0, 7),
-    "COM_OF_LOSS_T": (0.0, 60.0), "COM_RC_IN_MODE": (0, 4), "MIS_TAKEOFF_ALT": (0.0, 1000.0),
+    "COM_OF_LOSS_T": (0.0, 60.0), "COM_RC_IN_MODE": (0, 4), "GF_ACTION": (0, 5), "MIS_TAKEOFF_ALT": (0.0, 1000.0),
     "MIS_DIST_1WP": (-1.0, 100000.0), "MPC_ACC_DOWN_MAX": (0.5, 15.0), "MPC_ACC_HOR": (0.5, 15.0),
     "MPC_ACC_HOR_MAX": (0.5, 15.0), "MPC_ACC_UP_MAX": (0.5, 15.0), "MPC_LAND_ALT1": (0.0, 122.0),
     "MPC_LAND_ALT2": (0.0, 122.0), "MPC_LAND_SPEED": (0.1, 10.0), "MPC_TKO_SPEED": (0.1, 10.0),
