@@ -42,7 +42,7 @@ def _map_scenario(a: argparse.Namespace):
 
     if a.start is None or a.goal is None:
         raise GcsError("--dem needs --start and --goal (LAT,LON,HEIGHT_AGL_M or I,J,K)")
-    if (a.centre is None) != (a.size_m is None) and not all(hasattr(p, "lat_deg") for p in (a.start, a.goal)):
+    if (a.centre is None or a.size_m is None) and not all(hasattr(p, "lat_deg") for p in (a.start, a.goal)):
         raise GcsError("grid indices on a DEM need --centre and --size-m (the grid they index)")
     opts = MapOptions(cell_m=a.cell_m or MapOptions.cell_m, headroom_m=a.headroom_m, centre=a.centre, size_m=a.size_m,
                       margin_m=a.margin_m, clearance_m=a.zone_clearance_m, max_void_px=a.max_void_px)
@@ -124,7 +124,10 @@ def cmd_sim(a: argparse.Namespace) -> int:
                                   a.api_remote_base + i if a.api_remote_base else p.api_remote))
     from gcs.protocol.signing import key_from_options
 
-    cfg = SimConfig(line_of_homes(a.vehicles, home, a.spacing), tuple(ports), speed=a.speed, preflight_s=a.preflight_s,
+    homes, terrain = line_of_homes(a.vehicles, home, a.spacing), None
+    if a.dem:
+        homes, terrain = _homes_on_dem(a.dem, homes)
+    cfg = SimConfig(homes, tuple(ports), speed=a.speed, preflight_s=a.preflight_s, terrain=terrain,
                     signing_key=key_from_options(a.signing_key_file))
 
     async def run():
@@ -153,6 +156,27 @@ def cmd_sim(a: argparse.Namespace) -> int:
     except OSError as e:
         raise GcsError(f"cannot open the simulator's sockets: {e}") from None
     return 0
+
+
+#: How far around its homes the simulator's world has the DEM's ground (beyond: flat, at the first home).
+SIM_WORLD_M = 5000.0
+
+
+def _homes_on_dem(dem_path: str, homes):
+    """The homes put on the DEM's ground, and the DEM's ground as the simulator's world."""
+    import numpy as np
+
+    from gcs.maps.area import AreaSpec, bounds_lonlat
+    from gcs.maps.dem import read_dem, terrain_of
+    from gcs.protocol.geo import GeoPoint
+
+    pts = tuple((h.lat_deg, h.lon_deg) for h in homes)
+    dem = read_dem(dem_path, bounds_lonlat(AreaSpec(30.0, 0.0, points=pts, margin_m=SIM_WORLD_M / 2)), partial=True)
+    ground = dem.sample_amsl_m(np.array([p[0] for p in pts]), np.array([p[1] for p in pts]))
+    if not np.isfinite(ground).all():
+        raise GcsError(f"{dem_path}: the DEM does not cover the homes")
+    placed = tuple(GeoPoint(h.lat_deg, h.lon_deg, float(g)) for h, g in zip(homes, ground))
+    return placed, terrain_of(dem, placed[0].alt_amsl_m)
 
 
 def _fault_spec(spec: str):
@@ -254,14 +278,30 @@ def cmd_fly(a: argparse.Namespace) -> int:
     from gcs.vehicles.link import parse_connection
     from planner.fm2 import FlightLevel, FM2Params
     from planner.formation import FormationParams
-    from planner.scenarios import PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_START_IJK, paper_scenario
+    from planner.scenarios import PAPER_FLIGHT_LEVEL_CELLS, PAPER_GOAL_IJK, PAPER_START_IJK, Scenario, paper_scenario
 
     for url in a.connect:  # a bad connection string is refused before anything is planned or written
         parse_connection(url)
-    if a.grid or a.heightmap:
+    fence, origin = [], a.origin
+    if a.dem:
+        if a.grid or a.heightmap or a.origin:
+            raise GcsError("--dem places the grid itself: give no --grid, --heightmap or --origin with it")
+        from gcs.maps.zone_grid import fence_items
+
+        ms = _map_scenario(a)
+        sc = Scenario(ms.name, ms.zoned.grid, ms.start_ijk, ms.goal_ijk)
+        a.start, a.goal, origin = ms.start_ijk, ms.goal_ijk, ms.area.origin
+        fence, kept_by_plan = fence_items(list(ms.zones))
+        for z in kept_by_plan:
+            print(f"zone {z.name!r} has a floor or ceiling, which PX4's fence cannot carry: the plan keeps out of it, "
+                  f"the vehicles' fence does not hold it")
+        level = a.flight_level
+    elif a.grid or a.heightmap:
+        _indices_only(a)
         sc = scenario_from_files(a.grid, a.heightmap, a.cell_m, a.nz, a.start, a.goal)
         level = a.flight_level
     else:
+        _indices_only(a)
         sc = paper_scenario()
         level = a.flight_level if a.flight_level is not None else (PAPER_FLIGHT_LEVEL_CELLS if a.case == "case2" else None)
     fm2 = FM2Params(flight_level=FlightLevel(level)) if level else FM2Params()
@@ -273,7 +313,11 @@ def cmd_fly(a: argparse.Namespace) -> int:
 
     key = key_from_options(a.signing_key_file)  # before anything is planned: a bad key is bad input
     summary, lines = run_fly(a.connect, FsPath(a.out), sc.grid, a.start or PAPER_START_IJK, a.goal or PAPER_GOAL_IJK,
-                             params, a.origin, opts, anchor=a.anchor, checks=checks, signing=key)
+                             params, origin, opts, anchor=a.anchor, checks=checks, signing=key, fence=fence)
+    if a.dem and (FsPath(a.out) / "flight.tlog").is_file():
+        from gcs.report.flown_map import write_flown_map
+
+        lines += write_flown_map(FsPath(a.out), ms)[1]
     for line in lines:
         print(line)
     return fly_exit_status(summary)

@@ -156,9 +156,12 @@ def _add_plan(sub) -> None:
 def _add_sim(sub) -> None:
     s = _sub(sub, "sim", "run PX4-like simulated vehicles on PX4 SITL's UDP ports", commands.cmd_sim,
              "fm2gcs sim --vehicles 3 --speed 4",
-             "fm2gcs sim --vehicles 2 --home 47.397742,8.545594,488 --spacing 20 --fault 1:gcs:loss=0.2")
+             "fm2gcs sim --vehicles 2 --home 47.397742,8.545594,488 --spacing 20 --fault 1:gcs:loss=0.2",
+             "fm2gcs sim --vehicles 3 --home 47.397742,8.545594,0 --spacing 20 --dem zurich.tif")
     s.add_argument("--vehicles", type=at.int_in(1, 255, "a number of vehicles"), default=1)
     s.add_argument("--home", type=_latlonalt, default=None, metavar="LAT,LON,ALT", help="first vehicle's home (AMSL)")
+    s.add_argument("--dem", default=None, metavar="FILE",
+                   help="the world's ground from an elevation model; each home's altitude is the ground there")
     s.add_argument("--spacing", type=at.non_negative, default=5.0, metavar="M", help="homes this far apart, eastward")
     s.add_argument("--speed", type=at.positive, default=1.0, help="simulated seconds per wall second")
     s.add_argument("--preflight-s", type=at.non_negative, default=3.0, help="seconds before pre-arm checks pass")

@@ -49,7 +49,8 @@ class PreflightOptions:
 
 @dataclass(frozen=True)
 class Placement:
-    """Where the plan lies: the grid corner's ``origin`` (its ENU ``frame``) and how it was chosen."""
+    """Where the plan lies: the ENU ``frame`` about ``origin`` that the grid's ``origin_enu_m`` is measured in
+    (the grid corner itself unless the grid is a DEM's), and how it was chosen."""
 
     origin: GeoPoint
     frame: EnuFrame
@@ -62,7 +63,7 @@ def place_plan(plan: FormationPlan, links: list[VehicleLink], origin: GeoPoint |
     ``links[k]``; the anchor (the leader, or the vehicle with ``anchor_sysid``) has its start over its
     home, the terrain's ground there at the home's altitude."""
     if origin is not None:
-        return Placement(origin, EnuFrame(origin), "the grid corner given by --origin")
+        return Placement(origin, EnuFrame(origin), "the georeferenced grid (--origin or --dem)")
     ids = [l.system_id for l in links]
     if anchor_sysid is not None and anchor_sysid not in ids:
         raise PreflightRefused(f"--anchor {anchor_sysid}: no such vehicle (heard {ids})")

@@ -14,8 +14,10 @@ from gcs.flight.limits import formation_limits
 from gcs.flight.options import FlightOptions, FlyMode
 from gcs.flight.preflight import Placement, PreflightOptions, check_plan, check_vehicle, place_plan, vehicles_ready
 from gcs.protocol.geo import GeoPoint
+from gcs.protocol.mission_item import MissionItem
 from gcs.protocol.px4 import OffboardLossAction
-from gcs.vehicles.errors import LinkTimeout
+from gcs.vehicles import mission
+from gcs.vehicles.errors import LinkTimeout, MissionError
 from gcs.vehicles.link import MavlinkSocket, VehicleLink
 from planner.formation import FormationPlan
 from planner.trajectory import fit_to_limits
@@ -38,14 +40,33 @@ async def hear_vehicles(socks: list[MavlinkSocket], n_vehicles: int, timeout_s: 
     return links
 
 
+async def upload_fence(links: list[VehicleLink], fence: list[MissionItem]) -> None:
+    """The same geofence to every vehicle (mission protocol, fence type), each verified by a download;
+    PreflightRefused naming the vehicle that would not keep it."""
+    async def one(link: VehicleLink) -> None:
+        try:
+            await mission.upload_verified(link, fence, mission.MissionType.FENCE)
+        except (MissionError, LinkTimeout) as e:
+            raise PreflightRefused(f"vehicle {link.system_id} did not take the geofence: {e}") from None
+
+    try:
+        async with asyncio.TaskGroup() as tg:
+            for link in links:
+                tg.create_task(one(link))
+    except* PreflightRefused as eg:
+        raise eg.exceptions[0] from None
+    logger.info("geofence of %d items uploaded to and verified on vehicles %s", len(fence), [l.system_id for l in links])
+
+
 async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: GeoPoint | None, anchor: int | None,
-                         opts: FlightOptions, checks: PreflightOptions) -> tuple[FormationPlan, Placement]:
+                         opts: FlightOptions, checks: PreflightOptions,
+                         fence: list[MissionItem] = ()) -> tuple[FormationPlan, Placement]:
     """Preflight: every vehicle ready with its frames and limits; the plan placed and checked, its
-    trajectories slowed (all alike) to the tightest of the vehicles' limits. PreflightRefused names
-    the vehicle and the reason; nothing has been armed."""
+    trajectories slowed (all alike) to the tightest of the vehicles' limits; the ``fence`` (when there is
+    one) on every vehicle. PreflightRefused names the vehicle and the reason; nothing has been armed."""
     params = await vehicles_ready(links, checks)
     place = place_plan(plan, links, origin, anchor)
-    logger.info("plan placed with %s: grid corner %.6f, %.6f, %.1f m AMSL", place.how, place.origin.lat_deg,
+    logger.info("plan placed with %s: ENU frame origin %.6f, %.6f, %.1f m AMSL", place.how, place.origin.lat_deg,
                 place.origin.lon_deg, place.origin.alt_amsl_m)
     limits = formation_limits(plan.params.limits, params)
     if limits != plan.params.limits:
@@ -67,4 +88,6 @@ async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: 
         if opts.rate_hz < needed:
             raise PreflightRefused(f"setpoints at {opts.rate_hz:g} Hz are too slow for COM_OF_LOSS_T = {loss:g} s at "
                                    f"{opts.time_scale:g}x (five within it): use --rate {needed:.0f} or more")
+    if fence:
+        await upload_fence(links, list(fence))
     return plan, place

@@ -86,14 +86,14 @@ def _on_signals(run: _Run) -> list[int]:
 
 async def _fly_job(run: _Run, socks_urls: list[str] | None, socks: list[MavlinkSocket] | None, origin: GeoPoint | None,
                    anchor: int | None, opts: FlightOptions, checks: PreflightOptions, out: FsPath, tlog: TlogWriter,
-                   progress=None, signing: SigningKey | None = None) -> None:
+                   progress=None, signing: SigningKey | None = None, fence=()) -> None:
     installed = _on_signals(run)
     try:
         async with AsyncExitStack() as stack:
             if socks is None:
                 socks = [await stack.enter_async_context(MavlinkSocket(u, tlog=tlog, signing=signing)) for u in socks_urls]
             links = await hear_vehicles(socks, len(run.plan.vehicle_names))
-            run.plan, place = await prepare_flight(links, run.plan, origin, anchor, opts, checks)
+            run.plan, place = await prepare_flight(links, run.plan, origin, anchor, opts, checks, fence)
             # the preflight passed: from here on there is a run folder, and a report whatever happens
             run.out = start_run_folder(out, run.plan, place)
             tlog.attach(run.out / "flight.tlog")
@@ -126,10 +126,11 @@ def _run_job(run: _Run, coro_factory, opts: FlightOptions, extra=lambda: []) -> 
 def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, params: FormationParams,
             origin: GeoPoint | None = None, opts: FlightOptions = FlightOptions(), progress=None,
             anchor: int | None = None, checks: PreflightOptions = PreflightOptions(),
-            signing: SigningKey | None = None) -> tuple[FlightSummary, list[str]]:
+            signing: SigningKey | None = None, fence=()) -> tuple[FlightSummary, list[str]]:
     """``fm2gcs fly``: plan the formation over ``grid``, fly it on the vehicles heard on ``urls`` (as many
-    as the shape has), the plan anchored at the vehicles (or its corner at ``origin``); write the run folder.
-    With ``signing``, every packet is signed and only packets signed with that key are heard."""
+    as the shape has), the plan anchored at the vehicles (or its ENU frame at ``origin``: a georeferenced
+    grid); write the run folder. With ``signing``, every packet is signed and only packets signed with that
+    key are heard; a ``fence`` (fence mission items) is uploaded to every vehicle and verified first."""
     say = progress or logger.info
     say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
     plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)  # a plan refused writes nothing
@@ -139,7 +140,7 @@ def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, param
     tlog = TlogWriter(None)
     try:
         return _run_job(run, lambda: _fly_job(run, urls, None, origin, anchor, opts, checks, FsPath(out), tlog, progress,
-                                              signing), opts)
+                                              signing, fence), opts)
     finally:
         tlog.close()
 

@@ -92,8 +92,9 @@ def _datum(crs) -> str:
     return "EGM96 geoid (SRTM; PX4's AMSL), as stored: the file names no vertical datum"
 
 
-def _window(src, bounds_lonlat) -> object:
-    """The raster window holding a WGS84 box (west, south, east, north), one post of margin."""
+def _window(src, bounds_lonlat, partial: bool = False) -> object:
+    """The raster window holding a WGS84 box (west, south, east, north), one post of margin; ``partial``:
+    as much of it as the file holds."""
     from pyproj import CRS, Transformer
     from rasterio.windows import Window, from_bounds
 
@@ -105,7 +106,10 @@ def _window(src, bounds_lonlat) -> object:
     col0, row0 = math.floor(win.col_off) - 1, math.floor(win.row_off) - 1
     col1, row1 = math.ceil(win.col_off + win.width) + 1, math.ceil(win.row_off + win.height) + 1
     left, bottom, right, top = src.bounds
-    if col0 < -1 or row0 < -1 or col1 > src.width + 1 or row1 > src.height + 1:
+    outside = col0 < -1 or row0 < -1 or col1 > src.width + 1 or row1 > src.height + 1
+    if partial:
+        outside = col1 <= 0 or row1 <= 0 or col0 >= src.width or row0 >= src.height
+    if outside:
         raise FileFormatError(
             f"{src.name}: the area {bounds_lonlat[1]:.5f}..{bounds_lonlat[3]:.5f} N, {bounds_lonlat[0]:.5f}.."
             f"{bounds_lonlat[2]:.5f} E is not covered by the DEM ({left:.5f}..{right:.5f} x, {bottom:.5f}..{top:.5f} y "
@@ -134,9 +138,10 @@ def _fill_voids(h: np.ndarray, void: np.ndarray, max_void_px: int, where) -> int
 
 
 def read_dem(path: Path | str, bounds_lonlat: tuple[float, float, float, float],
-             max_void_px: int = MAX_VOID_PX) -> Dem:
+             max_void_px: int = MAX_VOID_PX, partial: bool = False) -> Dem:
     """The DEM window of ``path`` covering the WGS84 box ``(west, south, east, north)`` (degrees), voids
-    filled. Any problem is one :class:`FileFormatError` naming the file."""
+    filled (``partial``: as much of the box as the file covers). Any problem is one
+    :class:`FileFormatError` naming the file."""
     import rasterio
     from rasterio.errors import RasterioError
 
@@ -149,7 +154,7 @@ def read_dem(path: Path | str, bounds_lonlat: tuple[float, float, float, float],
             if src.crs is None:
                 raise FileFormatError(f"{path}: the DEM has no coordinate reference system")
             try:
-                win = _window(src, bounds_lonlat)
+                win = _window(src, bounds_lonlat, partial)
             except FileFormatError as e:
                 raise FileFormatError(str(e).replace(src.name, str(path), 1)) from None
             band = src.read(1, window=win, masked=True)
@@ -181,3 +186,13 @@ def read_dem(path: Path | str, bounds_lonlat: tuple[float, float, float, float],
         logger.info("%s: filled %d void posts from their neighbours", path, filled)
     h.setflags(write=False)
     return Dem(str(path), h, transform, crs.to_wkt(), datum, filled)
+
+
+def terrain_of(dem: Dem, beyond_m: float):
+    """``(lat_deg, lon_deg) -> ground AMSL m`` of the DEM (for a simulator's world); ``beyond_m`` outside
+    the window read."""
+    def ground(lat_deg: float, lon_deg: float) -> float:
+        h = float(dem.sample_amsl_m(np.array(lat_deg), np.array(lon_deg)))
+        return h if math.isfinite(h) else beyond_m
+
+    return ground

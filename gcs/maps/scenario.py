@@ -101,7 +101,12 @@ def map_scenario(dem_path: str | Path, start: Endpoint, goal: Endpoint, opts: Ma
     if zones:
         say(f"{len(zones)} zones with a clearance of {opts.clearance_m:g} m")
     check_endpoints(zoned, {"start": s, "goal": g})
-    return MapScenario(area, zoned, s, g)
+    ms = MapScenario(area, zoned, s, g)
+    if zones:
+        why = explain_blocked(zoned, area.grid, s, g)
+        if why is not None:
+            raise ZoneError(f"no way from the start {s} to the goal {g}: {why}")
+    return ms
 
 
 def explain_plan_failure(ms: MapScenario, error: PlanningError) -> GcsError:

@@ -154,9 +154,11 @@ def write_plan_files(out: FsPath, plan: FormationPlan, origin: GeoPoint) -> None
     for name, tr in zip(plan.vehicle_names, plan.trajectories):
         pts = geodetic_waypoints(tr, frame)
         save_plan(Plan(waypoint_mission(pts, land=True)), out / f"waypoints_{name.replace(' ', '_')}.plan")
-    write_text(out / "origin.json", json.dumps({"grid_corner_lat_deg": origin.lat_deg,
-                                                 "grid_corner_lon_deg": origin.lon_deg,
-                                                 "grid_corner_alt_amsl_m": origin.alt_amsl_m,
+    # the ENU frame's origin; the grid's corner cell lies at grid_origin_enu_m in it (0, 0, 0 unless a DEM's grid)
+    write_text(out / "origin.json", json.dumps({"frame_origin_lat_deg": origin.lat_deg,
+                                                 "frame_origin_lon_deg": origin.lon_deg,
+                                                 "frame_origin_alt_amsl_m": origin.alt_amsl_m,
+                                                 "grid_origin_enu_m": list(plan.grid.origin_enu_m),
                                                  "cell_m": plan.grid.cell_m}))
 
 

@@ -100,10 +100,18 @@ def run_map_plan_job(ms: MapScenario, fm2: FM2Params, out: FsPath, formation: Fo
 def plot_map(out: FsPath, ms: MapScenario, tracks_ijk: dict[str, np.ndarray], level_cells: int | None) -> list[FsPath]:
     """``map.png`` (the DEM's ground, the zones, the tracks, from above) and ``profile.png`` (each track's
     altitude AMSL over the DEM's ground along it)."""
+    g = ms.zoned.grid
+    files = [map_figure(out / "map.png", ms, {n: g.index_to_enu(t) for n, t in tracks_ijk.items()},
+                        f"{ms.name}: tracks, no-fly zones (red), fences (blue)")]
+    files.append(_profile_figure(out / "profile.png", ms, tracks_ijk, level_cells))
+    return files
+
+
+def map_figure(file: FsPath, ms: MapScenario, tracks_enu: dict[str, np.ndarray], title: str) -> FsPath:
+    """The DEM's ground from above with the zones and ENU tracks (each float ``(N, 3)``) over it."""
     import matplotlib.pyplot as plt
 
     from gcs.report.figures import save_png
-    from planner.route_geometry import horizontal_arc_length
 
     g, area = ms.zoned.grid, ms.area
     fig, ax = plt.subplots(figsize=(11, 7))
@@ -118,18 +126,29 @@ def plot_map(out: FsPath, ms: MapScenario, tracks_ijk: dict[str, np.ndarray], le
         ax.fill(enu[:, 0], enu[:, 1], color=colour, alpha=0.25)
         ax.plot(enu[:, 0], enu[:, 1], color=colour, lw=1.5)
         ax.annotate(z.name, enu[:, :2].mean(axis=0), color=colour, ha="center", fontsize=9)
-    for name, t in tracks_ijk.items():
-        enu = g.index_to_enu(t)
+    for name, enu in tracks_enu.items():
         ax.plot(enu[:, 0], enu[:, 1], lw=2, label=name)
         ax.plot(*enu[0, :2], "o", color="k", ms=4)
         ax.plot(*enu[-1, :2], "*", color="k", ms=9)
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
-    ax.set_title(f"{ms.name}: tracks, no-fly zones (red), fences (blue)")
+    ax.set_title(title)
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
-    files = [save_png(fig, out / "map.png", 110)]
+    save_png(fig, file, 110)
     plt.close(fig)
+    return file
+
+
+def _profile_figure(file: FsPath, ms: MapScenario, tracks_ijk: dict[str, np.ndarray], level_cells: int | None) -> FsPath:
+    import matplotlib.pyplot as plt
+
+    from gcs.report.figures import save_png
+    from planner.route_geometry import horizontal_arc_length
+
+    g, area = ms.zoned.grid, ms.area
     fig, axes = plt.subplots(len(tracks_ijk), 1, figsize=(10, 3 * len(tracks_ijk)), squeeze=False)
     for ax, (name, t) in zip(axes[:, 0], tracks_ijk.items()):
         lla = area.to_geodetic(t)
@@ -145,6 +164,6 @@ def plot_map(out: FsPath, ms: MapScenario, tracks_ijk: dict[str, np.ndarray], le
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("along track (m)")
     fig.tight_layout()
-    files.append(save_png(fig, out / "profile.png", 110))
+    save_png(fig, file, 110)
     plt.close(fig)
-    return files
+    return file

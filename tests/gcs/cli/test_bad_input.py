@@ -94,6 +94,11 @@ TABLE = [
 @pytest.mark.parametrize("args, why", TABLE, ids=[" ".join(a)[:60] for a, _ in TABLE])
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, why):
     _files(tmp_path)
+    assert_refused(tmp_path, args, why)
+
+
+def assert_refused(tmp_path, args, why) -> None:
+    """``fm2gcs ARGS`` ({t}: ``tmp_path``) answers one line holding ``why``, exit 2, and writes nothing."""
     before = sorted(p.name for p in tmp_path.iterdir())
     argv = [a.replace("{t}", str(tmp_path)) for a in args]
     run = subprocess.run([sys.executable, "-m", "gcs.cli", *argv], capture_output=True, text=True, timeout=60,

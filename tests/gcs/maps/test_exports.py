@@ -18,14 +18,14 @@ from tests.gcs.maps.test_dem import DATA, ZURICH
 
 NOFLY = DATA / "zurich_nofly.geojson"
 START = GeoEndpoint(47.3977, 8.5456, 40.0)   # beside PX4 SITL's default home
-GOAL = GeoEndpoint(47.3977, 8.5700, 40.0)    # 1.8 km east: the zone lies on the straight line
+GOAL = GeoEndpoint(47.3977, 8.5640, 40.0)    # 1.4 km east: the zone lies on the straight line
 KML = "{http://www.opengis.net/kml/2.2}"
 
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory):
     out = tmp_path_factory.mktemp("plan")
-    ms = map_scenario(ZURICH, START, GOAL, MapOptions(cell_m=15.0, margin_m=600.0), [str(NOFLY)])
+    ms = map_scenario(ZURICH, START, GOAL, MapOptions(cell_m=15.0, margin_m=500.0), [str(NOFLY)])
     res = run_map_plan_job(ms, FM2Params(flight_level=FlightLevel(3)), out)
     return ms, res, out
 
