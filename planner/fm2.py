@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.corridor import corridor_time
 from planner.eikonal import distance_to_obstacles_m, travel_time
 from planner.errors import PlanningError
 from planner.grid import Grid
@@ -76,12 +77,15 @@ class FM2Params:
             unsaturated rescale (the largest distance in the map is speed 1).
         flight_level: Algorithm 1's constraint, or None.
         order: finite-difference order of the arrival-time march (1 or 2).
+        corridor: march only the near-optimal corridor a coarse plan finds (:mod:`planner.corridor`);
+            False marches the whole map.
     """
 
     alpha: float = 1.0
     saturation_m: float | None = DEFAULT_SATURATION_M
     flight_level: FlightLevel | None = None
     order: int = 2
+    corridor: bool = True
 
     def validate(self) -> None:
         """Raise :class:`PlanningError` on bad values."""
@@ -291,14 +295,17 @@ class FM2Result:
     Attributes:
         path: the planned path.
         w: velocity map, float ``(nx, ny, nz)``.
-        t: arrival time from the goal, float ``(nx, ny, nz)``, inf where unreachable.
+        t: arrival time from the goal, float ``(nx, ny, nz)``, inf where unreachable (and outside the
+            corridor when the plan marched one).
         params: the parameters used.
+        corridor_share: the share of the grid's cells the march covered (1: the whole map).
     """
 
     path: Path
     w: np.ndarray
     t: np.ndarray
     params: FM2Params
+    corridor_share: float = 1.0
 
 
 def plan(grid: Grid, start_ijk, goal_ijk, params: FM2Params = FM2Params()) -> FM2Result:
@@ -306,6 +313,15 @@ def plan(grid: Grid, start_ijk, goal_ijk, params: FM2Params = FM2Params()) -> FM
     params.validate()
     check_endpoints(grid, start_ijk, goal_ijk)
     w = velocity_map(grid, params)
+    if params.corridor:
+        found = corridor_time(w, grid.occupied, start_ijk, goal_ijk, grid.cell_m, params.order)
+        if found is not None:
+            t, blocked = found
+            try:
+                points = descend(t, _Blocked(blocked), start_ijk, goal_ijk)
+                return FM2Result(Path(points, grid), w, t, params, float((~blocked).sum() / (~grid.occupied).sum()))
+            except DescentStuck:
+                pass  # the whole map below, with its own fall-back
     t = arrival_time(w, grid, goal_ijk, params.order)
     if not np.isfinite(t[tuple(start_ijk)]):
         raise PlanningError(f"goal {tuple(goal_ijk)} cannot be reached from start {tuple(start_ijk)}: it is enclosed")
@@ -319,3 +335,10 @@ def plan(grid: Grid, start_ijk, goal_ijk, params: FM2Params = FM2Params()) -> FM
         t = arrival_time(w, grid, goal_ijk, order=1)
         points = descend(t, grid, start_ijk, goal_ijk)
     return FM2Result(Path(points, grid), w, t, params)
+
+
+@dataclass(frozen=True)
+class _Blocked:
+    """What :func:`descend` reads of a grid: the cells it must not enter (terrain and outside the corridor)."""
+
+    occupied: np.ndarray

@@ -6,92 +6,11 @@ Each benchmark returns a plain dict (printed as JSON with ``--json``) and prints
 from __future__ import annotations
 
 import multiprocessing as mp
-import resource
 import time
 
 import numpy as np
 
-PLANNER_MEMORY_TARGET_MB = 200.0
-PLANNER_RATIO_TARGET = 1.3
 
-
-def _best_of(repeat: int, fn) -> float:
-    best = float("inf")
-    for _ in range(max(1, repeat)):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def _plan_peak_rss(refine: int, queue) -> None:
-    """Child process: peak RSS (MB) before and after one whole plan of the paper grid."""
-    from planner.fm2 import plan
-    from planner.scenarios import paper_scenario
-
-    sc = paper_scenario(refine)
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    plan(sc.grid, sc.start_ijk, sc.goal_ijk)
-    after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    queue.put((before, after))
-
-
-def peak_rss_of_plan_mb(refine: int) -> tuple[float, float]:
-    """(peak RSS with the grid built, peak RSS after planning) of a fresh process, MB."""
-    ctx = mp.get_context("spawn")
-    q = ctx.Queue()
-    proc = ctx.Process(target=_plan_peak_rss, args=(refine, q))
-    proc.start()
-    try:
-        return q.get(timeout=300)
-    finally:
-        proc.join(timeout=30)
-
-
-def bench_planner(args) -> dict:
-    """Whole FM² plan (W, T, path) against its floor (one EDT + one masked FMM), paper grid and 2x."""
-    from planner.eikonal import distance_to_obstacles_m, travel_time
-    from planner.fm2 import FM2Params, plan, velocity_map
-    from planner.scenarios import paper_scenario
-
-    out: dict = {"benchmark": "planner", "repeat": args.repeat, "grids": []}
-    quiet = getattr(args, "json", False)
-    for refine in (1, 2):
-        sc = paper_scenario(refine)
-        g = sc.grid
-        w = velocity_map(g, FM2Params())
-
-        def floor():
-            distance_to_obstacles_m(g.occupied, g.cell_m)
-            travel_time(w, sc.goal_ijk, g.cell_m, g.occupied)
-
-        def whole():
-            plan(g, sc.start_ijk, sc.goal_ijk)
-
-        floor_s = _best_of(args.repeat, floor)
-        plan_s = _best_of(args.repeat, whole)
-        before_mb, peak_mb = peak_rss_of_plan_mb(refine)
-        row = {
-            "grid": list(g.shape), "cells": int(np.prod(g.shape)), "cell_m": g.cell_m,
-            "plan_s": round(plan_s, 4), "floor_s": round(floor_s, 4), "ratio": round(plan_s / floor_s, 3),
-            "peak_rss_mb": round(peak_mb, 1), "rss_before_plan_mb": round(before_mb, 1),
-        }
-        out["grids"].append(row)
-        if not quiet:
-            print(f"{'x'.join(map(str, g.shape)):>12} {row['cells']:>9} cells  plan {plan_s * 1000:7.1f} ms  "
-                  f"floor {floor_s * 1000:7.1f} ms  ratio {row['ratio']:.2f}  peak RSS {peak_mb:6.1f} MB "
-                  f"(before planning {before_mb:.1f} MB)")
-    paper = out["grids"][0]
-    out["targets"] = {
-        "ratio_max": PLANNER_RATIO_TARGET, "peak_rss_mb_max_paper": PLANNER_MEMORY_TARGET_MB,
-        "ratio_met": all(r["ratio"] <= PLANNER_RATIO_TARGET for r in out["grids"]),
-        "memory_met": paper["peak_rss_mb"] <= PLANNER_MEMORY_TARGET_MB,
-    }
-    if not quiet:
-        t = out["targets"]
-        print(f"targets: ratio <= {PLANNER_RATIO_TARGET} {'met' if t['ratio_met'] else 'NOT met'}; "
-              f"peak memory <= {PLANNER_MEMORY_TARGET_MB:.0f} MB on the paper grid {'met' if t['memory_met'] else 'NOT met'}")
-    return out
 
 
 class _Sink:
@@ -296,11 +215,18 @@ def bench_formation(args) -> dict:
     return out
 
 
+def bench_planner_run(args) -> dict:
+    """:func:`gcs.cli.bench_planner.bench_planner`."""
+    from gcs.cli.bench_planner import bench_planner
+
+    return bench_planner(args)
+
+
 def _bench_fuzz(args) -> dict:
     from gcs.cli.bench_fuzz import bench_fuzz
 
     return bench_fuzz(args)
 
 
-BENCHES = {"planner": bench_planner, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
+BENCHES = {"planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
            "fuzz": _bench_fuzz}

@@ -293,6 +293,8 @@ def _add_bench(sub) -> None:
     b.add_argument("--repeat", type=at.int_in(1, 100, "a number of runs"), default=3, help="runs per measure; the best is kept")
     b.add_argument("--frames", type=at.count, default=100_000, help="fuzz: hostile frames (default 100000)")
     b.add_argument("--seed", type=at.int_in(0, 2**31, "a seed"), default=0, help="fuzz: the frames' seed")
+    b.add_argument("--dem", default=None, metavar="FILE", help="planner: the DEM of the 9.6 M-cell grid "
+                   "(default tests/data/zurich_srtm_1arcsec.tif)")
     b.add_argument("--uploads", type=at.int_in(1, 10000, "a number of uploads"), default=50, help="link: verified mission uploads per link (default 50)")
 
 

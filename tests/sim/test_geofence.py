@@ -7,7 +7,7 @@ import pytest
 
 from gcs.maps.zone_grid import fence_items
 from gcs.maps.zones import zones_from_geojson_text
-from gcs.protocol.geo import GeoPoint, NedFrame
+from gcs.protocol.geo import NedFrame
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import FlightMode
 from sim.autopilot import Autopilot

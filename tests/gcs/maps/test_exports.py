@@ -3,7 +3,6 @@ xml.etree, GeoJSON with json and shapely, the .plan files as plain JSON."""
 
 import json
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import numpy as np
 import pytest

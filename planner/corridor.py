@@ -1,0 +1,74 @@
+"""A leader plan needs ``T`` only where its path can go: a coarse-to-fine corridor for the fine march.
+
+On a grid ``factor`` times coarser (each coarse cell the mean speed of its block, blocked only where
+the whole block is), two first-order marches give the arrival time from the goal ``Tg`` and from the
+start ``Ts``. A coarse cell lies on a path no slower than the best one by a share ``slack`` exactly
+when ``Tg + Ts <= (1 + slack) * T*`` (``T* = Tg(start)``); those cells, grown by ``grow_cells``
+coarse cells, are the corridor. The fine march runs inside it only (everything else masked), and the
+descent on it stays inside.
+
+Why the path is the same: masking can only raise ``T``; on the whole-map optimal path, and on every
+cell whose own optimal way to the goal stays in the corridor, ``T`` is unchanged. The coarse marches
+put the fine optimum inside the corridor with margin (the slack and the growth cover the coarse
+march's error); :func:`plan_in_corridor` checks that the start was reached and otherwise gives up the
+corridor for the whole map. ``fm2gcs bench planner`` measures the largest distance between the
+corridor's path and the whole-map path on every grid it times.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from planner.eikonal import travel_time
+
+#: Coarsening factor of the corridor's grid.
+FACTOR = 4
+#: How much slower than the best coarse path a path in the corridor may be.
+SLACK = 0.04
+#: Coarse cells the near-optimal set is grown by.
+GROW_CELLS = 2
+
+
+def _coarse(a: np.ndarray, factor: int) -> np.ndarray:
+    """Block means of ``a`` over ``factor``-cubes (the array padded with zeros to a multiple)."""
+    pad = [(0, (-n) % factor) for n in a.shape]
+    p = np.pad(a, pad)
+    nx, ny, nz = (n // factor for n in p.shape)
+    return p.reshape(nx, factor, ny, factor, nz, factor).mean(axis=(1, 3, 5))
+
+
+def corridor_mask(w: np.ndarray, start_ijk, goal_ijk, cell_m: float, factor: int = FACTOR, slack: float = SLACK,
+                  grow_cells: int = GROW_CELLS) -> np.ndarray | None:
+    """Bool ``(nx, ny, nz)``: the fine cells of the near-optimal corridor from start to goal over speed
+    ``w`` (0 at obstacles); None when the coarse grid finds no way (the caller marches the whole map)."""
+    wc = _coarse(w, factor)
+    blocked_c = wc <= 0
+    s = tuple(int(v) // factor for v in start_ijk)
+    g = tuple(int(v) // factor for v in goal_ijk)
+    if blocked_c[s] or blocked_c[g] or s == g:
+        return None
+    tg = travel_time(wc, g, cell_m * factor, blocked_c, order=1)
+    t_star = tg[s]
+    if not np.isfinite(t_star):
+        return None
+    ts = travel_time(wc, s, cell_m * factor, blocked_c, order=1)
+    near = tg + ts <= (1.0 + slack) * t_star
+    near = ndimage.binary_dilation(near, iterations=grow_cells) if grow_cells else near
+    fine = near.repeat(factor, 0).repeat(factor, 1).repeat(factor, 2)
+    return fine[: w.shape[0], : w.shape[1], : w.shape[2]]
+
+
+def corridor_time(w: np.ndarray, occupied: np.ndarray, start_ijk, goal_ijk, cell_m: float, order: int = 2):
+    """``(T, blocked)``: the fine arrival time from the goal inside the corridor (inf outside) and the
+    cells the descent must keep out of; None when the corridor does not reach the start."""
+    mask = corridor_mask(w, start_ijk, goal_ijk, cell_m)
+    if mask is None:
+        return None
+    blocked = occupied | ~mask
+    if blocked[tuple(int(v) for v in start_ijk)] or blocked[tuple(int(v) for v in goal_ijk)]:
+        return None
+    t = travel_time(w, tuple(int(v) for v in goal_ijk), cell_m, blocked, order=order)
+    if not np.isfinite(t[tuple(int(v) for v in start_ijk)]):
+        return None
+    return t, blocked
