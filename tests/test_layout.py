@@ -53,3 +53,14 @@ def test_flight_and_files_do_not_reach_up_into_report_jobs_or_cli():
         return True
 
     assert _offenders("gcs", allowed) == []
+
+
+def test_maps_stay_below_flights_reports_jobs_and_the_cli():
+    def allowed(mod, name):
+        if mod.startswith("gcs/maps"):
+            return name.startswith(("gcs.maps", "gcs.files", "gcs.protocol", "gcs.errors", "planner"))
+        if mod.startswith(("gcs/flight", "gcs/files", "gcs/vehicles", "gcs/protocol")):
+            return not name.startswith("gcs.maps")
+        return True
+
+    assert _offenders("gcs", allowed) == []

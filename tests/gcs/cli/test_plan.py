@@ -48,7 +48,7 @@ def _heightmap(tmp_path, h):
     (["--flight-level", "7", "--p1", "0"], "argument --p1: must be a positive number"),
     (["--flight-level", "7", "--p2", "-1"], "argument --p2: must be a positive number"),
     (["--alpha", "0"], "argument --alpha: must be a positive number"),
-    (["--start", "1,2"], "expected i,j,k"),
+    (["--start", "1,2"], "expected I,J,K (grid indices) or LAT,LON,HEIGHT_AGL_M"),
 ])
 def test_plan_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, args, words):
     out = tmp_path / "never"
