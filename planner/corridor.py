@@ -10,8 +10,9 @@ descent on it stays inside.
 Why the path is the same: masking can only raise ``T``; on the whole-map optimal path, and on every
 cell whose own optimal way to the goal stays in the corridor, ``T`` is unchanged. The coarse marches
 put the fine optimum inside the corridor with margin (the slack and the growth cover the coarse
-march's error); :func:`plan_in_corridor` checks that the start was reached and otherwise gives up the
-corridor for the whole map. ``fm2gcs bench planner`` measures the largest distance between the
+march's error). A path that comes within a cell of the corridor's wall (a cell only the corridor
+blocks) is planned again in a wider corridor, then on the whole map; so is a corridor that does not
+reach the start. ``fm2gcs bench planner`` measures the largest distance between the
 corridor's path and the whole-map path on every grid it times.
 """
 
@@ -22,8 +23,10 @@ from scipy import ndimage
 
 from planner.eikonal import travel_time
 
-#: Coarsening factor of the corridor's grid.
+#: Coarsening factor of the corridor's grid, and the least grid edge (cells) that gets it; smaller grids
+#: are coarsened by 2 (a 4x block of a 20-layer grid misjudges routes that skim its ceiling).
 FACTOR = 4
+FACTOR_FROM_CELLS = 48
 #: How much slower than the best coarse path a path in the corridor may be.
 SLACK = 0.04
 #: Coarse cells the near-optimal set is grown by.
@@ -31,11 +34,12 @@ GROW_CELLS = 2
 
 
 def _coarse(a: np.ndarray, factor: int) -> np.ndarray:
-    """Block means of ``a`` over ``factor``-cubes (the array padded with zeros to a multiple)."""
+    """Block maxima of ``a`` over ``factor``-cubes (the array padded with zeros to a multiple): each coarse
+    cell as fast as its fastest fine cell, so a narrow fine way is never closed or slowed by the coarsening."""
     pad = [(0, (-n) % factor) for n in a.shape]
     p = np.pad(a, pad)
     nx, ny, nz = (n // factor for n in p.shape)
-    return p.reshape(nx, factor, ny, factor, nz, factor).mean(axis=(1, 3, 5))
+    return p.reshape(nx, factor, ny, factor, nz, factor).max(axis=(1, 3, 5))
 
 
 def corridor_mask(w: np.ndarray, start_ijk, goal_ijk, cell_m: float, factor: int = FACTOR, slack: float = SLACK,
@@ -59,10 +63,16 @@ def corridor_mask(w: np.ndarray, start_ijk, goal_ijk, cell_m: float, factor: int
     return fine[: w.shape[0], : w.shape[1], : w.shape[2]]
 
 
-def corridor_time(w: np.ndarray, occupied: np.ndarray, start_ijk, goal_ijk, cell_m: float, order: int = 2):
+#: (slack, grow) of each try: a path that touches the first corridor's wall gets a wider one, then the map.
+ATTEMPTS = ((SLACK, GROW_CELLS), (3 * SLACK, 2 * GROW_CELLS))
+
+
+def corridor_time(w: np.ndarray, occupied: np.ndarray, start_ijk, goal_ijk, cell_m: float, order: int = 2,
+                  slack: float = SLACK, grow_cells: int = GROW_CELLS):
     """``(T, blocked)``: the fine arrival time from the goal inside the corridor (inf outside) and the
     cells the descent must keep out of; None when the corridor does not reach the start."""
-    mask = corridor_mask(w, start_ijk, goal_ijk, cell_m)
+    factor = FACTOR if min(w.shape) >= FACTOR_FROM_CELLS else 2
+    mask = corridor_mask(w, start_ijk, goal_ijk, cell_m, factor, slack, grow_cells)
     if mask is None:
         return None
     blocked = occupied | ~mask
@@ -72,3 +82,16 @@ def corridor_time(w: np.ndarray, occupied: np.ndarray, start_ijk, goal_ijk, cell
     if not np.isfinite(t[tuple(int(v) for v in start_ijk)]):
         return None
     return t, blocked
+
+
+def touches_wall(points_ijk: np.ndarray, blocked: np.ndarray, occupied: np.ndarray) -> bool:
+    """True when a path point has a cell within one cell (26-neighbourhood) that only the corridor
+    blocks: the wall may have cut a better way off."""
+    wall = blocked & ~occupied
+    cells = np.unique(np.rint(points_ijk).astype(int), axis=0)
+    hi = np.array(wall.shape) - 1
+    for d in np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij")).reshape(3, -1).T:
+        c = np.clip(cells + d, 0, hi)
+        if wall[c[:, 0], c[:, 1], c[:, 2]].any():
+            return True
+    return False

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.corridor import corridor_time
+from planner.corridor import ATTEMPTS as CORRIDOR_ATTEMPTS
+from planner.corridor import corridor_time, touches_wall
 from planner.eikonal import distance_to_obstacles_m, travel_time
 from planner.errors import PlanningError
 from planner.grid import Grid
@@ -313,15 +314,17 @@ def plan(grid: Grid, start_ijk, goal_ijk, params: FM2Params = FM2Params()) -> FM
     params.validate()
     check_endpoints(grid, start_ijk, goal_ijk)
     w = velocity_map(grid, params)
-    if params.corridor:
-        found = corridor_time(w, grid.occupied, start_ijk, goal_ijk, grid.cell_m, params.order)
-        if found is not None:
-            t, blocked = found
-            try:
-                points = descend(t, _Blocked(blocked), start_ijk, goal_ijk)
-                return FM2Result(Path(points, grid), w, t, params, float((~blocked).sum() / (~grid.occupied).sum()))
-            except DescentStuck:
-                pass  # the whole map below, with its own fall-back
+    for slack, grow in CORRIDOR_ATTEMPTS if params.corridor else ():
+        found = corridor_time(w, grid.occupied, start_ijk, goal_ijk, grid.cell_m, params.order, slack, grow)
+        if found is None:
+            break
+        t, blocked = found
+        try:
+            points = descend(t, _Blocked(blocked), start_ijk, goal_ijk)
+        except DescentStuck:
+            break  # the whole map below, with its own fall-back
+        if not touches_wall(points, blocked, grid.occupied):
+            return FM2Result(Path(points, grid), w, t, params, float((~blocked).sum() / (~grid.occupied).sum()))
     t = arrival_time(w, grid, goal_ijk, params.order)
     if not np.isfinite(t[tuple(start_ijk)]):
         raise PlanningError(f"goal {tuple(goal_ijk)} cannot be reached from start {tuple(start_ijk)}: it is enclosed")

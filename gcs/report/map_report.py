@@ -47,13 +47,26 @@ def zone_hits(ms: MapScenario, tracks_ijk: dict[str, np.ndarray]) -> dict[str, i
     return out
 
 
-def _plan_tracks(ms: MapScenario, fm2: FM2Params, formation: FormationParams | None):
+def _tenths(say):
+    """A plan_formation progress callback that says each tenth of the route once."""
+    said = set()
+
+    def progress(cycle: int, fraction: float) -> None:
+        tenth = int(fraction * 10)
+        if tenth not in said:
+            said.add(tenth)
+            say(f"  {tenth * 10:3d} % of the route planned (cycle {cycle})")
+
+    return progress
+
+
+def _plan_tracks(ms: MapScenario, fm2: FM2Params, formation: FormationParams | None, say):
     grid = ms.zoned.grid
     try:
         if formation is None:
             r = plan(grid, ms.start_ijk, ms.goal_ijk, fm2)
             return {"FM² path": r.path.points_ijk}, r.path.points_ijk, None
-        fp = plan_formation(grid, ms.start_ijk, ms.goal_ijk, formation)
+        fp = plan_formation(grid, ms.start_ijk, ms.goal_ijk, formation, progress=_tenths(say))
     except PlanningError as e:
         raise explain_plan_failure(ms, e) from None
     tracks = {n: grid.enu_to_index(t.position_enu_m) for n, t in zip(fp.vehicle_names, fp.trajectories)}
@@ -76,7 +89,7 @@ def run_map_plan_job(ms: MapScenario, fm2: FM2Params, out: FsPath, formation: Fo
     """Plan over the map and write everything into ``out``; nothing is written when the plan fails."""
     say = progress or logger.info
     say(f"planning {'a path' if formation is None else formation.shape.name} over {ms.zoned.grid.shape} cells")
-    tracks, leader_ijk, fp = _plan_tracks(ms, fm2, formation)
+    tracks, leader_ijk, fp = _plan_tracks(ms, fm2, formation, say)
     level = fm2.flight_level.level_cells if fm2.flight_level else None
     metrics = path_metrics(ms.zoned.grid, leader_ijk, level)
     hits = zone_hits(ms, tracks)

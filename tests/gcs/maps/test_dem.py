@@ -70,6 +70,17 @@ def test_a_zipped_srtm_hgt_tile_reads():
     assert "EGM96" in dem.datum
 
 
+def test_a_plain_hgt_reads_as_its_zip(tmp_path):
+    import zipfile
+
+    with zipfile.ZipFile(HGT_ZIP) as z:
+        z.extract("N10W110.hgt", tmp_path)
+    spec = AreaSpec(cell_m=90.0, headroom_m=100.0, centre=(10.30, -109.22), size_m=(3000.0, 3000.0))
+    plain = area_from_dem(read_dem(tmp_path / "N10W110.hgt", bounds_lonlat(spec)), spec)
+    zipped = area_from_dem(read_dem(HGT_ZIP, bounds_lonlat(spec)), spec)
+    assert np.array_equal(plain.ground_amsl_m, zipped.ground_amsl_m)
+
+
 def test_another_crs_gives_the_same_ground(tmp_path):
     """The Zurich DEM warped into Swiss LV95 (EPSG:2056) by rasterio: the same ground within a few metres."""
     from rasterio.warp import Resampling, calculate_default_transform, reproject
