@@ -135,8 +135,10 @@ def bench_planner(args) -> dict:
         else:
             case = _case(name, dem_path)
         if not quiet and name == "dem":
-            print("planning the DEM grid (three plans and a fresh process; about a minute)...", flush=True)
-        row = _grid_row(*case, args.repeat if name != "dem" else 1, dem_path)
+            print("planning the DEM grid (floor, corridor and whole-map plans twice, one in a fresh process, a formation; "
+                  "about two minutes)...", flush=True)
+        # the DEM grid's runs take seconds each: best of two (the first run of a 9.6 M-cell march pays its page faults)
+        row = _grid_row(*case, args.repeat if name != "dem" else min(args.repeat, 2), dem_path)
         if name == "dem":
             row["formation_cycle_ms_4_followers"] = round(formation_cycle_ms(*case[1:]), 1)
         out["grids"].append(row)
