@@ -55,7 +55,17 @@ class MissionServer:
         else:
             link.send(M.MAVLink_mission_request_int_message(*link.peer, tr.expected, tr.mission_type))
 
+    def _known_type(self, link, msg, allow_all: bool = False) -> bool:
+        """False (answered MAV_MISSION_UNSUPPORTED and counted) for a mission type that is not mission,
+        fence or rally (or, for a clear, all): as QGroundControl's MockLink answers; nothing is stored."""
+        if msg.mission_type in MISSION_TYPES or (allow_all and msg.mission_type == M.MAV_MISSION_TYPE_ALL):
+            return True
+        self._mission_ack(link, M.MAV_MISSION_UNSUPPORTED, msg.mission_type)
+        return False
+
     def on_mission_count(self, link, msg, now) -> None:
+        if not self._known_type(link, msg):
+            return
         mtype = msg.mission_type
         tr = link.transfer
         if tr is not None and tr.direction == "up":
@@ -124,6 +134,8 @@ class MissionServer:
         self.vehicle.ap.store_mission(mission_type, items)
 
     def on_mission_request_list(self, link, msg, now) -> None:
+        if not self._known_type(link, msg):
+            return
         tr = link.transfer
         if tr is not None and tr.direction == "down" and tr.mission_type == msg.mission_type:
             link.transfer = None  # PX4: a new list request restarts its own download (SENDLIST)
@@ -157,12 +169,17 @@ class MissionServer:
     def on_mission_ack(self, link, msg, now) -> None:
         if link.transfer is not None and link.transfer.direction == "down":
             link.transfer = None
+        else:
+            link.counters.ignored += 1  # an ack of nothing: dropped and counted
 
     def on_mission_clear_all(self, link, msg, now) -> None:
+        if not self._known_type(link, msg, allow_all=True):
+            return
         if self._busy(link):
             self.vehicle.ap.say("WPM: IGN CLEAR CMD: Busy", M.MAV_SEVERITY_CRITICAL)
             return
-        self._commit(msg.mission_type, [])
+        for mtype in (MISSION_TYPES if msg.mission_type == M.MAV_MISSION_TYPE_ALL else (msg.mission_type,)):
+            self._commit(mtype, [])
         self._mission_ack(link, M.MAV_MISSION_ACCEPTED, msg.mission_type)
 
     def on_mission_set_current(self, link, msg, now) -> None:
@@ -186,6 +203,9 @@ class MissionServer:
         elif tr.direction == "up" and now - tr.last_request_s >= RE_REQUEST_S:
             self._request_item(link, tr, now)
 
+
+#: The item lists a vehicle keeps.
+MISSION_TYPES = (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY)
 
 _KNOWN_ITEMS = {M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
                 M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TIME, M.MAV_CMD_DO_CHANGE_SPEED,

@@ -44,7 +44,11 @@ def _map_scenario(a: argparse.Namespace):
         raise GcsError("--dem needs --start and --goal (LAT,LON,HEIGHT_AGL_M or I,J,K)")
     if (a.centre is None or a.size_m is None) and not all(hasattr(p, "lat_deg") for p in (a.start, a.goal)):
         raise GcsError("grid indices on a DEM need --centre and --size-m (the grid they index)")
-    opts = MapOptions(cell_m=a.cell_m or MapOptions.cell_m, headroom_m=a.headroom_m, centre=a.centre, size_m=a.size_m,
+    cell_m = a.cell_m or MapOptions.cell_m
+    # the grid holds the flight level's band and the endpoints' heights, whatever --headroom-m says
+    heights = [p.height_agl_m for p in (a.start, a.goal) if hasattr(p, "height_agl_m")]
+    need_m = max(((a.flight_level or 0) + 4) * cell_m, max(heights, default=0.0) + 3 * cell_m)
+    opts = MapOptions(cell_m=cell_m, headroom_m=max(a.headroom_m, need_m), centre=a.centre, size_m=a.size_m,
                       margin_m=a.margin_m, clearance_m=a.zone_clearance_m, max_void_px=a.max_void_px)
     return map_scenario(a.dem, a.start, a.goal, opts, a.zones, progress=print)
 

@@ -2,6 +2,8 @@
 
 import math
 
+import pytest
+
 from gcs.protocol.geo import GeoPoint, NedFrame
 from gcs.vehicles.mission import waypoint_mission
 from gcs.protocol.px4 import MAVLINK as M
@@ -73,3 +75,18 @@ def test_offboard_loss_with_terminate_or_disarm_drops_the_vehicle():
             now += DT
             ap.tick(now, DT)
         assert not ap.armed and ap.kin.vd_mps > 0  # unpowered: coming down, as PX4's termination does
+
+
+@pytest.mark.parametrize("action, mode", [(0, FlightMode.RETURN), (1, FlightMode.RETURN), (2, FlightMode.RETURN),
+                                          (3, FlightMode.RETURN), (4, FlightMode.LAND), (5, FlightMode.HOLD)])
+def test_each_offboard_loss_action_without_rc(action, mode):
+    """COM_OBL_RC_ACT 0-5 with no RC (COM_RC_IN_MODE 1, as SITL): position, altitude and manual need sticks,
+    so PX4 returns; 3 returns, 4 lands, 5 holds; each once, as a failsafe, still armed and flying."""
+    ap, now = _airborne(20.0)
+    ap.params["COM_OBL_RC_ACT"] = (action, ap.params["COM_OBL_RC_ACT"][1])
+    ap.mode, ap.user_mode = FlightMode.OFFBOARD, FlightMode.OFFBOARD
+    for _ in range(int(2.0 / DT)):
+        now += DT
+        ap.tick(now, DT)
+    assert ap.mode is mode and ap.failsafe and ap.armed
+    assert (M.MAV_SEVERITY_CRITICAL, "Failsafe activated") in ap.texts

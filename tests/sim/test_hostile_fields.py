@@ -87,6 +87,17 @@ TABLE = [
     ("SETUP_SIGNING for another system", [M.MAVLink_setup_signing_message(99, 1, list(range(32)), 1),
                                           M.MAVLink_ping_message(0, 5, 0, 0)],
      ("PING", lambda m: m.seq == 5)),  # still unsigned: the key was not taken
+    ("MISSION_COUNT of mission type 99", [M.MAVLink_mission_count_message(1, 1, 3, 99)],
+     ("MISSION_ACK", lambda m: m.type == M.MAV_MISSION_UNSUPPORTED and m.mission_type == 99)),
+    ("MISSION_CLEAR_ALL of mission type 99", [M.MAVLink_mission_clear_all_message(1, 1, 99)],
+     ("MISSION_ACK", lambda m: m.type == M.MAV_MISSION_UNSUPPORTED and m.mission_type == 99)),
+    ("MISSION_REQUEST_LIST of mission type 7", [M.MAVLink_mission_request_list_message(1, 1, 7)],
+     ("MISSION_ACK", lambda m: m.type == M.MAV_MISSION_UNSUPPORTED and m.mission_type == 7)),
+    ("MISSION_ACK of no transfer", [M.MAVLink_mission_ack_message(1, 1, M.MAV_MISSION_ACCEPTED, 0)], None),
+    ("PARAM_REQUEST_LIST (every parameter, each once)", [M.MAVLink_param_request_list_message(1, 1)],
+     ("PARAM_VALUE", lambda m: m.param_count >= 20 and m.param_index == m.param_count - 1)),
+    ("PING with the largest seq", [M.MAVLink_ping_message(2**64 - 1, 2**32 - 1, 0, 0)],
+     ("PING", lambda m: m.seq == 2**32 - 1 and m.time_usec == 2**64 - 1)),
     ("an unknown command", [_cmd(31999)],
      ("COMMAND_ACK", lambda m: m.command == 31999 and m.result == M.MAV_RESULT_UNSUPPORTED)),
     ("local setpoint x = +inf", [_local(math.inf)], None),
@@ -108,7 +119,7 @@ async def test_a_hostile_field_is_refused_and_the_vehicle_flies_on(flying, what,
         assert await c.wait(kind, check, timeout=3) is not None, what
     else:
         await c.collect(None, 0.3)
-    if answer is None or kind in ("PARAM_VALUE", "MISSION_ACK"):
+    if answer is None or (kind in ("PARAM_VALUE", "MISSION_ACK") and not what.startswith("PARAM_REQUEST_LIST")):
         assert link.counters.ignored + link.counters.refused_setpoints > before, what  # counted
     assert v.ap.param("MPC_XY_CRUISE") == 5.0 and v.ap.missions[M.MAV_MISSION_TYPE_MISSION] == []
     assert not v.ap.armed and v.ap.kin.on_ground  # nothing took it anywhere

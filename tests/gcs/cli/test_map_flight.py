@@ -38,6 +38,8 @@ def test_plan_goes_around_the_zone_over_the_real_ground(tmp_path):
     assert not shapely.LineString(rows[:, [7, 6]]).intersects(_zone())
     for name in ("leader.plan", "follower_2.plan", "plan.kml", "plan.geojson", "map.png", "profile.png"):
         assert (tmp_path / "plan" / name).stat().st_size > 0
+    level = json.loads((tmp_path / "plan" / "metrics.json").read_text())["level"]
+    assert level["level_cells"] == 3 and level["share_within_1_whole"] >= 0.9  # the leader holds its level
     doc = json.loads((tmp_path / "plan" / "plan.geojson").read_text())
     tracks = [shapely.geometry.shape(f["geometry"]) for f in doc["features"] if f["properties"]["role"] == "track"]
     assert len(tracks) == 3 and not any(t.intersects(_zone()) for t in tracks)
