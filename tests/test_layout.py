@@ -64,3 +64,13 @@ def test_maps_stay_below_flights_reports_jobs_and_the_cli():
         return True
 
     assert _offenders("gcs", allowed) == []
+
+
+def test_the_service_stands_on_vehicles_and_protocol_not_on_the_cli():
+    def allowed(mod, name):
+        if mod.startswith("gcs/service"):
+            return not name.startswith(("gcs.cli", "gcs.jobs", "gcs.report"))
+        return not (mod.startswith(("gcs/flight", "gcs/vehicles", "gcs/protocol", "gcs/maps", "gcs/files"))
+                    and name.startswith("gcs.service"))
+
+    assert _offenders("gcs", allowed) == []

@@ -339,3 +339,29 @@ def fly_exit_status(summary) -> int:
     if summary.aborted in CANCEL_EXITS:
         return CANCEL_EXITS[summary.aborted]
     return 0 if summary.ok else 1
+
+
+def cmd_serve(a: argparse.Namespace) -> int:
+    """``fm2gcs serve``: run the service until SIGTERM or Ctrl-C, then say offline and exit 0."""
+    import asyncio
+    import signal
+
+    from gcs.service.config import load_config
+    from gcs.service.serve import serve
+
+    cfg = load_config(a.config, {"fleet": a.fleet, "connections": a.connect, "broker_host": a.broker_host,
+                                 "broker_port": a.broker_port, "state_rate_hz": a.state_rate_hz,
+                                 "obey_commands": False if a.telemetry_only else None})
+
+    async def main() -> None:
+        task = asyncio.current_task()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.add_signal_handler(sig, task.cancel)
+        try:
+            await serve(cfg)
+        except asyncio.CancelledError:
+            logger.info("service stopped by a signal")
+
+    asyncio.run(main())
+    return 0

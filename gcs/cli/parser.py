@@ -298,6 +298,20 @@ def _add_bench(sub) -> None:
     b.add_argument("--uploads", type=at.int_in(1, 10000, "a number of uploads"), default=50, help="link: verified mission uploads per link (default 50)")
 
 
+def _add_serve(sub) -> None:
+    sv = _sub(sub, "serve", "the ground-station service: the fleet on an MQTT bus, requests in, answers out",
+              commands.cmd_serve, "fm2gcs serve --config fleet.toml",
+              "fm2gcs serve --fleet alpha --connect udpin://0.0.0.0:14550 --broker-host 127.0.0.1 --broker-port 1883",
+              "mosquitto_sub -t 'fm2gcs/alpha/#' -v        # watch it")
+    sv.add_argument("--config", default=None, metavar="FILE.toml", help="the configuration (flags override it)")
+    sv.add_argument("--fleet", default=None, help="the fleet's name: the topics' second level")
+    sv.add_argument("--connect", action="append", default=None, metavar="URL", help="a MAVLink connection (repeatable)")
+    sv.add_argument("--broker-host", default=None, metavar="HOST")
+    sv.add_argument("--broker-port", type=at.port, default=None, metavar="PORT")
+    sv.add_argument("--state-rate-hz", type=at.positive, default=None, metavar="HZ", help="vehicle states per second")
+    sv.add_argument("--telemetry-only", action="store_true", help="publish, and refuse every command")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
     ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.",
@@ -306,6 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("-v", "--verbose", action="count", default=0, help="more detail (debug, with logger names)")
     ap.add_argument("-q", "--quiet", action="count", default=0, help="only warnings and errors")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
-    for add in (_add_plan, _add_sim, _add_replay, _add_demo, _add_fly, _add_reproduce, _add_vehicle_commands, _add_bench):
+    for add in (_add_plan, _add_sim, _add_replay, _add_demo, _add_fly, _add_reproduce, _add_vehicle_commands, _add_bench,
+                _add_serve):
         add(sub)
     return ap

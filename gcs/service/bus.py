@@ -1,0 +1,155 @@
+"""The service's MQTT connection (aiomqtt, MQTT 5): connect with a last will, say ``online`` (retained),
+republish the retained vehicle statuses, subscribe to requests, send what is queued; on a broker outage
+reconnect with back-off and keep the answers queued meanwhile; on cancellation say ``offline`` first."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+from collections import deque
+from dataclasses import dataclass
+
+import aiomqtt
+from paho.mqtt.packettypes import PacketTypes
+from paho.mqtt.properties import Properties
+
+from gcs.service.config import ServiceConfig
+from gcs.service.topics import Topics
+
+logger = logging.getLogger(__name__)
+
+#: Answers and events kept while the broker is away (the oldest dropped beyond, and counted).
+MAX_QUEUED = 10_000
+OFFLINE_PUBLISH_S = 2.0
+
+
+@dataclass(frozen=True)
+class Outgoing:
+    """One message to publish; ``correlation`` is MQTT 5 correlation data to send back."""
+
+    topic: str
+    payload: bytes
+    qos: int = 1
+    retain: bool = False
+    correlation: bytes | None = None
+
+
+def status_payload(online: bool, counters: dict | None = None) -> bytes:
+    """The service's status message."""
+    return json.dumps({"status": "online" if online else "offline", **({"counters": counters} if counters else {})}).encode()
+
+
+class Bus:
+    """The MQTT side of the service: :meth:`run` until cancelled; :meth:`send` and :meth:`send_state` from
+    anywhere in the loop; received requests go to ``on_message(message)``."""
+
+    def __init__(self, cfg: ServiceConfig, on_message) -> None:
+        self.cfg = cfg
+        self.topics = Topics(cfg.fleet)
+        self.on_message = on_message
+        self.queue: deque[Outgoing] = deque()
+        self.retained: dict[str, Outgoing] = {}  # republished on every (re)connection
+        self.client: aiomqtt.Client | None = None
+        self.connected = asyncio.Event()
+        self._wake = asyncio.Event()
+        self.connections = 0
+        self.dropped = 0
+        self.counters: dict = {}
+
+    def send(self, out: Outgoing) -> None:
+        """Queue a message (kept through a broker outage, up to MAX_QUEUED); retained ones are also
+        remembered and republished after a reconnection."""
+        if out.retain:
+            self.retained[out.topic] = out
+        if len(self.queue) >= MAX_QUEUED:
+            self.queue.popleft()
+            self.dropped += 1
+        self.queue.append(out)
+        self._wake.set()
+
+    def send_state(self, topic: str, payload: bytes) -> None:
+        """A QoS 0 state: sent now when connected, else skipped (the next one comes soon)."""
+        client = self.client
+        if client is not None and self.connected.is_set():
+            asyncio.get_running_loop().create_task(self._publish_quietly(client, Outgoing(topic, payload, 0)))
+
+    async def _publish_quietly(self, client, out: Outgoing) -> None:
+        try:
+            await client.publish(out.topic, out.payload, qos=out.qos, retain=out.retain)
+        except aiomqtt.MqttError:
+            pass  # a state lost to an outage: the next one replaces it
+
+    def _password(self) -> str | None:
+        f = self.cfg.broker.password_file
+        if f is None:
+            return None
+        with open(f) as fh:
+            return fh.read().strip()
+
+    def _client(self) -> aiomqtt.Client:
+        b = self.cfg.broker
+        will = aiomqtt.Will(self.topics.service_status, status_payload(False), qos=1, retain=True)
+        return aiomqtt.Client(b.host, b.port, identifier=f"fm2gcs-serve-{self.cfg.fleet}", username=b.username,
+                              password=self._password(), keepalive=b.keepalive_s, will=will,
+                              protocol=aiomqtt.ProtocolVersion.V5, timeout=5)
+
+    async def _sender(self, client) -> None:
+        while True:
+            while self.queue:
+                out = self.queue[0]
+                props = None
+                if out.correlation is not None:
+                    props = Properties(PacketTypes.PUBLISH)
+                    props.CorrelationData = out.correlation
+                await client.publish(out.topic, out.payload, qos=out.qos, retain=out.retain, properties=props)
+                self.queue.popleft()  # only once the broker has it: an outage keeps it queued
+            self._wake.clear()
+            await self._wake.wait()
+
+    async def _receiver(self, client) -> None:
+        async for message in client.messages:
+            try:
+                await self.on_message(message)
+            except Exception:  # a bug of ours must not stop the service: logged with its traceback
+                logger.exception("request handler failed on a message on %s", message.topic)
+
+    async def run(self) -> None:
+        """Stay connected until cancelled."""
+        delay = 0.5
+        while True:
+            try:
+                async with self._client() as client:
+                    self.client = client
+                    self.connections += 1
+                    logger.info("connected to the broker %s:%d (connection %d)", self.cfg.broker.host,
+                                self.cfg.broker.port, self.connections)
+                    await client.publish(self.topics.service_status, status_payload(True, self.counters), qos=1,
+                                         retain=True)
+                    for out in list(self.retained.values()):
+                        self.queue.appendleft(out)
+                    await client.subscribe(self.topics.requests, qos=1)
+                    self.connected.set()
+                    delay = 0.5
+                    try:
+                        async with asyncio.TaskGroup() as tg:
+                            tg.create_task(self._sender(client))
+                            tg.create_task(self._receiver(client))
+                    except asyncio.CancelledError:
+                        await self._say_offline(client)
+                        raise
+            except* aiomqtt.MqttError as eg:
+                logger.warning("broker %s:%d: %s; again in %.1f s", self.cfg.broker.host, self.cfg.broker.port,
+                               eg.exceptions[0], delay)
+            finally:
+                self.connected.clear()
+                self.client = None
+            await asyncio.sleep(delay)
+            delay = min(delay * 2, self.cfg.broker.reconnect_max_s)
+
+    async def _say_offline(self, client) -> None:
+        try:
+            await asyncio.wait_for(client.publish(self.topics.service_status, status_payload(False, self.counters),
+                                                  qos=1, retain=True), OFFLINE_PUBLISH_S)
+        except (aiomqtt.MqttError, TimeoutError):
+            logger.warning("could not say offline: the broker's last will will")

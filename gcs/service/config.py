@@ -1,0 +1,99 @@
+"""The service's configuration: a TOML file (and flags over it), checked field by field.
+
+Example::
+
+    fleet = "alpha"
+    connections = ["udpin://0.0.0.0:14550"]
+    state_rate_hz = 5.0
+
+    [broker]
+    host = "127.0.0.1"
+    port = 1883
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from gcs.errors import GcsError
+
+#: A fleet name is one MQTT topic level: no wildcards, no separators.
+FLEET_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
+
+
+class BrokerConfig(BaseModel):
+    """Where the MQTT broker is, and how to log in."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    host: str = Field("127.0.0.1", min_length=1, max_length=253)
+    port: int = Field(1883, ge=1, le=65535)
+    username: str | None = Field(None, max_length=256)
+    password_file: str | None = None
+    keepalive_s: int = Field(10, ge=2, le=3600)
+    reconnect_max_s: float = Field(10.0, gt=0, le=600)
+
+
+class ServiceConfig(BaseModel):
+    """The whole service configuration.
+
+    Attributes:
+        fleet: the fleet's name, the second level of every topic.
+        connections: MAVLink connections to listen on (``udpin://...``, ``udpout://...``).
+        state_rate_hz: how often each vehicle's state is published.
+        max_request_bytes: larger requests are refused unread.
+        obey_commands: False: a telemetry-only service that refuses every command.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    fleet: str = Field("fleet", pattern=FLEET_PATTERN)
+    connections: tuple[str, ...] = Field(("udpin://0.0.0.0:14550",), min_length=1, max_length=64)
+    broker: BrokerConfig = BrokerConfig()
+    state_rate_hz: float = Field(2.0, gt=0, le=50)
+    max_request_bytes: int = Field(65536, ge=256, le=16 * 1024 * 1024)
+    obey_commands: bool = True
+
+    @field_validator("connections")
+    @classmethod
+    def _urls(cls, v):
+        from gcs.vehicles.link import parse_connection
+
+        for url in v:
+            parse_connection(url)
+        return v
+
+
+def _first_error(e: ValidationError) -> str:
+    err = e.errors()[0]
+    where = ".".join(str(p) for p in err["loc"]) or "the file"
+    return f"{where}: {err['msg']}"
+
+
+def load_config(path: Path | str | None, overrides: dict) -> ServiceConfig:
+    """The configuration of a TOML file (None: the defaults) with ``overrides`` (flags) over it."""
+    data: dict = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            data = tomllib.loads(p.read_text())
+        except OSError as e:
+            raise GcsError(f"cannot read the configuration {p}: {e.strerror}") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+            raise GcsError(f"{p}: not TOML ({e})") from None
+    for key, value in overrides.items():
+        if value is None:
+            continue
+        if key.startswith("broker_"):
+            data.setdefault("broker", {})[key.removeprefix("broker_")] = value
+        else:
+            data[key] = value
+    try:
+        return ServiceConfig.model_validate(data)
+    except ValidationError as e:
+        raise GcsError(f"{path or 'the options'}: {_first_error(e)}") from None
+    except GcsError as e:
+        raise GcsError(f"{path or 'the options'}: connections: {e}") from None

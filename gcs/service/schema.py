@@ -1,0 +1,83 @@
+"""Bus messages, checked with pydantic: requests in, answers and states out.
+
+A request is a JSON object: ``{"id": "r1", "action": "land", "vehicle": 2, "reply_to": "me/answers"}``.
+``id`` (1-64 characters) comes back in every answer; ``reply_to`` (optional, for MQTT 3.1.1 clients that
+have no response-topic property) is where the answers go. Actions so far: ``status`` (the fleet),
+``hold``, ``land`` and ``return`` (one vehicle by system id).
+"""
+
+from __future__ import annotations
+
+import json
+from enum import Enum
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+
+#: A reply topic: printable, no wildcards, not a system topic.
+REPLY_TOPIC = r"^[^#+$\x00-\x1f][^#+\x00-\x1f]{0,254}$"
+REQUEST_ID = r"^[\x21-\x7e]{1,64}$"
+
+
+class _Request(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    id: str = Field(pattern=REQUEST_ID)
+    reply_to: str | None = Field(None, pattern=REPLY_TOPIC)
+
+
+class StatusRequest(_Request):
+    """The fleet as the service sees it."""
+
+    action: Literal["status"]
+
+
+class VehicleCommandRequest(_Request):
+    """A command to one vehicle: hold where it is, land, or return to launch."""
+
+    action: Literal["hold", "land", "return"]
+    vehicle: int = Field(ge=1, le=255)
+
+
+Request = Annotated[Union[StatusRequest, VehicleCommandRequest], Field(discriminator="action")]
+_REQUEST = TypeAdapter(Request)
+
+
+class AnswerStatus(Enum):
+    """How far a request got."""
+
+    ACCEPTED = "accepted"
+    RESULT = "result"
+    ERROR = "error"
+
+
+class RequestRefused(ValueError):
+    """A request that is not acted on; ``request_id`` when it could be read, for the answer."""
+
+    def __init__(self, message: str, request_id: str | None = None, reply_to: str | None = None) -> None:
+        super().__init__(message)
+        self.request_id = request_id
+        self.reply_to = reply_to
+
+
+def parse_request(payload: bytes, max_bytes: int):
+    """The request in ``payload``; RequestRefused with one line saying why."""
+    if len(payload) > max_bytes:
+        raise RequestRefused(f"request of {len(payload)} bytes is larger than {max_bytes}")
+    try:
+        doc = json.loads(payload)
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+        raise RequestRefused(f"request is not JSON ({type(e).__name__})") from None
+    rid = doc.get("id") if isinstance(doc, dict) and isinstance(doc.get("id"), str) and len(doc["id"]) <= 64 else None
+    reply = doc.get("reply_to") if isinstance(doc, dict) and isinstance(doc.get("reply_to"), str) else None
+    try:
+        return _REQUEST.validate_python(doc)
+    except ValidationError as e:
+        err = e.errors()[0]
+        where = ".".join(str(p) for p in err["loc"]) or "request"
+        raise RequestRefused(f"{where}: {err['msg']}", rid, reply) from None
+
+
+def answer(request_id: str | None, status: AnswerStatus, detail: str, **extra) -> bytes:
+    """An answer's JSON."""
+    return json.dumps({"id": request_id, "status": status.value, "detail": detail, **extra}).encode()

@@ -1,0 +1,152 @@
+"""``fm2gcs serve``: one long-running asyncio process with the fleet on an MQTT bus.
+
+It listens on the configured MAVLink connections (vehicles appear, are lost and come back while it
+runs), publishes each vehicle's state, status and events, and answers requests (the schema in
+:mod:`gcs.service.schema`) on the request's MQTT 5 response topic with its correlation data, or its
+``reply_to``, or the fleet's responses topic. A request that is malformed, too large, for an unknown
+vehicle or not allowed gets an error answer, is counted, and is never acted on. It keeps running
+through vehicle loss, bad messages and broker outages; cancelled (SIGTERM, Ctrl-C), it says
+``offline`` and ends.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import re
+from collections import Counter
+from contextlib import AsyncExitStack
+
+from gcs.errors import GcsError
+from gcs.service.bus import Bus, Outgoing
+from gcs.service.config import ServiceConfig
+from gcs.service.fleet_state import EventWatch, vehicle_state
+from gcs.service.schema import REPLY_TOPIC, AnswerStatus, RequestRefused, StatusRequest, answer, parse_request
+from gcs.vehicles import commands
+from gcs.vehicles.link import MavlinkSocket, VehicleLink
+
+logger = logging.getLogger(__name__)
+
+COMMAND_TIMEOUT_S = 15.0
+_COMMANDS = {"hold": commands.hold, "land": commands.land, "return": commands.return_to_launch}
+
+
+class FleetService:
+    """The service: :meth:`run` until cancelled."""
+
+    def __init__(self, cfg: ServiceConfig) -> None:
+        self.cfg = cfg
+        self.bus = Bus(cfg, self.on_message)
+        self.topics = self.bus.topics
+        self.sockets: list[MavlinkSocket] = []
+        self.counters: Counter = Counter()
+        self.bus.counters = self.counters
+        self._watch: dict[int, EventWatch] = {}
+        self._tasks: set[asyncio.Task] = set()
+
+    def links(self) -> dict[int, VehicleLink]:
+        """Every vehicle heard, by system id."""
+        return {sid: link for s in self.sockets for sid, link in s.vehicles.items()}
+
+    async def run(self) -> None:
+        """Open the MAVLink connections and the bus; publish and answer until cancelled."""
+        async with AsyncExitStack() as stack:
+            for url in self.cfg.connections:
+                try:
+                    self.sockets.append(await stack.enter_async_context(MavlinkSocket(url)))
+                except OSError as e:
+                    raise GcsError(f"cannot open {url}: {e.strerror or e}") from None
+            logger.info("serving fleet %r on %s; broker %s:%d", self.cfg.fleet, ", ".join(self.cfg.connections),
+                        self.cfg.broker.host, self.cfg.broker.port)
+            try:
+                async with asyncio.TaskGroup() as tg:
+                    tg.create_task(self.bus.run())
+                    tg.create_task(self._publish_loop())
+            finally:
+                for t in self._tasks:
+                    t.cancel()
+
+    async def _publish_loop(self) -> None:
+        period = 1.0 / self.cfg.state_rate_hz
+        while True:
+            for sid, link in self.links().items():
+                self._publish_vehicle(sid, link)
+            await asyncio.sleep(period)
+
+    def _publish_vehicle(self, sid: int, link: VehicleLink) -> None:
+        watch = self._watch.setdefault(sid, EventWatch())
+        for ev in watch.events(link):
+            if ev["kind"] == "link":
+                status = b"online" if ev["connected"] else b"lost"
+                logger.info("vehicle %d: %s", sid, status.decode())
+                self.bus.send(Outgoing(self.topics.vehicle_status(sid), status, 1, True))
+            self.bus.send(Outgoing(self.topics.vehicle_events(sid), json.dumps({"sysid": sid, **ev}).encode(), 1))
+        self.bus.send_state(self.topics.vehicle_state(sid), json.dumps(vehicle_state(link)).encode())
+
+    # ----- requests ----------------------------------------------------------------------------
+    def _reply_target(self, message, body_reply_to: str | None) -> tuple[str, bytes | None]:
+        props = getattr(message, "properties", None)
+        topic = getattr(props, "ResponseTopic", None) if props is not None else None
+        corr = getattr(props, "CorrelationData", None) if props is not None else None
+        for cand in (topic, body_reply_to):
+            if isinstance(cand, str) and re.match(REPLY_TOPIC, cand):
+                return cand, corr
+        return self.topics.responses, corr
+
+    def _answer(self, target, request_id, status: AnswerStatus, detail: str, **extra) -> None:
+        topic, corr = target
+        self.bus.send(Outgoing(topic, answer(request_id, status, detail, **extra), 1, False, corr))
+
+    def _refuse(self, target, request_id, why: str, reason: str) -> None:
+        self.counters["requests_refused"] += 1
+        self.counters[f"refused_{reason}"] += 1
+        logger.info("request %s refused: %s", request_id, why)
+        self._answer(target, request_id, AnswerStatus.ERROR, why)
+
+    async def on_message(self, message) -> None:
+        """One request off the bus."""
+        self.counters["requests_received"] += 1
+        payload = message.payload if isinstance(message.payload, (bytes, bytearray)) else str(message.payload).encode()
+        try:
+            req = parse_request(bytes(payload), self.cfg.max_request_bytes)
+        except RequestRefused as e:
+            target = self._reply_target(message, e.reply_to)
+            self._refuse(target, e.request_id, str(e), "malformed")
+            return
+        target = self._reply_target(message, req.reply_to)
+        if isinstance(req, StatusRequest):
+            self.counters["requests_done"] += 1
+            vehicles = [vehicle_state(link) for link in self.links().values()]
+            self._answer(target, req.id, AnswerStatus.RESULT, f"{len(vehicles)} vehicles", vehicles=vehicles)
+            return
+        if not self.cfg.obey_commands:
+            self._refuse(target, req.id, f"{req.action}: this service does not take commands (obey_commands = false)",
+                         "not_allowed")
+            return
+        link = self.links().get(req.vehicle)
+        if link is None:
+            self._refuse(target, req.id, f"{req.action}: no vehicle {req.vehicle} (heard {sorted(self.links())})",
+                         "unknown_vehicle")
+            return
+        self._answer(target, req.id, AnswerStatus.ACCEPTED, f"{req.action} vehicle {req.vehicle}")
+        task = asyncio.get_running_loop().create_task(self._command(target, req, link))
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+
+    async def _command(self, target, req, link: VehicleLink) -> None:
+        try:
+            await asyncio.wait_for(_COMMANDS[req.action](link), COMMAND_TIMEOUT_S)
+        except (GcsError, TimeoutError) as e:
+            self.counters["requests_failed"] += 1
+            self._answer(target, req.id, AnswerStatus.ERROR, f"{req.action} vehicle {req.vehicle}: {e or 'timed out'}")
+            return
+        self.counters["requests_done"] += 1
+        logger.info("request %s: %s vehicle %d done", req.id, req.action, req.vehicle)
+        self._answer(target, req.id, AnswerStatus.RESULT, f"{req.action} vehicle {req.vehicle}: done")
+
+
+async def serve(cfg: ServiceConfig) -> None:
+    """Run the service until cancelled (the CLI cancels it on SIGTERM and Ctrl-C)."""
+    await FleetService(cfg).run()
+

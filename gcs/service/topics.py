@@ -1,0 +1,57 @@
+"""The service's topic tree, QoS and retain per topic (the README's table is this module's)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Topics:
+    """Topic names of one fleet: ``fm2gcs/<fleet>/...``."""
+
+    fleet: str
+    root: str = "fm2gcs"
+
+    @property
+    def base(self) -> str:
+        """``fm2gcs/<fleet>``."""
+        return f"{self.root}/{self.fleet}"
+
+    @property
+    def service_status(self) -> str:
+        """The service's own status (retained, QoS 1; the last will says ``offline``)."""
+        return f"{self.base}/service/status"
+
+    def vehicle_state(self, sysid: int) -> str:
+        """A vehicle's state at the configured rate (QoS 0, not retained: the next one comes soon)."""
+        return f"{self.base}/vehicles/{sysid}/state"
+
+    def vehicle_status(self, sysid: int) -> str:
+        """A vehicle's connection status, ``online`` or ``lost`` (retained, QoS 1)."""
+        return f"{self.base}/vehicles/{sysid}/status"
+
+    def vehicle_events(self, sysid: int) -> str:
+        """A vehicle's events: mode changes, texts, link loss (QoS 1, not retained)."""
+        return f"{self.base}/vehicles/{sysid}/events"
+
+    @property
+    def requests(self) -> str:
+        """Where requests come in (the service subscribes at QoS 1)."""
+        return f"{self.base}/requests"
+
+    @property
+    def responses(self) -> str:
+        """Where answers go unless a request names its own reply topic (QoS 1)."""
+        return f"{self.base}/responses"
+
+
+#: (topic, QoS, retained, what) for the README.
+TABLE = (
+    ("fm2gcs/<fleet>/service/status", 1, True, "the service: online (with counters) or offline (also its last will)"),
+    ("fm2gcs/<fleet>/vehicles/<sysid>/state", 0, False, "position, velocity, mode, armed, battery at state_rate_hz"),
+    ("fm2gcs/<fleet>/vehicles/<sysid>/status", 1, True, "online or lost"),
+    ("fm2gcs/<fleet>/vehicles/<sysid>/events", 1, False, "mode changes, texts, link lost and back"),
+    ("fm2gcs/<fleet>/requests", 1, False, "requests in (JSON, the schema in gcs/service/schema.py)"),
+    ("fm2gcs/<fleet>/responses", 1, False, "answers: accepted, result or error, with the request's id and MQTT 5 "
+                                           "correlation data; or the request's own reply_to topic"),
+)
