@@ -97,7 +97,9 @@ def _sim_child(n: int, gcs_port: int, ready, stop) -> None:
     asyncio.run(run())
 
 
-async def _stream_to_fleet(n: int, seconds: float, rate_hz: float) -> dict:
+async def _stream_to_fleet(n: int, seconds: float, rate_hz: float, background=None) -> dict:
+    """Stream setpoints to ``n`` vehicles of a simulator in another process for ``seconds``; ``background()``
+    (a coroutine factory) runs alongside during the measured window, its result under ``background``."""
     import asyncio
 
     from gcs.vehicles.link import MavlinkSocket
@@ -118,9 +120,14 @@ async def _stream_to_fleet(n: int, seconds: float, rate_hz: float) -> dict:
                 await asyncio.sleep(1.0)  # settle
                 streamer.send_times_s.clear()
                 t0, c0, rx0 = time.perf_counter(), time.process_time(), sock.counters.rx_packets
+                side = asyncio.get_running_loop().create_task(background()) if background else None
                 await asyncio.sleep(seconds)
                 wall, cpu = time.perf_counter() - t0, time.process_time() - c0
                 rx = sock.counters.rx_packets - rx0
+                side_result = None
+                if side is not None:
+                    side.cancel()
+                    side_result = await asyncio.gather(side, return_exceptions=True)
             j = np.concatenate([jitter_ms(t, 1.0 / rate_hz) for t in streamer.send_times_s.values()])
             sent = sum(len(t) for t in streamer.send_times_s.values())
         finally:
@@ -132,7 +139,8 @@ async def _stream_to_fleet(n: int, seconds: float, rate_hz: float) -> dict:
             "setpoint_rate_per_vehicle_hz": round(sent / n / wall, 2),
             "jitter_p50_ms": round(float(np.percentile(j, 50)), 3), "jitter_p99_ms": round(float(np.percentile(j, 99)), 3),
             "jitter_max_ms": round(float(j.max()), 3), "gcs_cpu_share_of_one_core": round(cpu / wall, 3),
-            "telemetry_received_per_s": round(rx / wall, 1)}
+            "telemetry_received_per_s": round(rx / wall, 1),
+            **({"background": side_result[0]} if background else {})}
 
 
 def bench_link(args) -> dict:
@@ -222,11 +230,17 @@ def bench_planner_run(args) -> dict:
     return bench_planner(args)
 
 
+def _bench_serve(args) -> dict:
+    from gcs.cli.bench_service import bench_plan_while_streaming
+
+    return bench_plan_while_streaming(args, _stream_to_fleet)
+
+
 def _bench_fuzz(args) -> dict:
     from gcs.cli.bench_fuzz import bench_fuzz
 
     return bench_fuzz(args)
 
 
-BENCHES = {"planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
+BENCHES = {"serve": _bench_serve, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
            "fuzz": _bench_fuzz}

@@ -46,6 +46,9 @@ class ServiceConfig(BaseModel):
         state_rate_hz: how often each vehicle's state is published.
         max_request_bytes: larger requests are refused unread.
         obey_commands: False: a telemetry-only service that refuses every command.
+        plan_processes: worker processes of the service's own planning pool; 0: plans go to ``fm2gcs
+            worker`` processes on the bus (a shared subscription).
+        plan_timeout_s: a plan not done by then is answered with an error.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -56,6 +59,8 @@ class ServiceConfig(BaseModel):
     state_rate_hz: float = Field(2.0, gt=0, le=50)
     max_request_bytes: int = Field(65536, ge=256, le=16 * 1024 * 1024)
     obey_commands: bool = True
+    plan_processes: int = Field(1, ge=0, le=64)
+    plan_timeout_s: float = Field(600.0, gt=0, le=86400)
 
     @field_validator("connections")
     @classmethod

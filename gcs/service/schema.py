@@ -3,7 +3,7 @@
 A request is a JSON object: ``{"id": "r1", "action": "land", "vehicle": 2, "reply_to": "me/answers"}``.
 ``id`` (1-64 characters) comes back in every answer; ``reply_to`` (optional, for MQTT 3.1.1 clients that
 have no response-topic property) is where the answers go. Actions so far: ``status`` (the fleet),
-``hold``, ``land`` and ``return`` (one vehicle by system id).
+``hold``, ``land`` and ``return`` (one vehicle by system id), ``plan`` (:class:`PlanRequest`).
 """
 
 from __future__ import annotations
@@ -39,7 +39,24 @@ class VehicleCommandRequest(_Request):
     vehicle: int = Field(ge=1, le=255)
 
 
-Request = Annotated[Union[StatusRequest, VehicleCommandRequest], Field(discriminator="action")]
+Cell = tuple[Annotated[int, Field(ge=0, le=100_000)], Annotated[int, Field(ge=0, le=100_000)],
+             Annotated[int, Field(ge=0, le=100_000)]]
+
+
+class PlanRequest(_Request):
+    """An FM² plan on a built-in scenario (``paper``, ``paper-x2``) between two cells; optional flight level
+    (cells above the ground) and adjustment exponent. Planned off the event loop (a process pool, or the
+    workers on the bus); the answer carries the path."""
+
+    action: Literal["plan"]
+    scenario: Literal["paper", "paper-x2"] = "paper"
+    start: Cell
+    goal: Cell
+    flight_level: int | None = Field(None, ge=1, le=200)
+    alpha: float = Field(1.0, gt=0, le=20, allow_inf_nan=False)
+
+
+Request = Annotated[Union[StatusRequest, VehicleCommandRequest, PlanRequest], Field(discriminator="action")]
 _REQUEST = TypeAdapter(Request)
 
 

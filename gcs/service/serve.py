@@ -22,7 +22,9 @@ from gcs.errors import GcsError
 from gcs.service.bus import Bus, Outgoing
 from gcs.service.config import ServiceConfig
 from gcs.service.fleet_state import EventWatch, vehicle_state
-from gcs.service.schema import REPLY_TOPIC, AnswerStatus, RequestRefused, StatusRequest, answer, parse_request
+from gcs.service.planning import plan_job
+from gcs.service.schema import (REPLY_TOPIC, AnswerStatus, PlanRequest, RequestRefused, StatusRequest, answer,
+                                parse_request)
 from gcs.vehicles import commands
 from gcs.vehicles.link import MavlinkSocket, VehicleLink
 
@@ -44,6 +46,7 @@ class FleetService:
         self.bus.counters = self.counters
         self._watch: dict[int, EventWatch] = {}
         self._tasks: set[asyncio.Task] = set()
+        self.pool = None  # the planning processes, while running
 
     def links(self) -> dict[int, VehicleLink]:
         """Every vehicle heard, by system id."""
@@ -59,6 +62,11 @@ class FleetService:
                     raise GcsError(f"cannot open {url}: {e.strerror or e}") from None
             logger.info("serving fleet %r on %s; broker %s:%d", self.cfg.fleet, ", ".join(self.cfg.connections),
                         self.cfg.broker.host, self.cfg.broker.port)
+            if self.cfg.plan_processes:
+                import multiprocessing as mp
+                from concurrent.futures import ProcessPoolExecutor
+
+                self.pool = ProcessPoolExecutor(self.cfg.plan_processes, mp_context=mp.get_context("spawn"))
             try:
                 async with asyncio.TaskGroup() as tg:
                     tg.create_task(self.bus.run())
@@ -66,6 +74,8 @@ class FleetService:
             finally:
                 for t in self._tasks:
                     t.cancel()
+                if self.pool is not None:
+                    self.pool.shutdown(wait=False, cancel_futures=True)
 
     async def _publish_loop(self) -> None:
         period = 1.0 / self.cfg.state_rate_hz
@@ -120,6 +130,9 @@ class FleetService:
             vehicles = [vehicle_state(link) for link in self.links().values()]
             self._answer(target, req.id, AnswerStatus.RESULT, f"{len(vehicles)} vehicles", vehicles=vehicles)
             return
+        if isinstance(req, PlanRequest):
+            self._start(self._plan(target, req))
+            return
         if not self.cfg.obey_commands:
             self._refuse(target, req.id, f"{req.action}: this service does not take commands (obey_commands = false)",
                          "not_allowed")
@@ -130,9 +143,36 @@ class FleetService:
                          "unknown_vehicle")
             return
         self._answer(target, req.id, AnswerStatus.ACCEPTED, f"{req.action} vehicle {req.vehicle}")
-        task = asyncio.get_running_loop().create_task(self._command(target, req, link))
+        self._start(self._command(target, req, link))
+
+    def _start(self, coro) -> None:
+        task = asyncio.get_running_loop().create_task(coro)
         self._tasks.add(task)
         task.add_done_callback(self._tasks.discard)
+
+    async def _plan(self, target, req: PlanRequest) -> None:
+        """Plan in a worker process: the event loop (and the vehicles' streams) never waits on it."""
+        if self.pool is None:
+            self._refuse(target, req.id, "plan: this service plans through fm2gcs worker processes, none in its own "
+                         "pool (plan_processes = 0); send plan jobs to the workers", "not_allowed")
+            return
+        self._answer(target, req.id, AnswerStatus.ACCEPTED, f"planning on {req.scenario}")
+        loop = asyncio.get_running_loop()
+        try:
+            out = await asyncio.wait_for(loop.run_in_executor(self.pool, plan_job, req.model_dump()),
+                                         self.cfg.plan_timeout_s)
+        except TimeoutError:
+            out = {"error": f"not planned within {self.cfg.plan_timeout_s:g} s"}
+        except Exception as e:  # a broken worker process: logged with its traceback, answered, never fatal
+            logger.exception("plan %s failed in its worker", req.id)
+            out = {"error": f"the planning process failed: {type(e).__name__}"}
+        if "error" in out:
+            self.counters["requests_failed"] += 1
+            self._answer(target, req.id, AnswerStatus.ERROR, f"plan: {out['error']}")
+            return
+        self.counters["requests_done"] += 1
+        self._answer(target, req.id, AnswerStatus.RESULT, f"planned {out['length_m']:.0f} m in {out['plan_s']:.2f} s",
+                     plan=out)
 
     async def _command(self, target, req, link: VehicleLink) -> None:
         try:

@@ -188,3 +188,30 @@ async def test_the_readmes_python_client_lands_a_vehicle(fleet):
     # on the ground PX4 (and so the simulator) denies NAV_LAND: the vehicle's own refusal reaches the client
     assert [a["status"] for a in answers] == ["accepted", "error"] and answers[0]["id"] == "land-1", answers
     assert "NAV_LAND refused: DENIED" in answers[1]["detail"]
+
+
+async def test_a_plan_is_made_in_a_worker_process_while_the_states_keep_coming(fleet):
+    import time
+
+    broker, _ = fleet
+    async with _client(broker.port, "planner-client") as c:
+        await c.subscribe("client/answers", qos=1)
+        await c.subscribe(f"fm2gcs/{FLEET}/vehicles/1/state", qos=0)
+        await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/vehicles/1/state"))
+        await _ask(c, {"id": "p1", "action": "plan", "scenario": "paper-x2", "start": [60, 80, 50],
+                       "goal": [224, 80, 60]}, b"p")
+        states, answers = [], []
+        while not answers or answers[-1]["status"] == "accepted":
+            m = await _until(c, lambda m: True, 120)
+            if m.topic.matches("client/answers"):
+                answers.append(_json(m))
+            else:
+                states.append(time.monotonic())
+        assert [a["status"] for a in answers] == ["accepted", "result"], answers
+        plan = answers[-1]["plan"]
+        assert plan["cells"] == [240, 180, 80] and plan["points"] > 100 and plan["length_m"] > 1000
+        gaps = [b - a for a, b in zip(states, states[1:])]
+        assert len(states) >= 3 and max(gaps) < 1.0  # 5 Hz states on through the plan
+        await _ask(c, {"id": "p2", "action": "plan", "start": [30, 40, 0], "goal": [112, 40, 30]}, b"q")
+        a = await _until(c, lambda m: m.topic.matches("client/answers") and _json(m)["status"] != "accepted", 60)
+        assert _json(a)["status"] == "error" and "inside terrain" in _json(a)["detail"]
