@@ -236,11 +236,17 @@ def _bench_serve(args) -> dict:
     return bench_plan_while_streaming(args, _stream_to_fleet)
 
 
+def _bench_workers(args) -> dict:
+    from gcs.cli.bench_workers import bench_workers
+
+    return bench_workers(args)
+
+
 def _bench_fuzz(args) -> dict:
     from gcs.cli.bench_fuzz import bench_fuzz
 
     return bench_fuzz(args)
 
 
-BENCHES = {"serve": _bench_serve, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
+BENCHES = {"serve": _bench_serve, "workers": _bench_workers, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
            "fuzz": _bench_fuzz}

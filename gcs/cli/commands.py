@@ -343,15 +343,22 @@ def fly_exit_status(summary) -> int:
 
 def cmd_serve(a: argparse.Namespace) -> int:
     """``fm2gcs serve``: run the service until SIGTERM or Ctrl-C, then say offline and exit 0."""
-    import asyncio
-    import signal
-
     from gcs.service.config import load_config
     from gcs.service.serve import serve
 
     cfg = load_config(a.config, {"fleet": a.fleet, "connections": a.connect, "broker_host": a.broker_host,
                                  "broker_port": a.broker_port, "state_rate_hz": a.state_rate_hz,
-                                 "obey_commands": False if a.telemetry_only else None})
+                                 "obey_commands": False if a.telemetry_only else None,
+                                 "plan_processes": a.plan_processes, "plan_retry_s": a.plan_retry_s})
+
+    _until_signal(serve(cfg), "service")
+    return 0
+
+
+def _until_signal(coro, what: str) -> None:
+    """Run ``coro`` until SIGTERM or Ctrl-C cancels it."""
+    import asyncio
+    import signal
 
     async def main() -> None:
         task = asyncio.current_task()
@@ -359,9 +366,23 @@ def cmd_serve(a: argparse.Namespace) -> int:
         for sig in (signal.SIGTERM, signal.SIGINT):
             loop.add_signal_handler(sig, task.cancel)
         try:
-            await serve(cfg)
+            await coro
         except asyncio.CancelledError:
-            logger.info("service stopped by a signal")
+            logger.info("%s stopped by a signal", what)
 
     asyncio.run(main())
+
+
+def cmd_worker(a: argparse.Namespace) -> int:
+    """``fm2gcs worker``: plan jobs off the bus until SIGTERM or Ctrl-C."""
+    import re
+
+    from gcs.service.config import FLEET_PATTERN
+    from gcs.service.workers import WorkerConfig, run_worker
+
+    for name in ("fleet", "group"):
+        if not re.match(FLEET_PATTERN, getattr(a, name)):
+            raise GcsError(f"--{name} {getattr(a, name)!r}: letters, digits, _ and - only (one topic level)")
+    _until_signal(run_worker(WorkerConfig(a.fleet, a.group, a.broker_host, a.broker_port, a.processes, a.name)),
+                  "worker")
     return 0

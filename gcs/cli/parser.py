@@ -310,6 +310,19 @@ def _add_serve(sub) -> None:
     sv.add_argument("--broker-port", type=at.port, default=None, metavar="PORT")
     sv.add_argument("--state-rate-hz", type=at.positive, default=None, metavar="HZ", help="vehicle states per second")
     sv.add_argument("--telemetry-only", action="store_true", help="publish, and refuse every command")
+    sv.add_argument("--plan-processes", type=at.int_in(0, 64, "a number of processes"), default=None,
+                    help="planning processes of its own (default 1); 0: plans go to fm2gcs worker processes")
+    sv.add_argument("--plan-retry-s", type=at.positive, default=None, metavar="S",
+                    help="a plan job with no worker's result by then is sent again (default 30)")
+    wk = _sub(sub, "worker", "a planning worker: takes plan jobs from a shared MQTT subscription",
+              commands.cmd_worker, "fm2gcs worker --fleet alpha --broker-host 10.0.0.5   # on any machine",
+              "fm2gcs worker --fleet alpha --group planners --processes 2")
+    wk.add_argument("--fleet", required=True)
+    wk.add_argument("--group", default="planners", help="the shared subscription's group (default planners)")
+    wk.add_argument("--broker-host", default="127.0.0.1", metavar="HOST")
+    wk.add_argument("--broker-port", type=at.port, default=1883, metavar="PORT")
+    wk.add_argument("--processes", type=at.int_in(1, 64, "a number of processes"), default=1)
+    wk.add_argument("--name", default="", help="how results name this worker (default host-pid)")
 
 
 def build_parser() -> argparse.ArgumentParser:

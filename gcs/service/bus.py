@@ -56,6 +56,7 @@ class Bus:
         self.connections = 0
         self.dropped = 0
         self.counters: dict = {}
+        self.subscriptions: list[str] = [self.topics.requests]
 
     def send(self, out: Outgoing) -> None:
         """Queue a message (kept through a broker outage, up to MAX_QUEUED); retained ones are also
@@ -128,7 +129,8 @@ class Bus:
                                          retain=True)
                     for out in list(self.retained.values()):
                         self.queue.appendleft(out)
-                    await client.subscribe(self.topics.requests, qos=1)
+                    for topic in self.subscriptions:
+                        await client.subscribe(topic, qos=1)
                     self.connected.set()
                     delay = 0.5
                     try:

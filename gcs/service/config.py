@@ -49,6 +49,7 @@ class ServiceConfig(BaseModel):
         plan_processes: worker processes of the service's own planning pool; 0: plans go to ``fm2gcs
             worker`` processes on the bus (a shared subscription).
         plan_timeout_s: a plan not done by then is answered with an error.
+        plan_retry_s: a job sent to the workers with no result by then is sent again (same job id).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -61,6 +62,7 @@ class ServiceConfig(BaseModel):
     obey_commands: bool = True
     plan_processes: int = Field(1, ge=0, le=64)
     plan_timeout_s: float = Field(600.0, gt=0, le=86400)
+    plan_retry_s: float = Field(30.0, gt=0, le=86400)
 
     @field_validator("connections")
     @classmethod

@@ -15,6 +15,7 @@ import asyncio
 import json
 import logging
 import re
+import uuid
 from collections import Counter
 from contextlib import AsyncExitStack
 
@@ -23,6 +24,7 @@ from gcs.service.bus import Bus, Outgoing
 from gcs.service.config import ServiceConfig
 from gcs.service.fleet_state import EventWatch, vehicle_state
 from gcs.service.planning import plan_job
+from gcs.service.workers import jobs_topic, results_topic
 from gcs.service.schema import (REPLY_TOPIC, AnswerStatus, PlanRequest, RequestRefused, StatusRequest, answer,
                                 parse_request)
 from gcs.vehicles import commands
@@ -47,6 +49,9 @@ class FleetService:
         self._watch: dict[int, EventWatch] = {}
         self._tasks: set[asyncio.Task] = set()
         self.pool = None  # the planning processes, while running
+        self._jobs: dict[str, asyncio.Future] = {}  # plan jobs sent to the workers, by job id
+        if not cfg.plan_processes:
+            self.bus.subscriptions.append(results_topic(self.topics, "+"))
 
     def links(self) -> dict[int, VehicleLink]:
         """Every vehicle heard, by system id."""
@@ -114,8 +119,23 @@ class FleetService:
         logger.info("request %s refused: %s", request_id, why)
         self._answer(target, request_id, AnswerStatus.ERROR, why)
 
+    def _job_result(self, message) -> None:
+        try:
+            out = json.loads(message.payload)
+            fut = self._jobs.get(str(out.get("job")))
+        except (ValueError, AttributeError):
+            self.counters["bad_plan_results"] += 1
+            return
+        if fut is None or fut.done():
+            self.counters["duplicate_plan_results"] += 1  # a late twin of a job sent again: dropped
+            return
+        fut.set_result(out)
+
     async def on_message(self, message) -> None:
-        """One request off the bus."""
+        """One message off the bus: a request, or a worker's plan result."""
+        if message.topic.matches(results_topic(self.topics, "+")):
+            self._job_result(message)
+            return
         self.counters["requests_received"] += 1
         payload = message.payload if isinstance(message.payload, (bytes, bytearray)) else str(message.payload).encode()
         try:
@@ -152,15 +172,12 @@ class FleetService:
 
     async def _plan(self, target, req: PlanRequest) -> None:
         """Plan in a worker process: the event loop (and the vehicles' streams) never waits on it."""
-        if self.pool is None:
-            self._refuse(target, req.id, "plan: this service plans through fm2gcs worker processes, none in its own "
-                         "pool (plan_processes = 0); send plan jobs to the workers", "not_allowed")
-            return
         self._answer(target, req.id, AnswerStatus.ACCEPTED, f"planning on {req.scenario}")
         loop = asyncio.get_running_loop()
         try:
-            out = await asyncio.wait_for(loop.run_in_executor(self.pool, plan_job, req.model_dump()),
-                                         self.cfg.plan_timeout_s)
+            work = (loop.run_in_executor(self.pool, plan_job, req.model_dump()) if self.pool is not None
+                    else self._plan_on_workers(req))
+            out = await asyncio.wait_for(work, self.cfg.plan_timeout_s)
         except TimeoutError:
             out = {"error": f"not planned within {self.cfg.plan_timeout_s:g} s"}
         except Exception as e:  # a broken worker process: logged with its traceback, answered, never fatal
@@ -173,6 +190,23 @@ class FleetService:
         self.counters["requests_done"] += 1
         self._answer(target, req.id, AnswerStatus.RESULT, f"planned {out['length_m']:.0f} m in {out['plan_s']:.2f} s",
                      plan=out)
+
+    async def _plan_on_workers(self, req: PlanRequest) -> dict:
+        """Send the job to the workers' shared subscription, again every ``plan_retry_s`` until a result."""
+        job_id = f"{req.id}-{uuid.uuid4().hex[:8]}"
+        fut = asyncio.get_running_loop().create_future()
+        self._jobs[job_id] = fut
+        job = json.dumps({"job": job_id, "request": req.model_dump()}).encode()
+        try:
+            while True:
+                self.bus.send(Outgoing(jobs_topic(self.topics), job, 1))
+                try:
+                    return await asyncio.wait_for(asyncio.shield(fut), self.cfg.plan_retry_s)
+                except TimeoutError:
+                    self.counters["plan_jobs_sent_again"] += 1
+                    logger.info("plan job %s: no result in %.0f s, sent again", job_id, self.cfg.plan_retry_s)
+        finally:
+            self._jobs.pop(job_id, None)
 
     async def _command(self, target, req, link: VehicleLink) -> None:
         try:

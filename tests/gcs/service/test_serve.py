@@ -49,12 +49,12 @@ def _json(m) -> dict:
     return json.loads(m.payload)
 
 
-async def _ask(client, request: dict | bytes, corr: bytes):
+async def _ask(client, request: dict | bytes, corr: bytes, fleet: str = FLEET):
     props = Properties(PacketTypes.PUBLISH)
     props.ResponseTopic = "client/answers"
     props.CorrelationData = corr
     payload = request if isinstance(request, bytes) else json.dumps(request).encode()
-    await client.publish(f"fm2gcs/{FLEET}/requests", payload, qos=1, properties=props)
+    await client.publish(f"fm2gcs/{fleet}/requests", payload, qos=1, properties=props)
 
 
 async def test_the_service_publishes_the_fleet_and_answers_requests(fleet):
