@@ -242,11 +242,17 @@ def _bench_workers(args) -> dict:
     return bench_workers(args)
 
 
+def _bench_mqtt(args) -> dict:
+    from gcs.cli.bench_mqtt import bench_mqtt
+
+    return bench_mqtt(args)
+
+
 def _bench_fuzz(args) -> dict:
     from gcs.cli.bench_fuzz import bench_fuzz
 
     return bench_fuzz(args)
 
 
-BENCHES = {"serve": _bench_serve, "workers": _bench_workers, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
+BENCHES = {"serve": _bench_serve, "workers": _bench_workers, "mqtt": _bench_mqtt, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
            "fuzz": _bench_fuzz}

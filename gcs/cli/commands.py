@@ -346,13 +346,18 @@ def cmd_serve(a: argparse.Namespace) -> int:
     from gcs.service.config import load_config
     from gcs.service.serve import serve
 
-    cfg = load_config(a.config, {"fleet": a.fleet, "connections": a.connect, "broker_host": a.broker_host,
-                                 "broker_port": a.broker_port, "state_rate_hz": a.state_rate_hz,
+    cfg = load_config(a.config, {"fleet": a.fleet, "connections": a.connect, **_broker_overrides(a),
+                                 "state_rate_hz": a.state_rate_hz,
                                  "obey_commands": False if a.telemetry_only else None,
                                  "plan_processes": a.plan_processes, "plan_retry_s": a.plan_retry_s})
 
     _until_signal(serve(cfg), "service")
     return 0
+
+
+def _broker_overrides(a: argparse.Namespace) -> dict:
+    return {"broker_host": a.broker_host, "broker_port": a.broker_port, "broker_username": a.broker_username,
+            "broker_password_file": a.broker_password_file, "broker_tls_ca_file": a.broker_tls_ca_file}
 
 
 def _until_signal(coro, what: str) -> None:
@@ -377,12 +382,12 @@ def cmd_worker(a: argparse.Namespace) -> int:
     """``fm2gcs worker``: plan jobs off the bus until SIGTERM or Ctrl-C."""
     import re
 
-    from gcs.service.config import FLEET_PATTERN
+    from gcs.service.config import FLEET_PATTERN, load_config
     from gcs.service.workers import WorkerConfig, run_worker
 
     for name in ("fleet", "group"):
         if not re.match(FLEET_PATTERN, getattr(a, name)):
             raise GcsError(f"--{name} {getattr(a, name)!r}: letters, digits, _ and - only (one topic level)")
-    _until_signal(run_worker(WorkerConfig(a.fleet, a.group, a.broker_host, a.broker_port, a.processes, a.name)),
-                  "worker")
+    broker = load_config(None, {"fleet": a.fleet, **_broker_overrides(a)}).broker
+    _until_signal(run_worker(WorkerConfig(a.fleet, a.group, broker, a.processes, a.name)), "worker")
     return 0

@@ -298,6 +298,14 @@ def _add_bench(sub) -> None:
     b.add_argument("--uploads", type=at.int_in(1, 10000, "a number of uploads"), default=50, help="link: verified mission uploads per link (default 50)")
 
 
+def _broker_login(p) -> None:
+    p.add_argument("--broker-host", default=None, metavar="HOST", help="the MQTT broker (default 127.0.0.1)")
+    p.add_argument("--broker-port", type=at.port, default=None, metavar="PORT", help="its port (default 1883)")
+    p.add_argument("--broker-username", default=None, metavar="NAME")
+    p.add_argument("--broker-password-file", default=None, metavar="FILE", help="the password, never on the command line")
+    p.add_argument("--broker-tls-ca-file", default=None, metavar="FILE", help="TLS to the broker, trusting this CA")
+
+
 def _add_serve(sub) -> None:
     sv = _sub(sub, "serve", "the ground-station service: the fleet on an MQTT bus, requests in, answers out",
               commands.cmd_serve, "fm2gcs serve --config fleet.toml",
@@ -306,8 +314,7 @@ def _add_serve(sub) -> None:
     sv.add_argument("--config", default=None, metavar="FILE.toml", help="the configuration (flags override it)")
     sv.add_argument("--fleet", default=None, help="the fleet's name: the topics' second level")
     sv.add_argument("--connect", action="append", default=None, metavar="URL", help="a MAVLink connection (repeatable)")
-    sv.add_argument("--broker-host", default=None, metavar="HOST")
-    sv.add_argument("--broker-port", type=at.port, default=None, metavar="PORT")
+    _broker_login(sv)
     sv.add_argument("--state-rate-hz", type=at.positive, default=None, metavar="HZ", help="vehicle states per second")
     sv.add_argument("--telemetry-only", action="store_true", help="publish, and refuse every command")
     sv.add_argument("--plan-processes", type=at.int_in(0, 64, "a number of processes"), default=None,
@@ -319,8 +326,7 @@ def _add_serve(sub) -> None:
               "fm2gcs worker --fleet alpha --group planners --processes 2")
     wk.add_argument("--fleet", required=True)
     wk.add_argument("--group", default="planners", help="the shared subscription's group (default planners)")
-    wk.add_argument("--broker-host", default="127.0.0.1", metavar="HOST")
-    wk.add_argument("--broker-port", type=at.port, default=1883, metavar="PORT")
+    _broker_login(wk)
     wk.add_argument("--processes", type=at.int_in(1, 64, "a number of processes"), default=1)
     wk.add_argument("--name", default="", help="how results name this worker (default host-pid)")
 

@@ -81,19 +81,11 @@ class Bus:
         except aiomqtt.MqttError:
             pass  # a state lost to an outage: the next one replaces it
 
-    def _password(self) -> str | None:
-        f = self.cfg.broker.password_file
-        if f is None:
-            return None
-        with open(f) as fh:
-            return fh.read().strip()
-
     def _client(self) -> aiomqtt.Client:
         b = self.cfg.broker
         will = aiomqtt.Will(self.topics.service_status, status_payload(False), qos=1, retain=True)
-        return aiomqtt.Client(b.host, b.port, identifier=f"fm2gcs-serve-{self.cfg.fleet}", username=b.username,
-                              password=self._password(), keepalive=b.keepalive_s, will=will,
-                              protocol=aiomqtt.ProtocolVersion.V5, timeout=5)
+        return aiomqtt.Client(b.host, b.port, identifier=f"fm2gcs-serve-{self.cfg.fleet}", will=will,
+                              protocol=aiomqtt.ProtocolVersion.V5, timeout=5, **b.client_options())
 
     async def _sender(self, client) -> None:
         while True:

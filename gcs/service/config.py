@@ -25,7 +25,8 @@ FLEET_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
 
 
 class BrokerConfig(BaseModel):
-    """Where the MQTT broker is, and how to log in."""
+    """Where the MQTT broker is, how to log in (``username``, the password in ``password_file``), and the
+    certificate authority of its TLS listener (``tls_ca_file``; none: plain TCP)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
@@ -35,6 +36,20 @@ class BrokerConfig(BaseModel):
     password_file: str | None = None
     keepalive_s: int = Field(10, ge=2, le=3600)
     reconnect_max_s: float = Field(10.0, gt=0, le=600)
+    tls_ca_file: str | None = None
+
+    def client_options(self) -> dict:
+        """aiomqtt.Client keyword arguments for this broker: login (the password read from its file) and TLS."""
+        import aiomqtt
+
+        password = None
+        if self.password_file is not None:
+            try:
+                password = Path(self.password_file).read_text().strip()
+            except OSError as e:
+                raise GcsError(f"cannot read the broker password file {self.password_file}: {e.strerror}") from None
+        tls = aiomqtt.TLSParameters(ca_certs=self.tls_ca_file) if self.tls_ca_file else None
+        return {"username": self.username, "password": password, "tls_params": tls, "keepalive": self.keepalive_s}
 
 
 class ServiceConfig(BaseModel):

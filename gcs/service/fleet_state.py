@@ -14,7 +14,10 @@ def _num(v, nd: int = 7):
 
 
 def vehicle_state(link: VehicleLink) -> dict:
-    """One vehicle's state now (None for what it has not said yet)."""
+    """One vehicle's state now (None for what it has not said yet); ``position_rx_unix_s``: when the
+    position in it arrived from the vehicle (wall clock), for a subscriber's end-to-end latency."""
+    import time
+
     t = link.telemetry
     mode = t.mode
     p = t.position
@@ -32,6 +35,8 @@ def vehicle_state(link: VehicleLink) -> dict:
         "velocity_ned_mps": [_num(x, 2) for x in v] if v else None,
         "battery_remaining": _num(t.battery_remaining, 3),
         "heartbeat_age_s": _num(link.heartbeat_age_s(), 2),
+        "position_rx_unix_s": (_num(time.time() - (link.now() - t.position_t_s), 4)
+                               if t.position_t_s is not None else None),
     }
 
 

@@ -33,6 +33,7 @@ from gcs.vehicles.link import MavlinkSocket, VehicleLink
 logger = logging.getLogger(__name__)
 
 COMMAND_TIMEOUT_S = 15.0
+EVENT_PERIOD_S = 0.1
 _COMMANDS = {"hold": commands.hold, "land": commands.land, "return": commands.return_to_launch}
 
 
@@ -47,6 +48,7 @@ class FleetService:
         self.counters: Counter = Counter()
         self.bus.counters = self.counters
         self._watch: dict[int, EventWatch] = {}
+        self._last_state: dict[int, float] = {}  # when each vehicle's state was last published (link clock)
         self._tasks: set[asyncio.Task] = set()
         self.pool = None  # the planning processes, while running
         self._jobs: dict[str, asyncio.Future] = {}  # plan jobs sent to the workers, by job id
@@ -83,21 +85,33 @@ class FleetService:
                     self.pool.shutdown(wait=False, cancel_futures=True)
 
     async def _publish_loop(self) -> None:
-        period = 1.0 / self.cfg.state_rate_hz
+        """Events and statuses every tenth of a second; states as positions arrive (:meth:`_on_vehicle_message`)."""
         while True:
             for sid, link in self.links().items():
-                self._publish_vehicle(sid, link)
-            await asyncio.sleep(period)
+                if sid not in self._watch:
+                    self._watch[sid] = EventWatch()
+                    link.on_message(lambda msg, link=link: self._on_vehicle_message(link, msg))
+                self._publish_events(sid, link)
+            await asyncio.sleep(EVENT_PERIOD_S)
 
-    def _publish_vehicle(self, sid: int, link: VehicleLink) -> None:
-        watch = self._watch.setdefault(sid, EventWatch())
+    def _on_vehicle_message(self, link: VehicleLink, msg) -> None:
+        """A vehicle's state as soon as a new position arrives, at most ``state_rate_hz`` times a second."""
+        if msg.get_type() != "GLOBAL_POSITION_INT":
+            return
+        now = link.now()
+        if now - self._last_state.get(link.system_id, -1e9) < 0.8 / self.cfg.state_rate_hz:  # arrival jitter
+            return
+        self._last_state[link.system_id] = now
+        self.bus.send_state(self.topics.vehicle_state(link.system_id), json.dumps(vehicle_state(link)).encode())
+
+    def _publish_events(self, sid: int, link: VehicleLink) -> None:
+        watch = self._watch[sid]
         for ev in watch.events(link):
             if ev["kind"] == "link":
                 status = b"online" if ev["connected"] else b"lost"
                 logger.info("vehicle %d: %s", sid, status.decode())
                 self.bus.send(Outgoing(self.topics.vehicle_status(sid), status, 1, True))
             self.bus.send(Outgoing(self.topics.vehicle_events(sid), json.dumps({"sysid": sid, **ev}).encode(), 1))
-        self.bus.send_state(self.topics.vehicle_state(sid), json.dumps(vehicle_state(link)).encode())
 
     # ----- requests ----------------------------------------------------------------------------
     def _reply_target(self, message, body_reply_to: str | None) -> tuple[str, bytes | None]:

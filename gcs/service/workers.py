@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import aiomqtt
 
+from gcs.service.config import BrokerConfig
 from gcs.service.planning import plan_job
 from gcs.service.topics import Topics
 
@@ -47,8 +48,7 @@ class WorkerConfig:
 
     fleet: str
     group: str = "planners"
-    host: str = "127.0.0.1"
-    port: int = 1883
+    broker: BrokerConfig = BrokerConfig()
     processes: int = 1
     name: str = ""
 
@@ -67,8 +67,9 @@ async def run_worker(cfg: WorkerConfig) -> None:
     try:
         while True:
             try:
-                async with aiomqtt.Client(cfg.host, cfg.port, identifier=f"fm2gcs-worker-{name}", timeout=5,
-                                          protocol=aiomqtt.ProtocolVersion.V5) as client:
+                async with aiomqtt.Client(cfg.broker.host, cfg.broker.port, identifier=f"fm2gcs-worker-{name}",
+                                          timeout=5, protocol=aiomqtt.ProtocolVersion.V5,
+                                          **cfg.broker.client_options()) as client:
                     await client.subscribe(shared_jobs_topic(topics, cfg.group), qos=1)
                     logger.info("worker %s taking plan jobs of fleet %r in group %r", name, cfg.fleet, cfg.group)
                     delay = 0.5
@@ -77,7 +78,7 @@ async def run_worker(cfg: WorkerConfig) -> None:
                             await slots.acquire()  # no more jobs taken than processes to plan them
                             tg.create_task(_one_job(client, pool, slots, topics, name, message.payload))
             except* aiomqtt.MqttError as eg:
-                logger.warning("worker %s: broker %s:%d: %s; again in %.1f s", name, cfg.host, cfg.port,
+                logger.warning("worker %s: broker %s:%d: %s; again in %.1f s", name, cfg.broker.host, cfg.broker.port,
                                eg.exceptions[0], delay)
             await asyncio.sleep(delay)
             delay = min(delay * 2, 10.0)

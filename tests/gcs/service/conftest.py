@@ -30,10 +30,13 @@ def mosquitto_binary() -> str:
 class Broker:
     """A mosquitto process on ``port``; :meth:`stop` and :meth:`start` again on the same port."""
 
-    def __init__(self, tmp_path, port: int) -> None:
+    def __init__(self, tmp_path, port: int, extra: str = "", anonymous: bool = True) -> None:
         self.port = port
         self.conf = tmp_path / "mosquitto.conf"
-        self.conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\npersistence false\n")
+        # as root, mosquitto would drop to its own user, which cannot read files in the test's private folder
+        keep_user = "user root\n" if os.geteuid() == 0 else ""
+        self.conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous {'true' if anonymous else 'false'}\n"
+                             f"persistence false\n{keep_user}{extra}")
         self.proc = None
 
     def start(self) -> None:
