@@ -8,13 +8,12 @@ import asyncio
 import json
 import multiprocessing as mp
 import os
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from gcs.cli.bench_workers import _fm2gcs, _free_port, _mosquitto
+from gcs.cli.bench_workers import _fm2gcs, _free_port, bench_broker
 
 TARGET_P99_MS = 50.0
 TARGET_CPU = 0.25
@@ -76,20 +75,14 @@ def bench_mqtt(args) -> dict:
     """The benchmark (see the module docstring)."""
     quiet = getattr(args, "json", False)
     out = {"benchmark": "mqtt", "state_rate_hz": 10, "seconds": SECONDS, "fleets": []}
-    with tempfile.TemporaryDirectory() as tmp:
-        port = _free_port()
-        broker = _mosquitto(Path(tmp), port)
-        try:
-            for n in (50, 200):
-                row = _run(port, n)
-                out["fleets"].append(row)
-                if not quiet:
-                    print(f"{n:>3} vehicles: {row['states_per_s']:7.1f} states/s to a subscriber, latency p50 "
-                          f"{row['latency_p50_ms']:.2f} ms p99 {row['latency_p99_ms']:.2f} ms, service CPU "
-                          f"{row['service_cpu_share_of_one_core'] * 100:.1f} % of one core", flush=True)
-        finally:
-            broker.terminate()
-            broker.wait(timeout=10)
+    with bench_broker() as port:
+        for n in (50, 200):
+            row = _run(port, n)
+            out["fleets"].append(row)
+            if not quiet:
+                print(f"{n:>3} vehicles: {row['states_per_s']:7.1f} states/s to a subscriber, latency p50 "
+                      f"{row['latency_p50_ms']:.2f} ms p99 {row['latency_p99_ms']:.2f} ms, service CPU "
+                      f"{row['service_cpu_share_of_one_core'] * 100:.1f} % of one core", flush=True)
     r50 = out["fleets"][0]
     out["targets"] = {"p99_ms_max_at_50": TARGET_P99_MS, "cpu_max_at_50": TARGET_CPU,
                       "p99_met": r50["latency_p99_ms"] <= TARGET_P99_MS,

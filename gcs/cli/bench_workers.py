@@ -6,6 +6,7 @@ last result."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import shutil
@@ -44,6 +45,19 @@ def _mosquitto(folder: Path, port: int) -> subprocess.Popen:
             time.sleep(0.05)
     proc.kill()
     raise GcsError("mosquitto did not start")
+
+
+@contextlib.contextmanager
+def bench_broker():
+    """A mosquitto for one benchmark run, on a free port (yielded), stopped afterwards."""
+    with tempfile.TemporaryDirectory() as tmp:
+        port = _free_port()
+        broker = _mosquitto(Path(tmp), port)
+        try:
+            yield port
+        finally:
+            broker.terminate()
+            broker.wait(timeout=10)
 
 
 def _fm2gcs(*args: str) -> subprocess.Popen:
@@ -90,20 +104,14 @@ def bench_workers(args) -> dict:
     """The benchmark (see the module docstring)."""
     quiet = getattr(args, "json", False)
     out = {"benchmark": "workers", "plans": PLANS, "grid": "paper-x2 (240 x 180 x 80)", "runs": []}
-    with tempfile.TemporaryDirectory() as tmp:
-        port = _free_port()
-        broker = _mosquitto(Path(tmp), port)
-        try:
-            for workers in (1, 2):
-                secs = _with_workers(port, workers)
-                row = {"workers": workers, "seconds": round(secs, 2), "plans_per_minute": round(PLANS * 60 / secs, 1)}
-                out["runs"].append(row)
-                if not quiet:
-                    print(f"{workers} worker{'s' if workers > 1 else ''}: {PLANS} plans in {secs:.1f} s = "
-                          f"{row['plans_per_minute']:.1f} plans per minute", flush=True)
-        finally:
-            broker.terminate()
-            broker.wait(timeout=10)
+    with bench_broker() as port:
+        for workers in (1, 2):
+            secs = _with_workers(port, workers)
+            row = {"workers": workers, "seconds": round(secs, 2), "plans_per_minute": round(PLANS * 60 / secs, 1)}
+            out["runs"].append(row)
+            if not quiet:
+                print(f"{workers} worker{'s' if workers > 1 else ''}: {PLANS} plans in {secs:.1f} s = "
+                      f"{row['plans_per_minute']:.1f} plans per minute", flush=True)
     one, two = out["runs"]
     out["speedup_2_over_1"] = round(two["plans_per_minute"] / one["plans_per_minute"], 2)
     if not quiet:
