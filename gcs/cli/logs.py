@@ -10,12 +10,26 @@ import sys
 OUR_LOGGERS = ("gcs", "sim", "planner")
 
 
+class _StdoutHandler(logging.StreamHandler):
+    """A stream handler on whatever ``sys.stdout`` is when it writes: one set up by an in-process ``main``
+    call never writes to a stream closed since (a test's captured output), which would make every later
+    record print a "Logging error" traceback, slowly, from inside a flight's event loop."""
+
+    @property
+    def stream(self):
+        return sys.stdout
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
 def setup_console(verbosity: int) -> None:
     """Console logging on stdout: ``verbosity`` -1 (``-q``: warnings and errors only), 0 (progress),
     1 (``-v``: debug, with the logger's name). Replaces an earlier setup (a second ``main`` call)."""
     level = logging.WARNING if verbosity < 0 else logging.INFO if verbosity == 0 else logging.DEBUG
     fmt = "[%(asctime)s] %(message)s" if verbosity <= 0 else "[%(asctime)s] %(levelname)s %(name)s: %(message)s"
-    handler = logging.StreamHandler(sys.stdout)
+    handler = _StdoutHandler()
     handler.setFormatter(logging.Formatter(fmt, datefmt="%H:%M:%S"))
     handler.set_name("fm2gcs-console")
     handler.setLevel(level)
