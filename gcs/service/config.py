@@ -65,6 +65,10 @@ class ServiceConfig(BaseModel):
             worker`` processes on the bus (a shared subscription).
         plan_timeout_s: a plan not done by then is answered with an error.
         plan_retry_s: a job sent to the workers with no result by then is sent again (same job id).
+        grid_origin: where the built-in scenarios' corner cell lies (lat, lon, alt AMSL), so that their
+            plans are trajectories on the Earth that other fleets can keep clear of.
+        cruise_mps: the speed a plan is timed at; safe_distance_m: how close another fleet's trajectory
+            may come at the same time; max_delay_s: how long a plan may be delayed to keep clear.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -78,6 +82,18 @@ class ServiceConfig(BaseModel):
     plan_processes: int = Field(1, ge=0, le=64)
     plan_timeout_s: float = Field(600.0, gt=0, le=86400)
     plan_retry_s: float = Field(30.0, gt=0, le=86400)
+    grid_origin: tuple[float, float, float] = (47.38, 8.52, 0.0)
+    cruise_mps: float = Field(5.0, gt=0, le=50)
+    safe_distance_m: float = Field(30.0, ge=0, le=10_000)
+    max_delay_s: float = Field(120.0, ge=0, le=86400)
+
+    @field_validator("grid_origin")
+    @classmethod
+    def _origin(cls, v):
+        lat, lon, alt = v
+        if not (abs(lat) <= 90 and abs(lon) <= 180 and -500 <= alt <= 9000):
+            raise ValueError("grid_origin must be [latitude, longitude, altitude AMSL m] on Earth")
+        return v
 
     @field_validator("connections")
     @classmethod

@@ -54,6 +54,7 @@ class PlanRequest(_Request):
     goal: Cell
     flight_level: int | None = Field(None, ge=1, le=200)
     alpha: float = Field(1.0, gt=0, le=20, allow_inf_nan=False)
+    start_at_unix_s: float | None = Field(None, gt=1.6e9, lt=4.1e9, allow_inf_nan=False)
 
 
 Request = Annotated[Union[StatusRequest, VehicleCommandRequest, PlanRequest], Field(discriminator="action")]

@@ -22,6 +22,7 @@ from contextlib import AsyncExitStack
 from gcs.errors import GcsError
 from gcs.service.bus import Bus, Outgoing
 from gcs.service.config import ServiceConfig
+from gcs.service.deconflict import MAX_TRACKS, TrajectoryMessage, least_delay, timed_track
 from gcs.service.fleet_state import EventWatch, vehicle_state
 from gcs.service.planning import plan_job
 from gcs.service.workers import jobs_topic, results_topic
@@ -54,6 +55,9 @@ class FleetService:
         self._jobs: dict[str, asyncio.Future] = {}  # plan jobs sent to the workers, by job id
         if not cfg.plan_processes:
             self.bus.subscriptions.append(results_topic(self.topics, "+"))
+        self.bus.subscriptions += [self.topics.every_fleets_trajectories, self.topics.every_fleets_vehicle_status]
+        self.others: dict[tuple[str, str], TrajectoryMessage] = {}  # other fleets' trajectories, (fleet, id)
+        self.other_vehicles: dict[str, dict[int, str]] = {}      # other fleets' vehicles and their status
 
     def links(self) -> dict[int, VehicleLink]:
         """Every vehicle heard, by system id."""
@@ -145,10 +149,34 @@ class FleetService:
             return
         fut.set_result(out)
 
+    def _other_fleet(self, message) -> None:
+        """Another fleet's trajectory or vehicle status (ours are skipped; a bad one dropped and counted)."""
+        parts = str(message.topic).split("/")
+        fleet = parts[1]
+        if fleet == self.cfg.fleet:
+            return
+        if parts[2] == "vehicles":
+            if parts[3].isdigit() and len(self.other_vehicles.get(fleet, {})) < 256 and len(self.other_vehicles) < 64:
+                self.other_vehicles.setdefault(fleet, {})[int(parts[3])] = bytes(message.payload[:16]).decode("ascii", "replace")
+            return
+        try:
+            tr = TrajectoryMessage.model_validate_json(message.payload)
+        except ValueError:
+            self.counters["bad_trajectories"] += 1
+            return
+        if tr.fleet != fleet or len(self.others) >= MAX_TRACKS * 8:
+            self.counters["bad_trajectories"] += 1
+            return
+        self.others[(fleet, tr.id)] = tr
+
     async def on_message(self, message) -> None:
-        """One message off the bus: a request, or a worker's plan result."""
+        """One message off the bus: a request, a worker's plan result, or another fleet's news."""
         if message.topic.matches(results_topic(self.topics, "+")):
             self._job_result(message)
+            return
+        if message.topic.matches(self.topics.every_fleets_trajectories) or \
+                message.topic.matches(self.topics.every_fleets_vehicle_status):
+            self._other_fleet(message)
             return
         self.counters["requests_received"] += 1
         payload = message.payload if isinstance(message.payload, (bytes, bytearray)) else str(message.payload).encode()
@@ -162,7 +190,9 @@ class FleetService:
         if isinstance(req, StatusRequest):
             self.counters["requests_done"] += 1
             vehicles = [vehicle_state(link) for link in self.links().values()]
-            self._answer(target, req.id, AnswerStatus.RESULT, f"{len(vehicles)} vehicles", vehicles=vehicles)
+            self._answer(target, req.id, AnswerStatus.RESULT, f"{len(vehicles)} vehicles", vehicles=vehicles,
+                         other_fleets={f: sorted(v) for f, v in self.other_vehicles.items()},
+                         other_trajectories=sorted(f"{f}/{i}" for f, i in self.others))
             return
         if isinstance(req, PlanRequest):
             self._start(self._plan(target, req))
@@ -201,9 +231,35 @@ class FleetService:
             self.counters["requests_failed"] += 1
             self._answer(target, req.id, AnswerStatus.ERROR, f"plan: {out['error']}")
             return
+        self._keep_clear(target, req, out)
+
+    def _keep_clear(self, target, req: PlanRequest, out: dict) -> None:
+        """Time the plan, delay it until it keeps clear of every other fleet's trajectory (or refuse it,
+        saying where and when), publish it for the others, answer."""
+        import time
+
+        import numpy as np
+
+        from gcs.protocol.geo import EnuFrame, GeoPoint
+
+        start = req.start_at_unix_s or time.time()
+        t, lla = timed_track(np.asarray(out["points_enu_m"]), EnuFrame(GeoPoint(*self.cfg.grid_origin)), start,
+                             self.cfg.cruise_mps)
+        delay, conflict = least_delay(t, lla, list(self.others.values()), self.cfg.safe_distance_m,
+                                      self.cfg.max_delay_s)
+        if delay is None:
+            self.counters["plans_in_conflict"] += 1
+            self._answer(target, req.id, AnswerStatus.ERROR, f"plan: would come within {conflict.describe()} (safe "
+                         f"distance {self.cfg.safe_distance_m:g} m; no delay up to {self.cfg.max_delay_s:g} s clears it)")
+            return
+        t = t + delay
+        msg = TrajectoryMessage(fleet=self.cfg.fleet, id=req.id, t_unix_s=[round(float(v), 3) for v in t],
+                                lla=[(round(float(a), 7), round(float(b), 7), round(float(c), 2)) for a, b, c in lla])
+        self.bus.send(Outgoing(self.topics.trajectory(req.id), msg.model_dump_json().encode(), 1, True))
         self.counters["requests_done"] += 1
-        self._answer(target, req.id, AnswerStatus.RESULT, f"planned {out['length_m']:.0f} m in {out['plan_s']:.2f} s",
-                     plan=out)
+        note = f", delayed {delay:.0f} s to keep clear of the other fleets" if delay else ""
+        self._answer(target, req.id, AnswerStatus.RESULT, f"planned {out['length_m']:.0f} m in {out['plan_s']:.2f} s{note}",
+                     plan=out, start_at_unix_s=round(float(t[0]), 3), delay_s=delay)
 
     async def _plan_on_workers(self, req: PlanRequest) -> dict:
         """Send the job to the workers' shared subscription, again every ``plan_retry_s`` until a result."""

@@ -39,6 +39,20 @@ class Topics:
         """Where requests come in (the service subscribes at QoS 1)."""
         return f"{self.base}/requests"
 
+    def trajectory(self, plan_id: str) -> str:
+        """A planned trajectory of this fleet in space and time (retained, QoS 1), for other ground stations."""
+        return f"{self.base}/trajectories/{plan_id}"
+
+    @property
+    def every_fleets_trajectories(self) -> str:
+        """What a service subscribes to, to see the other fleets' trajectories."""
+        return f"{self.root}/+/trajectories/+"
+
+    @property
+    def every_fleets_vehicle_status(self) -> str:
+        """What a service subscribes to, to see the other fleets' vehicles."""
+        return f"{self.root}/+/vehicles/+/status"
+
     @property
     def responses(self) -> str:
         """Where answers go unless a request names its own reply topic (QoS 1)."""
@@ -51,6 +65,8 @@ TABLE = (
     ("fm2gcs/<fleet>/vehicles/<sysid>/state", 0, False, "position, velocity, mode, armed, battery at state_rate_hz"),
     ("fm2gcs/<fleet>/vehicles/<sysid>/status", 1, True, "online or lost"),
     ("fm2gcs/<fleet>/vehicles/<sysid>/events", 1, False, "mode changes, texts, link lost and back"),
+    ("fm2gcs/<fleet>/trajectories/<plan id>", 1, True, "a planned trajectory in space and time (WGS84, unix "
+                                                         "seconds), which other fleets' services keep clear of"),
     ("fm2gcs/<fleet>/requests", 1, False, "requests in (JSON, the schema in gcs/service/schema.py)"),
     ("fm2gcs/<fleet>/responses", 1, False, "answers: accepted, result or error, with the request's id and MQTT 5 "
                                            "correlation data; or the request's own reply_to topic"),
