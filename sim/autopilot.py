@@ -16,7 +16,7 @@ from gcs.protocol.px4 import PX4_PARAMS, FlightMode, LandedState, OffboardLossAc
 from gcs.protocol.px4 import MAVLINK as M
 from sim.geofence import FenceZone, GeofenceGuard
 from sim.mission_navigation import MissionNavigation
-from sim.offboard_control import OffboardControl, OffboardSetpoint
+from sim.offboard_control import FailsafeCause, OffboardControl, OffboardSetpoint
 from sim.kinematics import Battery, KinematicLimits, KinematicState, MotionTarget, step
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
@@ -79,6 +79,7 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
         self.user_mode = FlightMode.HOLD  # the last mode a user asked for (PX4 returns to it after landing)
         self.landed_state = LandedState.ON_GROUND
         self.failsafe = False
+        self.failsafe_cause: FailsafeCause | None = None
         self.texts: list[tuple[int, str]] = []
         self.missions: dict[int, list[MissionItem]] = {M.MAV_MISSION_TYPE_MISSION: [], M.MAV_MISSION_TYPE_FENCE: [],
                                                        M.MAV_MISSION_TYPE_RALLY: []}
@@ -317,7 +318,7 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
                 self._disarm("auto preflight disarming")
 
     def _offboard_lost(self) -> None:
-        self.failsafe = True
+        self.failsafe, self.failsafe_cause = True, FailsafeCause.OFFBOARD_LOSS
         self.say("Failsafe activated", SEVERITY_CRITICAL)
         action = int(self.param("COM_OBL_RC_ACT"))
         # Without RC (COM_RC_IN_MODE=1) PX4 cannot fly position, altitude or manual: it returns.

@@ -16,6 +16,7 @@ from enum import IntEnum
 from gcs.protocol.geo import ground_distance_m
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import FlightMode
+from sim.offboard_control import FailsafeCause
 
 _POLYGON = {M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION: True, M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION: False}
 _CIRCLE = {M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION: True, M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION: False}
@@ -108,7 +109,7 @@ class GeofenceGuard:
         self.say(f"Geofence breached: {kind} zone {zone.index}", M.MAV_SEVERITY_CRITICAL)
         if action == GeofenceAction.WARNING:
             return
-        self.failsafe = True
+        self.failsafe, self.failsafe_cause = True, FailsafeCause.GEOFENCE  # setpoints do not end it
         if action == GeofenceAction.TERMINATE:
             self.say("Flight termination active", M.MAV_SEVERITY_CRITICAL)
             self._disarm("geofence failsafe")

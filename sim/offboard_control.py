@@ -6,12 +6,21 @@ the offboard-loss failsafe takes the vehicle back to offboard (measured on SITL)
 from __future__ import annotations
 
 import math
+from enum import Enum
 from dataclasses import dataclass
 
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import FlightMode, TypeMask
 
 SEVERITY_WARNING = M.MAV_SEVERITY_WARNING
+
+
+class FailsafeCause(Enum):
+    """Why a vehicle is in failsafe: setpoints coming back end an offboard-loss failsafe (measured on SITL),
+    never a geofence one."""
+
+    OFFBOARD_LOSS = "offboard loss"
+    GEOFENCE = "geofence"
 
 
 @dataclass
@@ -37,7 +46,8 @@ class OffboardControl:
         y = None if (type_mask & TypeMask.IGNORE_YAW) or not math.isfinite(yaw) else float(yaw)
         self.setpoint = OffboardSetpoint(tuple(map(float, pos)) if use_pos else None,
                                          tuple(map(float, vel)) if use_vel else None, y, now_s)
-        if self.failsafe and self.user_mode is FlightMode.OFFBOARD and self.armed:
+        resumable = self.failsafe and self.failsafe_cause is FailsafeCause.OFFBOARD_LOSS
+        if resumable and self.user_mode is FlightMode.OFFBOARD and self.armed:
             self.failsafe = False
             self._set_mode(FlightMode.OFFBOARD)
         return True

@@ -9,7 +9,7 @@ from gcs.maps.zone_grid import fence_items
 from gcs.maps.zones import zones_from_geojson_text
 from gcs.protocol.geo import NedFrame
 from gcs.protocol.px4 import MAVLINK as M
-from gcs.protocol.px4 import FlightMode
+from gcs.protocol.px4 import FlightMode, TypeMask
 from sim.autopilot import Autopilot
 from sim.geofence import breached, fence_zones
 from tests.sim.test_autopilot import DT, HOME, _airborne
@@ -51,25 +51,31 @@ def test_the_fence_tests_are_pnpoly_and_great_circle_distance():
 
 
 def _fly_north_into_the_fence(action: int, fence_json: str) -> tuple[Autopilot, float]:
+    """Airborne in offboard, setpoints streamed northward all along (as a formation flight's), into the fence."""
     ap, now = _airborne(20.0)
     ap.params["GF_ACTION"] = (action, ap.params["GF_ACTION"][1])
     ap.store_mission(M.MAV_MISSION_TYPE_FENCE, _fence(fence_json))
-    lat, lon = _latlon(150.0, 0.0)
-    ap.command(M.MAV_CMD_DO_REPOSITION, (-1, 1, 0, math.nan, lat, lon, HOME.alt_amsl_m + 20.0), now)
-    while ap.fence_breach is None and ap.kin.n_m < 100.0:
-        now += DT
+    ap.mode = ap.user_mode = FlightMode.OFFBOARD
+
+    def step(now: float) -> None:
+        target = (min(ap.kin.n_m + 5.0, 150.0), 0.0, -20.0)
+        ap.offboard_local(TypeMask.POSITION, target, (0.0, 0.0, 0.0), math.nan, now)
         ap.tick(now, DT)
+
+    while ap.fence_breach is None and ap.kin.n_m < 100.0 and ap.armed:
+        now += DT
+        step(now)
         assert now < 120
     for _ in range(int(5.0 / DT)):
         now += DT
-        ap.tick(now, DT)
+        step(now)
     return ap, now
 
 
 @pytest.mark.parametrize("action, mode", [(2, FlightMode.HOLD), (3, FlightMode.RETURN), (5, FlightMode.LAND)])
 def test_a_breach_takes_the_gf_action(action, mode):
     ap, _ = _fly_north_into_the_fence(action, _circle_ahead())
-    assert ap.mode is mode and ap.failsafe
+    assert ap.mode is mode and ap.failsafe  # and the setpoints streamed on did not take it back to offboard
     assert (M.MAV_SEVERITY_CRITICAL, "Geofence breached: exclusion zone 0") in ap.texts
     if mode is FlightMode.HOLD:
         assert ap.kin.n_m < 60.0  # held before the zone's centre
@@ -77,7 +83,7 @@ def test_a_breach_takes_the_gf_action(action, mode):
 
 def test_warning_and_none_only_say_so_or_nothing_and_terminate_drops_it():
     warn, _ = _fly_north_into_the_fence(1, _circle_ahead())
-    assert not warn.failsafe and warn.kin.n_m > 60.0  # flew on through the zone (a reposition is flown in HOLD)
+    assert not warn.failsafe and warn.mode is FlightMode.OFFBOARD and warn.kin.n_m > 60.0  # flew on through it
     assert sum("Geofence breached" in t for _, t in warn.texts) == 1  # once per breach
     none, _ = _fly_north_into_the_fence(0, _circle_ahead())
     assert not any("Geofence" in t for _, t in none.texts)

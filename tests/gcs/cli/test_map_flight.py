@@ -80,3 +80,42 @@ def test_fly_goes_around_the_zone_holds_the_level_and_leaves_the_fence_on_each_v
     finally:
         sim.terminate()
         sim.wait(timeout=10)
+
+
+def test_a_fence_the_plan_does_not_know_holds_the_vehicle_and_the_flight_ends_with_everyone_down(tmp_path):
+    """PX4's geofence as the last line: an inclusion fence of 500 m about the home uploaded to the vehicles
+    (fm2gcs mission upload) but not given to the plan, whose goal lies 1.4 km east: the first vehicle to
+    leave it holds (GF_ACTION 2, PX4's default), the ground station sees it leave offboard, aborts, and
+    lands everyone."""
+    from gcs.files.qgc_plan import Plan, save_plan
+    from gcs.maps.zone_grid import fence_items
+    from gcs.maps.zones import Zone, ZoneKind
+
+    fence, _ = fence_items([Zone("home circle", ZoneKind.INCLUSION, centre=(47.397742, 8.545594), radius_m=500.0)])
+    save_plan(Plan([], fence, [], None), tmp_path / "fence.plan")
+    gcs_port = free_udp_port()
+    sim = sim_process("--vehicles", "3", "--home", "47.397742,8.545594,0", "--spacing", "30", "--dem", str(ZURICH),
+                      "--speed", str(SPEED), "--preflight-s", "0.5", "--gcs-port-base", str(free_udp_port()),
+                      "--gcs-remote", str(gcs_port), "--api-port-base", str(free_udp_port()),
+                      "--api-remote-base", str(free_udp_port()))
+    try:
+        url = f"udpin://127.0.0.1:{gcs_port}"
+        for sysid in (1, 2, 3):
+            up = _fm2gcs("mission", "upload", str(tmp_path / "fence.plan"), "--to", url, "--sysid", str(sysid),
+                         timeout=60)
+            assert up.returncode == 0, up.stderr
+        blind = [a for a in ROUTE if a not in ("--zones", str(NOFLY))]
+        out = tmp_path / "fly"
+        run = _fm2gcs("fly", "--connect", url, *blind, "--speed", str(SPEED), "--rate", "60", "--out", str(out),
+                      timeout=400)
+        assert run.returncode == 1, run.stdout[-3000:] + run.stderr[-2000:]
+        s = json.loads((out / "summary.json").read_text())
+        assert "left offboard (now HOLD)" in s["aborted"] and s["all_landed_disarmed"], s
+        log = mavutil.mavlink_connection(str(out / "flight.tlog"))
+        texts = []
+        while (m := log.recv_match(type="STATUSTEXT")) is not None:
+            texts.append(m.text)
+        assert any(t.startswith("Geofence breached: inclusion zone 0") for t in texts)
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
