@@ -31,6 +31,15 @@ def _fm2gcs(*args, timeout=300):
     return subprocess.run([sys.executable, "-m", "gcs.cli.main", *args], capture_output=True, text=True, timeout=timeout)
 
 
+def _zurich_sim():
+    """(the GCS port, ``fm2gcs sim``): three vehicles 30 m apart from PX4 SITL's home, on the DEM's ground."""
+    gcs_port = free_udp_port()
+    return gcs_port, sim_process("--vehicles", "3", "--home", "47.397742,8.545594,0", "--spacing", "30", "--dem",
+                                 str(ZURICH), "--speed", str(SPEED), "--preflight-s", "0.5", "--gcs-port-base",
+                                 str(free_udp_port()), "--gcs-remote", str(gcs_port), "--api-port-base",
+                                 str(free_udp_port()), "--api-remote-base", str(free_udp_port()))
+
+
 def test_plan_goes_around_the_zone_over_the_real_ground(tmp_path):
     run = _fm2gcs("plan", *ROUTE, "--out", str(tmp_path / "plan"))
     assert run.returncode == 0, run.stderr
@@ -46,11 +55,7 @@ def test_plan_goes_around_the_zone_over_the_real_ground(tmp_path):
 
 
 def test_fly_goes_around_the_zone_holds_the_level_and_leaves_the_fence_on_each_vehicle(tmp_path):
-    gcs_port = free_udp_port()
-    sim = sim_process("--vehicles", "3", "--home", "47.397742,8.545594,0", "--spacing", "30", "--dem", str(ZURICH),
-                      "--speed", str(SPEED), "--preflight-s", "0.5", "--gcs-port-base", str(free_udp_port()),
-                      "--gcs-remote", str(gcs_port), "--api-port-base", str(free_udp_port()),
-                      "--api-remote-base", str(free_udp_port()))
+    gcs_port, sim = _zurich_sim()
     try:
         out = tmp_path / "fly"
         run = _fm2gcs("fly", "--connect", f"udpin://127.0.0.1:{gcs_port}", *ROUTE, "--speed", str(SPEED), "--rate", "60",
@@ -93,11 +98,7 @@ def test_a_fence_the_plan_does_not_know_holds_the_vehicle_and_the_flight_ends_wi
 
     fence, _ = fence_items([Zone("home circle", ZoneKind.INCLUSION, centre=(47.397742, 8.545594), radius_m=500.0)])
     save_plan(Plan([], fence, [], None), tmp_path / "fence.plan")
-    gcs_port = free_udp_port()
-    sim = sim_process("--vehicles", "3", "--home", "47.397742,8.545594,0", "--spacing", "30", "--dem", str(ZURICH),
-                      "--speed", str(SPEED), "--preflight-s", "0.5", "--gcs-port-base", str(free_udp_port()),
-                      "--gcs-remote", str(gcs_port), "--api-port-base", str(free_udp_port()),
-                      "--api-remote-base", str(free_udp_port()))
+    gcs_port, sim = _zurich_sim()
     try:
         url = f"udpin://127.0.0.1:{gcs_port}"
         for sysid in (1, 2, 3):
