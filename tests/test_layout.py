@@ -67,10 +67,12 @@ def test_maps_stay_below_flights_reports_jobs_and_the_cli():
 
 
 def test_the_service_stands_on_vehicles_and_protocol_not_on_the_cli():
+    """The service runs flights as ``fly`` does, so it stands on the run-folder layer (jobs, report), which
+    knows nothing of it; the CLI stands on the service, never the other way."""
     def allowed(mod, name):
         if mod.startswith("gcs/service"):
-            return not name.startswith(("gcs.cli", "gcs.jobs", "gcs.report"))
-        return not (mod.startswith(("gcs/flight", "gcs/vehicles", "gcs/protocol", "gcs/maps", "gcs/files"))
-                    and name.startswith("gcs.service"))
+            return not name.startswith("gcs.cli")
+        return not (mod.startswith(("gcs/flight", "gcs/vehicles", "gcs/protocol", "gcs/maps", "gcs/files", "gcs/jobs",
+                                    "gcs/report")) and name.startswith("gcs.service"))
 
     assert _offenders("gcs", allowed) == []

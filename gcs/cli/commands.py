@@ -349,7 +349,9 @@ def cmd_serve(a: argparse.Namespace) -> int:
     cfg = load_config(a.config, {"fleet": a.fleet, "connections": a.connect, **_broker_overrides(a),
                                  "state_rate_hz": a.state_rate_hz,
                                  "obey_commands": False if a.telemetry_only else None,
-                                 "plan_processes": a.plan_processes, "plan_retry_s": a.plan_retry_s})
+                                 "plan_processes": a.plan_processes, "plan_retry_s": a.plan_retry_s,
+                                 "runs_dir": a.runs_dir, "time_scale": a.speed, "setpoint_rate_hz": a.rate,
+                                 "endurance_s": a.endurance_s})
 
     _until_signal(serve(cfg), "service")
     return 0

@@ -321,6 +321,12 @@ def _add_serve(sub) -> None:
                     help="planning processes of its own (default 1); 0: plans go to fm2gcs worker processes")
     sv.add_argument("--plan-retry-s", type=at.positive, default=None, metavar="S",
                     help="a plan job with no worker's result by then is sent again (default 30)")
+    sv.add_argument("--runs-dir", default=None, metavar="DIR", help="where flights' run folders go (default runs)")
+    sv.add_argument("--speed", type=at.positive, default=None, metavar="X",
+                    help="the vehicles' time scale: 1 for real ones (default), the simulator's --speed")
+    sv.add_argument("--endurance-s", type=at.positive, default=None, metavar="S",
+                    help="the vehicles' flight time on a full battery (default 1200)")
+    sv.add_argument("--rate", type=at.positive, default=None, metavar="HZ", help="a flight's setpoints per second (default 20)")
     wk = _sub(sub, "worker", "a planning worker: takes plan jobs from a shared MQTT subscription",
               commands.cmd_worker, "fm2gcs worker --fleet alpha --broker-host 10.0.0.5   # on any machine",
               "fm2gcs worker --fleet alpha --group planners --processes 2")

@@ -51,13 +51,7 @@ def upload_plan(path: Path, url: str, sysid: int | None = None,
     plan = load_plan(path)
 
     async def job(sock, link) -> list[str]:
-        lines = []
-        await mission.check_first_waypoint(link, plan.mission)  # before anything is sent
-        for kind, items in ((MissionType.MISSION, plan.mission), (MissionType.FENCE, plan.fence),
-                            (MissionType.RALLY, plan.rally)):
-            await mission.upload_verified(link, items, kind)
-            lines.append(f"vehicle {link.system_id}: {kind.name.lower()}: {len(items)} items uploaded and verified")
-        return lines
+        return await mission.upload_lists(link, plan.mission, plan.fence, plan.rally)
 
     return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s, signing))
 

@@ -69,6 +69,13 @@ class ServiceConfig(BaseModel):
             plans are trajectories on the Earth that other fleets can keep clear of.
         cruise_mps: the speed a plan is timed at; safe_distance_m: how close another fleet's trajectory
             may come at the same time; max_delay_s: how long a plan may be delayed to keep clear.
+        runs_dir: where each flight's run folder is made (``<runs_dir>/<UTC time>-<request id>``).
+        time_scale: the vehicles' clock against the wall's (1 for real vehicles; a simulator's speed).
+        setpoint_rate_hz: the offboard setpoint stream of a flight (wall time).
+        endurance_s: the vehicles' flight time on a full battery (the preflight wants a flight's time and a
+            quarter in reserve).
+        end_flights_s: on SIGTERM or Ctrl-C, how long the service waits for its flights' safe end (hold,
+            then land or return) before it closes the links and leaves the vehicles to their failsafes.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -86,6 +93,11 @@ class ServiceConfig(BaseModel):
     cruise_mps: float = Field(5.0, gt=0, le=50)
     safe_distance_m: float = Field(30.0, ge=0, le=10_000)
     max_delay_s: float = Field(120.0, ge=0, le=86400)
+    runs_dir: str = Field("runs", min_length=1, max_length=4096)
+    time_scale: float = Field(1.0, ge=0.1, le=50)
+    setpoint_rate_hz: float = Field(20.0, ge=2, le=200)
+    end_flights_s: float = Field(300.0, gt=0, le=3600)
+    endurance_s: float = Field(1200.0, gt=0, le=86400)
 
     @field_validator("grid_origin")
     @classmethod

@@ -26,3 +26,17 @@ def plan_job(request: dict) -> dict:
             "length_m": round(path.length_m, 2), "points": len(path.points_ijk),
             "points_enu_m": [[round(float(v), 2) for v in p] for p in path.points_enu_m],
             "plan_s": round(time.perf_counter() - t0, 3)}
+
+
+def formation_job(request: dict):
+    """The formation of a :class:`gcs.service.schema.FlyRequest` (as a dict) over the paper's terrain: a
+    :class:`planner.formation.FormationPlan`, or ``{"error": ...}`` when it cannot be made."""
+    from planner.formation import plan_formation
+    from planner.scenarios import case_params, paper_scenario
+
+    try:
+        sc = paper_scenario()
+        params = case_params(request["case"], followers=request["followers"])
+        return plan_formation(sc.grid, tuple(request["start"]), tuple(request["goal"]), params)
+    except (PlanningError, ValueError) as e:
+        return {"error": str(e)}

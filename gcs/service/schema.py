@@ -2,8 +2,9 @@
 
 A request is a JSON object: ``{"id": "r1", "action": "land", "vehicle": 2, "reply_to": "me/answers"}``.
 ``id`` (1-64 characters) comes back in every answer; ``reply_to`` (optional, for MQTT 3.1.1 clients that
-have no response-topic property) is where the answers go. Actions so far: ``status`` (the fleet),
-``hold``, ``land`` and ``return`` (one vehicle by system id), ``plan`` (:class:`PlanRequest`).
+have no response-topic property) is where the answers go. Actions: ``status`` (the fleet), ``hold``,
+``land`` and ``return`` (one vehicle by system id), ``plan`` (:class:`PlanRequest`), ``fly``
+(:class:`FlyRequest`), ``abort`` (the flight in progress) and ``upload`` (:class:`UploadRequest`).
 """
 
 from __future__ import annotations
@@ -14,9 +15,13 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
+from planner.scenarios import PAPER_START_IJK
+
 #: A reply topic: printable, no wildcards, not a system topic.
 REPLY_TOPIC = r"^[^#+$\x00-\x1f][^#+\x00-\x1f]{0,254}$"
 REQUEST_ID = r"^[\x21-\x7e]{1,64}$"
+#: A flight's id: one topic level and a file name.
+FLIGHT_ID = r"^[A-Za-z0-9_.-]{1,64}$"
 
 
 class _Request(BaseModel):
@@ -57,7 +62,41 @@ class PlanRequest(_Request):
     start_at_unix_s: float | None = Field(None, gt=1.6e9, lt=4.1e9, allow_inf_nan=False)
 
 
-Request = Annotated[Union[StatusRequest, VehicleCommandRequest, PlanRequest], Field(discriminator="action")]
+class FlyRequest(_Request):
+    """Fly a formation over the paper's terrain, placed where the vehicles stand: Case 1 or 2 (flight level
+    7), ``followers`` behind the leader, from ``start`` to ``goal`` (cells), on the vehicles ``vehicles``
+    (system ids; default the lowest ones heard). The answers: accepted, progress lines, then the result
+    (the flight's summary) or an error; one flight at a time."""
+
+    action: Literal["fly"]
+    id: str = Field(pattern=FLIGHT_ID)  # it names the flight's topics and run folder
+    case: Literal["case1", "case2"] = "case2"
+    followers: int = Field(2, ge=1, le=8)
+    start: Cell = PAPER_START_IJK
+    goal: Cell
+    vehicles: tuple[Annotated[int, Field(ge=1, le=255)], ...] | None = Field(None, min_length=2, max_length=9)
+    abort_action: Literal["land", "return"] = "land"
+
+
+class AbortRequest(_Request):
+    """Abort the flight in progress (``flight``: its request id, to be sure it is that one): every vehicle
+    holds, then lands or returns as the flight was asked to."""
+
+    action: Literal["abort"]
+    flight: str | None = Field(None, pattern=FLIGHT_ID)
+
+
+class UploadRequest(_Request):
+    """Upload a QGroundControl plan (the ``.plan`` file's JSON: mission, geofence, rally points) to one
+    vehicle, each list verified by a download."""
+
+    action: Literal["upload"]
+    vehicle: int = Field(ge=1, le=255)
+    plan: dict
+
+
+Request = Annotated[Union[StatusRequest, VehicleCommandRequest, PlanRequest, FlyRequest, AbortRequest, UploadRequest],
+                    Field(discriminator="action")]
 _REQUEST = TypeAdapter(Request)
 
 
@@ -65,6 +104,7 @@ class AnswerStatus(Enum):
     """How far a request got."""
 
     ACCEPTED = "accepted"
+    PROGRESS = "progress"
     RESULT = "result"
     ERROR = "error"
 

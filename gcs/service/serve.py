@@ -5,8 +5,8 @@ runs), publishes each vehicle's state, status and events, and answers requests (
 :mod:`gcs.service.schema`) on the request's MQTT 5 response topic with its correlation data, or its
 ``reply_to``, or the fleet's responses topic. A request that is malformed, too large, for an unknown
 vehicle or not allowed gets an error answer, is counted, and is never acted on. It keeps running
-through vehicle loss, bad messages and broker outages; cancelled (SIGTERM, Ctrl-C), it says
-``offline`` and ends.
+through vehicle loss, bad messages and broker outages; cancelled (SIGTERM, Ctrl-C), it ends the flight
+in progress safely (:mod:`gcs.service.flying`: hold, then land or return), says ``offline`` and ends.
 """
 
 from __future__ import annotations
@@ -26,14 +26,17 @@ from gcs.service.deconflict import MAX_TRACKS, TrajectoryMessage, least_delay, t
 from gcs.service.fleet_state import EventWatch, vehicle_state
 from gcs.service.planning import plan_job
 from gcs.service.workers import jobs_topic, results_topic
-from gcs.service.schema import (REPLY_TOPIC, AnswerStatus, PlanRequest, RequestRefused, StatusRequest, answer,
-                                parse_request)
-from gcs.vehicles import commands
+from gcs.files.qgc_plan import parse_plan
+from gcs.service.flying import FlightDesk, pick_vehicles
+from gcs.service.schema import (REPLY_TOPIC, AbortRequest, AnswerStatus, FlyRequest, PlanRequest, RequestRefused,
+                                StatusRequest, UploadRequest, answer, parse_request)
+from gcs.vehicles import commands, mission
 from gcs.vehicles.link import MavlinkSocket, VehicleLink
 
 logger = logging.getLogger(__name__)
 
 COMMAND_TIMEOUT_S = 15.0
+UPLOAD_TIMEOUT_S = 120.0
 EVENT_PERIOD_S = 0.1
 _COMMANDS = {"hold": commands.hold, "land": commands.land, "return": commands.return_to_launch}
 
@@ -52,6 +55,8 @@ class FleetService:
         self._last_state: dict[int, float] = {}  # when each vehicle's state was last published (link clock)
         self._tasks: set[asyncio.Task] = set()
         self.pool = None  # the planning processes, while running
+        self._flight_pool = None  # a process for flights' formations when plans go to the workers
+        self.flights = FlightDesk(cfg, self.bus, self.sockets, self._answer, self.counters, self._formation_pool)
         self._jobs: dict[str, asyncio.Future] = {}  # plan jobs sent to the workers, by job id
         if not cfg.plan_processes:
             self.bus.subscriptions.append(results_topic(self.topics, "+"))
@@ -74,19 +79,29 @@ class FleetService:
             logger.info("serving fleet %r on %s; broker %s:%d", self.cfg.fleet, ", ".join(self.cfg.connections),
                         self.cfg.broker.host, self.cfg.broker.port)
             if self.cfg.plan_processes:
-                import multiprocessing as mp
-                from concurrent.futures import ProcessPoolExecutor
-
-                self.pool = ProcessPoolExecutor(self.cfg.plan_processes, mp_context=mp.get_context("spawn"))
+                self.pool = _process_pool(self.cfg.plan_processes)
             try:
                 async with asyncio.TaskGroup() as tg:
                     tg.create_task(self.bus.run())
                     tg.create_task(self._publish_loop())
+                    try:
+                        await asyncio.Event().wait()  # until cancelled (SIGTERM, Ctrl-C)
+                    finally:
+                        await self.flights.end_all()  # with the bus still up: the flight's end is told
             finally:
                 for t in self._tasks:
                     t.cancel()
-                if self.pool is not None:
-                    self.pool.shutdown(wait=False, cancel_futures=True)
+                for pool in (self.pool, self._flight_pool):
+                    if pool is not None:
+                        pool.shutdown(wait=False, cancel_futures=True)
+
+    def _formation_pool(self):
+        """The pool a flight's formation is planned in: the service's own, or one process made for flights."""
+        if self.pool is not None:
+            return self.pool
+        if self._flight_pool is None:
+            self._flight_pool = _process_pool(1)
+        return self._flight_pool
 
     async def _publish_loop(self) -> None:
         """Events and statuses every tenth of a second; states as positions arrive (:meth:`_on_vehicle_message`)."""
@@ -192,7 +207,8 @@ class FleetService:
             vehicles = [vehicle_state(link) for link in self.links().values()]
             self._answer(target, req.id, AnswerStatus.RESULT, f"{len(vehicles)} vehicles", vehicles=vehicles,
                          other_fleets={f: sorted(v) for f, v in self.other_vehicles.items()},
-                         other_trajectories=sorted(f"{f}/{i}" for f, i in self.others))
+                         other_trajectories=sorted(f"{f}/{i}" for f, i in self.others),
+                         flight=self.flights.active.request_id if self.flights.active else None)
             return
         if isinstance(req, PlanRequest):
             self._start(self._plan(target, req))
@@ -201,10 +217,28 @@ class FleetService:
             self._refuse(target, req.id, f"{req.action}: this service does not take commands (obey_commands = false)",
                          "not_allowed")
             return
+        if isinstance(req, FlyRequest):
+            links = pick_vehicles(req, self.links())
+            why = links if isinstance(links, str) else self.flights.start(target, req, links)
+            if why is not None:
+                self._refuse(target, req.id, why, "unknown_vehicle" if isinstance(links, str) else "not_allowed")
+            return
+        if isinstance(req, AbortRequest):
+            got = self.flights.abort(req.flight, f"abort request {req.id}")
+            if isinstance(got, str):
+                self._refuse(target, req.id, got, "not_allowed")
+                return
+            self._answer(target, req.id, AnswerStatus.ACCEPTED, f"abort flight {got.request_id}: holding, then down")
+            self._start(self._aborted(target, req, got))
+            return
         link = self.links().get(req.vehicle)
         if link is None:
             self._refuse(target, req.id, f"{req.action}: no vehicle {req.vehicle} (heard {sorted(self.links())})",
                          "unknown_vehicle")
+            return
+        busy = self.flights.busy_with(req.vehicle)
+        if isinstance(req, UploadRequest) and busy is not None:
+            self._refuse(target, req.id, f"upload: vehicle {req.vehicle} is flying flight {busy}", "not_allowed")
             return
         self._answer(target, req.id, AnswerStatus.ACCEPTED, f"{req.action} vehicle {req.vehicle}")
         self._start(self._command(target, req, link))
@@ -278,16 +312,41 @@ class FleetService:
         finally:
             self._jobs.pop(job_id, None)
 
-    async def _command(self, target, req, link: VehicleLink) -> None:
+    async def _aborted(self, target, req: AbortRequest, flight) -> None:
+        """The abort's result once the flight's safe end is done (its own answers say how each vehicle ended)."""
         try:
-            await asyncio.wait_for(_COMMANDS[req.action](link), COMMAND_TIMEOUT_S)
+            await asyncio.wait_for(asyncio.shield(flight.task), self.cfg.end_flights_s)
+        except TimeoutError:
+            self._answer(target, req.id, AnswerStatus.ERROR, f"abort: flight {flight.request_id} not ended within "
+                         f"{self.cfg.end_flights_s:g} s")
+            return
+        self.counters["requests_done"] += 1
+        self._answer(target, req.id, AnswerStatus.RESULT, f"abort: flight {flight.request_id} ended")
+
+    async def _command(self, target, req, link: VehicleLink) -> None:
+        """A vehicle command or a plan upload; its result or the vehicle's refusal answered."""
+        lines: list[str] = []
+        try:
+            if isinstance(req, UploadRequest):
+                plan = parse_plan(json.dumps(req.plan), "upload: plan")
+                lines = await asyncio.wait_for(mission.upload_lists(link, plan.mission, plan.fence, plan.rally),
+                                               UPLOAD_TIMEOUT_S)
+            else:
+                await asyncio.wait_for(_COMMANDS[req.action](link), COMMAND_TIMEOUT_S)
         except (GcsError, TimeoutError) as e:
             self.counters["requests_failed"] += 1
             self._answer(target, req.id, AnswerStatus.ERROR, f"{req.action} vehicle {req.vehicle}: {e or 'timed out'}")
             return
         self.counters["requests_done"] += 1
         logger.info("request %s: %s vehicle %d done", req.id, req.action, req.vehicle)
-        self._answer(target, req.id, AnswerStatus.RESULT, f"{req.action} vehicle {req.vehicle}: done")
+        self._answer(target, req.id, AnswerStatus.RESULT, "; ".join(lines) or f"{req.action} vehicle {req.vehicle}: done")
+
+
+def _process_pool(n: int):
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"))
 
 
 async def serve(cfg: ServiceConfig) -> None:

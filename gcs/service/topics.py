@@ -53,6 +53,14 @@ class Topics:
         """What a service subscribes to, to see the other fleets' vehicles."""
         return f"{self.root}/+/vehicles/+/status"
 
+    def flight_progress(self, flight_id: str) -> str:
+        """A flight's progress lines and alerts (QoS 1, not retained)."""
+        return f"{self.base}/flights/{flight_id}/progress"
+
+    def flight_result(self, flight_id: str) -> str:
+        """How a flight ended: its summary (QoS 1, retained)."""
+        return f"{self.base}/flights/{flight_id}/result"
+
     @property
     def responses(self) -> str:
         """Where answers go unless a request names its own reply topic (QoS 1)."""
@@ -67,6 +75,8 @@ TABLE = (
     ("fm2gcs/<fleet>/vehicles/<sysid>/events", 1, False, "mode changes, texts, link lost and back"),
     ("fm2gcs/<fleet>/trajectories/<plan id>", 1, True, "a planned trajectory in space and time (WGS84, unix "
                                                          "seconds), which other fleets' services keep clear of"),
+    ("fm2gcs/<fleet>/flights/<request id>/progress", 1, False, "a flight's progress lines and alerts (ABORT: why)"),
+    ("fm2gcs/<fleet>/flights/<request id>/result", 1, True, "how a flight ended: its summary, each vehicle's end state"),
     ("fm2gcs/<fleet>/requests", 1, False, "requests in (JSON, the schema in gcs/service/schema.py)"),
     ("fm2gcs/<fleet>/responses", 1, False, "answers: accepted, result or error, with the request's id and MQTT 5 "
                                            "correlation data; or the request's own reply_to topic"),

@@ -232,3 +232,15 @@ async def upload_verified(link: VehicleLink, items: Sequence[MissionItem],
     for i, (a, b) in enumerate(zip(items, back)):
         if not a.kept_as(b):
             raise MissionError(f"vehicle {link.system_id}: {kind} verify: item {i} differs: sent {a}, vehicle holds {b}")
+
+
+async def upload_lists(link: VehicleLink, mission_items: Sequence[MissionItem], fence: Sequence[MissionItem] = (),
+                       rally: Sequence[MissionItem] = ()) -> list[str]:
+    """Upload a vehicle's three lists (as a ``.plan`` holds them), each verified by a download, after checking
+    the first waypoint against MIS_DIST_1WP before anything is sent; a line per list."""
+    await check_first_waypoint(link, mission_items)
+    lines = []
+    for kind, items in ((MissionType.MISSION, mission_items), (MissionType.FENCE, fence), (MissionType.RALLY, rally)):
+        await upload_verified(link, items, kind)
+        lines.append(f"vehicle {link.system_id}: {kind.name.lower()}: {len(items)} items uploaded and verified")
+    return lines

@@ -1,0 +1,187 @@
+"""Flights as tasks of the service: ``fly`` plans a formation in a worker process, then runs the same
+preflight and flight as ``fm2gcs fly`` on the vehicles it names, with a run folder of its own; ``abort``
+ends it safely (hold, then land or return); so does the service's own end (SIGTERM, Ctrl-C), before it
+says offline. One flight at a time: the vehicles of a flight are not free for another.
+
+A flight does not need the broker: an outage leaves it flying; its progress and its result wait in the
+bus's queue and go out when the broker is back.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from gcs.errors import GcsError
+from gcs.flight.errors import PreflightRefused
+from gcs.flight.fly import fly_formation
+from gcs.flight.log import FlightLog
+from gcs.flight.options import AbortAction, FlightOptions
+from gcs.flight.preflight import PreflightOptions
+from gcs.flight.run import prepare_flight
+from gcs.jobs.flights import start_run_folder
+from gcs.jobs.run_log import run_log
+from gcs.report.flight_report import report_flight
+from gcs.service.bus import Bus, Outgoing
+from gcs.service.planning import formation_job
+from gcs.service.schema import AnswerStatus, FlyRequest
+from gcs.vehicles.link import MavlinkSocket, VehicleLink
+from gcs.vehicles.tlog import TlogWriter
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class ActiveFlight:
+    """The flight in progress: its request, its vehicles, its task and what it has flown so far."""
+
+    request_id: str
+    sysids: tuple[int, ...]
+    task: asyncio.Task | None = None
+    log: FlightLog | None = None
+    out: Path | None = None
+
+
+def pick_vehicles(req: FlyRequest, links: dict[int, VehicleLink]) -> list[VehicleLink] | str:
+    """The links a flight asks for (or the lowest connected system ids), or why it cannot have them."""
+    n = req.followers + 1
+    connected = sorted(sid for sid, link in links.items() if link.connected)
+    if req.vehicles is None:
+        if len(connected) < n:
+            return f"fly: {n} vehicles needed, {len(connected)} connected ({connected})"
+        return [links[sid] for sid in connected[:n]]
+    if len(req.vehicles) != n:
+        return f"fly: vehicles: {len(req.vehicles)} given for a formation of {n}"
+    if len(set(req.vehicles)) != n:
+        return f"fly: vehicles: {list(req.vehicles)} names one twice"
+    missing = [sid for sid in req.vehicles if sid not in connected]
+    if missing:
+        return f"fly: no connected vehicle {missing} (connected {connected})"
+    return [links[sid] for sid in req.vehicles]
+
+
+class FlightDesk:
+    """The service's flights: started by a request, aborted by one, all ended when the service ends."""
+
+    def __init__(self, cfg, bus: Bus, sockets: list[MavlinkSocket], answer, counters, pool) -> None:
+        self.cfg = cfg
+        self.bus = bus
+        self.sockets = sockets
+        self.answer = answer          # answer(target, request_id, AnswerStatus, detail, **extra)
+        self.counters = counters
+        self.pool = pool              # () -> the process pool the formation is planned in
+        self.active: ActiveFlight | None = None
+
+    def busy_with(self, sysid: int) -> str | None:
+        """The id of the flight that holds vehicle ``sysid``, if one does."""
+        a = self.active
+        return a.request_id if a is not None and sysid in a.sysids else None
+
+    def start(self, target, req: FlyRequest, links: list[VehicleLink]) -> str | None:
+        """Start the flight (its answers go to ``target``); or why not (None: started)."""
+        if self.active is not None:
+            return f"fly: flight {self.active.request_id} is in progress (one at a time)"
+        self.active = ActiveFlight(req.id, tuple(l.system_id for l in links))
+        self.active.task = asyncio.get_running_loop().create_task(self._fly(target, req, links, self.active))
+        return None
+
+    def abort(self, flight_id: str | None, why: str) -> ActiveFlight | str:
+        """Cancel the flight in progress (its safe end runs in its task); or why there is none to abort."""
+        a = self.active
+        if a is None or a.task is None or a.task.done():
+            return "abort: no flight in progress"
+        if flight_id is not None and flight_id != a.request_id:
+            return f"abort: the flight in progress is {a.request_id}, not {flight_id}"
+        if a.log is not None:
+            a.log.cancelled_by = why
+        a.task.cancel()
+        return a
+
+    async def end_all(self) -> None:
+        """Abort the flight in progress and wait (``end_flights_s`` at most) for its safe end; a second signal
+        meanwhile does not cut it short."""
+        a = self.active
+        if a is None or a.task is None:
+            return
+        if not a.task.done():
+            logger.info("the service is ending: flight %s holds, then comes down", a.request_id)
+            self.abort(None, "service stopped")
+        end = time.monotonic() + self.cfg.end_flights_s
+        while not a.task.done() and time.monotonic() < end:
+            try:
+                await asyncio.wait([a.task], timeout=end - time.monotonic())
+            except asyncio.CancelledError:
+                logger.warning("still ending flight %s safely: the signal waits", a.request_id)
+        if not a.task.done():
+            logger.error("flight %s did not end within %.0f s: its vehicles are left to their failsafes",
+                         a.request_id, self.cfg.end_flights_s)
+
+    def _publish(self, target, req: FlyRequest, status: AnswerStatus, detail: str, **extra) -> None:
+        body = json.dumps({"id": req.id, "status": status.value, "detail": detail, **extra}, default=str).encode()
+        if status is AnswerStatus.PROGRESS:
+            self.bus.send(Outgoing(self.bus.topics.flight_progress(req.id), body, 1))
+        elif status is not AnswerStatus.ACCEPTED:
+            self.bus.send(Outgoing(self.bus.topics.flight_result(req.id), body, 1, True))
+        self.answer(target, req.id, status, detail, **extra)
+
+    async def _fly(self, target, req: FlyRequest, links: list[VehicleLink], flight: ActiveFlight) -> None:
+        sysids = [l.system_id for l in links]
+        tlog = TlogWriter(None)
+        try:
+            self._publish(target, req, AnswerStatus.ACCEPTED, f"fly {req.case} from {req.start} to {req.goal} on "
+                          f"vehicles {sysids}: planning")
+            plan = await asyncio.get_running_loop().run_in_executor(self.pool(), formation_job, req.model_dump())
+            if isinstance(plan, dict):
+                raise GcsError(f"plan: {plan['error']}")
+            for s in self.sockets:
+                s.tlog = tlog
+            opts = FlightOptions(rate_hz=self.cfg.setpoint_rate_hz, time_scale=self.cfg.time_scale,
+                                 abort_action=AbortAction(req.abort_action),
+                                 safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
+            plan, place = await prepare_flight(links, plan, None, None, opts, PreflightOptions(endurance_s=self.cfg.endurance_s))
+            out = start_run_folder(self._run_folder(req.id), plan, place)
+            tlog.attach(out / "flight.tlog")
+            flight.log, flight.out = FlightLog(plan.vehicle_names), out
+            with run_log(out, mode="w"):
+                logger.info("flight %s: preflight passed on vehicles %s, plan placed with %s", req.id, sysids, place.how)
+                await self._fly_formation(target, req, links, plan, place, opts, flight.log)
+                summary, lines = await asyncio.to_thread(report_flight, out, flight.log, plan, opts)
+            self.counters["flights_done" if summary.ok else "flights_aborted"] += 1
+            status = AnswerStatus.RESULT if summary.ok else AnswerStatus.ERROR
+            detail = "flown" if summary.ok else f"aborted: {summary.aborted}"
+            self._publish(target, req, status, f"fly: {detail}; " + "; ".join(summary.end_states), run_folder=str(out),
+                          summary={k: v for k, v in summary.__dict__.items()}, lines=lines)
+        except asyncio.CancelledError:  # before take-off: nothing was armed
+            self.counters["flights_cancelled"] += 1
+            self._publish(target, req, AnswerStatus.ERROR, "fly: cancelled before take-off; nothing was armed")
+        except (GcsError, PreflightRefused, OSError) as e:
+            self.counters["flights_refused"] += 1
+            logger.info("flight %s refused: %s", req.id, e)
+            self._publish(target, req, AnswerStatus.ERROR, f"fly: {e}; nothing was armed")
+        except Exception as e:  # a bug of ours: its traceback, an answer, and the service goes on
+            logger.exception("flight %s failed in our own code", req.id)
+            self._publish(target, req, AnswerStatus.ERROR, f"fly: internal error: {type(e).__name__}: {e}")
+        finally:
+            for s in self.sockets:
+                s.tlog = None
+            tlog.close()
+            self.active = None
+
+    async def _fly_formation(self, target, req, links, plan, place, opts, log: FlightLog) -> None:
+        """fly_formation, its progress lines published; a cancel (abort, the service's end) has already held and
+        brought every vehicle down when it returns here."""
+        def say(text: str) -> None:
+            logger.info("flight %s: %s", req.id, text)
+            self._publish(target, req, AnswerStatus.PROGRESS, text)
+
+        try:
+            await fly_formation(links, plan, place.frame, opts, say, log)
+        except asyncio.CancelledError:
+            asyncio.current_task().uncancel()  # the safe end is done: report it
+
+    def _run_folder(self, flight_id: str) -> Path:
+        return Path(self.cfg.runs_dir) / f"{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}-{flight_id}"

@@ -1,0 +1,139 @@
+"""Flights asked of ``fm2gcs serve`` over the bus: a real mosquitto, the simulator and the service in their
+own processes, an independent aiomqtt client asking; each ending checked from what the service published
+and, at the end, from the vehicles themselves (``fm2gcs status``, a second ground station)."""
+
+import asyncio
+import json
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
+from gcs.jobs.flights import plan_case
+from tests.gcs.conftest import sim_process
+from tests.gcs.service.conftest import free_udp_port, serve_process
+from tests.gcs.service.test_serve import _ask, _client, _json, _until
+
+FLEET = "air"
+SHORT_GOAL = [48, 40, 26]
+SPEED = 10.0
+
+
+@pytest.fixture
+def flying_fleet(broker, tmp_path):
+    """(broker, serve process, MAVLink port, runs dir) with three simulated vehicles at 10x under the start;
+    the flights are Case 1 (72 s of flight, 7 s of wall time)."""
+    home = homes_under_start(plan_case("case1", tuple(SHORT_GOAL)), DEFAULT_ORIGIN)[0]
+    port = free_udp_port()
+    sim = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5",
+                      "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
+                      "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(port),
+                      "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()))
+    runs = tmp_path / "runs"
+    svc = serve_process(broker.port, port, FLEET, "--speed", str(SPEED), "--rate", "60", "--runs-dir", str(runs),
+                        "--endurance-s", "1500")  # the simulator's battery
+    yield broker, svc, port, runs
+    for p in (svc, sim):
+        if p.poll() is None:
+            p.terminate()
+            p.wait(timeout=60)
+    out, err = svc.communicate(timeout=10)
+    print("service stdout:", out[-3000:], "service stderr:", err[-3000:], sep="\n")  # shown when a test fails
+
+
+def _answers(corr: bytes):
+    return lambda m: m.topic.matches("client/answers") and m.properties.CorrelationData == corr
+
+
+async def _all_heard(c) -> None:
+    """Subscribe to the answers and the flights; return once the service has heard the three vehicles."""
+    await c.subscribe("client/answers", qos=1)
+    await c.subscribe(f"fm2gcs/{FLEET}/flights/#", qos=1)
+    await c.subscribe(f"fm2gcs/{FLEET}/vehicles/+/status", qos=1)
+    heard = set()
+    while len(heard) < 3:
+        m = await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/vehicles/+/status") and m.payload == b"online", 30)
+        heard.add(str(m.topic))
+
+
+async def _fly_until(c, flight_id: str, corr: bytes, text: str) -> None:
+    """Ask for a short flight, return once a progress line of it holds ``text``."""
+    await _ask(c, {"id": flight_id, "action": "fly", "case": "case1", "goal": SHORT_GOAL}, corr, FLEET)
+    await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/flights/{flight_id}/progress") and text in _json(m)["detail"],
+                 120)
+
+
+async def _result(port: int, flight_id: str, timeout_s: float = 180) -> dict:
+    """The flight's retained result, read by a new client (as a dashboard started late would)."""
+    async with _client(port, f"result-{flight_id}") as c:
+        await c.subscribe(f"fm2gcs/{FLEET}/flights/{flight_id}/result", qos=1)
+        return _json(await _until(c, lambda m: True, timeout_s))
+
+
+def _assert_all_down(mavlink_port: int) -> None:
+    for sysid in (1, 2, 3):  # the vehicles themselves say so, to another ground station on the port
+        st = subprocess.run([sys.executable, "-m", "gcs.cli", "status", f"udpin://127.0.0.1:{mavlink_port}", "--sysid",
+                             str(sysid), "--duration", "1.0"], capture_output=True, text=True, timeout=60)
+        assert st.returncode == 0 and "disarmed" in st.stdout and "landed ON_GROUND" in st.stdout, st.stdout + st.stderr
+
+
+async def test_a_flight_flies_through_a_broker_outage_and_its_result_waits_for_the_broker(flying_fleet):
+    broker, svc, _, runs = flying_fleet
+    async with _client(broker.port, "pilot") as c:
+        await _all_heard(c)
+        await _fly_until(c, "f1", b"f1", "10 % of the flight")
+    broker.stop()  # mid-flight (the vehicles spread out to their starts)
+    await asyncio.sleep(4.0)
+    assert svc.poll() is None
+    broker.start()  # a new broker, nothing retained: the result comes from the service's queue
+    res = await _result(broker.port, "f1")
+    assert res["status"] == "result" and res["summary"]["aborted"] is None, res["detail"]
+    assert res["summary"]["end_states"] == ["landed and disarmed"] * 3
+    folder = runs / res["run_folder"].rsplit("/", 1)[1]
+    assert (folder / "flight.tlog").stat().st_size > 100_000 and (folder / "summary.json").exists()
+    log = (folder / "run.log").read_text()  # the outage, in the flight's log, while it flew
+    assert log.index("10 % of the flight") < log.index("again in") < log.index("(connection 2)") < log.index("landing at")
+
+
+async def test_abort_and_sigterm_end_flights_with_every_vehicle_down(flying_fleet):
+    broker, svc, port, _ = flying_fleet
+    async with _client(broker.port, "pilot") as c:
+        await _all_heard(c)
+        # a mission upload to a vehicle on the ground: verified by the service's download
+        await c.subscribe(f"fm2gcs/{FLEET}/vehicles/1/state", qos=0)
+        state = _json(await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/vehicles/1/state") and
+                                   _json(m)["lat_deg"], 10))
+        wp = {"type": "SimpleItem", "command": 16, "frame": 3, "autoContinue": True, "doJumpId": 1,
+              "params": [0, 0, 0, None, state["lat_deg"] + 1e-4, state["lon_deg"], 20]}
+        plan = {"fileType": "Plan", "version": 1, "groundStation": "test",
+                "mission": {"version": 2, "items": [wp], "plannedHomePosition": [state["lat_deg"], state["lon_deg"], 0]},
+                "geoFence": {"version": 2, "polygons": [], "circles": []}, "rallyPoints": {"version": 2, "points": []}}
+        await _ask(c, {"id": "u1", "action": "upload", "vehicle": 1, "plan": plan}, b"u1", FLEET)
+        a = [_json(await _until(c, _answers(b"u1"), 30)) for _ in range(2)]
+        assert a[1]["status"] == "result" and "mission: 1 items uploaded and verified" in a[1]["detail"], a
+        # an abort request: every vehicle holds, then lands; the flight's answer says so
+        await _fly_until(c, "f2", b"f2", "% of the flight")
+        for req, why in (({"id": "f9", "action": "fly", "goal": SHORT_GOAL}, "flight f2 is in progress"),
+                         ({"id": "u2", "action": "upload", "vehicle": 2, "plan": plan}, "is flying flight f2"),
+                         ({"id": "a0", "action": "abort", "flight": "f7"}, "is f2, not f7")):
+            await _ask(c, req, req["id"].encode(), FLEET)
+            got = _json(await _until(c, _answers(req["id"].encode()), 10))
+            assert got["status"] == "error" and why in got["detail"], got
+        await _ask(c, {"id": "a1", "action": "abort", "flight": "f2"}, b"a1", FLEET)
+        got = [_json(await _until(c, _answers(b"a1"), 120))["status"] for _ in range(2)]
+        assert got == ["accepted", "result"]
+        res = await _result(broker.port, "f2", 10)
+        assert res["status"] == "error" and res["summary"]["aborted"] == "cancelled (abort request a1)", res
+        assert res["summary"]["all_landed_disarmed"], res["summary"]["end_states"]
+        # SIGTERM mid-flight: the flight's safe end, then offline and exit 0
+        await _fly_until(c, "f3", b"f3", "spreading out to the starts")
+    svc.send_signal(signal.SIGTERM)
+    assert svc.wait(timeout=120) == 0
+    res = await _result(broker.port, "f3", 10)
+    assert res["summary"]["aborted"] == "cancelled (service stopped)" and res["summary"]["all_landed_disarmed"], res
+    async with _client(broker.port, "late") as c:
+        await c.subscribe(f"fm2gcs/{FLEET}/service/status", qos=1)
+        assert _json(await _until(c, lambda m: True, 5))["status"] == "offline"
+    _assert_all_down(port)
