@@ -16,6 +16,8 @@ from gcs.flight.transfer import chain_trajectories
 from gcs.flight.watch import check_sample, flown_enu
 from gcs.protocol.geo import ned_to_enu
 from gcs.vehicles.offboard import Follow, OffboardStreamer, start_offboard
+from planner.metrics import pairwise_distances
+
 
 def transfers_from_here(links, frames, plan, grid_frame):
     """Each vehicle's spread transfer (grid ENU, one clock) from where it hovers now to its start."""
@@ -61,6 +63,18 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say) -> None:
             pct = int(100 * tp / full[0].t_s[-1])
             if pct // 10 != last_report:
                 last_report = pct // 10
-                say(f"{pct:3d} % of the flight, plan time {tp:5.0f} s")
+                say(f"{pct:3d} % of the flight, plan time {tp:5.0f} s{_now_line(flown, planned, in_form)}")
         # the trajectory ended at the goal: hold there in offboard a moment, then land
         await asyncio.sleep(1.0 / opts.time_scale)
+
+
+def _now_line(flown: np.ndarray, planned: np.ndarray, in_formation: bool) -> str:
+    """The closest two vehicles and, in formation, the worst tracking now, for a progress line."""
+    text = ""
+    if len(flown) > 1:
+        d = pairwise_distances(flown)
+        np.fill_diagonal(d, np.inf)
+        text += f", closest two {d.min():.0f} m apart"
+    if in_formation:
+        text += f", worst tracking {np.linalg.norm(flown - planned, axis=1).max():.1f} m"
+    return text

@@ -171,8 +171,10 @@ class FleetService:
         if fleet == self.cfg.fleet:
             return
         if parts[2] == "vehicles":
-            if parts[3].isdigit() and len(self.other_vehicles.get(fleet, {})) < 256 and len(self.other_vehicles) < 64:
-                self.other_vehicles.setdefault(fleet, {})[int(parts[3])] = bytes(message.payload[:16]).decode("ascii", "replace")
+            room = len(self.other_vehicles.get(fleet, {})) < 256 and len(self.other_vehicles) < 64  # bounded
+            if parts[3].isdigit() and room:
+                status = bytes(message.payload[:16]).decode("ascii", "replace")
+                self.other_vehicles.setdefault(fleet, {})[int(parts[3])] = status
             return
         try:
             tr = TrajectoryMessage.model_validate_json(message.payload)
