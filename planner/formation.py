@@ -30,8 +30,8 @@ from dataclasses import replace
 import numpy as np
 
 from planner.fm2 import plan
-from planner.formation_model import (SETTLE_CYCLES, CycleRecord, Engine, FormationError, FormationParams,
-                                     FormationPlan, VehicleLimits)
+from planner.formation_model import (SETTLE_CYCLES, CycleRecord, Engine, FormationError, FormationNow,
+                                     FormationParams, FormationPlan, VehicleLimits)
 from planner.formation_safety import check_fits, check_separation, cycle_record
 from planner.grid import Grid
 from planner.metrics import pairwise_distances
@@ -41,7 +41,7 @@ from planner.route_geometry import arc_length, heading_ahead_xy, horizontal_arc_
 from planner.shapes import Shape
 from planner.trajectory import fit_to_limits, trajectories_from_cycles
 
-__all__ = ["CycleRecord", "Engine", "FormationError", "FormationParams", "FormationPlan", "VehicleLimits",
+__all__ = ["CycleRecord", "Engine", "FormationError", "FormationNow", "FormationParams", "FormationPlan", "VehicleLimits",
            "plan_formation", "vehicle_speed_map"]
 
 
@@ -55,7 +55,8 @@ class _CycleLoop:
     heading turns towards the route ahead, every vehicle gets its partial goal and advances along
     its partial path within its limits; each cycle is checked and recorded."""
 
-    def __init__(self, grid: Grid, terrain: Grid, route: np.ndarray, params: FormationParams) -> None:
+    def __init__(self, grid: Grid, terrain: Grid, route: np.ndarray, params: FormationParams,
+                 start_velocity_mps: np.ndarray | None = None) -> None:
         self.params, self.route, self.terrain, self.grid = params, route, terrain, grid
         shape = params.shape
         self.maps = CycleMaps(grid, params, terrain)
@@ -83,6 +84,12 @@ class _CycleLoop:
         first = heading_ahead_xy(route, self.s, self.sh, self.at, self.ahead)
         self.heading = first if first is not None else np.array([1.0, 0.0])
         self.last_step = np.zeros(self.n)
+        if start_velocity_mps is not None:  # a formation already flying: its speeds, and the leader's heading
+            v = np.asarray(start_velocity_mps, dtype=float)
+            self.last_step = np.minimum(np.linalg.norm(v, axis=1) * dt / cell, self.max_step)
+            lv = v[self.lead, :2] if self.lead is not None else v[:, :2].mean(axis=0)
+            if np.linalg.norm(lv) > 0.5:
+                self.heading = lv / np.linalg.norm(lv)
         self.step_fraction = 1.0  # of the route step this cycle; below 1 when vehicles lag their level
 
     def initial_positions(self) -> np.ndarray:
@@ -167,10 +174,12 @@ class _CycleLoop:
 
 
 def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, progress=None,
-                   only_cycles: int | None = None) -> FormationPlan:
+                   only_cycles: int | None = None, now: FormationNow | None = None) -> FormationPlan:
     """Plan the whole formation flight from the leader's start to its goal.
 
-    The followers start at their nominal places about the leader's start (snapped to free cells).
+    The followers start at their nominal places about the leader's start (snapped to free cells); or,
+    for a formation in flight (``now``), every vehicle where it is with its velocity, the trajectories
+    starting at that velocity (the leader's route from ``start_ijk``, the cell it is in).
     ``progress(cycle, fraction_done)`` is called after each cycle when given. ``only_cycles`` stops
     after that many cycles (to time them) and returns the plan so far, without trajectories.
     Raises FormationError (when, where, which vehicles) instead of returning an unsafe plan.
@@ -186,8 +195,12 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     route = plan(grid, start_ijk, goal_ijk, params.fm2).path.points_ijk
     route_s = time.perf_counter() - t0
     check_fits(grid, params.shape)
-    loop = _CycleLoop(grid, terrain, route, params)
-    positions = initial = loop.initial_positions()
+    loop = _CycleLoop(grid, terrain, route, params, None if now is None else now.velocities_enu_mps)
+    if now is None:
+        positions = initial = loop.initial_positions()
+    else:
+        positions = initial = np.asarray(now.positions_ijk, dtype=float)
+        check_separation(positions, loop.names, 0, 0.0, params.safe_distance_cells)
     cycles: list[CycleRecord] = []
     settle = 0  # cycles since the leader's partial goal reached the route's end
     for c in range(1, params.max_cycles + 1):
@@ -211,7 +224,9 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     else:
         raise FormationError(f"the formation did not reach the goal in {params.max_cycles} cycles")
     result = FormationPlan(terrain, params, route, initial, cycles, loop.names, route_seconds=route_s)
-    trajectories, slowdown = fit_to_limits(trajectories_from_cycles(result), params.limits)
+    v0 = None if now is None else now.velocities_enu_mps
+    trajectories, slowdown = fit_to_limits(trajectories_from_cycles(result, start_velocity_enu_mps=v0), params.limits,
+                                           rest_at_start=now is None)
     return replace(result, trajectories=trajectories, slowdown=slowdown)
 
 

@@ -95,6 +95,15 @@ class FormationParams:
 
 
 @dataclass(frozen=True)
+class FormationNow:
+    """A formation in flight, to plan on from: ``positions_ijk (n_vehicles, 3)`` index space (float) and
+    ``velocities_enu_mps (n_vehicles, 3)`` east, north, up, in the plan's vehicle order."""
+
+    positions_ijk: np.ndarray
+    velocities_enu_mps: np.ndarray
+
+
+@dataclass(frozen=True)
 class CycleRecord:
     """One cycle: positions ``(n_vehicles, 3)`` (index space, float), partial goals, ``B`` per
     follower, the formation's heading ``v`` (unit x-y), metrics."""

@@ -48,20 +48,26 @@ class Trajectory:
         return float(self.t_s[-1])
 
 
-def trajectories_from_cycles(fp: FormationPlan, sample_s: float = 0.1) -> list[Trajectory]:
+def trajectories_from_cycles(fp: FormationPlan, sample_s: float = 0.1,
+                             start_velocity_enu_mps: np.ndarray | None = None) -> list[Trajectory]:
     """Time-stamped samples per vehicle in ENU metres: the positions at the cycle times (t = 0 the
     initial places) joined by straight segments, then smoothed twice by a moving average one cycle
     long, so that velocity is continuous and each cycle's change of speed is spread over a cycle
     (acceleration about ``max_accel``); the vehicle starts and ends at rest. Velocities are the
-    derivative of the smoothed positions."""
+    derivative of the smoothed positions. With ``start_velocity_enu_mps (n, 3)`` (a formation already
+    flying) the vehicles come from the past at that velocity, and the samples start at t = 0 with it."""
     grid = fp.grid
     dt = fp.params.cycle_s
     pos = np.concatenate([[fp.initial_positions], fp.positions])  # (C + 1, n, 3) index space
     enu = grid.index_to_enu(pos.reshape(-1, 3)).reshape(pos.shape)
     times = np.arange(len(pos)) * dt
+    if start_velocity_enu_mps is not None:  # two cycles of the past, flown at the present velocity
+        v0 = np.asarray(start_velocity_enu_mps, dtype=float)
+        enu = np.concatenate([enu[:1] - 2 * dt * v0, enu[:1] - dt * v0, enu])
+        times = np.concatenate([[-2 * dt, -dt], times])
     width = max(1, int(round(dt / sample_s)))
     pad = 2 * width
-    ts = np.arange(-pad * sample_s, times[-1] + pad * sample_s + 1e-9, sample_s)
+    ts = np.arange(times[0] - pad * sample_s, times[-1] + pad * sample_s + 1e-9, sample_s)
     lin = np.stack([np.stack([np.interp(ts, times, enu[:, i, a]) for a in range(3)], axis=1)
                     for i in range(pos.shape[1])])  # (n, T, 3), held at the ends
     kernel = np.ones(width) / width
@@ -72,8 +78,9 @@ def trajectories_from_cycles(fp: FormationPlan, sample_s: float = 0.1) -> list[T
         smooth = np.stack([np.stack([np.convolve(padded[i, :, a], kernel, mode="same")[width:-width]
                                      for a in range(3)], axis=1) for i in range(len(padded))])
     vel = np.gradient(smooth, sample_s, axis=1)
-    t = ts - ts[0]
-    return [Trajectory(t, smooth[i], vel[i]) for i in range(len(smooth))]
+    keep = ts >= -1e-9 if start_velocity_enu_mps is not None else np.ones(len(ts), bool)
+    t = ts[keep] - ts[keep][0]
+    return [Trajectory(t, smooth[i][keep], vel[i][keep]) for i in range(len(smooth))]
 
 
 def limit_ratios(t_s: np.ndarray, position_m: np.ndarray, limits: "VehicleLimits") -> np.ndarray:
@@ -99,7 +106,7 @@ def limit_ratios(t_s: np.ndarray, position_m: np.ndarray, limits: "VehicleLimits
 
 
 def fit_to_limits(trajectories: list[Trajectory], limits: "VehicleLimits", sample_s: float = 0.1,
-                  spread_s: float = 4.0, rounds: int = 8) -> tuple[list[Trajectory], float]:
+                  spread_s: float = 4.0, rounds: int = 8, rest_at_start: bool = True) -> tuple[list[Trajectory], float]:
     """The trajectories slowed, all alike (so the formation stays in step), wherever a sample of any of
     them is beyond the vehicles' speed or acceleration limits; and the slow-down of the whole
     (new duration over old, 1 when nothing needed it).
@@ -107,7 +114,8 @@ def fit_to_limits(trajectories: list[Trajectory], limits: "VehicleLimits", sampl
     The clock is warped: each sample's time step is stretched by the slow-down it needs, spread over
     ``spread_s`` around it so that the warp itself adds little acceleration; this is repeated, and a
     last uniform stretch makes every sample hold. Positions are the same path in space; velocities are
-    the derivative of the resampled positions. The trajectories must share their sample times."""
+    the derivative of the resampled positions, zero at the end (and at the start, unless not
+    ``rest_at_start``: a formation already flying). The trajectories must share their sample times."""
     if not trajectories:
         return trajectories, 1.0
     t = trajectories[0].t_s
@@ -133,7 +141,7 @@ def fit_to_limits(trajectories: list[Trajectory], limits: "VehicleLimits", sampl
         if last > 1.0:  # what the warp left over: one uniform stretch (speeds / k, accelerations / k**2)
             tn = tn * last * 1.001
     vn = np.gradient(pn, tn, axis=1) if len(tn) > 1 else np.zeros_like(pn)
-    vn[:, [0, -1]] = 0.0  # at rest at both ends, as planned
+    vn[:, [0, -1] if rest_at_start else [-1]] = 0.0  # at rest at the ends, as planned
     duration = float(t[-1] - t[0])
     slowdown = float(tn[-1] - tn[0]) / duration if duration > 0 else 1.0
     return [Trajectory(tn - tn[0], pn[i], vn[i]) for i in range(len(pn))], slowdown

@@ -21,6 +21,7 @@ class FlightLog:
     end_states: list[str] = field(default_factory=list)   # per vehicle, how it ended ("landed and disarmed", ...)
     homes_z_m: np.ndarray | None = None                   # (n,) grid ENU height of each home
     cancelled_by: str | None = None                       # "SIGTERM", "SIGHUP" (None: Ctrl-C) when cancelled
+    replans: list = field(default_factory=list)           # gcs.flight.events.ReplanRecord, in order
 
     def record(self, t_s: float, flown_enu_m: np.ndarray, planned_enu_m: np.ndarray, in_formation: bool) -> None:
         """One sample of every vehicle (each ``(n_vehicles, 3)``)."""

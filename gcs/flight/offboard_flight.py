@@ -10,11 +10,12 @@ import time
 import numpy as np
 
 from gcs.flight.errors import FlightAborted
+from gcs.flight.events import LostPolicy
+from gcs.flight.replanner import InFlightReplanner
 from gcs.flight.frames import trajectory_to_vehicle_ned
 from gcs.flight.spread import plan_transfers, spread_trajectories
 from gcs.flight.transfer import chain_trajectories
 from gcs.flight.watch import check_sample, flown_enu
-from gcs.protocol.geo import ned_to_enu
 from gcs.vehicles.offboard import Follow, OffboardStreamer, start_offboard
 from planner.metrics import pairwise_distances
 
@@ -27,8 +28,9 @@ def transfers_from_here(links, frames, plan, grid_frame):
     return plan_transfers(plan, ups)
 
 
-async def fly_offboard(links, frames, plan, grid_frame, opts, log, say) -> None:
-    """Stream every vehicle's transfer then its part of the formation, in step; watch every sample."""
+async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=()) -> None:
+    """Stream every vehicle's transfer then its part of the formation, in step; watch every sample; act on
+    ``events`` (and, re-forming, on a lost follower) by replanning in flight (:mod:`gcs.flight.replanner`)."""
     legs = transfers_from_here(links, frames, plan, grid_frame)
     transfers = spread_trajectories(legs)
     how = "one after another to staggered heights" if any(l[0].t0_s > 0 for l in legs) else "all together"
@@ -37,35 +39,58 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say) -> None:
     transfer_s = transfers[0].duration_s
     formation_t0 = full[0].t_s[len(transfers[0].t_s)]
     bound_m = opts.tracking_bound_m(plan.grid.cell_m)
-    async with OffboardStreamer(rate_hz=opts.rate_hz) as streamer:
-        say("streaming, switching to offboard")
-        await asyncio.gather(*(start_offboard(streamer, l) for l in links))
-        t0 = time.monotonic()
-        follows = [Follow(tr, t0, opts.time_scale) for tr in full]
-        for l, f in zip(links, follows):
-            streamer.set_source(l, f)
-        say(f"spreading out to the starts ({transfer_s:.0f} s, {how}), "
+    pool = replan_pool() if events or opts.on_lost is LostPolicy.REFORM else None
+    replanner = InFlightReplanner(links, frames, plan, grid_frame, opts, log, say, pool, events, formation_t0)
+    try:
+        async with OffboardStreamer(rate_hz=opts.rate_hz) as streamer:
+            say("streaming, switching to offboard")
+            await asyncio.gather(*(start_offboard(streamer, l) for l in links))
+            t0 = time.monotonic()
+            replanner.start([Follow(tr, t0, opts.time_scale) for tr in full])
+            for l, f in zip(links, replanner.follows):
+                streamer.set_source(l, f)
+            say(f"spreading out to the starts ({transfer_s:.0f} s, {how}), "
                 f"then the formation ({plan.trajectories[0].duration_s:.0f} s)")
-        last_report = -1
-        while not all(f.finished(time.monotonic()) for f in follows):
-            await asyncio.sleep(0.2 / max(1.0, opts.time_scale ** 0.5))
-            now = time.monotonic()
-            tp = follows[0].plan_time_s(now)
-            flown = flown_enu(links, frames, grid_frame)
-            if flown is None:
-                continue
-            planned = np.array([ned_to_enu(grid_frame, fr, f.at(now)[0]) for fr, f in zip(frames, follows)])
-            in_form = tp >= formation_t0
-            log.record(tp - formation_t0, flown, planned, in_form)
-            why = check_sample(links, flown, planned, opts, in_form, True, log.homes_z_m, bound_m)
-            if why is not None:
-                raise FlightAborted(why)
-            pct = int(100 * tp / full[0].t_s[-1])
-            if pct // 10 != last_report:
-                last_report = pct // 10
-                say(f"{pct:3d} % of the flight, plan time {tp:5.0f} s{_now_line(flown, planned, in_form)}")
-        # the trajectory ended at the goal: hold there in offboard a moment, then land
-        await asyncio.sleep(1.0 / opts.time_scale)
+            last_report = -1
+            while not replanner.finished(time.monotonic()):
+                await asyncio.sleep(0.2 / max(1.0, opts.time_scale ** 0.5))
+                now = time.monotonic()
+                tp = (now - t0) * opts.time_scale
+                await replanner.step(now, streamer)
+                flown = flown_enu(links, frames, grid_frame)
+                if flown is None:
+                    continue
+                planned = replanner.planned_enu(now)
+                in_form = tp >= formation_t0
+                log.record(tp - formation_t0, flown, planned, in_form)
+                on = replanner.active
+                why = check_sample([links[k] for k in on], flown[on], planned[on], opts, in_form, True,
+                                   log.homes_z_m[on], bound_m)
+                if why is not None:
+                    raise FlightAborted(why)
+                pct = int(100 * min(1.0, (now - t0) / max(replanner.end_wall_s() - t0, 1e-9)))
+                if pct // 10 != last_report:
+                    last_report = pct // 10
+                    say(f"{pct:3d} % of the flight, plan time {tp:5.0f} s{_now_line(flown[on], planned[on], in_form)}")
+            # the trajectory ended at the goal: hold there in offboard a moment, then land
+            await asyncio.sleep(1.0 / opts.time_scale)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+
+def replan_pool():
+    """One worker process for replans, started (and its imports done) before it is needed."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+    pool.submit(_warm)
+    return pool
+
+
+def _warm() -> None:
+    import planner.replan  # noqa: F401  (numpy, scipy, scikit-fmm loaded before the first replan)
 
 
 def _now_line(flown: np.ndarray, planned: np.ndarray, in_formation: bool) -> str:

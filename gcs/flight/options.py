@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
+from gcs.flight.events import LostPolicy
+
 class FlyMode(Enum):
     """How the trajectories reach the vehicles."""
 
@@ -31,7 +33,9 @@ class FlightOptions:
     ``safe_distance_m``: least distance between two vehicles both above the take-off zone (the plan's
     safe distance when the job sets it); ``max_tracking_cells``: how far off its trajectory a vehicle may
     be, in cells of the plan's grid (metres = cells * the grid's cell size); ``lost_link_wait_s``: how
-    long a vehicle whose link is lost is still commanded down, with back-off, waiting to hear it again.
+    long a vehicle whose link is lost is still commanded down, with back-off, waiting to hear it again;
+    ``on_lost``: what a lost follower does to the formation (abort, or re-form without it); ``battery_low``:
+    the charge below which a vehicle counts as lost to the formation when re-forming (it is sent home).
     """
 
     mode: FlyMode = FlyMode.OFFBOARD
@@ -41,6 +45,8 @@ class FlightOptions:
     max_tracking_cells: float = 3.0
     abort_action: AbortAction = AbortAction.LAND
     lost_link_wait_s: float = LOST_LINK_WAIT_S
+    on_lost: LostPolicy = LostPolicy.ABORT
+    battery_low: float = 0.15
 
     def tracking_bound_m(self, cell_m: float) -> float:
         """The tracking bound in metres on a grid of ``cell_m`` cells."""

@@ -156,3 +156,16 @@ def area_from_dem(dem: Dem, spec: AreaSpec) -> MapArea:
     ground.setflags(write=False)
     lift.setflags(write=False)
     return MapArea(grid, frame, ground, lift, dem.source, dem.datum)
+
+
+def area_of_grid(grid: Grid, frame: EnuFrame, source: str = "the plan's grid") -> MapArea:
+    """A planner grid placed in ``frame`` (its ENU metres are the frame's), as a MapArea, so that zones given
+    on the Earth become its cells (:func:`gcs.maps.zone_grid.zone_mask`): each column's ground is the top of
+    its terrain (or the grid's floor), its lift the frame's height of 0 m AMSL there."""
+    nx, ny, _ = grid.shape
+    e = grid.origin_enu_m[0] + (np.arange(nx) + 0.5) * grid.cell_m
+    n = grid.origin_enu_m[1] + (np.arange(ny) + 0.5) * grid.cell_m
+    E, N = np.meshgrid(e, n, indexing="ij")
+    lift = frame.to_geodetic(np.stack([E, N, np.zeros_like(E)], axis=-1))[..., 2]
+    ground_z = grid.origin_enu_m[2] + (grid.surface + 1) * grid.cell_m
+    return MapArea(grid, frame, lift + ground_z, lift, source, "the frame's AMSL")

@@ -1,0 +1,264 @@
+"""Replanning while the formation flies offboard: events in, new setpoints out, without a stop.
+
+On an event (a zone, a new goal, a follower lost) the formation is replanned in a worker process from
+where the vehicles will be at the switch: each one's flown position carried on by the old plan until
+then, with the old plan's velocity there. The switch comes ``lead_s`` (wall) after the event, an
+estimate of the replan's time kept from the last ones; a plan that is late is joined where it has got
+to. Each vehicle is blended from the setpoint it is flying into its new trajectory (position and
+velocity continuous, within its limits: :func:`planner.replan.blend_into`). When the old plan would take
+a vehicle into a new zone before the switch, every vehicle brakes to a hold first and the replan
+starts from there. A replan that finds no way aborts the flight (hold, then land or return).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from gcs.flight.errors import FlightAborted
+from gcs.flight.events import EventKind, FlightEvent, LostPolicy, ReplanRecord
+from gcs.flight.frames import trajectory_to_vehicle_ned
+from gcs.protocol.geo import enu_velocity_to_ned, ned_to_enu
+from gcs.protocol.px4 import FlightMode
+from gcs.vehicles.offboard import Follow
+from planner.errors import PlanningError
+from planner.formation_model import FormationNow
+from planner.replan import blend_into, brake, replan_formation
+from planner.shapes import Shape
+from planner.trajectory import Trajectory
+
+logger = logging.getLogger(__name__)
+
+#: The first replan's expected time (wall s) before one has been measured, and the margin over the last one.
+FIRST_LEAD_S, LEAD_MARGIN = 0.6, 1.3
+#: Vehicles' seconds beyond the switch in which the old plan must not enter a new zone (the blend, then braking).
+HOLD_MARGIN_S = 6.0
+
+
+def replan_job(grid, now: FormationNow, goal, params, obstacles) -> object:
+    """In a worker process: the new FormationPlan, or the reason (str) there is none."""
+    try:
+        return replan_formation(grid, now, goal, params, obstacles)
+    except PlanningError as e:
+        return str(e)
+
+
+def _shift(tr: Trajectory, offset_s: float) -> Trajectory:
+    """``tr`` from ``offset_s`` on, its clock starting there."""
+    if offset_s <= 0:
+        return tr
+    keep = tr.t_s > offset_s
+    if keep.sum() < 2:
+        return Trajectory(np.array([0.0]), tr.position_enu_m[-1:], np.zeros((1, 3)))
+    return Trajectory(tr.t_s[keep] - offset_s, tr.position_enu_m[keep], tr.velocity_enu_mps[keep])
+
+
+class InFlightReplanner:
+    """The formation's sources of setpoints, changed by events while it flies (see the module)."""
+
+    def __init__(self, links, frames, plan, grid_frame, opts, log, say, pool, events=(), formation_t0_s: float = 0.0):
+        self.links, self.frames, self.plan, self.grid_frame = links, frames, plan, grid_frame
+        self.opts, self.log, self.say, self.pool = opts, log, say, pool
+        self.timed = sorted((e for e in events if e.at_s is not None), key=lambda e: e.at_s)
+        self.queue: list[FlightEvent] = [e for e in events if e.at_s is None]
+        self.formation_t0_s = formation_t0_s
+        self.params = plan.params
+        self.goal = tuple(int(v) for v in np.rint(plan.leader_route[-1]))
+        self.obstacles = np.zeros(plan.grid.shape, dtype=bool)
+        self.active = list(range(len(links)))
+        self.follows: list[Follow] = []
+        self.pending = None  # (future, causes, t_event_wall, tp_switch, held, before, outline)
+        self.lead_s = FIRST_LEAD_S
+        self.outlines: list[np.ndarray] = []
+
+    # ----- the flight loop's view -------------------------------------------------------------
+    def start(self, follows: list[Follow]) -> None:
+        """The sources the flight starts with (the transfer chained to the formation)."""
+        self.follows = list(follows)
+
+    def planned_enu(self, now: float) -> np.ndarray:
+        """``(n, 3)`` grid ENU setpoints now (a lost vehicle: where it was last heard)."""
+        out = []
+        for k, (l, fr, f) in enumerate(zip(self.links, self.frames, self.follows)):
+            if k in self.active or l.telemetry.local_ned_m is None:
+                out.append(ned_to_enu(self.grid_frame, fr, f.at(now)[0]))
+            else:
+                out.append(ned_to_enu(self.grid_frame, fr, np.asarray(l.telemetry.local_ned_m)))
+        return np.array(out)
+
+    def finished(self, now: float) -> bool:
+        """Every active vehicle at the end of its trajectory, and no replan under way."""
+        return self.pending is None and not self.queue and all(self.follows[k].finished(now) for k in self.active)
+
+    def end_wall_s(self) -> float:
+        """The monotonic time at which the last active vehicle's trajectory ends."""
+        return max(self._end(self.follows[k]) for k in self.active)
+
+    def _end(self, f: Follow) -> float:
+        return f.t0_s + float(f.trajectory.t_s[-1]) / f.time_scale
+
+    def push(self, event: FlightEvent) -> None:
+        """An event from outside (the service), acted on at the next step."""
+        self.queue.append(event)
+
+    # ----- events ------------------------------------------------------------------------------
+    def _lost(self, now: float) -> list[FlightEvent]:
+        """Followers the watch sees gone: link lost, out of offboard, battery below the threshold."""
+        if self.opts.on_lost is not LostPolicy.REFORM:
+            return []
+        out = []
+        for k in self.active:
+            l, t = self.links[k], self.links[k].telemetry
+            why = None
+            if not l.connected:
+                why = "link lost"
+            elif t.mode is not FlightMode.OFFBOARD and any(c.mode is FlightMode.OFFBOARD for c in t.mode_changes):
+                why = f"left offboard (now {t.mode.name if t.mode else 'unknown'})"
+            elif t.battery_remaining is not None and t.battery_remaining < self.opts.battery_low:
+                why = f"battery {t.battery_remaining:.0%}"
+            if why is not None and k != 0:  # a lost leader ends the flight (the watch aborts it)
+                out.append(FlightEvent(EventKind.LOST, f"vehicle {l.system_id}", vehicle=k, why=why))
+        return out
+
+    def _apply(self, ev: FlightEvent, now: float, streamer) -> tuple[str, np.ndarray | None]:
+        """Change the plan's world by one event; (cause text, zone outline or None)."""
+        if ev.kind is EventKind.ZONE:
+            self.obstacles |= ev.zone_cells(self.plan.grid, self.grid_frame)
+            outline = ev.zone_outline(self.plan.grid, self.grid_frame) if ev.zone_outline else None
+            if outline is not None:
+                self.outlines.append(outline)
+            return f"zone {ev.name}", outline
+        if ev.kind is EventKind.GOAL:
+            self.goal = tuple(ev.goal_ijk)
+            return f"new goal {self.goal}", None
+        k = ev.vehicle
+        self.active.remove(k)
+        streamer.remove(self.links[k])
+        self._keep_away_from(k)
+        self.log.events.append(f"{self.log.names[k]} lost ({ev.why}): the others re-form")
+        return f"{self.log.names[k]} lost: {ev.why}", None
+
+    def _keep_away_from(self, k: int) -> None:
+        """Obstacle cells about a lost vehicle: where it was last heard, grown by the safe distance and by how
+        far it may have drifted at its last velocity since then, plus the replan's own time."""
+        t = self.links[k].telemetry
+        if t.local_ned_m is None:
+            return
+        g = self.plan.grid
+        here = ned_to_enu(self.grid_frame, self.frames[k], np.asarray(t.local_ned_m))
+        speed = float(np.linalg.norm(t.velocity_ned_mps)) if t.velocity_ned_mps is not None else 0.0
+        age_s = (self.links[k].heartbeat_age_s() or 0.0) * self.opts.time_scale + self.lead_s * self.opts.time_scale
+        radius = self.opts.safe_distance_m + speed * age_s
+        ij = np.indices(g.shape[:2]).reshape(2, -1).T
+        centres = g.index_to_enu(np.c_[ij, np.zeros(len(ij))])
+        d = np.linalg.norm(centres[:, :2] - here[:2], axis=1).reshape(g.shape[:2])
+        self.obstacles |= (d <= radius)[:, :, None]
+        logger.info("keeping %.0f m from %s's last position (%.0f, %.0f)", radius, self.log.names[k], here[0], here[1])
+
+    async def step(self, now: float, streamer) -> None:
+        """Events due now acted on; a finished replan switched in."""
+        tp = (now - self.follows[0].t0_s) * self.opts.time_scale
+        due = [e for e in self.timed if tp >= self.formation_t0_s + e.at_s]
+        self.timed = self.timed[len(due):]
+        events = due + self.queue + self._lost(now)
+        self.queue = []
+        if events:
+            self._begin(events, now, tp, streamer)
+        if self.pending is not None and self.pending[0].done():
+            self._switch(now, tp, streamer)
+
+    def _begin(self, events: list[FlightEvent], now: float, tp: float, streamer) -> None:
+        causes, outline = [], None
+        for ev in events:
+            cause, o = self._apply(ev, now, streamer)
+            causes.append(cause)
+            outline = o if o is not None else outline
+            self.say(f"EVENT at {tp - self.formation_t0_s:.0f} s: {cause}: replanning")
+        if self.pending is not None:  # a replan under way is for the world before these events: plan again
+            causes = self.pending[1] + causes
+        t_event = self.pending[2] if self.pending is not None else now
+        held = self.pending[4] if self.pending is not None else False
+        lead_wall = self.lead_s
+        if not held and self._runs_into_obstacles(now, lead_wall + HOLD_MARGIN_S / self.opts.time_scale):
+            held = True
+            for k in self.active:
+                p, v = self._setpoint_enu(k, now)
+                self._set(k, brake(p, v, self.params.limits), now, streamer)
+            self.say("the old plan enters the new zone before a replan can come: holding")
+        t_switch = now + (0.0 if held else lead_wall)
+        state = self._state_at(now, t_switch, held)
+        before = np.stack([self._track(k, t_switch) for k in self.active])
+        params = self._params()
+        fut = asyncio.get_running_loop().run_in_executor(self.pool, replan_job, self.plan.grid, state, self.goal, params,
+                                                         self.obstacles.copy())
+        self.pending = (fut, causes, t_event, t_switch, held, before, outline, time.monotonic())
+
+    def _params(self):
+        """The plan's settings for the vehicles still in the formation (a lost follower's place dropped)."""
+        shape = self.params.shape
+        keep = [k - 1 for k in self.active if k > 0] if shape.has_leader else list(self.active)
+        return replace(self.params, shape=Shape(shape.offsets_cells[keep], shape.has_leader))
+
+    def _setpoint_enu(self, k: int, now: float) -> tuple[np.ndarray, np.ndarray]:
+        p, v = self.follows[k].at(now)
+        v = np.zeros(3) if v is None else np.asarray(v)
+        return ned_to_enu(self.grid_frame, self.frames[k], p), enu_velocity_to_ned(v)  # the swap is its own inverse
+
+    def _state_at(self, now: float, t_switch: float, held: bool) -> FormationNow:
+        """Where the active vehicles will be at ``t_switch``: flown now, carried on by their sources."""
+        pos, vel = [], []
+        for k in self.active:
+            l = self.links[k]
+            p_now, _ = self._setpoint_enu(k, now)
+            p_sw, v_sw = self._setpoint_enu(k, t_switch if not held else t_switch + 1e6)
+            flown = (ned_to_enu(self.grid_frame, self.frames[k], np.asarray(l.telemetry.local_ned_m))
+                     if l.telemetry.local_ned_m is not None else p_now)
+            pos.append(flown + (p_sw - p_now))
+            vel.append(np.zeros(3) if held else v_sw)
+        return FormationNow(self.plan.grid.enu_to_index(np.array(pos)), np.array(vel))
+
+    def _track(self, k: int, t_from: float, step_s: float = 1.0) -> np.ndarray:
+        """``(T, 3)`` grid ENU of vehicle ``k``'s source from wall time ``t_from`` to its end."""
+        f = self.follows[k]
+        ts = np.arange(t_from, self._end(f) + 1e-9, step_s / f.time_scale) if self._end(f) > t_from else [t_from]
+        return np.array([ned_to_enu(self.grid_frame, self.frames[k], f.at(t)[0]) for t in ts])
+
+    def _runs_into_obstacles(self, now: float, within_wall_s: float) -> bool:
+        """True when an active vehicle's present source enters a new obstacle cell within the time given."""
+        g = self.plan.grid
+        for k in self.active:
+            f = self.follows[k]
+            for t in np.arange(now, now + within_wall_s, 0.1 / f.time_scale):
+                c = g.enu_to_cell(ned_to_enu(self.grid_frame, self.frames[k], f.at(t)[0]))
+                if g.contains(c) and self.obstacles[tuple(c)]:
+                    return True
+        return False
+
+    def _set(self, k: int, tr: Trajectory, now: float, streamer) -> None:
+        f = Follow(trajectory_to_vehicle_ned(tr, self.grid_frame, self.frames[k]), now, self.opts.time_scale)
+        self.follows[k] = f
+        streamer.set_source(self.links[k], f)
+
+    def _switch(self, now: float, tp: float, streamer) -> None:
+        fut, causes, t_event, t_switch, held, before, outline, t_sent = self.pending
+        if now < t_switch:
+            return  # ready early: the switch is where the plan starts
+        self.pending = None
+        result = fut.result()
+        compute_s = time.monotonic() - t_sent
+        self.lead_s = max(0.2, LEAD_MARGIN * compute_s)
+        if isinstance(result, str):
+            raise FlightAborted(f"replan ({'; '.join(causes)}) found no way: {result}")
+        offset = (now - t_switch) * self.opts.time_scale
+        for j, k in enumerate(self.active):
+            p, v = self._setpoint_enu(k, now)
+            self._set(k, blend_into(p, v, _shift(result.trajectories[j], offset), self.params.limits), now, streamer)
+        after = np.stack([self._track(k, now) for k in self.active])
+        rec = ReplanRecord(tp - self.formation_t0_s, "; ".join(causes), now - t_event, compute_s, held,
+                           before, after, outline, [self.links[k].system_id for k in self.active])
+        self.log.replans.append(rec)
+        self.say(rec.line())

@@ -1,0 +1,104 @@
+"""Replanning a formation in flight (pure): the plan from where the vehicles are, with new obstacles or
+a new goal, and the setpoints that carry each vehicle from what it is flying now into the new plan
+without a jump in position or velocity, within its limits.
+
+The paper leaves it for later ("executed even in real time for dynamic environments"); here a replan
+is the same FM² route and cycle loop as a plan, started from the formation's present state
+(:class:`planner.formation_model.FormationNow`) instead of the nominal places at rest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.formation import plan_formation
+from planner.formation_model import FormationError, FormationNow, FormationParams, FormationPlan, VehicleLimits
+from planner.grid import Grid
+from planner.partial_paths import clearance_grid
+from planner.trajectory import Trajectory, limit_ratios
+
+SAMPLE_S = 0.1
+#: The shortest blend into a new plan, and how many times it may be lengthened (x1.5) to keep the limits.
+MIN_BLEND_S, BLEND_TRIES = 2.0, 12
+
+
+def nearest_free_cell(grid: Grid, point_ijk) -> tuple[int, int, int]:
+    """The free cell of ``grid`` nearest the index-space point (its own cell when free); FormationError
+    when the grid has none."""
+    cell = np.clip(np.rint(np.asarray(point_ijk, dtype=float)).astype(int), 0, np.array(grid.shape) - 1)
+    if grid.is_free(cell):
+        return tuple(int(v) for v in cell)
+    for r in range(1, max(grid.shape)):
+        lo, hi = np.maximum(cell - r, 0), np.minimum(cell + r + 1, grid.shape)
+        box = ~grid.occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+        if box.any():
+            idx = np.argwhere(box) + lo
+            best = idx[int(np.argmin(np.linalg.norm(idx - cell, axis=1)))]
+            return tuple(int(v) for v in best)
+    raise FormationError("no free cell left on the map")
+
+
+def replan_formation(grid: Grid, now: FormationNow, goal_ijk, params: FormationParams,
+                     obstacles: np.ndarray | None = None) -> FormationPlan:
+    """The formation's plan from ``now`` (every vehicle's position and velocity) to ``goal_ijk``, over
+    ``grid`` with the bool mask ``obstacles`` (shape as the grid: new no-fly zones, a lost vehicle's
+    reach) also occupied. The leader's route starts from the free cell nearest the leader (the clearance
+    counted). Raises FormationError (or PlanningError) when no safe plan exists."""
+    g = grid.with_obstacles(obstacles) if obstacles is not None and obstacles.any() else grid
+    lead = 0 if params.shape.has_leader else None
+    here = now.positions_ijk[lead] if lead is not None else now.positions_ijk.mean(axis=0)
+    start = nearest_free_cell(clearance_grid(g, params.min_clearance_cells), here)
+    return plan_formation(g, start, tuple(int(v) for v in goal_ijk), params, now=now)
+
+
+def _hermite(p0, v0, p1, v1, T: float, t: np.ndarray) -> np.ndarray:
+    """``(len(t), 3)`` positions of the cubic from (p0, v0) at 0 to (p1, v1) at ``T``."""
+    s = (t / T)[:, None]
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    return h00 * p0 + h10 * T * v0 + h01 * p1 + h11 * T * v1
+
+
+def sample(tr: Trajectory, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(position (3,), velocity (3,)) of ``tr`` at ``t_s``, linear between samples, held at the ends."""
+    t = np.clip(t_s, tr.t_s[0], tr.t_s[-1])
+    p = np.array([np.interp(t, tr.t_s, tr.position_enu_m[:, a]) for a in range(3)])
+    v = np.array([np.interp(t, tr.t_s, tr.velocity_enu_mps[:, a]) for a in range(3)])
+    return p, v
+
+
+def blend_into(p0, v0, tr: Trajectory, limits: VehicleLimits, min_s: float = MIN_BLEND_S) -> Trajectory:
+    """``tr`` with its first seconds replaced by a cubic from the setpoint being flown, ``p0 (3,)`` ENU m with
+    velocity ``v0 (3,)``: position and velocity continuous at t = 0, where ``tr`` is joined, and at the
+    join. The blend is lengthened until every sample keeps the limits (speed, climb, acceleration)."""
+    p0, v0 = np.asarray(p0, dtype=float), np.asarray(v0, dtype=float)
+    T = max(min_s, 2 * SAMPLE_S)
+    for _ in range(BLEND_TRIES):
+        if T >= tr.t_s[-1]:
+            T = float(tr.t_s[-1])
+        p1, v1 = sample(tr, T)
+        tb = np.arange(0.0, T, SAMPLE_S)
+        head = _hermite(p0, v0, p1, v1, T, tb)
+        if len(tb) < 3 or limit_ratios(np.append(tb, T), np.vstack([head, p1])[None], limits).max() <= 1.0 \
+                or T >= tr.t_s[-1]:
+            break
+        T *= 1.5
+    tail = tr.t_s > T + 1e-9
+    t = np.concatenate([tb, [T], tr.t_s[tail]])
+    p = np.vstack([head, p1, tr.position_enu_m[tail]])
+    vh = np.gradient(np.vstack([head, p1]), np.append(tb, T), axis=0) if len(tb) > 1 else np.array([v0, v1])
+    vh[0], vh[-1] = v0, v1
+    v = np.vstack([vh, tr.velocity_enu_mps[tail]])
+    return Trajectory(t, p, v)
+
+
+def brake(p0, v0, limits: VehicleLimits) -> Trajectory:
+    """From ``p0 (3,)`` ENU m at ``v0 (3,)`` to rest along a straight line, at the vehicle's horizontal and
+    vertical accelerations (the hold when a new zone lies ahead sooner than a replan can come)."""
+    p0, v0 = np.asarray(p0, dtype=float), np.asarray(v0, dtype=float)
+    vz_acc = limits.max_accel_down_mps2 if v0[2] > 0 else limits.max_accel_up_mps2
+    t_stop = max(np.linalg.norm(v0[:2]) / limits.max_accel_mps2, abs(v0[2]) / vz_acc, SAMPLE_S)
+    t = np.arange(0.0, t_stop + SAMPLE_S, SAMPLE_S)
+    tau = np.minimum(t, t_stop)[:, None]
+    p = p0 + v0 * tau - 0.5 * (v0 / t_stop) * tau**2  # constant deceleration, every axis stopping together
+    v = v0 * (1 - tau / t_stop)
+    return Trajectory(t, p, v)
