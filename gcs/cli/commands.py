@@ -275,6 +275,7 @@ CANCEL_EXITS = {"cancelled (Ctrl-C)": EXIT_INTERRUPTED, "cancelled (SIGTERM)": 1
 def cmd_fly(a: argparse.Namespace) -> int:
     """``fm2gcs fly``: fly a planned formation on any MAVLink vehicles."""
     from gcs.flight.options import AbortAction, FlightOptions, FlyMode
+    from gcs.flight.events import LostPolicy
     from gcs.flight.preflight import PreflightOptions
     from gcs.jobs.flights import run_fly
     from gcs.report.plan_report import scenario_from_files
@@ -311,13 +312,23 @@ def cmd_fly(a: argparse.Namespace) -> int:
     fm2 = FM2Params(flight_level=FlightLevel(level)) if level else FM2Params()
     params = FormationParams(parse_shape(a.shape, sc.grid.cell_m), fm2=fm2, level_slowdown_gain=a.hold_level_gain)
     opts = FlightOptions(FlyMode(a.mode), a.rate, a.speed, max_tracking_cells=a.tracking_bound_cells,
-                         abort_action=AbortAction(a.on_abort), lost_link_wait_s=a.lost_link_wait_s)
+                         abort_action=AbortAction(a.on_abort), lost_link_wait_s=a.lost_link_wait_s,
+                         on_lost=LostPolicy(a.on_lost))
+    events = []
+    if a.events:
+        from gcs.jobs.events_file import check_events, load_events
+
+        if opts.mode is FlyMode.MISSION:
+            raise GcsError("--events replan the formation in flight, which only --mode offboard can follow")
+        events = load_events(a.events, a.zone_clearance_m)
+        check_events(events, sc.grid, a.events)
     checks = PreflightOptions(max_distance_m=a.max_distance_m, endurance_s=a.endurance_s)
     from gcs.protocol.signing import key_from_options
 
     key = key_from_options(a.signing_key_file)  # before anything is planned: a bad key is bad input
     summary, lines = run_fly(a.connect, FsPath(a.out), sc.grid, a.start or PAPER_START_IJK, a.goal or PAPER_GOAL_IJK,
-                             params, origin, opts, anchor=a.anchor, checks=checks, signing=key, fence=fence)
+                             params, origin, opts, anchor=a.anchor, checks=checks, signing=key, fence=fence,
+                             events=events)
     if a.dem and (FsPath(a.out) / "flight.tlog").is_file():
         from gcs.report.flown_map import write_flown_map
 

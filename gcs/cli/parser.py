@@ -197,7 +197,8 @@ def _add_fly(sub) -> None:
     fl = _sub(sub, "fly", "fly a planned formation on MAVLink vehicles (simulator or PX4 SITL)", commands.cmd_fly,
               "fm2gcs fly --connect udpin://0.0.0.0:14550                      # PX4 SITL instances, plan at the leader",
               "fm2gcs fly --connect udpin://0.0.0.0:14550 --mode mission --goal 48,40,26",
-              "fm2gcs fly --connect udpin://0.0.0.0:14550 --origin 47.38,8.52,0 # the grid corner placed by hand")
+              "fm2gcs fly --connect udpin://0.0.0.0:14550 --origin 47.38,8.52,0 # the grid corner placed by hand",
+              "fm2gcs fly --connect udpin://0.0.0.0:14550 --events rehearsal.json --on-lost reform  # replan in flight")
     fl.add_argument("--connect", action="append", required=True, metavar="URL",
                     help="connection string; repeat per socket (udpin://0.0.0.0:14550 hears every SITL instance)")
     fl.add_argument("--case", choices=["case1", "case2"], default="case2",
@@ -233,6 +234,11 @@ def _add_fly(sub) -> None:
     fl.add_argument("--lost-link-wait-s", type=at.positive, default=LOST_LINK_WAIT_S, metavar="S",
                     help="a vehicle whose link is lost is still commanded down, with back-off, for S seconds "
                          f"(of the vehicles' time), waiting to hear it again (default {LOST_LINK_WAIT_S:g})")
+    fl.add_argument("--events", default=None, metavar="FILE.json",
+                    help="timed events (a no-fly zone appears, a new goal) that replan the formation in flight")
+    fl.add_argument("--on-lost", choices=["abort", "reform"], default="abort",
+                    help="a follower lost (link, offboard, battery): everyone holds and lands (abort), or the "
+                         "others re-form without it and fly on (reform)")
     fl.add_argument("--out", default="runs/fly", type=at.out_dir, metavar="DIR")
     _signing_option(fl)
 

@@ -35,6 +35,9 @@ logger = logging.getLogger(__name__)
 
 #: The first replan's expected time (wall s) before one has been measured, and the margin over the last one.
 FIRST_LEAD_S, LEAD_MARGIN = 0.6, 1.3
+#: A follower whose position is older than this (wall s) counts as lost when re-forming: sooner than the link's
+#: heartbeat time-out, so that a fast simulator's vehicle is not taken for one flying off its trajectory.
+STALE_POSITION_S = 0.6
 #: Vehicles' seconds beyond the switch in which the old plan must not enter a new zone (the blend, then braking).
 HOLD_MARGIN_S = 6.0
 
@@ -74,11 +77,14 @@ class InFlightReplanner:
         self.pending = None  # (future, causes, t_event_wall, tp_switch, held, before, outline)
         self.lead_s = FIRST_LEAD_S
         self.outlines: list[np.ndarray] = []
+        self.deferred: list[str] = []  # causes acted on before the formation phase, replanned at its start
+        self.t0_s = 0.0
 
     # ----- the flight loop's view -------------------------------------------------------------
     def start(self, follows: list[Follow]) -> None:
-        """The sources the flight starts with (the transfer chained to the formation)."""
+        """The sources the flight starts with (the transfer chained to the formation), on one clock."""
         self.follows = list(follows)
+        self.t0_s = follows[0].t0_s
 
     def planned_enu(self, now: float) -> np.ndarray:
         """``(n, 3)`` grid ENU setpoints now (a lost vehicle: where it was last heard)."""
@@ -92,7 +98,7 @@ class InFlightReplanner:
 
     def finished(self, now: float) -> bool:
         """Every active vehicle at the end of its trajectory, and no replan under way."""
-        return self.pending is None and not self.queue and all(self.follows[k].finished(now) for k in self.active)
+        return self.pending is None and not self.queue and not self.deferred and all(self.follows[k].finished(now) for k in self.active)
 
     def end_wall_s(self) -> float:
         """The monotonic time at which the last active vehicle's trajectory ends."""
@@ -114,7 +120,7 @@ class InFlightReplanner:
         for k in self.active:
             l, t = self.links[k], self.links[k].telemetry
             why = None
-            if not l.connected:
+            if not l.connected or t.age_s(t.position_t_s, l.now()) > STALE_POSITION_S:
                 why = "link lost"
             elif t.mode is not FlightMode.OFFBOARD and any(c.mode is FlightMode.OFFBOARD for c in t.mode_changes):
                 why = f"left offboard (now {t.mode.name if t.mode else 'unknown'})"
@@ -153,6 +159,13 @@ class InFlightReplanner:
         speed = float(np.linalg.norm(t.velocity_ned_mps)) if t.velocity_ned_mps is not None else 0.0
         age_s = (self.links[k].heartbeat_age_s() or 0.0) * self.opts.time_scale + self.lead_s * self.opts.time_scale
         radius = self.opts.safe_distance_m + speed * age_s
+        others = [ned_to_enu(self.grid_frame, self.frames[j], np.asarray(self.links[j].telemetry.local_ned_m))
+                  for j in self.active if self.links[j].telemetry.local_ned_m is not None]
+        room = min((float(np.linalg.norm(o[:2] - here[:2])) for o in others), default=np.inf) - 1.5 * g.cell_m
+        if radius > room:  # a vehicle already inside the reach: the region stops short of it (it flies away)
+            logger.info("%s's reach of %.0f m cut to %.0f m: the nearest vehicle of the formation is there",
+                        self.log.names[k], radius, max(room, 0.0))
+            radius = max(room, 0.0)
         ij = np.indices(g.shape[:2]).reshape(2, -1).T
         centres = g.index_to_enu(np.c_[ij, np.zeros(len(ij))])
         d = np.linalg.norm(centres[:, :2] - here[:2], axis=1).reshape(g.shape[:2])
@@ -160,24 +173,31 @@ class InFlightReplanner:
         logger.info("keeping %.0f m from %s's last position (%.0f, %.0f)", radius, self.log.names[k], here[0], here[1])
 
     async def step(self, now: float, streamer) -> None:
-        """Events due now acted on; a finished replan switched in."""
-        tp = (now - self.follows[0].t0_s) * self.opts.time_scale
+        """Events due now acted on; a finished replan switched in. Before the formation phase (the vehicles
+        spreading out to their starts) a lost follower is let go at once, and the formation replanned from
+        its first moment."""
+        tp = (now - self.t0_s) * self.opts.time_scale
         due = [e for e in self.timed if tp >= self.formation_t0_s + e.at_s]
         self.timed = self.timed[len(due):]
         events = due + self.queue + self._lost(now)
         self.queue = []
-        if events:
+        if tp < self.formation_t0_s:
+            for ev in events:
+                self.deferred.append(self._apply(ev, now, streamer)[0])
+            return
+        if events or self.deferred:
             self._begin(events, now, tp, streamer)
         if self.pending is not None and self.pending[0].done():
             self._switch(now, tp, streamer)
 
     def _begin(self, events: list[FlightEvent], now: float, tp: float, streamer) -> None:
-        causes, outline = [], None
+        causes, outline = self.deferred, None
+        self.deferred = []
         for ev in events:
             cause, o = self._apply(ev, now, streamer)
             causes.append(cause)
             outline = o if o is not None else outline
-            self.say(f"EVENT at {tp - self.formation_t0_s:.0f} s: {cause}: replanning")
+        self.say(f"EVENT at {tp - self.formation_t0_s:.0f} s: {'; '.join(causes)}: replanning")
         if self.pending is not None:  # a replan under way is for the world before these events: plan again
             causes = self.pending[1] + causes
         t_event = self.pending[2] if self.pending is not None else now

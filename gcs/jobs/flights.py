@@ -86,7 +86,7 @@ def _on_signals(run: _Run) -> list[int]:
 
 async def _fly_job(run: _Run, socks_urls: list[str] | None, socks: list[MavlinkSocket] | None, origin: GeoPoint | None,
                    anchor: int | None, opts: FlightOptions, checks: PreflightOptions, out: FsPath, tlog: TlogWriter,
-                   progress=None, signing: SigningKey | None = None, fence=()) -> None:
+                   progress=None, signing: SigningKey | None = None, fence=(), events=()) -> None:
     installed = _on_signals(run)
     try:
         async with AsyncExitStack() as stack:
@@ -100,7 +100,7 @@ async def _fly_job(run: _Run, socks_urls: list[str] | None, socks: list[MavlinkS
             with run_log(run.out, mode="w"):
                 logger.info("preflight passed: plan placed with %s; %s", place.how,
                             f"slowed {run.plan.slowdown:.2f}x to the limits" if run.plan.slowdown > 1 else "no slow-down")
-                await fly_formation(links, run.plan, place.frame, opts, progress, run.log)
+                await fly_formation(links, run.plan, place.frame, opts, progress, run.log, events)
     finally:
         for sig in installed:
             asyncio.get_running_loop().remove_signal_handler(sig)
@@ -126,11 +126,12 @@ def _run_job(run: _Run, coro_factory, opts: FlightOptions, extra=lambda: []) -> 
 def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, params: FormationParams,
             origin: GeoPoint | None = None, opts: FlightOptions = FlightOptions(), progress=None,
             anchor: int | None = None, checks: PreflightOptions = PreflightOptions(),
-            signing: SigningKey | None = None, fence=()) -> tuple[FlightSummary, list[str]]:
+            signing: SigningKey | None = None, fence=(), events=()) -> tuple[FlightSummary, list[str]]:
     """``fm2gcs fly``: plan the formation over ``grid``, fly it on the vehicles heard on ``urls`` (as many
     as the shape has), the plan anchored at the vehicles (or its ENU frame at ``origin``: a georeferenced
     grid); write the run folder. With ``signing``, every packet is signed and only packets signed with that
-    key are heard; a ``fence`` (fence mission items) is uploaded to every vehicle and verified first."""
+    key are heard; a ``fence`` (fence mission items) is uploaded to every vehicle and verified first;
+    ``events`` (:class:`gcs.flight.events.FlightEvent`) replan the formation in flight."""
     say = progress or logger.info
     say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
     plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)  # a plan refused writes nothing
@@ -140,7 +141,7 @@ def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, param
     tlog = TlogWriter(None)
     try:
         return _run_job(run, lambda: _fly_job(run, urls, None, origin, anchor, opts, checks, FsPath(out), tlog, progress,
-                                              signing, fence), opts)
+                                              signing, fence, events), opts)
     finally:
         tlog.close()
 

@@ -16,6 +16,7 @@ from gcs.flight.options import FlightOptions
 from gcs.protocol.geo import EnuFrame, GeoPoint
 from gcs.report.figures import draw_ground_and_level, plot_top_view, plt, save_png
 from gcs.report.formation_report import write_trajectories
+from gcs.report.replan_report import draw_replans, replan_lines, write_replans
 from gcs.vehicles.mission import waypoint_mission
 from planner.formation import FormationPlan
 from gcs.flight.spread import NEAR_GROUND_M
@@ -105,6 +106,7 @@ def write_flight_report(out: FsPath, log: FlightLog, plan: FormationPlan, safe_m
         tr = plan.trajectories[i].position_enu_m
         ax.plot(tr[:, 0], tr[:, 1], "--", color="k", lw=1)
     ax.plot([], [], "--", color="k", label="planned")
+    draw_replans(ax, log)
     ax.legend(fontsize=8)
     ax.set_title("planned (dashed) and flown tracks")
     fig.tight_layout()
@@ -137,6 +139,9 @@ def write_flight_report(out: FsPath, log: FlightLog, plan: FormationPlan, safe_m
     a2.axhline(g.cell_m, color="r", ls=":", label="1 cell")
     a2.set_ylabel("tracking error (m)")
     a2.set_xlabel("plan time (s)")
+    for rec in log.replans:
+        for ax in (a1, a2):
+            ax.axvline(rec.t_s, color="0.4", ls="--", lw=1)
     for ax in (a1, a2):
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
@@ -170,7 +175,9 @@ def report_flight(out: FsPath, log: FlightLog, plan: FormationPlan, opts: Flight
     lines = [f"run folder {out}: flight.tlog, trajectories.csv, waypoints_*.plan, tracks.png, altitude.png, "
              f"separation_tracking.png, summary.json",
              *summary.lines(log.names, plan.grid.cell_m, opts.safe_distance_m, opts.max_tracking_cells),
-             *extra_lines]
-    write_text(out / "summary.json", json.dumps({**summary.__dict__, "events": log.events}, indent=2, default=str))
+             *replan_lines(log), *extra_lines]
+    write_replans(out, log)
+    write_text(out / "summary.json", json.dumps({**summary.__dict__, "events": log.events,
+                                                 "replans": replan_lines(log)}, indent=2, default=str))
     write_text(out / "summary.txt", "\n".join(lines) + "\n")
     return summary, lines
