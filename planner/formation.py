@@ -220,13 +220,19 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
                                      f"{SETTLE_CYCLES} cycles ago but {loop.names[k]} at {fmt_point(positions[k])} is "
                                      f"still {gaps[k]:.1f} cells from its place {fmt_point(rec.partial_goals[k])}")
         if only_cycles is not None and len(cycles) >= only_cycles:
-            return FormationPlan(terrain, params, route, initial, cycles, loop.names, route_seconds=route_s)
+            result = FormationPlan(terrain, params, route, initial, cycles, loop.names, route_seconds=route_s)
+            return with_trajectories(result, now) if now is not None else result
     else:
         raise FormationError(f"the formation did not reach the goal in {params.max_cycles} cycles")
-    result = FormationPlan(terrain, params, route, initial, cycles, loop.names, route_seconds=route_s)
+    return with_trajectories(FormationPlan(terrain, params, route, initial, cycles, loop.names, route_seconds=route_s), now)
+
+
+def with_trajectories(result: FormationPlan, now: FormationNow | None = None) -> FormationPlan:
+    """The plan with its time-stamped trajectories, kept within the limits (from ``now``'s velocities when
+    it starts in flight; at rest otherwise); they end at rest at the last cycle."""
     v0 = None if now is None else now.velocities_enu_mps
-    trajectories, slowdown = fit_to_limits(trajectories_from_cycles(result, start_velocity_enu_mps=v0), params.limits,
-                                           rest_at_start=now is None)
+    trajectories, slowdown = fit_to_limits(trajectories_from_cycles(result, start_velocity_enu_mps=v0),
+                                           result.params.limits, rest_at_start=now is None)
     return replace(result, trajectories=trajectories, slowdown=slowdown)
 
 

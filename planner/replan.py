@@ -39,16 +39,18 @@ def nearest_free_cell(grid: Grid, point_ijk) -> tuple[int, int, int]:
 
 
 def replan_formation(grid: Grid, now: FormationNow, goal_ijk, params: FormationParams,
-                     obstacles: np.ndarray | None = None) -> FormationPlan:
+                     obstacles: np.ndarray | None = None, first_cycles: int | None = None) -> FormationPlan:
     """The formation's plan from ``now`` (every vehicle's position and velocity) to ``goal_ijk``, over
     ``grid`` with the bool mask ``obstacles`` (shape as the grid: new no-fly zones, a lost vehicle's
     reach) also occupied. The leader's route starts from the free cell nearest the leader (the clearance
-    counted). Raises FormationError (or PlanningError) when no safe plan exists."""
+    counted). With ``first_cycles``, only that many cycles (when the route is longer): the first part of
+    the plan, the same as the whole one's first cycles, its trajectories ending at rest; a plan with fewer
+    cycles is the whole one. Raises FormationError (or PlanningError) when no safe plan exists."""
     g = grid.with_obstacles(obstacles) if obstacles is not None and obstacles.any() else grid
     lead = 0 if params.shape.has_leader else None
     here = now.positions_ijk[lead] if lead is not None else now.positions_ijk.mean(axis=0)
     start = nearest_free_cell(clearance_grid(g, params.min_clearance_cells), here)
-    return plan_formation(g, start, tuple(int(v) for v in goal_ijk), params, now=now)
+    return plan_formation(g, start, tuple(int(v) for v in goal_ijk), params, only_cycles=first_cycles, now=now)
 
 
 def _hermite(p0, v0, p1, v1, T: float, t: np.ndarray) -> np.ndarray:
@@ -77,6 +79,7 @@ def blend_into(p0, v0, tr: Trajectory, limits: VehicleLimits, min_s: float = MIN
             T = float(tr.t_s[-1])
         p1, v1 = sample(tr, T)
         tb = np.arange(0.0, T, SAMPLE_S)
+        tb = tb[tb < T - 1e-6]
         head = _hermite(p0, v0, p1, v1, T, tb)
         if len(tb) < 3 or limit_ratios(np.append(tb, T), np.vstack([head, p1])[None], limits).max() <= 1.0 \
                 or T >= tr.t_s[-1]:

@@ -254,5 +254,11 @@ def _bench_fuzz(args) -> dict:
     return bench_fuzz(args)
 
 
+def _bench_replan(args) -> dict:
+    from gcs.cli.bench_replan import bench_replan
+
+    return bench_replan(args)
+
+
 BENCHES = {"serve": _bench_serve, "workers": _bench_workers, "mqtt": _bench_mqtt, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
-           "fuzz": _bench_fuzz}
+           "fuzz": _bench_fuzz, "replan": _bench_replan}

@@ -15,7 +15,8 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from dataclasses import replace
+from concurrent.futures import Future
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -34,7 +35,13 @@ from planner.trajectory import Trajectory
 logger = logging.getLogger(__name__)
 
 #: The first replan's expected time (wall s) before one has been measured, and the margin over the last one.
-FIRST_LEAD_S, LEAD_MARGIN = 0.6, 1.3
+FIRST_LEAD_S, LEAD_MARGIN, MAX_LEAD_S = 0.6, 1.2, 0.9
+
+
+def next_lead_s(last_replan_s: float) -> float:
+    """How long after an event the next switch is set (wall s): the last replan's time with a margin, within
+    0.2 s and MAX_LEAD_S (a later plan is joined where it has got to: the blend takes up the difference)."""
+    return min(MAX_LEAD_S, max(0.2, LEAD_MARGIN * last_replan_s))
 #: A follower whose position is older than this (wall s) counts as lost when re-forming: sooner than the link's
 #: heartbeat time-out, so that a fast simulator's vehicle is not taken for one flying off its trajectory.
 STALE_POSITION_S = 0.6
@@ -42,12 +49,33 @@ STALE_POSITION_S = 0.6
 HOLD_MARGIN_S = 6.0
 
 
-def replan_job(grid, now: FormationNow, goal, params, obstacles) -> object:
-    """In a worker process: the new FormationPlan, or the reason (str) there is none."""
+#: Cycles of the first part of a replan, flown while the whole route is planned (4 s each: 80 s of flight).
+FIRST_CYCLES = 20
+
+
+def replan_job(grid, now: FormationNow, goal, params, obstacles, first_cycles: int | None = None) -> object:
+    """In a worker process: the new FormationPlan (its first cycles only, with ``first_cycles``), or the
+    reason (str) there is none."""
     try:
-        return replan_formation(grid, now, goal, params, obstacles)
+        return replan_formation(grid, now, goal, params, obstacles, first_cycles)
     except PlanningError as e:
         return str(e)
+
+
+@dataclass
+class _Pending:
+    """A replan under way: its first part (flown as soon as it comes) and the whole plan (joined after)."""
+
+    first: Future
+    whole: Future
+    causes: list[str]
+    t_event: float
+    t_switch: float
+    held: bool
+    before: np.ndarray
+    outline: np.ndarray | None
+    t_sent: float
+    switched: bool = False
 
 
 def _shift(tr: Trajectory, offset_s: float) -> Trajectory:
@@ -74,11 +102,12 @@ class InFlightReplanner:
         self.obstacles = np.zeros(plan.grid.shape, dtype=bool)
         self.active = list(range(len(links)))
         self.follows: list[Follow] = []
-        self.pending = None  # (future, causes, t_event_wall, tp_switch, held, before, outline)
+        self.pending: _Pending | None = None
         self.lead_s = FIRST_LEAD_S
         self.outlines: list[np.ndarray] = []
         self.deferred: list[str] = []  # causes acted on before the formation phase, replanned at its start
         self.t0_s = 0.0
+        self._streamer = None
 
     # ----- the flight loop's view -------------------------------------------------------------
     def start(self, follows: list[Follow]) -> None:
@@ -176,6 +205,7 @@ class InFlightReplanner:
         """Events due now acted on; a finished replan switched in. Before the formation phase (the vehicles
         spreading out to their starts) a lost follower is let go at once, and the formation replanned from
         its first moment."""
+        self._streamer = streamer
         tp = (now - self.t0_s) * self.opts.time_scale
         due = [e for e in self.timed if tp >= self.formation_t0_s + e.at_s]
         self.timed = self.timed[len(due):]
@@ -187,7 +217,7 @@ class InFlightReplanner:
             return
         if events or self.deferred:
             self._begin(events, now, tp, streamer)
-        if self.pending is not None and self.pending[0].done():
+        if self.pending is not None:
             self._switch(now, tp, streamer)
 
     def _begin(self, events: list[FlightEvent], now: float, tp: float, streamer) -> None:
@@ -199,9 +229,9 @@ class InFlightReplanner:
             outline = o if o is not None else outline
         self.say(f"EVENT at {tp - self.formation_t0_s:.0f} s: {'; '.join(causes)}: replanning")
         if self.pending is not None:  # a replan under way is for the world before these events: plan again
-            causes = self.pending[1] + causes
-        t_event = self.pending[2] if self.pending is not None else now
-        held = self.pending[4] if self.pending is not None else False
+            causes = self.pending.causes + causes
+        t_event = self.pending.t_event if self.pending is not None else now
+        held = self.pending.held if self.pending is not None and not self.pending.switched else False
         lead_wall = self.lead_s
         if not held and self._runs_into_obstacles(now, lead_wall + HOLD_MARGIN_S / self.opts.time_scale):
             held = True
@@ -212,10 +242,10 @@ class InFlightReplanner:
         t_switch = now + (0.0 if held else lead_wall)
         state = self._state_at(now, t_switch, held)
         before = np.stack([self._track(k, t_switch) for k in self.active])
-        params = self._params()
-        fut = asyncio.get_running_loop().run_in_executor(self.pool, replan_job, self.plan.grid, state, self.goal, params,
-                                                         self.obstacles.copy())
-        self.pending = (fut, causes, t_event, t_switch, held, before, outline, time.monotonic())
+        job = (replan_job, self.plan.grid, state, self.goal, self._params(), self.obstacles.copy())
+        first = self.pool.submit(*job, FIRST_CYCLES)
+        whole = self.pool.submit(*job)
+        self.pending = _Pending(first, whole, causes, t_event, t_switch, held, before, outline, time.monotonic())
 
     def _params(self):
         """The plan's settings for the vehicles still in the formation (a lost follower's place dropped)."""
@@ -264,21 +294,41 @@ class InFlightReplanner:
         streamer.set_source(self.links[k], f)
 
     def _switch(self, now: float, tp: float, streamer) -> None:
-        fut, causes, t_event, t_switch, held, before, outline, t_sent = self.pending
-        if now < t_switch:
-            return  # ready early: the switch is where the plan starts
-        self.pending = None
-        result = fut.result()
-        compute_s = time.monotonic() - t_sent
-        self.lead_s = max(0.2, LEAD_MARGIN * compute_s)
-        if isinstance(result, str):
-            raise FlightAborted(f"replan ({'; '.join(causes)}) found no way: {result}")
-        offset = (now - t_switch) * self.opts.time_scale
+        """The first part of a replan flown once it has come and the switch time is here; the whole plan
+        joined once it has come after it."""
+        pd = self.pending
+        if not pd.switched:
+            if not pd.first.done() or now < pd.t_switch:
+                return  # ready early: the switch is where the plan starts
+            result = pd.first.result()
+            compute_s = time.monotonic() - pd.t_sent
+            self.lead_s = next_lead_s(compute_s)
+            if isinstance(result, str):
+                raise FlightAborted(f"replan ({'; '.join(pd.causes)}) found no way: {result}")
+            self._join(result, pd, now)
+            pd.switched = True
+            after = np.stack([self._track(k, now) for k in self.active])
+            rec = ReplanRecord(tp - self.formation_t0_s, "; ".join(pd.causes), now - pd.t_event, compute_s, pd.held,
+                               pd.before, after, pd.outline, [self.links[k].system_id for k in self.active])
+            self.log.replans.append(rec)
+            self.say(rec.line())
+            if len(result.cycles) < FIRST_CYCLES:  # the route was short: that was the whole plan
+                self.pending = None
+            return
+        if pd.whole.done():
+            result = pd.whole.result()
+            self.pending = None
+            if isinstance(result, str):
+                raise FlightAborted(f"replan ({'; '.join(pd.causes)}) found no way past its first part: {result}")
+            self._join(result, pd, now)
+            self.log.replans[-1].after_enu_m = np.stack([self._track(k, now) for k in self.active])
+            logger.info("replan (%s): the whole route joined %.1f s after the event", "; ".join(pd.causes),
+                        now - pd.t_event)
+
+    def _join(self, result, pd: _Pending, now: float) -> None:
+        """Every active vehicle blended from its setpoint into its trajectory of ``result`` (whose t = 0 is the
+        switch time), where that trajectory has got to by now."""
+        offset = (now - pd.t_switch) * self.opts.time_scale
         for j, k in enumerate(self.active):
             p, v = self._setpoint_enu(k, now)
-            self._set(k, blend_into(p, v, _shift(result.trajectories[j], offset), self.params.limits), now, streamer)
-        after = np.stack([self._track(k, now) for k in self.active])
-        rec = ReplanRecord(tp - self.formation_t0_s, "; ".join(causes), now - t_event, compute_s, held,
-                           before, after, outline, [self.links[k].system_id for k in self.active])
-        self.log.replans.append(rec)
-        self.say(rec.line())
+            self._set(k, blend_into(p, v, _shift(result.trajectories[j], offset), self.params.limits), now, self._streamer)
