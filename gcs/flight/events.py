@@ -58,6 +58,23 @@ class FlightEvent:
     why: str = ""
 
 
+class EventInbox:
+    """Events for a flight in progress from outside it (the service's requests): put from the event loop,
+    taken by the flight at its next step."""
+
+    def __init__(self) -> None:
+        self._events: list[FlightEvent] = []
+
+    def put(self, event: FlightEvent) -> None:
+        """One event, acted on at the flight's next step."""
+        self._events.append(event)
+
+    def take(self) -> list[FlightEvent]:
+        """Every event put since the last take."""
+        out, self._events = self._events, []
+        return out
+
+
 @dataclass
 class ReplanRecord:
     """One replan as flown: when (formation seconds), why, how long from the event to the first new

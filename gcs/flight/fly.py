@@ -94,18 +94,19 @@ async def _climbed(links: list[VehicleLink], opts: FlightOptions) -> None:
 
 async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_frame: EnuFrame,
                         opts: FlightOptions = FlightOptions(), progress=None, log: FlightLog | None = None,
-                        events=()) -> FlightLog:
+                        events=(), inbox=None) -> FlightLog:
     """Fly ``plan`` with ``links[k]`` flying the plan's vehicle ``k``; returns what was flown.
 
     Every vehicle must be on the ground, ready, with its home and EKF origin known (the preflight's
     job). Ends with every vehicle landed and disarmed, or, where it cannot be heard, left to its own
     failsafe, which ``log.end_states`` says. An abort holds, then lands or returns; a cancel (Ctrl-C,
     SIGTERM) does the same, then propagates; pass your own ``log`` to keep what was flown up to then.
-    ``events`` (:class:`gcs.flight.events.FlightEvent`) replan the formation in flight (offboard only).
+    ``events`` (:class:`gcs.flight.events.FlightEvent`), and those put in ``inbox`` (an
+    :class:`gcs.flight.events.EventInbox`) while it flies, replan the formation in flight (offboard only).
     """
     if len(links) != len(plan.trajectories):
         raise FlightError(f"the plan has {len(plan.trajectories)} vehicles but {len(links)} are connected")
-    if events and opts.mode is FlyMode.MISSION:
+    if (events or inbox is not None) and opts.mode is FlyMode.MISSION:
         raise FlightError("events replan the formation in flight, which only offboard streaming can follow")
     say = progress or logger.info
     log = log if log is not None else FlightLog(plan.vehicle_names)
@@ -119,7 +120,7 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
         if opts.mode is FlyMode.MISSION:
             await fly_missions(links, frames, plan, grid_frame, opts, log, say)
         else:
-            await fly_offboard(links, frames, plan, grid_frame, opts, log, say, events)
+            await fly_offboard(links, frames, plan, grid_frame, opts, log, say, events, inbox)
         say("landing at the goal")
         await safe_end(links, AbortAction.LAND, log, hold_first=False, time_scale=opts.time_scale,
                        lost_wait_s=opts.lost_link_wait_s)

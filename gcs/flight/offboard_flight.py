@@ -28,9 +28,10 @@ def transfers_from_here(links, frames, plan, grid_frame):
     return plan_transfers(plan, ups)
 
 
-async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=()) -> None:
+async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(), inbox=None) -> None:
     """Stream every vehicle's transfer then its part of the formation, in step; watch every sample; act on
-    ``events`` (and, re-forming, on a lost follower) by replanning in flight (:mod:`gcs.flight.replanner`)."""
+    ``events``, on those put in ``inbox`` while it flies, and (re-forming) on a lost follower, by replanning
+    in flight (:mod:`gcs.flight.replanner`)."""
     legs = transfers_from_here(links, frames, plan, grid_frame)
     transfers = spread_trajectories(legs)
     how = "one after another to staggered heights" if any(l[0].t0_s > 0 for l in legs) else "all together"
@@ -39,8 +40,8 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
     transfer_s = transfers[0].duration_s
     formation_t0 = full[0].t_s[len(transfers[0].t_s)]
     bound_m = opts.tracking_bound_m(plan.grid.cell_m)
-    pool = replan_pool() if events or opts.on_lost is LostPolicy.REFORM else None
-    replanner = InFlightReplanner(links, frames, plan, grid_frame, opts, log, say, pool, events, formation_t0)
+    pool = replan_pool() if events or inbox is not None or opts.on_lost is LostPolicy.REFORM else None
+    replanner = InFlightReplanner(links, frames, plan, grid_frame, opts, log, say, pool, events, formation_t0, inbox)
     try:
         async with OffboardStreamer(rate_hz=opts.rate_hz) as streamer:
             say("streaming, switching to offboard")

@@ -21,7 +21,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from gcs.flight.errors import FlightAborted
-from gcs.flight.events import EventKind, FlightEvent, LostPolicy, ReplanRecord
+from gcs.flight.events import EventInbox, EventKind, FlightEvent, LostPolicy, ReplanRecord
 from gcs.flight.frames import trajectory_to_vehicle_ned
 from gcs.protocol.geo import enu_velocity_to_ned, ned_to_enu
 from gcs.protocol.px4 import FlightMode
@@ -91,12 +91,14 @@ def _shift(tr: Trajectory, offset_s: float) -> Trajectory:
 class InFlightReplanner:
     """The formation's sources of setpoints, changed by events while it flies (see the module)."""
 
-    def __init__(self, links, frames, plan, grid_frame, opts, log, say, pool, events=(), formation_t0_s: float = 0.0):
+    def __init__(self, links, frames, plan, grid_frame, opts, log, say, pool, events=(), formation_t0_s: float = 0.0,
+                 inbox: EventInbox | None = None):
         self.links, self.frames, self.plan, self.grid_frame = links, frames, plan, grid_frame
         self.opts, self.log, self.say, self.pool = opts, log, say, pool
         self.timed = sorted((e for e in events if e.at_s is not None), key=lambda e: e.at_s)
         self.queue: list[FlightEvent] = [e for e in events if e.at_s is None]
         self.formation_t0_s = formation_t0_s
+        self.inbox = inbox
         self.params = plan.params
         self.goal = tuple(int(v) for v in np.rint(plan.leader_route[-1]))
         self.obstacles = np.zeros(plan.grid.shape, dtype=bool)
@@ -135,10 +137,6 @@ class InFlightReplanner:
 
     def _end(self, f: Follow) -> float:
         return f.t0_s + float(f.trajectory.t_s[-1]) / f.time_scale
-
-    def push(self, event: FlightEvent) -> None:
-        """An event from outside (the service), acted on at the next step."""
-        self.queue.append(event)
 
     # ----- events ------------------------------------------------------------------------------
     def _lost(self, now: float) -> list[FlightEvent]:
@@ -209,7 +207,7 @@ class InFlightReplanner:
         tp = (now - self.t0_s) * self.opts.time_scale
         due = [e for e in self.timed if tp >= self.formation_t0_s + e.at_s]
         self.timed = self.timed[len(due):]
-        events = due + self.queue + self._lost(now)
+        events = due + self.queue + (self.inbox.take() if self.inbox is not None else []) + self._lost(now)
         self.queue = []
         if tp < self.formation_t0_s:
             for ev in events:

@@ -61,18 +61,21 @@ def parse_events(text: str, source: str, clearance_m: float = 15.0) -> list[Flig
         at = ev.get("at_s")
         if isinstance(at, bool) or not isinstance(at, (int, float)) or not math.isfinite(at) or not 0 <= at <= 1e6:
             raise FileFormatError(f"{where}: at_s must be seconds from the formation's start (0 to 1e6), got {at!r}")
-        if ("zone" in ev) == ("goal" in ev):
-            raise FileFormatError(f"{where}: needs one of zone or goal")
-        if "goal" in ev:
-            g = ev["goal"]
-            if not (isinstance(g, list) and len(g) == 3 and all(isinstance(v, int) and not isinstance(v, bool)
-                                                                and 0 <= v <= 100_000 for v in g)):
-                raise FileFormatError(f"{where}: goal must be a grid cell [i, j, k], got {g!r}")
-            out.append(FlightEvent(EventKind.GOAL, "goal", float(at), goal_ijk=tuple(g)))
-            continue
-        for zone in zones_from_geojson_text(json.dumps(ev["zone"]), where):
-            out.append(_zone_event(zone, float(at), clearance_m))
+        out += events_of(ev.get("zone"), ev.get("goal"), where, clearance_m, float(at))
     return sorted(out, key=lambda e: e.at_s)
+
+
+def events_of(zone: dict | None, goal, where: str, clearance_m: float = 15.0, at_s: float | None = None) -> list[FlightEvent]:
+    """The events of one zone (a GeoJSON feature) or one new goal (a grid cell), at ``at_s`` (None: now);
+    FileFormatError naming ``where`` for anything else."""
+    if (zone is None) == (goal is None):
+        raise FileFormatError(f"{where}: needs one of zone or goal")
+    if goal is not None:
+        if not (isinstance(goal, (list, tuple)) and len(goal) == 3 and all(
+                isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 100_000 for v in goal)):
+            raise FileFormatError(f"{where}: goal must be a grid cell [i, j, k], got {goal!r}")
+        return [FlightEvent(EventKind.GOAL, "goal", at_s, goal_ijk=tuple(goal))]
+    return [_zone_event(z, at_s, clearance_m) for z in zones_from_geojson_text(json.dumps(zone), where)]
 
 
 def load_events(path: Path | str, clearance_m: float = 15.0) -> list[FlightEvent]:

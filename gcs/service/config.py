@@ -74,6 +74,7 @@ class ServiceConfig(BaseModel):
         setpoint_rate_hz: the offboard setpoint stream of a flight (wall time).
         endurance_s: the vehicles' flight time on a full battery (the preflight wants a flight's time and a
             quarter in reserve).
+        zone_clearance_m: how far a flight keeps from a zone a replan request adds.
         end_flights_s: on SIGTERM or Ctrl-C, how long the service waits for its flights' safe end (hold,
             then land or return) before it closes the links and leaves the vehicles to their failsafes.
     """
@@ -98,6 +99,7 @@ class ServiceConfig(BaseModel):
     setpoint_rate_hz: float = Field(20.0, ge=2, le=200)
     end_flights_s: float = Field(300.0, gt=0, le=3600)
     endurance_s: float = Field(1200.0, gt=0, le=86400)
+    zone_clearance_m: float = Field(15.0, ge=0, le=1000)
 
     @field_validator("grid_origin")
     @classmethod

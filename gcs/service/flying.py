@@ -13,11 +13,12 @@ import asyncio
 import json
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from gcs.errors import GcsError
 from gcs.flight.errors import PreflightRefused
+from gcs.flight.events import EventInbox, LostPolicy
 from gcs.flight.fly import fly_formation
 from gcs.flight.log import FlightLog
 from gcs.flight.options import AbortAction, FlightOptions
@@ -28,7 +29,9 @@ from gcs.jobs.run_log import run_log
 from gcs.report.flight_report import report_flight
 from gcs.service.bus import Bus, Outgoing
 from gcs.service.planning import formation_job
-from gcs.service.schema import AnswerStatus, FlyRequest
+from gcs.files.errors import FileFormatError
+from gcs.jobs.events_file import events_of
+from gcs.service.schema import AnswerStatus, FlyRequest, ReplanRequest
 from gcs.vehicles.link import MavlinkSocket, VehicleLink
 from gcs.vehicles.tlog import TlogWriter
 
@@ -44,6 +47,7 @@ class ActiveFlight:
     task: asyncio.Task | None = None
     log: FlightLog | None = None
     out: Path | None = None
+    inbox: EventInbox = field(default_factory=EventInbox)
 
 
 def pick_vehicles(req: FlyRequest, links: dict[int, VehicleLink]) -> list[VehicleLink] | str:
@@ -101,6 +105,21 @@ class FlightDesk:
         a.task.cancel()
         return a
 
+    def replan(self, req: ReplanRequest) -> str | None:
+        """Hand a zone or a new goal to the flight in progress (None), or say why not."""
+        a = self.active
+        if a is None or a.task is None or a.task.done() or a.log is None:
+            return "replan: no flight in the air"
+        if req.flight is not None and req.flight != a.request_id:
+            return f"replan: the flight in progress is {a.request_id}, not {req.flight}"
+        try:
+            for ev in events_of(req.zone, list(req.goal) if req.goal else None, f"replan {req.id}",
+                                self.cfg.zone_clearance_m):
+                a.inbox.put(ev)
+        except FileFormatError as e:
+            return str(e)
+        return None
+
     async def end_all(self) -> None:
         """Abort the flight in progress and wait (``end_flights_s`` at most) for its safe end; a second signal
         meanwhile does not cut it short."""
@@ -140,7 +159,7 @@ class FlightDesk:
             for s in self.sockets:
                 s.tlog = tlog
             opts = FlightOptions(rate_hz=self.cfg.setpoint_rate_hz, time_scale=self.cfg.time_scale,
-                                 abort_action=AbortAction(req.abort_action),
+                                 abort_action=AbortAction(req.abort_action), on_lost=LostPolicy(req.on_lost),
                                  safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
             plan, place = await prepare_flight(links, plan, None, None, opts, PreflightOptions(endurance_s=self.cfg.endurance_s))
             out = start_run_folder(self._run_folder(req.id), plan, place)
@@ -179,7 +198,7 @@ class FlightDesk:
             self._publish(target, req, AnswerStatus.PROGRESS, text)
 
         try:
-            await fly_formation(links, plan, place.frame, opts, say, log)
+            await fly_formation(links, plan, place.frame, opts, say, log, inbox=self.active.inbox)
         except asyncio.CancelledError:
             asyncio.current_task().uncancel()  # the safe end is done: report it
 

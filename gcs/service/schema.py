@@ -4,7 +4,7 @@ A request is a JSON object: ``{"id": "r1", "action": "land", "vehicle": 2, "repl
 ``id`` (1-64 characters) comes back in every answer; ``reply_to`` (optional, for MQTT 3.1.1 clients that
 have no response-topic property) is where the answers go. Actions: ``status`` (the fleet), ``hold``,
 ``land`` and ``return`` (one vehicle by system id), ``plan`` (:class:`PlanRequest`), ``fly``
-(:class:`FlyRequest`), ``abort`` (the flight in progress) and ``upload`` (:class:`UploadRequest`).
+(:class:`FlyRequest`), ``replan`` and ``abort`` (the flight in progress) and ``upload`` (:class:`UploadRequest`).
 """
 
 from __future__ import annotations
@@ -76,6 +76,18 @@ class FlyRequest(_Request):
     goal: Cell
     vehicles: tuple[Annotated[int, Field(ge=1, le=255)], ...] | None = Field(None, min_length=2, max_length=9)
     abort_action: Literal["land", "return"] = "land"
+    on_lost: Literal["abort", "reform"] = "abort"
+
+
+class ReplanRequest(_Request):
+    """Change the flight in progress while it flies (``flight``: its request id, to be sure): a no-fly zone
+    appears (``zone``, one GeoJSON feature: Polygon, MultiPolygon, or Point with ``radius_m``), or a new
+    ``goal`` cell. The formation replans from where it is; the flight's progress lines say when."""
+
+    action: Literal["replan"]
+    flight: str | None = Field(None, pattern=FLIGHT_ID)
+    zone: dict | None = None
+    goal: Cell | None = None
 
 
 class AbortRequest(_Request):
@@ -95,8 +107,8 @@ class UploadRequest(_Request):
     plan: dict
 
 
-Request = Annotated[Union[StatusRequest, VehicleCommandRequest, PlanRequest, FlyRequest, AbortRequest, UploadRequest],
-                    Field(discriminator="action")]
+Request = Annotated[Union[StatusRequest, VehicleCommandRequest, PlanRequest, FlyRequest, AbortRequest, UploadRequest,
+                          ReplanRequest], Field(discriminator="action")]
 _REQUEST = TypeAdapter(Request)
 
 

@@ -28,8 +28,8 @@ from gcs.service.planning import plan_job
 from gcs.service.workers import jobs_topic, results_topic
 from gcs.files.qgc_plan import parse_plan
 from gcs.service.flying import FlightDesk, pick_vehicles
-from gcs.service.schema import (REPLY_TOPIC, AbortRequest, AnswerStatus, FlyRequest, PlanRequest, RequestRefused,
-                                StatusRequest, UploadRequest, answer, parse_request)
+from gcs.service.schema import (REPLY_TOPIC, AbortRequest, AnswerStatus, FlyRequest, PlanRequest, ReplanRequest,
+                                RequestRefused, StatusRequest, UploadRequest, answer, parse_request)
 from gcs.vehicles import commands, mission
 from gcs.vehicles.link import MavlinkSocket, VehicleLink
 
@@ -224,6 +224,14 @@ class FleetService:
             why = links if isinstance(links, str) else self.flights.start(target, req, links)
             if why is not None:
                 self._refuse(target, req.id, why, "unknown_vehicle" if isinstance(links, str) else "not_allowed")
+            return
+        if isinstance(req, ReplanRequest):
+            why = self.flights.replan(req)
+            if why is not None:
+                self._refuse(target, req.id, why, "not_allowed")
+                return
+            self.counters["requests_done"] += 1
+            self._answer(target, req.id, AnswerStatus.RESULT, f"replan: handed to flight {self.flights.active.request_id}")
             return
         if isinstance(req, AbortRequest):
             got = self.flights.abort(req.flight, f"abort request {req.id}")

@@ -18,6 +18,7 @@ from tests.gcs.service.test_serve import _ask, _client, _json, _until
 
 FLEET = "air"
 SHORT_GOAL = [48, 40, 26]
+NEW_GOAL = [58, 30, 28]
 SPEED = 10.0
 
 
@@ -84,6 +85,8 @@ async def test_a_flight_flies_through_a_broker_outage_and_its_result_waits_for_t
     async with _client(broker.port, "pilot") as c:
         await _all_heard(c)
         await _fly_until(c, "f1", b"f1", "10 % of the flight")
+        await _ask(c, {"id": "g1", "action": "replan", "flight": "f1", "goal": NEW_GOAL}, b"g1", FLEET)
+        assert _json(await _until(c, _answers(b"g1"), 10))["status"] == "result"
     broker.stop()  # mid-flight (the vehicles spread out to their starts)
     await asyncio.sleep(4.0)
     assert svc.poll() is None
@@ -91,6 +94,7 @@ async def test_a_flight_flies_through_a_broker_outage_and_its_result_waits_for_t
     res = await _result(broker.port, "f1")
     assert res["status"] == "result" and res["summary"]["aborted"] is None, res["detail"]
     assert res["summary"]["end_states"] == ["landed and disarmed"] * 3
+    assert any(f"new goal {tuple(NEW_GOAL)}" in line for line in res["lines"]), res["lines"]  # replanned in flight
     folder = runs / res["run_folder"].rsplit("/", 1)[1]
     assert (folder / "flight.tlog").stat().st_size > 100_000 and (folder / "summary.json").exists()
     log = (folder / "run.log").read_text()  # the outage, in the flight's log, while it flew
@@ -110,6 +114,9 @@ async def test_abort_and_sigterm_end_flights_with_every_vehicle_down(flying_flee
         plan = {"fileType": "Plan", "version": 1, "groundStation": "test",
                 "mission": {"version": 2, "items": [wp], "plannedHomePosition": [state["lat_deg"], state["lon_deg"], 0]},
                 "geoFence": {"version": 2, "polygons": [], "circles": []}, "rallyPoints": {"version": 2, "points": []}}
+        await _ask(c, {"id": "g0", "action": "replan", "goal": NEW_GOAL}, b"g0", FLEET)
+        got = _json(await _until(c, _answers(b"g0"), 10))
+        assert got["status"] == "error" and "no flight in the air" in got["detail"], got
         await _ask(c, {"id": "u1", "action": "upload", "vehicle": 1, "plan": plan}, b"u1", FLEET)
         a = [_json(await _until(c, _answers(b"u1"), 30)) for _ in range(2)]
         assert a[1]["status"] == "result" and "mission: 1 items uploaded and verified" in a[1]["detail"], a
