@@ -18,6 +18,8 @@ from planner.partial_paths import clearance_grid
 from planner.trajectory import Trajectory, limit_ratios
 
 SAMPLE_S = 0.1
+#: New obstacle cells this close to a vehicle (cells) are left free, so that it can fly out of them.
+FREE_AROUND_CELLS = 1.5
 #: The shortest blend into a new plan, and how many times it may be lengthened (x1.5) to keep the limits.
 MIN_BLEND_S, BLEND_TRIES = 2.0, 12
 
@@ -42,15 +44,31 @@ def replan_formation(grid: Grid, now: FormationNow, goal_ijk, params: FormationP
                      obstacles: np.ndarray | None = None, first_cycles: int | None = None) -> FormationPlan:
     """The formation's plan from ``now`` (every vehicle's position and velocity) to ``goal_ijk``, over
     ``grid`` with the bool mask ``obstacles`` (shape as the grid: new no-fly zones, a lost vehicle's
-    reach) also occupied. The leader's route starts from the free cell nearest the leader (the clearance
+    reach) also occupied, but for the cells next to a vehicle (it must be able to leave them). The leader's route starts from the free cell nearest the leader (the clearance
     counted). With ``first_cycles``, only that many cycles (when the route is longer): the first part of
     the plan, the same as the whole one's first cycles, its trajectories ending at rest; a plan with fewer
     cycles is the whole one. Raises FormationError (or PlanningError) when no safe plan exists."""
+    if obstacles is not None and obstacles.any():
+        # a vehicle already inside the new cells (a zone's clearance dropped over it) must be able to leave
+        obstacles = obstacles & ~_around(grid.shape, now.positions_ijk, FREE_AROUND_CELLS)
     g = grid.with_obstacles(obstacles) if obstacles is not None and obstacles.any() else grid
     lead = 0 if params.shape.has_leader else None
     here = now.positions_ijk[lead] if lead is not None else now.positions_ijk.mean(axis=0)
     start = nearest_free_cell(clearance_grid(g, params.min_clearance_cells), here)
     return plan_formation(g, start, tuple(int(v) for v in goal_ijk), params, only_cycles=first_cycles, now=now)
+
+
+def _around(shape, points_ijk: np.ndarray, radius: float) -> np.ndarray:
+    """Bool mask of ``shape``: the cells within ``radius`` cells of any of ``points_ijk (n, 3)``."""
+    out = np.zeros(shape, dtype=bool)
+    r = int(np.ceil(radius))
+    for p in np.asarray(points_ijk, dtype=float):
+        lo = np.maximum(np.floor(p).astype(int) - r, 0)
+        hi = np.minimum(np.ceil(p).astype(int) + r + 1, shape)
+        idx = np.indices(hi - lo).reshape(3, -1).T + lo
+        near = idx[np.linalg.norm(idx - p, axis=1) <= radius]
+        out[tuple(near.T)] = True
+    return out
 
 
 def _hermite(p0, v0, p1, v1, T: float, t: np.ndarray) -> np.ndarray:

@@ -231,6 +231,7 @@ class InFlightReplanner:
         t_event = self.pending.t_event if self.pending is not None else now
         held = self.pending.held if self.pending is not None and not self.pending.switched else False
         lead_wall = self.lead_s
+        before = self._tracks(now)  # the old plan's rest, before any hold
         if not held and self._runs_into_obstacles(now, lead_wall + HOLD_MARGIN_S / self.opts.time_scale):
             held = True
             for k in self.active:
@@ -239,7 +240,6 @@ class InFlightReplanner:
             self.say("the old plan enters the new zone before a replan can come: holding")
         t_switch = now + (0.0 if held else lead_wall)
         state = self._state_at(now, t_switch, held)
-        before = np.stack([self._track(k, t_switch) for k in self.active])
         job = (replan_job, self.plan.grid, state, self.goal, self._params(), self.obstacles.copy())
         first = self.pool.submit(*job, FIRST_CYCLES)
         whole = self.pool.submit(*job)
@@ -269,21 +269,27 @@ class InFlightReplanner:
             vel.append(np.zeros(3) if held else v_sw)
         return FormationNow(self.plan.grid.enu_to_index(np.array(pos)), np.array(vel))
 
-    def _track(self, k: int, t_from: float, step_s: float = 1.0) -> np.ndarray:
-        """``(T, 3)`` grid ENU of vehicle ``k``'s source from wall time ``t_from`` to its end."""
+    def _source_enu(self, k: int, walls_s: np.ndarray) -> np.ndarray:
+        """``(N, 3)`` grid ENU of vehicle ``k``'s source at the monotonic times ``walls_s`` (one conversion)."""
         f = self.follows[k]
-        ts = np.arange(t_from, self._end(f) + 1e-9, step_s / f.time_scale) if self._end(f) > t_from else [t_from]
-        return np.array([ned_to_enu(self.grid_frame, self.frames[k], f.at(t)[0]) for t in ts])
+        ned = f.trajectory.positions((np.asarray(walls_s) - f.t0_s) * f.time_scale)
+        return ned_to_enu(self.grid_frame, self.frames[k], ned)
+
+    def _tracks(self, t_from: float, step_s: float = 1.0) -> np.ndarray:
+        """``(n_active, T, 3)`` grid ENU of the active vehicles' sources from wall time ``t_from`` until the last
+        of them ends (each held at its end), every ``step_s`` of the vehicles' seconds."""
+        end = max(t_from, self.end_wall_s())
+        walls = np.arange(t_from, end + 1e-9, step_s / self.opts.time_scale)
+        return np.stack([self._source_enu(k, walls) for k in self.active])
 
     def _runs_into_obstacles(self, now: float, within_wall_s: float) -> bool:
         """True when an active vehicle's present source enters a new obstacle cell within the time given."""
         g = self.plan.grid
         for k in self.active:
-            f = self.follows[k]
-            for t in np.arange(now, now + within_wall_s, 0.1 / f.time_scale):
-                c = g.enu_to_cell(ned_to_enu(self.grid_frame, self.frames[k], f.at(t)[0]))
-                if g.contains(c) and self.obstacles[tuple(c)]:
-                    return True
+            cells = g.enu_to_cell(self._source_enu(k, np.arange(now, now + within_wall_s, 0.1 / self.opts.time_scale)))
+            inside = np.all((cells >= 0) & (cells < np.array(g.shape)), axis=1)
+            if self.obstacles[tuple(cells[inside].T)].any():
+                return True
         return False
 
     def _set(self, k: int, tr: Trajectory, now: float, streamer) -> None:
@@ -305,7 +311,7 @@ class InFlightReplanner:
                 raise FlightAborted(f"replan ({'; '.join(pd.causes)}) found no way: {result}")
             self._join(result, pd, now)
             pd.switched = True
-            after = np.stack([self._track(k, now) for k in self.active])
+            after = self._tracks(now)
             rec = ReplanRecord(tp - self.formation_t0_s, "; ".join(pd.causes), now - pd.t_event, compute_s, pd.held,
                                pd.before, after, pd.outline, [self.links[k].system_id for k in self.active])
             self.log.replans.append(rec)
@@ -319,7 +325,7 @@ class InFlightReplanner:
             if isinstance(result, str):
                 raise FlightAborted(f"replan ({'; '.join(pd.causes)}) found no way past its first part: {result}")
             self._join(result, pd, now)
-            self.log.replans[-1].after_enu_m = np.stack([self._track(k, now) for k in self.active])
+            self.log.replans[-1].after_enu_m = self._tracks(now)
             logger.info("replan (%s): the whole route joined %.1f s after the event", "; ".join(pd.causes),
                         now - pd.t_event)
 

@@ -47,6 +47,11 @@ class NedTrajectory:
         p, v = self.position_ned_m, self.velocity_ned_mps
         return (1 - w) * p[i] + w * p[i + 1], (1 - w) * v[i] + w * v[i + 1]
 
+    def positions(self, t_s: np.ndarray) -> np.ndarray:
+        """``(N, 3)`` positions at the times ``t_s (N,)``, as :meth:`sample` gives them one by one."""
+        t = np.asarray(t_s, dtype=float)
+        return np.stack([np.interp(t, self.t_s, self.position_ned_m[:, a]) for a in range(3)], axis=-1)
+
 
 class Hold:
     """Setpoint source: one NED point, zero velocity."""

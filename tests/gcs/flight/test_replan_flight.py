@@ -20,7 +20,7 @@ from tests.sim.conftest import free_udp_port
 GOAL = (60, 40, 26)
 NEW_GOAL = [58, 30, 28]
 SPEED = 10.0
-ZONE_RADIUS_M = 45.0
+ZONE_RADIUS_M = 30.0
 
 
 @pytest.fixture(scope="module")
@@ -66,10 +66,14 @@ def _setpoints(tlog):
     return {k: (np.array(v)[:, 0], np.array(v)[:, 1:4], np.array(v)[:, 4:7]) for k, v in out.items()}
 
 
-def test_a_zone_dropped_on_the_route_is_never_entered_and_a_new_goal_turns_the_formation(plan, tmp_path):
+def test_a_zone_dropped_just_ahead_is_never_entered_and_a_new_goal_turns_the_formation(plan, tmp_path):
     frame = EnuFrame(DEFAULT_ORIGIN)
-    centre = plan.grid.index_to_enu(plan.leader_route[int(0.6 * len(plan.leader_route))])
-    lat, lon, _ = frame.to_geodetic(centre)
+    # the zone appears 80 m ahead of the leader (its clearance 25 m ahead), sooner than a replan can take it
+    # round at 10x: everyone holds first
+    lead = plan.trajectories[0]
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(lead.position_enu_m, axis=0), axis=1))]
+    ahead = lead.position_enu_m[np.searchsorted(arc, np.interp(20.0, lead.t_s, arc) + 80.0)]
+    lat, lon, _ = frame.to_geodetic(ahead)
     events = {"events": [
         {"at_s": 20, "zone": {"type": "Feature", "properties": {"name": "fire", "radius_m": ZONE_RADIUS_M},
                               "geometry": {"type": "Point", "coordinates": [lon, lat]}}},
@@ -85,7 +89,7 @@ def test_a_zone_dropped_on_the_route_is_never_entered_and_a_new_goal_turns_the_f
     out = tmp_path / "out"
     replans = json.loads((out / "replans.json").read_text())
     assert [r["cause"] for r in replans] == ["zone fire", f"new goal {tuple(NEW_GOAL)}"], replans
-    assert all(r["latency_s"] > 0 and not r["held"] for r in replans), replans  # its target: fm2gcs bench replan
+    assert [r["held"] for r in replans] == [True, False], replans  # the latency's target: fm2gcs bench replan
     # the zone: no reported position inside it (a circle of the radius about its centre, on the Earth)
     pos = _positions(out / "flight.tlog")
     assert sorted(pos) == [1, 2, 3] and all(len(p) > 100 for p in pos.values())
