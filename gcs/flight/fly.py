@@ -94,7 +94,7 @@ async def _climbed(links: list[VehicleLink], opts: FlightOptions) -> None:
 
 async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_frame: EnuFrame,
                         opts: FlightOptions = FlightOptions(), progress=None, log: FlightLog | None = None,
-                        events=(), inbox=None) -> FlightLog:
+                        events=(), inbox=None, on_tracks=None, pool=None) -> FlightLog:
     """Fly ``plan`` with ``links[k]`` flying the plan's vehicle ``k``; returns what was flown.
 
     Every vehicle must be on the ground, ready, with its home and EKF origin known (the preflight's
@@ -102,7 +102,9 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
     failsafe, which ``log.end_states`` says. An abort holds, then lands or returns; a cancel (Ctrl-C,
     SIGTERM) does the same, then propagates; pass your own ``log`` to keep what was flown up to then.
     ``events`` (:class:`gcs.flight.events.FlightEvent`), and those put in ``inbox`` (an
-    :class:`gcs.flight.events.EventInbox`) while it flies, replan the formation in flight (offboard only).
+    :class:`gcs.flight.events.EventInbox`) while it flies, replan the formation in flight (offboard only);
+    ``on_tracks`` is told the formation's tracks as they are flown, replans run in ``pool`` when given
+    (see :func:`gcs.flight.offboard_flight.fly_offboard`).
     """
     if len(links) != len(plan.trajectories):
         raise FlightError(f"the plan has {len(plan.trajectories)} vehicles but {len(links)} are connected")
@@ -120,7 +122,7 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
         if opts.mode is FlyMode.MISSION:
             await fly_missions(links, frames, plan, grid_frame, opts, log, say)
         else:
-            await fly_offboard(links, frames, plan, grid_frame, opts, log, say, events, inbox)
+            await fly_offboard(links, frames, plan, grid_frame, opts, log, say, events, inbox, on_tracks, pool)
         say("landing at the goal")
         await safe_end(links, AbortAction.LAND, log, hold_first=False, time_scale=opts.time_scale,
                        lost_wait_s=opts.lost_link_wait_s)

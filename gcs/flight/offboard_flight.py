@@ -28,10 +28,13 @@ def transfers_from_here(links, frames, plan, grid_frame):
     return plan_transfers(plan, ups)
 
 
-async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(), inbox=None) -> None:
+async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(), inbox=None, on_tracks=None,
+                       pool=None) -> None:
     """Stream every vehicle's transfer then its part of the formation, in step; watch every sample; act on
     ``events``, on those put in ``inbox`` while it flies, and (re-forming) on a lost follower, by replanning
-    in flight (:mod:`gcs.flight.replanner`)."""
+    in flight (:mod:`gcs.flight.replanner`). ``on_tracks(tracks_enu_m (n, T, 3), t0_monotonic_s, step_wall_s)``
+    is told the formation's tracks (grid ENU) when its phase begins and after every replan. Replans run in
+    ``pool`` (a process pool of the caller's), or in a worker process of the flight's own when needed."""
     legs = transfers_from_here(links, frames, plan, grid_frame)
     transfers = spread_trajectories(legs)
     how = "one after another to staggered heights" if any(l[0].t0_s > 0 for l in legs) else "all together"
@@ -40,8 +43,10 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
     transfer_s = transfers[0].duration_s
     formation_t0 = full[0].t_s[len(transfers[0].t_s)]
     bound_m = opts.tracking_bound_m(plan.grid.cell_m)
-    pool = replan_pool() if events or inbox is not None or opts.on_lost is LostPolicy.REFORM else None
-    replanner = InFlightReplanner(links, frames, plan, grid_frame, opts, log, say, pool, events, formation_t0, inbox)
+    own = pool is None and bool(events or inbox is not None or opts.on_lost is LostPolicy.REFORM)
+    pool = replan_pool() if own else pool
+    replanner = InFlightReplanner(links, frames, plan, grid_frame, opts, log, say, pool, events, formation_t0, inbox,
+                                  on_tracks)
     try:
         async with OffboardStreamer(rate_hz=opts.rate_hz) as streamer:
             say("streaming, switching to offboard")
@@ -52,6 +57,10 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
                 streamer.set_source(l, f)
             say(f"spreading out to the starts ({transfer_s:.0f} s, {how}), "
                 f"then the formation ({plan.trajectories[0].duration_s:.0f} s)")
+            if on_tracks is not None:  # one sample a second of the vehicles' time
+                every = max(1, int(round(1.0 / float(np.median(np.diff(plan.trajectories[0].t_s))))))
+                on_tracks(np.stack([tr.position_enu_m[::every] for tr in plan.trajectories]),
+                          t0 + formation_t0 / opts.time_scale, float(plan.trajectories[0].t_s[every]) / opts.time_scale)
             last_report = -1
             while not replanner.finished(time.monotonic()):
                 await asyncio.sleep(0.2 / max(1.0, opts.time_scale ** 0.5))
@@ -76,7 +85,7 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
             # the trajectory ended at the goal: hold there in offboard a moment, then land
             await asyncio.sleep(1.0 / opts.time_scale)
     finally:
-        if pool is not None:
+        if own:
             pool.shutdown(wait=False, cancel_futures=True)
 
 

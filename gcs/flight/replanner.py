@@ -92,13 +92,14 @@ class InFlightReplanner:
     """The formation's sources of setpoints, changed by events while it flies (see the module)."""
 
     def __init__(self, links, frames, plan, grid_frame, opts, log, say, pool, events=(), formation_t0_s: float = 0.0,
-                 inbox: EventInbox | None = None):
+                 inbox: EventInbox | None = None, on_tracks=None):
         self.links, self.frames, self.plan, self.grid_frame = links, frames, plan, grid_frame
         self.opts, self.log, self.say, self.pool = opts, log, say, pool
         self.timed = sorted((e for e in events if e.at_s is not None), key=lambda e: e.at_s)
         self.queue: list[FlightEvent] = [e for e in events if e.at_s is None]
         self.formation_t0_s = formation_t0_s
         self.inbox = inbox
+        self.on_tracks = on_tracks  # told the new tracks after each replan (see fly_offboard)
         self.params = plan.params
         self.goal = tuple(int(v) for v in np.rint(plan.leader_route[-1]))
         self.obstacles = np.zeros(plan.grid.shape, dtype=bool)
@@ -316,6 +317,7 @@ class InFlightReplanner:
                                pd.before, after, pd.outline, [self.links[k].system_id for k in self.active])
             self.log.replans.append(rec)
             self.say(rec.line())
+            self._tell(after, now)
             if len(result.cycles) < FIRST_CYCLES:  # the route was short: that was the whole plan
                 self.pending = None
             return
@@ -326,8 +328,13 @@ class InFlightReplanner:
                 raise FlightAborted(f"replan ({'; '.join(pd.causes)}) found no way past its first part: {result}")
             self._join(result, pd, now)
             self.log.replans[-1].after_enu_m = self._tracks(now)
+            self._tell(self.log.replans[-1].after_enu_m, now)
             logger.info("replan (%s): the whole route joined %.1f s after the event", "; ".join(pd.causes),
                         now - pd.t_event)
+
+    def _tell(self, tracks: np.ndarray, now: float) -> None:
+        if self.on_tracks is not None:
+            self.on_tracks(tracks, now, 1.0 / self.opts.time_scale)
 
     def _join(self, result, pd: _Pending, now: float) -> None:
         """Every active vehicle blended from its setpoint into its trajectory of ``result`` (whose t = 0 is the

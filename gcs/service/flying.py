@@ -16,6 +16,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from gcs.errors import GcsError
 from gcs.flight.errors import PreflightRefused
 from gcs.flight.events import EventInbox, LostPolicy
@@ -28,6 +30,7 @@ from gcs.jobs.flights import start_run_folder
 from gcs.jobs.run_log import run_log
 from gcs.report.flight_report import report_flight
 from gcs.service.bus import Bus, Outgoing
+from gcs.service.deconflict import TrajectoryMessage
 from gcs.service.planning import formation_job
 from gcs.files.errors import FileFormatError
 from gcs.jobs.events_file import events_of
@@ -48,6 +51,7 @@ class ActiveFlight:
     log: FlightLog | None = None
     out: Path | None = None
     inbox: EventInbox = field(default_factory=EventInbox)
+    tracks: list[str] = field(default_factory=list)  # topics of its published trajectories, cleared at its end
 
 
 def pick_vehicles(req: FlyRequest, links: dict[int, VehicleLink]) -> list[VehicleLink] | str:
@@ -188,6 +192,8 @@ class FlightDesk:
             for s in self.sockets:
                 s.tlog = None
             tlog.close()
+            for topic in flight.tracks:  # the flight is over: its trajectories are no one's to keep clear of
+                self.bus.send(Outgoing(topic, b"", 1, True))
             self.active = None
 
     async def _fly_formation(self, target, req, links, plan, place, opts, log: FlightLog) -> None:
@@ -198,9 +204,27 @@ class FlightDesk:
             self._publish(target, req, AnswerStatus.PROGRESS, text)
 
         try:
-            await fly_formation(links, plan, place.frame, opts, say, log, inbox=self.active.inbox)
+            await fly_formation(links, plan, place.frame, opts, say, log, inbox=self.active.inbox, pool=self.pool(),
+                                on_tracks=lambda tr, t0, step: self._publish_tracks(req, links, place.frame, tr, t0, step))
         except asyncio.CancelledError:
             asyncio.current_task().uncancel()  # the safe end is done: report it
+
+    def _publish_tracks(self, req: FlyRequest, links, frame, tracks_enu_m: np.ndarray, t0_monotonic_s: float,
+                        step_wall_s: float) -> None:
+        """Each vehicle's track as the formation flies it, a retained trajectory in space and time (as plans
+        are), so that other fleets' services keep their plans clear of it."""
+        t0 = time.time() - time.monotonic() + t0_monotonic_s
+        t = [round(t0 + k * step_wall_s, 3) for k in range(tracks_enu_m.shape[1])]
+        if len(t) < 2:
+            return
+        for link, track in zip(links, tracks_enu_m):
+            lla = frame.to_geodetic(track)
+            msg = TrajectoryMessage(fleet=self.cfg.fleet, id=f"{req.id}-{link.system_id}", t_unix_s=t,
+                                    lla=[(round(float(a), 7), round(float(b), 7), round(float(c), 2)) for a, b, c in lla])
+            topic = self.bus.topics.trajectory(msg.id)
+            self.bus.send(Outgoing(topic, msg.model_dump_json().encode(), 1, True))
+            if topic not in self.active.tracks:
+                self.active.tracks.append(topic)
 
     def _run_folder(self, flight_id: str) -> Path:
         return Path(self.cfg.runs_dir) / f"{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}-{flight_id}"

@@ -176,6 +176,9 @@ class FleetService:
                 status = bytes(message.payload[:16]).decode("ascii", "replace")
                 self.other_vehicles.setdefault(fleet, {})[int(parts[3])] = status
             return
+        if not message.payload:  # a trajectory cleared (its flight is over)
+            self.others.pop((fleet, parts[3] if len(parts) > 3 else ""), None)
+            return
         try:
             tr = TrajectoryMessage.model_validate_json(message.payload)
         except ValueError:

@@ -30,10 +30,11 @@ async def gcs_and_sim():
 
 
 def sim_process(*args: str) -> subprocess.Popen:
-    """``fm2gcs sim ARGS`` in its own process, returned once it says it is running (20 s at most)."""
+    """``fm2gcs sim ARGS`` in its own process, returned once it says it is running (60 s at most: its imports
+    take seconds on a CI machine whose two cores fly two tests)."""
     proc = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "sim", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env={**os.environ})
-    end = time.monotonic() + 20
+    end = time.monotonic() + 60
     while time.monotonic() < end:
         if "running" in proc.stdout.readline():
             return proc

@@ -105,7 +105,7 @@ def test_a_zone_dropped_just_ahead_is_never_entered_and_a_new_goal_turns_the_for
     lim = plan.params.limits
     for sysid, (t, p, v) in _setpoints(out / "flight.tlog").items():
         dt = np.diff(t) * SPEED  # the vehicles' seconds between two setpoints
-        ok = dt > 1e-3
+        ok = dt >= 0.1  # time_boot_ms counts whole milliseconds: two setpoints 2 ms apart are timed +-50 %
         speed = np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)[ok] / dt[ok]
         accel = np.linalg.norm(np.diff(v[:, :2], axis=0), axis=1)[ok] / dt[ok]
         assert speed.max() <= lim.max_speed_mps * 1.05, (sysid, speed.max())

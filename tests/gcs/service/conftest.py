@@ -75,10 +75,11 @@ def serve_process(broker_port: int, mavlink_port: int, fleet: str, *extra: str) 
 
 
 def worker_process(broker_port: int, fleet: str, name: str, *extra: str) -> subprocess.Popen:
-    """``fm2gcs worker`` for ``fleet``, started as a user starts it."""
+    """``fm2gcs worker`` for ``fleet``, started as a user starts it, in a process group of its own (so that a
+    test can kill it with its planning processes, as a machine that dies)."""
     return subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "worker", "--fleet", fleet, "--broker-host",
                              "127.0.0.1", "--broker-port", str(broker_port), "--name", name, *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
 __all__ = ["worker_process", "Broker", "broker", "free_tcp_port", "free_udp_port", "serve_process"]

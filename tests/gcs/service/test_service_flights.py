@@ -80,6 +80,28 @@ def _assert_all_down(mavlink_port: int) -> None:
         assert st.returncode == 0 and "disarmed" in st.stdout and "landed ON_GROUND" in st.stdout, st.stdout + st.stderr
 
 
+async def _status_of(c, fleet: str, rid: str) -> dict:
+    await _ask(c, {"id": rid, "action": "status"}, rid.encode(), fleet)
+    return _json(await _until(c, _answers(rid.encode()), 10))
+
+
+async def _other_fleet_keeps_clear(c) -> None:
+    """A second ground station (fleet b, no vehicles of its own) sees this fleet's vehicles and the flight's
+    trajectories, and delays a plan that would cross the formation at the same time."""
+    await c.subscribe("fm2gcs/b/service/status", qos=1)
+    await _until(c, lambda m: m.topic.matches("fm2gcs/b/service/status") and _json(m)["status"] == "online", 20)
+    await c.subscribe(f"fm2gcs/{FLEET}/trajectories/f2-1", qos=1)
+    leader = _json(await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/trajectories/f2-1"), 10))
+    st = await _status_of(c, "b", "sb1")
+    assert st["other_fleets"][FLEET] == [1, 2, 3], st
+    assert {f"{FLEET}/f2-1", f"{FLEET}/f2-2", f"{FLEET}/f2-3"} <= set(st["other_trajectories"]), st
+    # the leader's route from its start as the formation sets off: delayed until the formation has gone by
+    await _ask(c, {"id": "pb", "action": "plan", "start": [30, 40, 25], "goal": SHORT_GOAL,
+                   "start_at_unix_s": leader["t_unix_s"][0]}, b"pb", "b")
+    got = _json(await _until(c, lambda m: _answers(b"pb")(m) and _json(m)["status"] != "accepted", 60))
+    assert got["status"] == "result" and got["delay_s"] > 0 and "keep clear" in got["detail"], got
+
+
 async def test_a_flight_flies_through_a_broker_outage_and_its_result_waits_for_the_broker(flying_fleet):
     broker, svc, _, runs = flying_fleet
     async with _client(broker.port, "pilot") as c:
@@ -103,6 +125,15 @@ async def test_a_flight_flies_through_a_broker_outage_and_its_result_waits_for_t
 
 async def test_abort_and_sigterm_end_flights_with_every_vehicle_down(flying_fleet):
     broker, svc, port, _ = flying_fleet
+    other = serve_process(broker.port, free_udp_port(), "b")  # a second ground station, no vehicles of its own
+    try:
+        await _abort_and_sigterm(broker, svc, port)
+    finally:
+        other.terminate()
+        other.wait(timeout=30)
+
+
+async def _abort_and_sigterm(broker, svc, port) -> None:
     async with _client(broker.port, "pilot") as c:
         await _all_heard(c)
         # a mission upload to a vehicle on the ground: verified by the service's download
@@ -122,6 +153,7 @@ async def test_abort_and_sigterm_end_flights_with_every_vehicle_down(flying_flee
         assert a[1]["status"] == "result" and "mission: 1 items uploaded and verified" in a[1]["detail"], a
         # an abort request: every vehicle holds, then lands; the flight's answer says so
         await _fly_until(c, "f2", b"f2", "% of the flight")
+        await _other_fleet_keeps_clear(c)
         for req, why in (({"id": "f9", "action": "fly", "goal": SHORT_GOAL}, "flight f2 is in progress"),
                          ({"id": "u2", "action": "upload", "vehicle": 2, "plan": plan}, "is flying flight f2"),
                          ({"id": "a0", "action": "abort", "flight": "f7"}, "is f2, not f7")):
@@ -134,6 +166,8 @@ async def test_abort_and_sigterm_end_flights_with_every_vehicle_down(flying_flee
         res = await _result(broker.port, "f2", 10)
         assert res["status"] == "error" and res["summary"]["aborted"] == "cancelled (abort request a1)", res
         assert res["summary"]["all_landed_disarmed"], res["summary"]["end_states"]
+        st = await _status_of(c, "b", "sb2")  # the flight is over: its trajectories are gone from the broker
+        assert not [t for t in st["other_trajectories"] if t.startswith(f"{FLEET}/f2-")], st["other_trajectories"]
         # SIGTERM mid-flight: the flight's safe end, then offline and exit 0
         await _fly_until(c, "f3", b"f3", "spreading out to the starts")
     svc.send_signal(signal.SIGTERM)

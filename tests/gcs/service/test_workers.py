@@ -3,6 +3,8 @@ processes; a worker killed mid-plan loses no request (the service sends the job 
 taken twice."""
 
 import asyncio
+import os
+import signal
 import json
 
 from tests.gcs.service.conftest import free_udp_port, serve_process, worker_process
@@ -61,7 +63,7 @@ async def test_a_worker_killed_mid_plan_loses_no_request(broker):
             await _ask(c, {"id": "k1", **X2}, b"k1", FLEET)
             await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/plan-jobs"), 20)  # the job is out
             await asyncio.sleep(0.3)  # ... and the doomed worker planning it
-            first.kill()
+            os.killpg(first.pid, signal.SIGKILL)  # the worker and its planning process, mid-plan
             first.wait(timeout=10)
             second = worker_process(broker.port, FLEET, "survivor")
             done = await _answers(c, {"k1"}, 120)
