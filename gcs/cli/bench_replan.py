@@ -10,9 +10,7 @@ the whole route, joined when it comes ("route" below)."""
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -114,14 +112,14 @@ def _one_case(case: str, pool, rng, frame) -> dict:
 
 def bench_replan(args) -> dict:
     """The benchmark (see the module docstring)."""
-    from gcs.flight.offboard_flight import _warm
+    from gcs.flight.planning_pool import _warm, planning_pool
     from gcs.flight.placement import DEFAULT_ORIGIN
     from gcs.protocol.geo import EnuFrame
 
     quiet = getattr(args, "json", False)
     rng = np.random.default_rng(getattr(args, "seed", 0))
     frame = EnuFrame(DEFAULT_ORIGIN)
-    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+    with planning_pool(1) as pool:  # as in flight
         pool.submit(_warm).result()
         cases = [_one_case(c, pool, rng, frame) for c in ("case1", "case2")]
     if not quiet:

@@ -11,6 +11,7 @@ import numpy as np
 
 from gcs.flight.errors import FlightAborted
 from gcs.flight.events import LostPolicy
+from gcs.flight.planning_pool import planning_pool
 from gcs.flight.replanner import InFlightReplanner
 from gcs.flight.frames import trajectory_to_vehicle_ned
 from gcs.flight.spread import plan_transfers, spread_trajectories
@@ -44,7 +45,7 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
     formation_t0 = full[0].t_s[len(transfers[0].t_s)]
     bound_m = opts.tracking_bound_m(plan.grid.cell_m)
     own = pool is None and bool(events or inbox is not None or opts.on_lost is LostPolicy.REFORM)
-    pool = replan_pool() if own else pool
+    pool = planning_pool(1) if own else pool
     replanner = InFlightReplanner(links, frames, plan, grid_frame, opts, log, say, pool, events, formation_t0, inbox,
                                   on_tracks)
     try:
@@ -87,20 +88,6 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
     finally:
         if own:
             pool.shutdown(wait=False, cancel_futures=True)
-
-
-def replan_pool():
-    """One worker process for replans, started (and its imports done) before it is needed."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
-    pool.submit(_warm)
-    return pool
-
-
-def _warm() -> None:
-    import planner.replan  # noqa: F401  (numpy, scipy, scikit-fmm loaded before the first replan)
 
 
 def _now_line(flown: np.ndarray, planned: np.ndarray, in_formation: bool) -> str:

@@ -35,7 +35,8 @@ class FlightOptions:
     be, in cells of the plan's grid (metres = cells * the grid's cell size); ``lost_link_wait_s``: how
     long a vehicle whose link is lost is still commanded down, with back-off, waiting to hear it again;
     ``on_lost``: what a lost follower does to the formation (abort, or re-form without it); ``battery_low``:
-    the charge below which a vehicle counts as lost to the formation when re-forming (it is sent home).
+    the charge below which a vehicle counts as lost to the formation when re-forming (its setpoints stop, so
+    PX4's offboard-loss failsafe, COM_OBL_RC_ACT, takes it; the flight's end commands it down with the rest).
     """
 
     mode: FlyMode = FlyMode.OFFBOARD

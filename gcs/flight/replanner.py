@@ -54,12 +54,22 @@ FIRST_CYCLES = 20
 
 
 def replan_job(grid, now: FormationNow, goal, params, obstacles, first_cycles: int | None = None) -> object:
-    """In a worker process: the new FormationPlan (its first cycles only, with ``first_cycles``), or the
-    reason (str) there is none."""
+    """In a worker process: the new plan's :class:`ReplanResult` (its first cycles only, with
+    ``first_cycles``), or the reason (str) there is none."""
     try:
-        return replan_formation(grid, now, goal, params, obstacles, first_cycles)
+        plan = replan_formation(grid, now, goal, params, obstacles, first_cycles)
     except PlanningError as e:
         return str(e)
+    # only what the flight uses goes back (the grid and the cycles would be unpickled on its event loop's side)
+    return ReplanResult(plan.trajectories, len(plan.cycles))
+
+
+@dataclass(frozen=True)
+class ReplanResult:
+    """A replan's trajectories (the formation's vehicles in order) and how many cycles it took."""
+
+    trajectories: list[Trajectory]
+    n_cycles: int
 
 
 @dataclass
@@ -318,7 +328,7 @@ class InFlightReplanner:
             self.log.replans.append(rec)
             self.say(rec.line())
             self._tell(after, now)
-            if len(result.cycles) < FIRST_CYCLES:  # the route was short: that was the whole plan
+            if result.n_cycles < FIRST_CYCLES:  # the route was short: that was the whole plan
                 self.pending = None
             return
         if pd.whole.done():

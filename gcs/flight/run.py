@@ -73,7 +73,9 @@ async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: 
         trajectories, slowdown = fit_to_limits(plan.trajectories, limits)
         if slowdown > 1.0 + 1e-6:
             logger.info("the vehicles' limits (%s) slow the formation %.2fx", limits, slowdown)
-        plan = replace(plan, trajectories=trajectories, slowdown=plan.slowdown * slowdown)
+        # the plan's limits become the vehicles': a replan in flight keeps them too
+        plan = replace(plan, trajectories=trajectories, slowdown=plan.slowdown * slowdown,
+                       params=replace(plan.params, limits=limits))
     transfer_s = check_plan(plan, links, place, TAKEOFF_ALT_M, checks)
     for link in links:
         check_vehicle(link, transfer_s + plan.trajectories[0].duration_s, checks)

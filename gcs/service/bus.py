@@ -87,16 +87,19 @@ class Bus:
         return aiomqtt.Client(b.host, b.port, identifier=f"fm2gcs-serve-{self.cfg.fleet}", will=will,
                               protocol=aiomqtt.ProtocolVersion.V5, timeout=5, **b.client_options())
 
+    async def _send_queued(self, client) -> None:
+        while self.queue:
+            out = self.queue[0]
+            props = None
+            if out.correlation is not None:
+                props = Properties(PacketTypes.PUBLISH)
+                props.CorrelationData = out.correlation
+            await client.publish(out.topic, out.payload, qos=out.qos, retain=out.retain, properties=props)
+            self.queue.popleft()  # only once the broker has it: an outage keeps it queued
+
     async def _sender(self, client) -> None:
         while True:
-            while self.queue:
-                out = self.queue[0]
-                props = None
-                if out.correlation is not None:
-                    props = Properties(PacketTypes.PUBLISH)
-                    props.CorrelationData = out.correlation
-                await client.publish(out.topic, out.payload, qos=out.qos, retain=out.retain, properties=props)
-                self.queue.popleft()  # only once the broker has it: an outage keeps it queued
+            await self._send_queued(client)
             self._wake.clear()
             await self._wake.wait()
 
@@ -130,6 +133,7 @@ class Bus:
                             tg.create_task(self._sender(client))
                             tg.create_task(self._receiver(client))
                     except asyncio.CancelledError:
+                        await self._flush(client)  # answers and results queued before the end go out first
                         await self._say_offline(client)
                         raise
             except* aiomqtt.MqttError as eg:
@@ -140,6 +144,13 @@ class Bus:
                 self.client = None
             await asyncio.sleep(delay)
             delay = min(delay * 2, self.cfg.broker.reconnect_max_s)
+
+    async def _flush(self, client) -> None:
+        """Send what is queued, for OFFLINE_PUBLISH_S at most (the service is ending)."""
+        try:
+            await asyncio.wait_for(self._send_queued(client), OFFLINE_PUBLISH_S)
+        except (aiomqtt.MqttError, TimeoutError):
+            logger.warning("%d messages not sent before the end", len(self.queue))
 
     async def _say_offline(self, client) -> None:
         try:

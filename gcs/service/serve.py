@@ -27,6 +27,7 @@ from gcs.service.fleet_state import EventWatch, vehicle_state
 from gcs.service.planning import plan_job
 from gcs.service.workers import jobs_topic, results_topic
 from gcs.files.qgc_plan import parse_plan
+from gcs.flight.planning_pool import planning_pool
 from gcs.service.flying import FlightDesk, pick_vehicles
 from gcs.service.schema import (REPLY_TOPIC, AbortRequest, AnswerStatus, FlyRequest, PlanRequest, ReplanRequest,
                                 RequestRefused, StatusRequest, UploadRequest, answer, parse_request)
@@ -79,7 +80,7 @@ class FleetService:
             logger.info("serving fleet %r on %s; broker %s:%d", self.cfg.fleet, ", ".join(self.cfg.connections),
                         self.cfg.broker.host, self.cfg.broker.port)
             if self.cfg.plan_processes:
-                self.pool = _process_pool(self.cfg.plan_processes)
+                self.pool = planning_pool(self.cfg.plan_processes)
             try:
                 async with asyncio.TaskGroup() as tg:
                     tg.create_task(self.bus.run())
@@ -100,7 +101,7 @@ class FleetService:
         if self.pool is not None:
             return self.pool
         if self._flight_pool is None:
-            self._flight_pool = _process_pool(1)
+            self._flight_pool = planning_pool(1)
         return self._flight_pool
 
     async def _publish_loop(self) -> None:
@@ -353,13 +354,6 @@ class FleetService:
         self.counters["requests_done"] += 1
         logger.info("request %s: %s vehicle %d done", req.id, req.action, req.vehicle)
         self._answer(target, req.id, AnswerStatus.RESULT, "; ".join(lines) or f"{req.action} vehicle {req.vehicle}: done")
-
-
-def _process_pool(n: int):
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    return ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"))
 
 
 async def serve(cfg: ServiceConfig) -> None:

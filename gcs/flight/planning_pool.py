@@ -1,0 +1,31 @@
+"""Worker processes for planning next to a flight: spawned, their imports done before the first job, and
+at a lower CPU priority than the process that streams setpoints, so that a plan on a busy machine takes
+longer instead of the stream falling silent (PX4's COM_OF_LOSS_T is 1 s; less wall time on a fast SITL)."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+#: How much lower the planners' priority is (os.nice increment; 19 is the lowest).
+NICE = 10
+
+
+def _lower_priority() -> None:
+    try:
+        os.nice(NICE)
+    except OSError:  # not allowed here: plan at the same priority
+        pass
+
+
+def _warm() -> None:
+    import planner.replan  # noqa: F401  (numpy, scipy, scikit-fmm loaded before the first job)
+
+
+def planning_pool(processes: int = 1) -> ProcessPoolExecutor:
+    """A pool of ``processes`` planning workers (see the module), warming up in the background."""
+    pool = ProcessPoolExecutor(processes, mp_context=mp.get_context("spawn"), initializer=_lower_priority)
+    for _ in range(processes):
+        pool.submit(_warm)
+    return pool
