@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.vehicles.commands import set_mode
-from gcs.vehicles.errors import VehicleError
+from gcs.vehicles.errors import CommandRefused, VehicleError
 from gcs.vehicles.link import VehicleLink
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import FlightMode, TypeMask
@@ -23,6 +23,8 @@ from gcs.protocol.tasks import cancel_and_wait
 DEFAULT_RATE_HZ = 20.0
 #: How long the stream runs before OFFBOARD is asked for (PX4 wants a few setpoints; 2 s was measured fine).
 PRE_STREAM_S = 0.5
+#: How many times OFFBOARD is asked for while PX4 says it is temporarily not available.
+OFFBOARD_TRIES = 4
 
 
 @dataclass(frozen=True)
@@ -170,12 +172,21 @@ def current_local_ned(link: VehicleLink) -> np.ndarray:
 
 async def start_offboard(streamer: OffboardStreamer, link: VehicleLink, source: Hold | Follow | None = None,
                          pre_stream_s: float = PRE_STREAM_S) -> None:
-    """Stream (holding the current position unless ``source`` says otherwise), then switch to OFFBOARD."""
+    """Stream (holding the current position unless ``source`` says otherwise), then switch to OFFBOARD.
+    PX4 answers TEMPORARILY_REJECTED while it has not had a setpoint within COM_OF_LOSS_T (setpoints lost
+    on a lossy link): the switch is asked again, streaming on, up to OFFBOARD_TRIES times."""
     if link.telemetry.local_ned_m is None:
         await link.wait_until(lambda t: t.local_ned_m is not None, 5.0, "reporting a local position")
     streamer.set_source(link, source if source is not None else Hold(current_local_ned(link)))
     await asyncio.sleep(pre_stream_s)
-    await set_mode(link, FlightMode.OFFBOARD)
+    for attempt in range(OFFBOARD_TRIES):
+        try:
+            await set_mode(link, FlightMode.OFFBOARD)
+            return
+        except CommandRefused as e:
+            if not e.retryable or attempt == OFFBOARD_TRIES - 1:
+                raise
+            await asyncio.sleep(pre_stream_s)
 
 
 def jitter_ms(send_times_s: list[float], period_s: float) -> np.ndarray:
