@@ -71,6 +71,15 @@ def _around(shape, points_ijk: np.ndarray, radius: float) -> np.ndarray:
     return out
 
 
+def cylinder_cells(grid: Grid, centre_enu_m, radius_m: float) -> np.ndarray:
+    """Bool mask shaped as ``grid``: every cell of the columns whose centre lies within ``radius_m`` of the
+    ENU point ``centre_enu_m`` (horizontally; full height)."""
+    ij = np.indices(grid.shape[:2]).reshape(2, -1).T
+    centres = grid.index_to_enu(np.c_[ij, np.zeros(len(ij))])
+    d = np.linalg.norm(centres[:, :2] - np.asarray(centre_enu_m, dtype=float)[:2], axis=1).reshape(grid.shape[:2])
+    return np.repeat((d <= radius_m)[:, :, None], grid.shape[2], axis=2)
+
+
 def _hermite(p0, v0, p1, v1, T: float, t: np.ndarray) -> np.ndarray:
     """``(len(t), 3)`` positions of the cubic from (p0, v0) at 0 to (p1, v1) at ``T``."""
     s = (t / T)[:, None]

@@ -22,7 +22,8 @@ EVENTS = 50
 def _random_event(rng, plan, frame, k: int):
     """(kind, t_s, positions ``(n, 3)`` ENU now, the follower dropped or None, obstacle cells or None, goal,
     the formation's settings, the zone's (centre ENU (2,), radius m) or None) of event ``k``."""
-    from gcs.jobs.events_file import _zone_event
+    from gcs.jobs.events_file import zone_event
+    from planner.replan import cylinder_cells
     from gcs.maps.zones import Zone, ZoneKind
     from planner.shapes import Shape
 
@@ -39,7 +40,7 @@ def _random_event(rng, plan, frame, k: int):
             c = np.array([np.interp(ahead, lead.t_s, lead.position_enu_m[:, a]) for a in range(3)])
             lat, lon, _ = frame.to_geodetic(c)
             zone = Zone(f"zone {k}", ZoneKind.EXCLUSION, centre=(lat, lon), radius_m=float(rng.uniform(30, 60)))
-            mask = _zone_event(zone, None, 15.0).zone_cells(g, frame)
+            mask = zone_event(zone, None, 15.0).zone_cells(g, frame)
             cells = g.enu_to_cell(here)
             if not mask[tuple(np.clip(cells, 0, np.array(g.shape) - 1).T)].any():
                 return kind, t, here, None, mask, goal, params, (c[:2], zone.radius_m)
@@ -53,12 +54,10 @@ def _random_event(rng, plan, frame, k: int):
             drop = int(rng.integers(1, params.shape.n_vehicles))
             keep = [j for j in range(params.shape.n_followers) if j != drop - 1]
             p2 = replace(params, shape=Shape(params.shape.offsets_cells[keep], params.shape.has_leader))
-            ij = np.indices(g.shape[:2]).reshape(2, -1).T
-            d = np.linalg.norm(g.index_to_enu(np.c_[ij, np.zeros(len(ij))])[:, :2] - here[drop, :2], axis=1)
             others = np.delete(here, drop, axis=0)
             r = min(params.safe_distance_cells * g.cell_m, np.linalg.norm(others[:, :2] - here[drop, :2], axis=1).min()
                     - 1.5 * g.cell_m)
-            mask = np.repeat((d <= max(r, 0.0)).reshape(g.shape[:2])[:, :, None], g.shape[2], axis=2)
+            mask = cylinder_cells(g, here[drop], max(r, 0.0))
             return kind, t, here, drop, mask, goal, p2, None
 
 

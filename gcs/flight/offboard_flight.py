@@ -53,9 +53,7 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
             say("streaming, switching to offboard")
             await asyncio.gather(*(start_offboard(streamer, l) for l in links))
             t0 = time.monotonic()
-            replanner.start([Follow(tr, t0, opts.time_scale) for tr in full])
-            for l, f in zip(links, replanner.follows):
-                streamer.set_source(l, f)
+            replanner.start([Follow(tr, t0, opts.time_scale) for tr in full], streamer)
             say(f"spreading out to the starts ({transfer_s:.0f} s, {how}), "
                 f"then the formation ({plan.trajectories[0].duration_s:.0f} s)")
             if on_tracks is not None:  # one sample a second of the vehicles' time
@@ -67,7 +65,7 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
                 await asyncio.sleep(0.2 / max(1.0, opts.time_scale ** 0.5))
                 now = time.monotonic()
                 tp = (now - t0) * opts.time_scale
-                await replanner.step(now, streamer)
+                replanner.step(now)
                 flown = flown_enu(links, frames, grid_frame)
                 if flown is None:
                     continue

@@ -28,7 +28,7 @@ from gcs.protocol.px4 import FlightMode
 from gcs.vehicles.offboard import Follow
 from planner.errors import PlanningError
 from planner.formation_model import FormationNow
-from planner.replan import blend_into, brake, replan_formation
+from planner.replan import blend_into, brake, cylinder_cells, replan_formation
 from planner.shapes import Shape
 from planner.trajectory import Trajectory
 
@@ -117,16 +117,18 @@ class InFlightReplanner:
         self.follows: list[Follow] = []
         self.pending: _Pending | None = None
         self.lead_s = FIRST_LEAD_S
-        self.outlines: list[np.ndarray] = []
         self.deferred: list[str] = []  # causes acted on before the formation phase, replanned at its start
         self.t0_s = 0.0
-        self._streamer = None
+        self.streamer = None
 
     # ----- the flight loop's view -------------------------------------------------------------
-    def start(self, follows: list[Follow]) -> None:
-        """The sources the flight starts with (the transfer chained to the formation), on one clock."""
-        self.follows = list(follows)
+    def start(self, follows: list[Follow], streamer) -> None:
+        """The sources the flight starts with (the transfer chained to the formation, on one clock), set on
+        ``streamer``, which every later change of source goes to."""
+        self.follows, self.streamer = list(follows), streamer
         self.t0_s = follows[0].t0_s
+        for link, f in zip(self.links, self.follows):
+            streamer.set_source(link, f)
 
     def planned_enu(self, now: float) -> np.ndarray:
         """``(n, 3)`` grid ENU setpoints now (a lost vehicle: where it was last heard)."""
@@ -168,20 +170,18 @@ class InFlightReplanner:
                 out.append(FlightEvent(EventKind.LOST, f"vehicle {l.system_id}", vehicle=k, why=why))
         return out
 
-    def _apply(self, ev: FlightEvent, now: float, streamer) -> tuple[str, np.ndarray | None]:
+    def _apply(self, ev: FlightEvent) -> tuple[str, np.ndarray | None]:
         """Change the plan's world by one event; (cause text, zone outline or None)."""
         if ev.kind is EventKind.ZONE:
             self.obstacles |= ev.zone_cells(self.plan.grid, self.grid_frame)
             outline = ev.zone_outline(self.plan.grid, self.grid_frame) if ev.zone_outline else None
-            if outline is not None:
-                self.outlines.append(outline)
             return f"zone {ev.name}", outline
         if ev.kind is EventKind.GOAL:
             self.goal = tuple(ev.goal_ijk)
             return f"new goal {self.goal}", None
         k = ev.vehicle
         self.active.remove(k)
-        streamer.remove(self.links[k])
+        self.streamer.remove(self.links[k])
         self._keep_away_from(k)
         self.log.events.append(f"{self.log.names[k]} lost ({ev.why}): the others re-form")
         return f"{self.log.names[k]} lost: {ev.why}", None
@@ -204,17 +204,13 @@ class InFlightReplanner:
             logger.info("%s's reach of %.0f m cut to %.0f m: the nearest vehicle of the formation is there",
                         self.log.names[k], radius, max(room, 0.0))
             radius = max(room, 0.0)
-        ij = np.indices(g.shape[:2]).reshape(2, -1).T
-        centres = g.index_to_enu(np.c_[ij, np.zeros(len(ij))])
-        d = np.linalg.norm(centres[:, :2] - here[:2], axis=1).reshape(g.shape[:2])
-        self.obstacles |= (d <= radius)[:, :, None]
+        self.obstacles |= cylinder_cells(g, here, radius)
         logger.info("keeping %.0f m from %s's last position (%.0f, %.0f)", radius, self.log.names[k], here[0], here[1])
 
-    async def step(self, now: float, streamer) -> None:
+    def step(self, now: float) -> None:
         """Events due now acted on; a finished replan switched in. Before the formation phase (the vehicles
         spreading out to their starts) a lost follower is let go at once, and the formation replanned from
         its first moment."""
-        self._streamer = streamer
         tp = (now - self.t0_s) * self.opts.time_scale
         due = [e for e in self.timed if tp >= self.formation_t0_s + e.at_s]
         self.timed = self.timed[len(due):]
@@ -222,18 +218,18 @@ class InFlightReplanner:
         self.queue = []
         if tp < self.formation_t0_s:
             for ev in events:
-                self.deferred.append(self._apply(ev, now, streamer)[0])
+                self.deferred.append(self._apply(ev)[0])
             return
         if events or self.deferred:
-            self._begin(events, now, tp, streamer)
+            self._begin(events, now, tp)
         if self.pending is not None:
-            self._switch(now, tp, streamer)
+            self._switch(now, tp)
 
-    def _begin(self, events: list[FlightEvent], now: float, tp: float, streamer) -> None:
+    def _begin(self, events: list[FlightEvent], now: float, tp: float) -> None:
         causes, outline = self.deferred, None
         self.deferred = []
         for ev in events:
-            cause, o = self._apply(ev, now, streamer)
+            cause, o = self._apply(ev)
             causes.append(cause)
             outline = o if o is not None else outline
         self.say(f"EVENT at {tp - self.formation_t0_s:.0f} s: {'; '.join(causes)}: replanning")
@@ -247,7 +243,7 @@ class InFlightReplanner:
             held = True
             for k in self.active:
                 p, v = self._setpoint_enu(k, now)
-                self._set(k, brake(p, v, self.params.limits), now, streamer)
+                self._set(k, brake(p, v, self.params.limits), now)
             self.say("the old plan enters the new zone before a replan can come: holding")
         t_switch = now + (0.0 if held else lead_wall)
         state = self._state_at(now, t_switch, held)
@@ -303,12 +299,12 @@ class InFlightReplanner:
                 return True
         return False
 
-    def _set(self, k: int, tr: Trajectory, now: float, streamer) -> None:
+    def _set(self, k: int, tr: Trajectory, now: float) -> None:
         f = Follow(trajectory_to_vehicle_ned(tr, self.grid_frame, self.frames[k]), now, self.opts.time_scale)
         self.follows[k] = f
-        streamer.set_source(self.links[k], f)
+        self.streamer.set_source(self.links[k], f)
 
-    def _switch(self, now: float, tp: float, streamer) -> None:
+    def _switch(self, now: float, tp: float) -> None:
         """The first part of a replan flown once it has come and the switch time is here; the whole plan
         joined once it has come after it."""
         pd = self.pending
@@ -352,4 +348,4 @@ class InFlightReplanner:
         offset = (now - pd.t_switch) * self.opts.time_scale
         for j, k in enumerate(self.active):
             p, v = self._setpoint_enu(k, now)
-            self._set(k, blend_into(p, v, _shift(result.trajectories[j], offset), self.params.limits), now, self._streamer)
+            self._set(k, blend_into(p, v, _shift(result.trajectories[j], offset), self.params.limits), now)

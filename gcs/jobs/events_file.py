@@ -32,7 +32,8 @@ MAX_EVENTS = 100
 MAX_BYTES = 4 * 1024 * 1024
 
 
-def _zone_event(zone: Zone, at_s: float, clearance_m: float) -> FlightEvent:
+def zone_event(zone: Zone, at_s: float | None, clearance_m: float) -> FlightEvent:
+    """The event of one zone appearing at ``at_s`` (None: now), kept ``clearance_m`` away."""
     def cells(grid: Grid, frame) -> np.ndarray:
         return zone_mask(area_of_grid(grid, frame), zone, clearance_m)
 
@@ -75,7 +76,7 @@ def events_of(zone: dict | None, goal, where: str, clearance_m: float = 15.0, at
                 isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 100_000 for v in goal)):
             raise FileFormatError(f"{where}: goal must be a grid cell [i, j, k], got {goal!r}")
         return [FlightEvent(EventKind.GOAL, "goal", at_s, goal_ijk=tuple(goal))]
-    return [_zone_event(z, at_s, clearance_m) for z in zones_from_geojson_text(json.dumps(zone), where)]
+    return [zone_event(z, at_s, clearance_m) for z in zones_from_geojson_text(json.dumps(zone), where)]
 
 
 def load_events(path: Path | str, clearance_m: float = 15.0) -> list[FlightEvent]:
