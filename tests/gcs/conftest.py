@@ -38,5 +38,7 @@ def sim_process(*args: str) -> subprocess.Popen:
     while time.monotonic() < end:
         if "running" in proc.stdout.readline():
             return proc
+        if proc.poll() is not None:  # it ended: say why instead of waiting out the time
+            pytest.fail(f"simulator exited with {proc.returncode}: {proc.stderr.read()[-2000:]}")
     proc.kill()
     pytest.fail("simulator did not start")
