@@ -374,7 +374,8 @@ def _broker_overrides(a: argparse.Namespace) -> dict:
 
 
 def _until_signal(coro, what: str) -> None:
-    """Run ``coro`` until SIGTERM or Ctrl-C cancels it."""
+    """Run ``coro`` until SIGTERM or Ctrl-C cancels it; SIGUSR1 logs what every task is waiting for (to see
+    why a service does not end, without stopping it)."""
     import asyncio
     import signal
 
@@ -383,12 +384,23 @@ def _until_signal(coro, what: str) -> None:
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGTERM, signal.SIGINT):
             loop.add_signal_handler(sig, task.cancel)
+        loop.add_signal_handler(signal.SIGUSR1, _log_tasks)
         try:
             await coro
         except asyncio.CancelledError:
             logger.info("%s stopped by a signal", what)
 
     asyncio.run(main())
+
+
+def _log_tasks() -> None:
+    import asyncio
+    import io
+
+    for t in asyncio.all_tasks():
+        stack = io.StringIO()
+        t.print_stack(limit=8, file=stack)
+        logger.warning("task %s waits:\n%s", t.get_name(), stack.getvalue().rstrip())
 
 
 def cmd_worker(a: argparse.Namespace) -> int:

@@ -12,7 +12,6 @@ starts from there. A replan that finds no way aborts the flight (hold, then land
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import time
 from concurrent.futures import Future

@@ -22,6 +22,7 @@ logger = logging.getLogger(__name__)
 #: Answers and events kept while the broker is away (the oldest dropped beyond, and counted).
 MAX_QUEUED = 10_000
 OFFLINE_PUBLISH_S = 2.0
+CLOSE_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -114,36 +115,59 @@ class Bus:
         """Stay connected until cancelled."""
         delay = 0.5
         while True:
+            client = self._client()
             try:
-                async with self._client() as client:
-                    self.client = client
-                    self.connections += 1
-                    logger.info("connected to the broker %s:%d (connection %d)", self.cfg.broker.host,
-                                self.cfg.broker.port, self.connections)
-                    await client.publish(self.topics.service_status, status_payload(True, self.counters), qos=1,
-                                         retain=True)
-                    for out in list(self.retained.values()):
-                        self.queue.appendleft(out)
-                    for topic in self.subscriptions:
-                        await client.subscribe(topic, qos=1)
-                    self.connected.set()
-                    delay = 0.5
-                    try:
-                        async with asyncio.TaskGroup() as tg:
-                            tg.create_task(self._sender(client))
-                            tg.create_task(self._receiver(client))
-                    except asyncio.CancelledError:
-                        await self._flush(client)  # answers and results queued before the end go out first
-                        await self._say_offline(client)
-                        raise
-            except* aiomqtt.MqttError as eg:
-                logger.warning("broker %s:%d: %s; again in %.1f s", self.cfg.broker.host, self.cfg.broker.port,
-                               eg.exceptions[0], delay)
-            finally:
-                self.connected.clear()
-                self.client = None
+                await client.__aenter__()
+            except aiomqtt.MqttError as e:
+                self._lost(e, delay)
+            else:
+                try:
+                    await self._session(client)
+                except* aiomqtt.MqttError as eg:
+                    self._lost(eg.exceptions[0], delay)
+                finally:
+                    if self.connected.is_set():
+                        delay = 0.5
+                    self.connected.clear()
+                    self.client = None
+                    await self._close(client)
             await asyncio.sleep(delay)
             delay = min(delay * 2, self.cfg.broker.reconnect_max_s)
+
+    def _lost(self, error: Exception, delay: float) -> None:
+        logger.warning("broker %s:%d: %s; again in %.1f s", self.cfg.broker.host, self.cfg.broker.port, error, delay)
+
+    async def _session(self, client) -> None:
+        """One connection: say online, republish the retained messages, subscribe, then send and receive until
+        the connection breaks (MqttError) or the service ends (cancelled: what is queued goes out, then
+        ``offline``)."""
+        self.client = client
+        self.connections += 1
+        logger.info("connected to the broker %s:%d (connection %d)", self.cfg.broker.host, self.cfg.broker.port,
+                    self.connections)
+        try:
+            await client.publish(self.topics.service_status, status_payload(True, self.counters), qos=1, retain=True)
+            for out in list(self.retained.values()):
+                self.queue.appendleft(out)
+            for topic in self.subscriptions:
+                await client.subscribe(topic, qos=1)
+            self.connected.set()
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self._sender(client))
+                tg.create_task(self._receiver(client))
+        except asyncio.CancelledError:
+            await self._flush(client)  # answers and results queued before the end go out first
+            await self._say_offline(client)
+            raise
+
+    async def _close(self, client) -> None:
+        """Disconnect, CLOSE_S at most: aiomqtt waits for the end of the connection without a bound, and such
+        a wait is the most likely reason a stopped service once never exited (CI, after a broker outage)."""
+        try:
+            await asyncio.wait_for(client.__aexit__(None, None, None), CLOSE_S)
+        except (aiomqtt.MqttError, TimeoutError) as e:
+            logger.warning("broker %s:%d: no clean disconnect (%s)", self.cfg.broker.host, self.cfg.broker.port,
+                           e or "timed out")
 
     async def _flush(self, client) -> None:
         """Send what is queued, for OFFLINE_PUBLISH_S at most (the service is ending)."""

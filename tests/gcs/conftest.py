@@ -1,15 +1,11 @@
 """A simulator whose vehicles all send their GCS link to one port the test's MavlinkSocket listens on."""
 
-import os
-import subprocess
-import sys
-import time
-
 import pytest
 
 from gcs.vehicles import commands
 from gcs.vehicles.link import MavlinkSocket
 from sim.server import DEFAULT_HOME, SimConfig, Simulator, VehiclePorts, line_of_homes
+from tests.processes import Started, fm2gcs
 from tests.sim.conftest import free_udp_port
 
 
@@ -29,16 +25,11 @@ async def gcs_and_sim():
         yield sock, sim, link
 
 
-def sim_process(*args: str) -> subprocess.Popen:
+def sim_process(*args: str) -> Started:
     """``fm2gcs sim ARGS`` in its own process, returned once it says it is running (60 s at most: its imports
     take seconds on a CI machine whose two cores fly two tests)."""
-    proc = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "sim", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env={**os.environ})
-    end = time.monotonic() + 60
-    while time.monotonic() < end:
-        if "running" in proc.stdout.readline():
-            return proc
-        if proc.poll() is not None:  # it ended: say why instead of waiting out the time
-            pytest.fail(f"simulator exited with {proc.returncode}: {proc.stderr.read()[-2000:]}")
-    proc.kill()
-    pytest.fail("simulator did not start")
+    proc = fm2gcs("sim", *args)
+    if proc.wait_for_line("running", 60) is None:
+        proc.kill()
+        pytest.fail(f"simulator did not start (exit {proc.poll()}): {proc.tail(2000)}")
+    return proc

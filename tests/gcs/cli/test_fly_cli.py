@@ -12,6 +12,7 @@ import pytest
 from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
 from gcs.jobs.flights import plan_case
 from tests.gcs.conftest import sim_process
+from tests.processes import Started
 from tests.sim.conftest import free_udp_port
 
 SHORT_GOAL = (48, 40, 26)
@@ -60,23 +61,14 @@ def test_fly_flies_the_formation_and_lands(sim_three, tmp_path, mode):
 
 def test_ctrl_c_holds_lands_and_reports(sim_three, tmp_path):
     out = tmp_path / "interrupted"
-    proc = subprocess.Popen(_fly_args(sim_three, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines = []
-    end = time.monotonic() + 60
-    while time.monotonic() < end:
-        line = proc.stdout.readline()
-        lines.append(line)
-        if "spreading out to the starts" in line:
-            break
-    else:
+    proc = Started(_fly_args(sim_three, out))
+    if proc.wait_for_line("spreading out to the starts", 60) is None:
         proc.kill()
-        pytest.fail("the flight did not start: " + "".join(lines))
+        pytest.fail("the flight did not start: " + proc.tail())
     time.sleep(2.0)  # in the air, on the way to the start
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=180)
-    assert proc.returncode == 130, stdout[-2000:] + stderr[-2000:]
-    assert "Traceback" not in stderr
-    assert "ABORT: cancelled (Ctrl-C): holding, then land" in stdout
+    assert proc.stop(180, signal.SIGINT) == 130, proc.tail()
+    assert "Traceback" not in proc.stderr_text
+    assert "ABORT: cancelled (Ctrl-C): holding, then land" in proc.stdout_text
     s = json.loads((out / "summary.json").read_text())
     assert s["aborted"] == "cancelled (Ctrl-C)"
     assert s["all_landed_disarmed"]  # every vehicle was seen landed and disarmed before the command exited

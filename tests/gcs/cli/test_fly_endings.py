@@ -13,6 +13,7 @@ import pytest
 from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
 from gcs.jobs.flights import plan_case
 from tests.gcs.conftest import sim_process
+from tests.processes import Started
 from tests.sim.conftest import free_udp_port
 
 SHORT_GOAL = (48, 40, 26)
@@ -74,20 +75,14 @@ def _assert_all_down(url, sysids=(1, 2, 3)):
 def test_a_signal_holds_lands_and_reports(sim_factory, tmp_path, sig, code):
     url = sim_factory()
     out = tmp_path / sig.name
-    proc = subprocess.Popen(_fly(url, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines, end = [], time.monotonic() + 60
-    while time.monotonic() < end:
-        lines.append(proc.stdout.readline())
-        if "spreading out to the starts" in lines[-1]:
-            break
-    else:
+    proc = Started(_fly(url, out))
+    if proc.wait_for_line("spreading out to the starts", 60) is None:
         proc.kill()
-        pytest.fail("the flight did not start: " + "".join(lines))
+        pytest.fail("the flight did not start: " + proc.tail())
     time.sleep(3.0)  # in the air, on the transfer
-    proc.send_signal(sig)  # SIGTERM: what a service manager or `timeout` sends; SIGHUP: a closed terminal
-    stdout, stderr = proc.communicate(timeout=240)
-    assert proc.returncode == code, stdout[-2000:] + stderr[-2000:]
-    assert "Traceback" not in stderr
+    # SIGTERM: what a service manager or `timeout` sends; SIGHUP: a closed terminal
+    assert proc.stop(240, sig) == code, proc.tail()
+    assert "Traceback" not in proc.stderr_text
     s = json.loads((out / "summary.json").read_text())
     assert s["aborted"] == f"cancelled ({sig.name})" and s["all_landed_disarmed"], s
     assert s["samples"] > 0 and s["max_tracking_error_m"] is None  # what was flown, no placeholder figures

@@ -8,7 +8,6 @@ import sys
 
 import numpy as np
 import pytest
-import shapely
 
 from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
 from gcs.jobs.flights import plan_case

@@ -5,11 +5,11 @@ import os
 import shutil
 import socket
 import subprocess
-import sys
 import time
 
 import pytest
 
+from tests.processes import Started, fm2gcs
 from tests.sim.conftest import free_udp_port
 
 
@@ -66,20 +66,17 @@ def broker(tmp_path):
     b.stop()
 
 
-def serve_process(broker_port: int, mavlink_port: int, fleet: str, *extra: str) -> subprocess.Popen:
+def serve_process(broker_port: int, mavlink_port: int, fleet: str, *extra: str) -> Started:
     """``fm2gcs serve`` listening for vehicles on ``mavlink_port``, started as a user starts it."""
-    return subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "serve", "--fleet", fleet, "--connect",
-                             f"udpin://127.0.0.1:{mavlink_port}", "--broker-host", "127.0.0.1", "--broker-port",
-                             str(broker_port), "--state-rate-hz", "5", *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return fm2gcs("serve", "--fleet", fleet, "--connect", f"udpin://127.0.0.1:{mavlink_port}", "--broker-host",
+                  "127.0.0.1", "--broker-port", str(broker_port), "--state-rate-hz", "5", *extra)
 
 
-def worker_process(broker_port: int, fleet: str, name: str, *extra: str) -> subprocess.Popen:
+def worker_process(broker_port: int, fleet: str, name: str, *extra: str) -> Started:
     """``fm2gcs worker`` for ``fleet``, started as a user starts it, in a process group of its own (so that a
     test can kill it with its planning processes, as a machine that dies)."""
-    return subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "worker", "--fleet", fleet, "--broker-host",
-                             "127.0.0.1", "--broker-port", str(broker_port), "--name", name, *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return fm2gcs("worker", "--fleet", fleet, "--broker-host", "127.0.0.1", "--broker-port", str(broker_port),
+                  "--name", name, *extra, start_new_session=True)
 
 
 __all__ = ["worker_process", "Broker", "broker", "free_tcp_port", "free_udp_port", "serve_process"]

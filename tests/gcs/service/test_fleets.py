@@ -6,6 +6,7 @@ import time
 
 from tests.gcs.service.conftest import free_udp_port, serve_process
 from tests.gcs.service.test_serve import _ask, _client, _json, _until
+from tests.processes import stop_all
 
 ROUTE = {"action": "plan", "scenario": "paper", "start": [30, 40, 25], "goal": [112, 40, 30]}
 
@@ -53,6 +54,4 @@ async def test_a_second_fleet_keeps_clear_of_the_first(broker, tmp_path):
             late = await _plan(c, "a", "pa2", t0 + 3600)
             assert late["status"] == "result" and late["delay_s"] == 0.0
     finally:
-        for p in services:
-            p.terminate()
-            p.wait(timeout=15)
+        stop_all(*services)

@@ -13,6 +13,7 @@ from paho.mqtt.properties import Properties
 
 from tests.gcs.conftest import sim_process
 from tests.gcs.service.conftest import free_udp_port, serve_process
+from tests.processes import stop_all
 
 FLEET = "test"
 
@@ -26,10 +27,7 @@ def fleet(broker):
                       "--api-remote-base", str(free_udp_port()))
     svc = serve_process(broker.port, port, FLEET)
     yield broker, svc
-    for p in (svc, sim):
-        if p.poll() is None:
-            p.terminate()
-            p.wait(timeout=15)
+    stop_all(svc, sim)
 
 
 async def _until(client, predicate, timeout_s: float = 15.0):
@@ -117,6 +115,28 @@ async def test_a_killed_service_is_announced_offline_by_its_last_will(broker):
     finally:
         svc.kill()
         svc.wait(timeout=10)
+
+
+async def test_sigterm_ends_the_service_when_the_broker_has_stopped_answering(broker):
+    """A broker frozen with its connections open (as one behind a network partition): the service's goodbye
+    and its disconnect are not answered, and still SIGTERM ends it, exit 0, in bounded time; the thawed
+    broker then has the service offline."""
+    svc = serve_process(broker.port, free_udp_port(), FLEET)
+    try:
+        async with _client(broker.port, "watcher") as c:
+            await c.subscribe(f"fm2gcs/{FLEET}/service/status", qos=1)
+            await _until(c, lambda m: _json(m)["status"] == "online")
+            broker.proc.send_signal(signal.SIGSTOP)
+            try:
+                assert svc.stop(30) == 0, svc.tail()
+            finally:
+                broker.proc.send_signal(signal.SIGCONT)
+        assert "could not say offline" in svc.stdout_text, svc.tail()
+        async with _client(broker.port, "late") as c:
+            await c.subscribe(f"fm2gcs/{FLEET}/service/status", qos=1)
+            assert _json(await _until(c, lambda m: True, 10))["status"] == "offline"
+    finally:
+        svc.stop(10, signal.SIGKILL)
 
 
 async def test_a_telemetry_only_service_refuses_commands(broker):

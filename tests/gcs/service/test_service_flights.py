@@ -3,8 +3,6 @@ own processes, an independent aiomqtt client asking; each ending checked from wh
 and, at the end, from the vehicles themselves (``fm2gcs status``, a second ground station)."""
 
 import asyncio
-import json
-import signal
 import subprocess
 import sys
 
@@ -14,6 +12,7 @@ from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
 from gcs.jobs.flights import plan_case
 from tests.gcs.conftest import sim_process
 from tests.gcs.service.conftest import free_udp_port, serve_process
+from tests.processes import stop_all
 from tests.gcs.service.test_serve import _ask, _client, _json, _until
 
 FLEET = "air"
@@ -25,23 +24,23 @@ SPEED = 10.0
 @pytest.fixture
 def flying_fleet(broker, tmp_path):
     """(broker, serve process, MAVLink port, runs dir) with three simulated vehicles at 10x under the start;
-    the flights are Case 1 (72 s of flight, 7 s of wall time)."""
+    the flights are Case 1 (72 s of flight, 7 s of wall time).
+
+    COM_OF_LOSS_T is scaled with the speed: PX4's 1 s is simulated time, 0.1 s of wall time at 10x, and
+    two flights on two cores (CI) sometimes let one setpoint gap pass that; a real vehicle gives the
+    ground station 1 s of wall time, and so does this one. Offboard loss itself is flown in tests/sim/test_pymavlink_client.py."""
     home = homes_under_start(plan_case("case1", tuple(SHORT_GOAL)), DEFAULT_ORIGIN)[0]
     port = free_udp_port()
     sim = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5",
                       "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
-                      "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(port),
+                      "--param", f"COM_OF_LOSS_T={1.0 * SPEED:g}", "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(port),
                       "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()))
     runs = tmp_path / "runs"
     svc = serve_process(broker.port, port, FLEET, "--speed", str(SPEED), "--rate", "60", "--runs-dir", str(runs),
                         "--endurance-s", "1500")  # the simulator's battery
     yield broker, svc, port, runs
-    for p in (svc, sim):
-        if p.poll() is None:
-            p.terminate()
-            p.wait(timeout=60)
-    out, err = svc.communicate(timeout=10)
-    print("service stdout:", out[-3000:], "service stderr:", err[-3000:], sep="\n")  # shown when a test fails
+    print("service", svc.tail(), sep="\n")  # shown when a test fails
+    stop_all(svc, sim)
 
 
 def _answers(corr: bytes):
@@ -170,8 +169,7 @@ async def _abort_and_sigterm(broker, svc, port) -> None:
         assert not [t for t in st["other_trajectories"] if t.startswith(f"{FLEET}/f2-")], st["other_trajectories"]
         # SIGTERM mid-flight: the flight's safe end, then offline and exit 0
         await _fly_until(c, "f3", b"f3", "spreading out to the starts")
-    svc.send_signal(signal.SIGTERM)
-    assert svc.wait(timeout=120) == 0
+    assert svc.stop(120) == 0, svc.tail()
     res = await _result(broker.port, "f3", 10)
     assert res["summary"]["aborted"] == "cancelled (service stopped)" and res["summary"]["all_landed_disarmed"], res
     async with _client(broker.port, "late") as c:

@@ -9,6 +9,7 @@ import json
 
 from tests.gcs.service.conftest import free_udp_port, serve_process, worker_process
 from tests.gcs.service.test_serve import _ask, _client, _json, _until
+from tests.processes import stop_all
 
 FLEET = "workers"
 X2 = {"action": "plan", "scenario": "paper-x2", "start": [60, 80, 50], "goal": [224, 80, 60]}
@@ -45,9 +46,7 @@ async def test_two_workers_share_the_jobs(broker):
         lengths = {round(a["plan"]["length_m"]) for a in done.values()}
         assert len(lengths) == 1  # the same plan, wherever it was made
     finally:
-        for p in (svc, *workers):
-            p.terminate()
-            p.wait(timeout=15)
+        stop_all(svc, *workers)
 
 
 async def test_a_worker_killed_mid_plan_loses_no_request(broker):
@@ -69,10 +68,7 @@ async def test_a_worker_killed_mid_plan_loses_no_request(broker):
             done = await _answers(c, {"k1"}, 120)
         assert done["k1"]["status"] == "result" and done["k1"]["plan"]["worker"] == "survivor"
     finally:
-        for p in (svc, first, second):
-            if p is not None and p.poll() is None:
-                p.terminate()
-                p.wait(timeout=15)
+        stop_all(*[p for p in (svc, first, second) if p is not None])
     # the service says how often it sent the job again, in its goodbye
     async with _client(broker.port, "late") as c:
         await c.subscribe(f"fm2gcs/{FLEET}/service/status", qos=1)
