@@ -171,5 +171,7 @@ class Simulator:
                 self.late_ticks += 1
                 if delay < -1.0:  # far behind: do not try to catch up in a burst
                     next_wall = time.monotonic()
+                    logger.warning("the simulator fell %.1f s of wall time behind (the machine is loaded): "
+                                   "%.1f s of simulated motion skipped", -delay, -delay * self.config.speed)
                 delay = 0
             await asyncio.sleep(delay)

@@ -19,7 +19,7 @@ from tests.sim.conftest import free_udp_port
 NOFLY = DATA / "zurich_nofly.geojson"
 ROUTE = ["--dem", str(ZURICH), "--zones", str(NOFLY), "--start", "47.3977,8.5456,40", "--goal", "47.3977,8.5640,40",
          "--margin-m", "500", "--shape", "triangle:30,60", "--flight-level", "3"]
-SPEED = 8.0  # 12x flew it too, alone; with a second flight on the other core it once left the tracking bound
+SPEED = 6.0  # 12x flew it too, alone; with a second flight on the other core it left the tracking bound at 12x and (once, by 0.2 m) at 8x
 
 
 def _zone() -> shapely.Polygon:
@@ -83,8 +83,7 @@ def test_fly_goes_around_the_zone_holds_the_level_and_leaves_the_fence_on_each_v
         assert poly["inclusion"] is False
         assert shapely.Polygon([(lon, lat) for lat, lon in poly["polygon"]]).equals_exact(_zone(), 1e-6)
     finally:
-        sim.terminate()
-        sim.wait(timeout=10)
+        sim.stop(30)
 
 
 def test_a_fence_the_plan_does_not_know_holds_the_vehicle_and_the_flight_ends_with_everyone_down(tmp_path):
@@ -118,5 +117,4 @@ def test_a_fence_the_plan_does_not_know_holds_the_vehicle_and_the_flight_ends_wi
             texts.append(m.text)
         assert any(t.startswith("Geofence breached: inclusion zone 0") for t in texts)
     finally:
-        sim.terminate()
-        sim.wait(timeout=10)
+        sim.stop(30)
