@@ -16,6 +16,7 @@ from paho.mqtt.properties import Properties
 
 from gcs.service.config import ServiceConfig
 from gcs.service.topics import Topics
+from gcs.protocol.tasks import cancels_asked, raise_if_cancelled_since, within
 
 logger = logging.getLogger(__name__)
 
@@ -99,30 +100,35 @@ class Bus:
             self.queue.popleft()  # only once the broker has it: an outage keeps it queued
 
     async def _sender(self, client) -> None:
+        base = cancels_asked()
         while True:
             await self._send_queued(client)
+            raise_if_cancelled_since(base)
             self._wake.clear()
             await self._wake.wait()
 
     async def _receiver(self, client) -> None:
+        base = cancels_asked()
         async for message in client.messages:
             try:
                 await self.on_message(message)
             except Exception:  # a bug of ours must not stop the service: logged with its traceback
                 logger.exception("request handler failed on a message on %s", message.topic)
+            raise_if_cancelled_since(base)
 
     async def run(self) -> None:
         """Stay connected until cancelled."""
         delay = 0.5
         while True:
             client = self._client()
+            base = cancels_asked()
             try:
                 await client.__aenter__()
             except aiomqtt.MqttError as e:
                 self._lost(e, delay)
             else:
                 try:
-                    await self._session(client)
+                    await self._session(client, base)
                 except* aiomqtt.MqttError as eg:
                     self._lost(eg.exceptions[0], delay)
                 finally:
@@ -137,21 +143,23 @@ class Bus:
     def _lost(self, error: Exception, delay: float) -> None:
         logger.warning("broker %s:%d: %s; again in %.1f s", self.cfg.broker.host, self.cfg.broker.port, error, delay)
 
-    async def _session(self, client) -> None:
+    async def _session(self, client, base: int) -> None:
         """One connection: say online, republish the retained messages, subscribe, then send and receive until
         the connection breaks (MqttError) or the service ends (cancelled: what is queued goes out, then
-        ``offline``)."""
+        ``offline``). ``base``: the connection task's count of cancels asked before it connected."""
         self.client = client
         self.connections += 1
         logger.info("connected to the broker %s:%d (connection %d)", self.cfg.broker.host, self.cfg.broker.port,
                     self.connections)
         try:
+            raise_if_cancelled_since(base)  # a stop asked for while connecting
             await client.publish(self.topics.service_status, status_payload(True, self.counters), qos=1, retain=True)
             for out in list(self.retained.values()):
                 self.queue.appendleft(out)
             for topic in self.subscriptions:
                 await client.subscribe(topic, qos=1)
             self.connected.set()
+            raise_if_cancelled_since(base)
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._sender(client))
                 tg.create_task(self._receiver(client))
@@ -164,7 +172,7 @@ class Bus:
         """Disconnect, CLOSE_S at most: aiomqtt waits for the end of the connection without a bound, and such
         a wait is the most likely reason a stopped service once never exited (CI, after a broker outage)."""
         try:
-            await asyncio.wait_for(client.__aexit__(None, None, None), CLOSE_S)
+            await within(client.__aexit__(None, None, None), CLOSE_S)
         except (aiomqtt.MqttError, TimeoutError) as e:
             logger.warning("broker %s:%d: no clean disconnect (%s)", self.cfg.broker.host, self.cfg.broker.port,
                            e or "timed out")
@@ -172,13 +180,13 @@ class Bus:
     async def _flush(self, client) -> None:
         """Send what is queued, for OFFLINE_PUBLISH_S at most (the service is ending)."""
         try:
-            await asyncio.wait_for(self._send_queued(client), OFFLINE_PUBLISH_S)
+            await within(self._send_queued(client), OFFLINE_PUBLISH_S)
         except (aiomqtt.MqttError, TimeoutError):
             logger.warning("%d messages not sent before the end", len(self.queue))
 
     async def _say_offline(self, client) -> None:
         try:
-            await asyncio.wait_for(client.publish(self.topics.service_status, status_payload(False, self.counters),
+            await within(client.publish(self.topics.service_status, status_payload(False, self.counters),
                                                   qos=1, retain=True), OFFLINE_PUBLISH_S)
         except (aiomqtt.MqttError, TimeoutError):
             logger.warning("could not say offline: the broker's last will will")

@@ -33,6 +33,7 @@ from gcs.service.schema import (REPLY_TOPIC, AbortRequest, AnswerStatus, FlyRequ
                                 RequestRefused, StatusRequest, UploadRequest, answer, parse_request)
 from gcs.vehicles import commands, mission
 from gcs.vehicles.link import MavlinkSocket, VehicleLink
+from gcs.protocol.tasks import within
 
 logger = logging.getLogger(__name__)
 
@@ -269,7 +270,7 @@ class FleetService:
         try:
             work = (loop.run_in_executor(self.pool, plan_job, req.model_dump()) if self.pool is not None
                     else self._plan_on_workers(req))
-            out = await asyncio.wait_for(work, self.cfg.plan_timeout_s)
+            out = await within(work, self.cfg.plan_timeout_s)
         except TimeoutError:
             out = {"error": f"not planned within {self.cfg.plan_timeout_s:g} s"}
         except Exception as e:  # a broken worker process: logged with its traceback, answered, never fatal
@@ -319,7 +320,7 @@ class FleetService:
             while True:
                 self.bus.send(Outgoing(jobs_topic(self.topics), job, 1))
                 try:
-                    return await asyncio.wait_for(asyncio.shield(fut), self.cfg.plan_retry_s)
+                    return await within(asyncio.shield(fut), self.cfg.plan_retry_s)
                 except TimeoutError:
                     self.counters["plan_jobs_sent_again"] += 1
                     logger.info("plan job %s: no result in %.0f s, sent again", job_id, self.cfg.plan_retry_s)
@@ -329,7 +330,7 @@ class FleetService:
     async def _aborted(self, target, req: AbortRequest, flight) -> None:
         """The abort's result once the flight's safe end is done (its own answers say how each vehicle ended)."""
         try:
-            await asyncio.wait_for(asyncio.shield(flight.task), self.cfg.end_flights_s)
+            await within(asyncio.shield(flight.task), self.cfg.end_flights_s)
         except TimeoutError:
             self._answer(target, req.id, AnswerStatus.ERROR, f"abort: flight {flight.request_id} not ended within "
                          f"{self.cfg.end_flights_s:g} s")
@@ -343,10 +344,10 @@ class FleetService:
         try:
             if isinstance(req, UploadRequest):
                 plan = parse_plan(json.dumps(req.plan), "upload: plan")
-                lines = await asyncio.wait_for(mission.upload_lists(link, plan.mission, plan.fence, plan.rally),
+                lines = await within(mission.upload_lists(link, plan.mission, plan.fence, plan.rally),
                                                UPLOAD_TIMEOUT_S)
             else:
-                await asyncio.wait_for(_COMMANDS[req.action](link), COMMAND_TIMEOUT_S)
+                await within(_COMMANDS[req.action](link), COMMAND_TIMEOUT_S)
         except (GcsError, TimeoutError) as e:
             self.counters["requests_failed"] += 1
             self._answer(target, req.id, AnswerStatus.ERROR, f"{req.action} vehicle {req.vehicle}: {e or 'timed out'}")

@@ -23,6 +23,7 @@ import aiomqtt
 from gcs.service.config import BrokerConfig
 from gcs.service.planning import plan_job
 from gcs.service.topics import Topics
+from gcs.protocol.tasks import cancels_asked, raise_if_cancelled_since
 
 logger = logging.getLogger(__name__)
 
@@ -66,11 +67,13 @@ async def run_worker(cfg: WorkerConfig) -> None:
     delay = 0.5
     try:
         while True:
+            base = cancels_asked()
             try:
                 async with aiomqtt.Client(cfg.broker.host, cfg.broker.port, identifier=f"fm2gcs-worker-{name}",
                                           timeout=5, protocol=aiomqtt.ProtocolVersion.V5,
                                           **cfg.broker.client_options()) as client:
                     await client.subscribe(shared_jobs_topic(topics, cfg.group), qos=1)
+                    raise_if_cancelled_since(base)  # a stop asked for while subscribing
                     logger.info("worker %s taking plan jobs of fleet %r in group %r", name, cfg.fleet, cfg.group)
                     delay = 0.5
                     async with asyncio.TaskGroup() as tg:

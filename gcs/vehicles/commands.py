@@ -15,6 +15,7 @@ from gcs.protocol.geo import GeoPoint, deg_to_e7
 from gcs.vehicles.link import VehicleLink
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import CommandResult, FlightMode, LandedState, SystemStatus
+from gcs.protocol.tasks import within
 
 ACK_TIMEOUT_S = 1.0
 RETRIES = 5
@@ -149,7 +150,7 @@ async def set_mode(link: VehicleLink, mode: FlightMode, timeout_s: float = MODE_
         await send_command(link, M.MAV_CMD_DO_SET_MODE, (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(main), int(sub)),
                            label=label)
         try:
-            msg = await asyncio.wait_for(outcome, timeout_s)
+            msg = await within(outcome, timeout_s)
         except TimeoutError:
             raise LinkTimeout(f"vehicle {link.system_id}: {label} accepted but the vehicle did not switch "
                               f"within {timeout_s:g} s") from None

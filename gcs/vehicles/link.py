@@ -23,7 +23,7 @@ from gcs.protocol.signing import SigningKey, SigningState
 from gcs.vehicles import streams
 from gcs.vehicles.telemetry import VehicleTelemetry, is_vehicle_heartbeat
 from gcs.vehicles.tlog import TlogWriter
-from gcs.protocol.tasks import cancel_and_wait
+from gcs.protocol.tasks import cancel_and_wait, within
 
 #: PX4 and QGroundControl call a link lost after this long without a heartbeat.
 LINK_LOSS_S = 3.0
@@ -195,7 +195,7 @@ class VehicleLink:
     async def wait_for_any(self, predicate, timeout_s: float, what: str = "matching message"):
         """The next message of any type for which ``predicate(msg)`` holds; LinkTimeout naming ``what``."""
         try:
-            return await asyncio.wait_for(self.expect(predicate), timeout_s)
+            return await within(self.expect(predicate), timeout_s)
         except TimeoutError:
             raise LinkTimeout(f"vehicle {self.system_id}: no {what} within {timeout_s:g} s") from None
 
@@ -425,7 +425,7 @@ class MavlinkSocket:
                 raise LinkTimeout(f"{what()} on {self.spec} within {timeout_s:g} s")
             self._new_vehicle.clear()
             try:
-                await asyncio.wait_for(self._new_vehicle.wait(), left)
+                await within(self._new_vehicle.wait(), left)
             except TimeoutError:
                 pass
 

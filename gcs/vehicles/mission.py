@@ -18,6 +18,7 @@ from gcs.protocol.mission_item import (MissionItem, first_position, item_from_me
 from gcs.vehicles.link import VehicleLink
 from gcs.vehicles.params import read_param
 from gcs.protocol.px4 import MAVLINK as M
+from gcs.protocol.tasks import within
 
 #: One step's wait, and how often a step is retried: 9 x 0.5 s stays inside PX4's 5 s transfer time-out
 #: (a vehicle that hears nothing for 5 s drops the transfer), on a link that loses a third of its packets.
@@ -101,7 +102,7 @@ async def upload(link: VehicleLink, items: Sequence[MissionItem], mission_type: 
         tries, last_sent = 0, None
         while True:
             try:
-                m = await asyncio.wait_for(queue.get(), timeout_s)
+                m = await within(queue.get(), timeout_s)
             except TimeoutError:
                 tries += 1
                 if tries > retries:
