@@ -169,8 +169,8 @@ class Bus:
             raise
 
     async def _close(self, client) -> None:
-        """Disconnect, CLOSE_S at most: aiomqtt waits for the end of the connection without a bound, and such
-        a wait is the most likely reason a stopped service once never exited (CI, after a broker outage)."""
+        """Disconnect, CLOSE_S at most: aiomqtt waits for the end of the connection without a bound, and paho
+        ends it only once its DISCONNECT is written, which a socket full towards a dead broker may never allow."""
         try:
             await within(client.__aexit__(None, None, None), CLOSE_S)
         except (aiomqtt.MqttError, TimeoutError) as e:

@@ -75,3 +75,18 @@ async def test_a_worker_killed_mid_plan_loses_no_request(broker):
         m = await _until(c, lambda m: True, 5)
         assert _json(m)["counters"]["plan_jobs_sent_again"] >= 1
         assert json.loads(m.payload)["status"] == "offline"
+
+
+def test_sigterm_ends_a_worker_whose_broker_has_stopped_answering(broker):
+    """A broker frozen with the worker's connection open (as one behind a network partition): SIGTERM still
+    ends the worker, exit 0, in bounded time."""
+    worker = worker_process(broker.port, FLEET, "w1")
+    try:
+        worker.wait_for_line("taking plan jobs", 60)
+        broker.proc.send_signal(signal.SIGSTOP)
+        try:
+            assert worker.stop(30) == 0, worker.tail()
+        finally:
+            broker.proc.send_signal(signal.SIGCONT)
+    finally:
+        worker.stop(10, signal.SIGKILL)
