@@ -95,17 +95,19 @@ def closest_approach(own_t, own_lla, other: TrajectoryMessage, delay_s: float = 
     return Conflict(float(d[k]), float(ts[k]), tuple(float(v) for v in a[k]), other.fleet, other.id)
 
 
-def least_delay(own_t, own_lla, others: list[TrajectoryMessage], safe_m: float, max_delay_s: float,
-                step_s: float = 10.0) -> tuple[float | None, Conflict | None]:
-    """``(delay, None)``: the least delay (0, step_s, 2 step_s ... up to ``max_delay_s``) that keeps the
-    safe distance from every other trajectory; ``(None, worst)`` when none does (the conflict at no delay)."""
+def least_delay(own: list[tuple[np.ndarray, np.ndarray]], others: list[TrajectoryMessage], safe_m: float,
+                max_delay_s: float, step_s: float = 10.0) -> tuple[float | None, Conflict | None]:
+    """``(delay, None)``: the least delay (0, step_s, 2 step_s ... up to ``max_delay_s``) that keeps every
+    one of our trajectories ``own`` (each ``(t_unix_s (N,), lla (N, 3))``) at the safe distance from every
+    other trajectory; ``(None, worst)`` when none does (the closest conflict at no delay)."""
     first = None
     for delay in np.arange(0.0, max_delay_s + step_s / 2, step_s):
         worst = None
-        for o in others:
-            c = closest_approach(own_t, own_lla, o, float(delay))
-            if c is not None and c.distance_m < safe_m and (worst is None or c.distance_m < worst.distance_m):
-                worst = c
+        for own_t, own_lla in own:
+            for o in others:
+                c = closest_approach(own_t, own_lla, o, float(delay))
+                if c is not None and c.distance_m < safe_m and (worst is None or c.distance_m < worst.distance_m):
+                    worst = c
         if worst is None:
             return float(delay), None
         first = first or worst

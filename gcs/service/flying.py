@@ -30,7 +30,7 @@ from gcs.jobs.flights import start_run_folder
 from gcs.jobs.run_log import run_log
 from gcs.report.flight_report import report_flight
 from gcs.service.bus import Bus, Outgoing
-from gcs.service.deconflict import TrajectoryMessage
+from gcs.service.deconflict import TrajectoryMessage, least_delay
 from gcs.service.planning import formation_job
 from gcs.files.errors import FileFormatError
 from gcs.jobs.events_file import events_of
@@ -39,6 +39,10 @@ from gcs.vehicles.link import MavlinkSocket, VehicleLink
 from gcs.vehicles.tlog import TlogWriter
 
 logger = logging.getLogger(__name__)
+
+#: How late after its request a formation may start, in the vehicles' time (the take-off and the spreading
+#: out to the starts come first), and the steps in which that window is checked against other fleets.
+START_WINDOW_S, START_STEP_S = 120.0, 10.0
 
 
 @dataclass
@@ -75,13 +79,14 @@ def pick_vehicles(req: FlyRequest, links: dict[int, VehicleLink]) -> list[Vehicl
 class FlightDesk:
     """The service's flights: started by a request, aborted by one, all ended when the service ends."""
 
-    def __init__(self, cfg, bus: Bus, sockets: list[MavlinkSocket], answer, counters, pool) -> None:
+    def __init__(self, cfg, bus: Bus, sockets: list[MavlinkSocket], answer, counters, pool, others) -> None:
         self.cfg = cfg
         self.bus = bus
         self.sockets = sockets
         self.answer = answer          # answer(target, request_id, AnswerStatus, detail, **extra)
         self.counters = counters
         self.pool = pool              # () -> the process pool the formation is planned in
+        self.others = others          # () -> the other fleets' trajectories (TrajectoryMessage) heard
         self.active: ActiveFlight | None = None
 
     def busy_with(self, sysid: int) -> str | None:
@@ -166,6 +171,11 @@ class FlightDesk:
                                  abort_action=AbortAction(req.abort_action), on_lost=LostPolicy(req.on_lost),
                                  safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
             plan, place = await prepare_flight(links, plan, None, None, opts, PreflightOptions(endurance_s=self.cfg.endurance_s))
+            wait_s = await asyncio.to_thread(self._wait_to_keep_clear, plan, place, self.others())
+            if wait_s > 0:
+                self._publish(target, req, AnswerStatus.PROGRESS, f"waiting {wait_s:.0f} s before take-off to keep "
+                              f"clear of the other fleets' trajectories")
+                await asyncio.sleep(wait_s)
             out = start_run_folder(self._run_folder(req.id), plan, place)
             tlog.attach(out / "flight.tlog")
             flight.log, flight.out = FlightLog(plan.vehicle_names), out
@@ -195,6 +205,25 @@ class FlightDesk:
             for topic in flight.tracks:  # the flight is over: its trajectories are no one's to keep clear of
                 self.bus.send(Outgoing(topic, b"", 1, True))
             self.active = None
+
+    def _wait_to_keep_clear(self, plan, place, others: list[TrajectoryMessage]) -> float:
+        """Wall seconds to wait before take-off so that each vehicle's formation trajectory keeps the safe
+        distance from ``others`` (the other fleets' published ones), for any start within START_WINDOW_S (the climb and
+        the spreading out to the starts are not checked); GcsError saying where and when if no wait up to
+        ``max_delay_s`` does."""
+        if not others:
+            return 0.0
+        now, scale = time.time(), self.cfg.time_scale
+        starts = now + np.arange(0.0, START_WINDOW_S / scale + 1e-9, START_STEP_S / scale)
+        own = []
+        for tr in plan.trajectories:
+            lla = place.frame.to_geodetic(tr.position_enu_m)
+            own += [(s + tr.t_s / scale, lla) for s in starts]
+        delay, conflict = least_delay(own, others, self.cfg.safe_distance_m, self.cfg.max_delay_s)
+        if delay is None:
+            raise GcsError(f"the formation would come within {conflict.describe()} (safe distance "
+                           f"{self.cfg.safe_distance_m:g} m; no wait up to {self.cfg.max_delay_s:g} s clears it)")
+        return delay
 
     async def _fly_formation(self, target, req, links, plan, place, opts, log: FlightLog) -> None:
         """fly_formation, its progress lines published; a cancel (abort, the service's end) has already held and

@@ -58,7 +58,8 @@ class FleetService:
         self._tasks: set[asyncio.Task] = set()
         self.pool = None  # the planning processes, while running
         self._flight_pool = None  # a process for flights' formations when plans go to the workers
-        self.flights = FlightDesk(cfg, self.bus, self.sockets, self._answer, self.counters, self._formation_pool)
+        self.flights = FlightDesk(cfg, self.bus, self.sockets, self._answer, self.counters, self._formation_pool,
+                                  lambda: list(self.others.values()))
         self._jobs: dict[str, asyncio.Future] = {}  # plan jobs sent to the workers, by job id
         if not cfg.plan_processes:
             self.bus.subscriptions.append(results_topic(self.topics, "+"))
@@ -294,7 +295,7 @@ class FleetService:
         start = req.start_at_unix_s or time.time()
         t, lla = timed_track(np.asarray(out["points_enu_m"]), EnuFrame(GeoPoint(*self.cfg.grid_origin)), start,
                              self.cfg.cruise_mps)
-        delay, conflict = least_delay(t, lla, list(self.others.values()), self.cfg.safe_distance_m,
+        delay, conflict = least_delay([(t, lla)], list(self.others.values()), self.cfg.safe_distance_m,
                                       self.cfg.max_delay_s)
         if delay is None:
             self.counters["plans_in_conflict"] += 1

@@ -3,13 +3,16 @@ own processes, an independent aiomqtt client asking; each ending checked from wh
 and, at the end, from the vehicles themselves (``fm2gcs status``, a second ground station)."""
 
 import asyncio
+import json
 import subprocess
 import sys
+import time
 
 import pytest
 
 from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
 from gcs.jobs.flights import plan_case
+from gcs.protocol.geo import EnuFrame
 from tests.gcs.conftest import sim_process
 from tests.gcs.service.conftest import free_udp_port, serve_process
 from tests.processes import stop_all
@@ -120,6 +123,50 @@ async def test_a_flight_flies_through_a_broker_outage_and_its_result_waits_for_t
     assert (folder / "flight.tlog").stat().st_size > 100_000 and (folder / "summary.json").exists()
     log = (folder / "run.log").read_text()  # the outage, in the flight's log, while it flew
     assert log.index("10 % of the flight") < log.index("again in") < log.index("(connection 2)") < log.index("landing at")
+
+
+async def test_a_flight_across_another_fleets_trajectory_is_refused_or_waits_before_anything_is_armed(flying_fleet):
+    """Another fleet's vehicle parked, for ten minutes, where this formation's leader would begin: the fly
+    request is refused before take-off, the answer saying whose trajectory, where and when; nothing armed.
+    Parked for a few seconds only: the flight waits until it has gone, then flies."""
+    broker = flying_fleet[0]
+    plan = plan_case("case1", tuple(SHORT_GOAL))
+    start = EnuFrame(DEFAULT_ORIGIN).to_geodetic(plan.trajectories[0].position_enu_m[:1])[0]
+    now = time.time()
+    parked = {"fleet": "other", "id": "parked", "t_unix_s": [now, now + 600.0], "lla": [list(start)] * 2}
+    async with _client(broker.port, "pilot") as c:
+        await _all_heard(c)
+        await c.publish("fm2gcs/other/trajectories/parked", json.dumps(parked), qos=1, retain=True)
+        async with asyncio.timeout(10):
+            while "other/parked" not in (await _status_of(c, FLEET, f"s{time.monotonic_ns()}"))["other_trajectories"]:
+                await asyncio.sleep(0.2)
+        await _ask(c, {"id": "fx", "action": "fly", "case": "case1", "goal": SHORT_GOAL}, b"fx", FLEET)
+        got = _json(await _until(c, lambda m: _answers(b"fx")(m) and _json(m)["status"] != "accepted"
+                                 and _json(m)["status"] != "progress", 120))
+        assert got["status"] == "error", got
+        assert "would come within" in got["detail"] and "fleet other's trajectory parked" in got["detail"], got
+        assert "nothing was armed" in got["detail"], got
+        await c.subscribe(f"fm2gcs/{FLEET}/vehicles/+/state", qos=0)  # the vehicles' own word, after the answer
+        states = {}
+        while len(states) < 3:
+            m = await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/vehicles/+/state"), 10)
+            states[str(m.topic)] = _json(m)
+        assert not any(st["armed"] for st in states.values()), states
+        await c.unsubscribe(f"fm2gcs/{FLEET}/vehicles/+/state")
+        # parked only for the next 12 s: the flight waits until it has gone (10 s steps), then flies
+        await c.publish("fm2gcs/other/trajectories/parked", b"", qos=1, retain=True)
+        now = time.time()
+        passing = {**parked, "id": "passing", "t_unix_s": [now, now + 12.0]}
+        await c.publish("fm2gcs/other/trajectories/passing", json.dumps(passing), qos=1, retain=True)
+        async with asyncio.timeout(10):
+            while (await _status_of(c, FLEET, f"s{time.monotonic_ns()}"))["other_trajectories"] != ["other/passing"]:
+                await asyncio.sleep(0.2)
+        await _ask(c, {"id": "fy", "action": "fly", "case": "case1", "goal": SHORT_GOAL}, b"fy", FLEET)
+        got = _json(await _until(c, lambda m: _answers(b"fy")(m) and "waiting" in _json(m)["detail"], 120))
+        assert "waiting 20 s before take-off to keep clear" in got["detail"], got
+        res = await _result(broker.port, "fy", 240)
+        assert res["status"] == "result" and res["summary"]["all_landed_disarmed"], res["detail"]
+        await c.publish("fm2gcs/other/trajectories/passing", b"", qos=1, retain=True)
 
 
 async def test_abort_and_sigterm_end_flights_with_every_vehicle_down(flying_fleet):
