@@ -1,8 +1,9 @@
 """Commands a test starts in their own processes, as a user starts them, with their output read as it comes.
 
-A pipe that nobody reads fills at 64 KiB and then stops the process at its next log line: a service that logs
-a flight and a broker outage to stderr hung there on SIGTERM (CI, session 7). Here two threads drain stdout
-and stderr into memory from the start; every wait is bounded."""
+A pipe that nobody reads fills at 64 KiB and then stops the process at its next log line, and a readline
+loop can wait past its deadline for a line that never comes. Here two threads drain stdout and stderr into
+memory from the start; every wait is bounded, and a process that does not end fails the test with its
+output (and, for serve and worker, the stacks of their tasks)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ import subprocess
 import sys
 import threading
 import time
+
+import pytest
 
 
 class Started:
@@ -70,6 +73,13 @@ class Started:
                 if left <= 0 or (self.proc.poll() is not None and not self._readers[0].is_alive()):
                     return None
                 self._arrived.wait(min(left, 0.5))
+
+    def started(self, text: str, timeout_s: float, what: str) -> None:
+        """Wait for the stdout line holding ``text`` (``timeout_s`` at most); if it does not come, kill the
+        process and fail the test, saying that ``what`` did not start and why."""
+        if self.wait_for_line(text, timeout_s) is None:
+            self.proc.kill()
+            pytest.fail(f"{what} did not start (exit {self.proc.poll()}): {self.tail(2000)}")
 
     def finish(self, timeout_s: float) -> int:
         """Wait for the process to end by itself and for its output to be read; killed (and the test failed with

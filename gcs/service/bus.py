@@ -187,6 +187,6 @@ class Bus:
     async def _say_offline(self, client) -> None:
         try:
             await within(client.publish(self.topics.service_status, status_payload(False, self.counters),
-                                                  qos=1, retain=True), OFFLINE_PUBLISH_S)
+                                        qos=1, retain=True), OFFLINE_PUBLISH_S)
         except (aiomqtt.MqttError, TimeoutError):
             logger.warning("could not say offline: the broker's last will will")

@@ -208,9 +208,9 @@ class FlightDesk:
 
     def _wait_to_keep_clear(self, plan, place, others: list[TrajectoryMessage]) -> float:
         """Wall seconds to wait before take-off so that each vehicle's formation trajectory keeps the safe
-        distance from ``others`` (the other fleets' published ones), for any start within START_WINDOW_S (the climb and
-        the spreading out to the starts are not checked); GcsError saying where and when if no wait up to
-        ``max_delay_s`` does."""
+        distance from ``others`` (the other fleets' published ones), for any start within START_WINDOW_S (the
+        climb and the spreading out to the starts are not checked); GcsError saying where and when if no wait
+        up to ``max_delay_s`` does."""
         if not others:
             return 0.0
         now, scale = time.time(), self.cfg.time_scale

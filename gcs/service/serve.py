@@ -346,7 +346,7 @@ class FleetService:
             if isinstance(req, UploadRequest):
                 plan = parse_plan(json.dumps(req.plan), "upload: plan")
                 lines = await within(mission.upload_lists(link, plan.mission, plan.fence, plan.rally),
-                                               UPLOAD_TIMEOUT_S)
+                                     UPLOAD_TIMEOUT_S)
             else:
                 await within(_COMMANDS[req.action](link), COMMAND_TIMEOUT_S)
         except (GcsError, TimeoutError) as e:

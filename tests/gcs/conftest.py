@@ -29,7 +29,5 @@ def sim_process(*args: str) -> Started:
     """``fm2gcs sim ARGS`` in its own process, returned once it says it is running (60 s at most: its imports
     take seconds on a CI machine whose two cores fly two tests)."""
     proc = fm2gcs("sim", *args)
-    if proc.wait_for_line("running", 60) is None:
-        proc.kill()
-        pytest.fail(f"simulator did not start (exit {proc.poll()}): {proc.tail(2000)}")
+    proc.started("running", 60, "simulator")
     return proc

@@ -62,9 +62,7 @@ def test_fly_flies_the_formation_and_lands(sim_three, tmp_path, mode):
 def test_ctrl_c_holds_lands_and_reports(sim_three, tmp_path):
     out = tmp_path / "interrupted"
     proc = Started(_fly_args(sim_three, out))
-    if proc.wait_for_line("spreading out to the starts", 60) is None:
-        proc.kill()
-        pytest.fail("the flight did not start: " + proc.tail())
+    proc.started("spreading out to the starts", 60, "the flight")
     time.sleep(2.0)  # in the air, on the way to the start
     assert proc.stop(180, signal.SIGINT) == 130, proc.tail()
     assert "Traceback" not in proc.stderr_text

@@ -76,9 +76,7 @@ def test_a_signal_holds_lands_and_reports(sim_factory, tmp_path, sig, code):
     url = sim_factory()
     out = tmp_path / sig.name
     proc = Started(_fly(url, out))
-    if proc.wait_for_line("spreading out to the starts", 60) is None:
-        proc.kill()
-        pytest.fail("the flight did not start: " + proc.tail())
+    proc.started("spreading out to the starts", 60, "the flight")
     time.sleep(3.0)  # in the air, on the transfer
     # SIGTERM: what a service manager or `timeout` sends; SIGHUP: a closed terminal
     assert proc.stop(240, sig) == code, proc.tail()
