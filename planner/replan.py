@@ -101,15 +101,17 @@ def blend_into(p0, v0, tr: Trajectory, limits: VehicleLimits, min_s: float = MIN
     join. The blend is lengthened until every sample keeps the limits (speed, climb, acceleration)."""
     p0, v0 = np.asarray(p0, dtype=float), np.asarray(v0, dtype=float)
     T = max(min_s, 2 * SAMPLE_S)
+    long_enough = tr.t_s[-1] >= T  # else (the vehicle is past most of it) the blend goes to its end, held there
     for _ in range(BLEND_TRIES):
-        if T >= tr.t_s[-1]:
+        joins_at_end = long_enough and T >= tr.t_s[-1]
+        if joins_at_end:
             T = float(tr.t_s[-1])
         p1, v1 = sample(tr, T)
         tb = np.arange(0.0, T, SAMPLE_S)
         tb = tb[tb < T - 1e-6]
         head = _hermite(p0, v0, p1, v1, T, tb)
         if len(tb) < 3 or limit_ratios(np.append(tb, T), np.vstack([head, p1])[None], limits).max() <= 1.0 \
-                or T >= tr.t_s[-1]:
+                or joins_at_end:
             break
         T *= 1.5
     tail = tr.t_s > T + 1e-9

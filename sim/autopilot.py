@@ -2,13 +2,13 @@
 
 Pure logic driven by the caller's clock (``now_s``): no sockets. The MAVLink endpoint
 (:mod:`sim.endpoint`) turns messages into these calls and this state into telemetry. Behaviour
-follows what PX4 SITL answered (``shared/notes/px4-behaviour.md``).
+follows what PX4 SITL answered (``gcs/protocol/px4_behaviour.md``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from gcs.protocol.geo import GeoPoint, NedFrame
 from gcs.protocol.mission_item import MissionItem
@@ -46,10 +46,12 @@ def _int(value: float, default: int = 0) -> int:
 class VehicleFaults:
     """Faults of the vehicle itself: ``deny_arm`` refuses every arming (ACK 1 with a reason, as PX4 does for
     a failed check); ``no_climb`` makes a take-off end as PX4's did on SITL in mission mode ("Takeoff
-    detected", then "Landing detected" and "Disarmed by landing" within seconds)."""
+    detected", then "Landing detected" and "Disarmed by landing" within seconds); ``climb_mps`` caps its
+    climb below what its parameters allow (a heavy or weak vehicle)."""
 
     deny_arm: bool = False
     no_climb: bool = False
+    climb_mps: float = 0.0  #: the most it climbs, whatever it is told and its parameters say (0: no such fault)
 
 
 class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
@@ -89,6 +91,7 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
         self.mission_seq = 0
         self.mission_finished = False
         self.mission_valid = False  # PX4's feasibility check on the stored mission passed
+        self.mission_check_due_s: float | None = None  # when a new mission's check runs (-1: at the next tick)
         self.mission_speed_mps: float | None = None  # set by DO_CHANGE_SPEED items; None: MPC_XY_CRUISE
         self.reached: list[int] = []  # MISSION_ITEM_REACHED to send
         self.setpoint: OffboardSetpoint | None = None
@@ -96,6 +99,7 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
         self._takeoff_down_m = -self.param("MIS_TAKEOFF_ALT")
         self._armed_at_s: float | None = None
         self.faults = VehicleFaults()
+        self._airframe: tuple | None = None  # (the parameters it was built from, KinematicLimits)
         self._landed_at_s: float | None = None
         self._took_off = False
         self._rtl_phase = 0
@@ -295,14 +299,29 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
         self._hold_ned = self._reposition
         return ACCEPTED
 
+    def airframe_limits(self) -> KinematicLimits:
+        """The airframe's limits as the vehicle's parameters set them now (PX4's position controller
+        caps every mode's velocity at MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN and its accelerations at
+        MPC_ACC_HOR, MPC_ACC_UP_MAX)."""
+        p = self.param
+        key = (p("MPC_XY_VEL_MAX"), min(p("MPC_Z_VEL_MAX_UP"), self.faults.climb_mps or float("inf")),
+               p("MPC_Z_VEL_MAX_DN"), p("MPC_ACC_HOR"), p("MPC_ACC_UP_MAX"))
+        if self._airframe is None or self._airframe[0] != key:  # a tick's cost: built only when they change
+            h, up, down, h_acc, v_acc = key
+            self._airframe = (key, replace(self.limits, max_h_speed_mps=h, max_up_mps=up, max_down_mps=down,
+                                           max_h_acc_mps2=h_acc, max_v_acc_mps2=v_acc))
+        return self._airframe[1]
+
     # ----- the clock -----------------------------------------------------------------------
     def tick(self, now_s: float, dt_s: float) -> None:
         """Advance the vehicle by ``dt_s`` to ``now_s``: mode logic, then kinematics."""
+        self.check_new_mission(now_s)
         self._mode_logic(now_s)
         target = self._target(now_s)
+        limits = self.airframe_limits()
         if not self.armed:
-            target = MotionTarget(velocity_ned_mps=(0.0, 0.0, self.limits.max_down_mps))
-        self.kin = step(self.kin, target, self.limits, dt_s, self.ground_down_m())
+            target = MotionTarget(velocity_ned_mps=(0.0, 0.0, limits.max_down_mps))
+        self.kin = step(self.kin, target, limits, dt_s, self.ground_down_m())
         self.battery = self.battery.drain(dt_s, self.armed)
         self._landing_logic(now_s)
 

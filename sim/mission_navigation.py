@@ -14,6 +14,11 @@ from gcs.protocol.px4 import FlightMode
 from sim.kinematics import MotionTarget
 
 
+#: How long after an upload PX4's navigator has checked a new mission (simulated seconds; its loop runs at
+#: tens of Hz, and the commander's mission flag follows at its own rate).
+MISSION_CHECK_S = 0.3
+
+
 class MissionNavigation:
     """The mission part of :class:`sim.autopilot.Autopilot` (which supplies the state it reads)."""
 
@@ -26,7 +31,19 @@ class MissionNavigation:
         if mission_type == M.MAV_MISSION_TYPE_MISSION:
             self.mission_id = (self.mission_id + 1) & 0xFFFFFFFF
             self.mission_seq, self.mission_finished = 0, False
-            self.mission_valid = self.mission_feasible(items)
+            # PX4's navigator checks a new mission in its own loop, after the upload: until then MISSION_CURRENT
+            # says NO_MISSION and MISSION_START is denied ("No valid mission"); tick() runs the check
+            self.mission_valid, self.mission_check_due_s = False, -1.0
+
+    def check_new_mission(self, now_s: float) -> None:
+        """Run the feasibility check of a newly stored mission MISSION_CHECK_S after the upload (see store_mission)."""
+        if self.mission_check_due_s is None:
+            return
+        if self.mission_check_due_s < 0:
+            self.mission_check_due_s = now_s + MISSION_CHECK_S
+        if now_s >= self.mission_check_due_s:
+            self.mission_check_due_s = None
+            self.mission_valid = self.mission_feasible(self.missions[M.MAV_MISSION_TYPE_MISSION])
 
     def mission_feasible(self, items: list[MissionItem]) -> bool:
         """PX4's feasibility check on a new mission (navigator FeasibilityChecker): not empty, and with

@@ -1,5 +1,5 @@
 """The mission protocol server of a simulated PX4 vehicle (missions, fences, rally points), as PX4's
-``mavlink_mission.cpp`` answered on SITL (``shared/notes/px4-behaviour.md``): requests re-sent every
+``mavlink_mission.cpp`` answered on SITL (``gcs/protocol/px4_behaviour.md``): requests re-sent every
 0.26 s, "Operation timeout" after 5 s without progress, busy refusals, frames handed back in their
 ``_INT`` form, unsupported commands and frames refused at once with the old mission kept."""
 
@@ -160,7 +160,8 @@ class MissionServer:
             self.vehicle.ap.say("WPM: REJ. CMD: Req. WP was unexpected", M.MAV_SEVERITY_CRITICAL)
             self._mission_ack(link, M.MAV_MISSION_ERROR, msg.mission_type)
             return
-        it = tr.items[msg.seq].as_px4_returns()  # PX4 hands back the frame's _INT form
+        # PX4 hands back the frame's _INT form, and a fence point as it stores one (no autocontinue)
+        it = tr.items[msg.seq].as_px4_returns(fence=tr.mission_type == M.MAV_MISSION_TYPE_FENCE)
         tr.expected = max(tr.expected, msg.seq + 1)
         tr.last_progress_s = now
         build = legacy_item_message if legacy else item_message

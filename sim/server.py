@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import os
 import time
 from dataclasses import dataclass, replace
 
@@ -17,9 +18,12 @@ from gcs.protocol.tasks import cancel_and_wait
 from sim.autopilot import Autopilot
 from sim.endpoint import SimVehicle
 
-#: PX4 SITL's default home.
 logger = logging.getLogger(__name__)
 
+#: How far (wall seconds) the physics loop may fall behind its pace before it stops trying to catch up
+#: (then its simulated clock runs slower than asked, as PX4 SITL's lockstep clock does).
+LAG_RESET_S = 0.25
+#: PX4 SITL's default home.
 DEFAULT_HOME = GeoPoint(47.397742, 8.545594, 488.0)
 
 
@@ -49,7 +53,9 @@ class SimConfig:
         origin_offset_ned_m: where each vehicle's EKF origin (GPS_GLOBAL_ORIGIN, the reference of its
             LOCAL_POSITION_NED) lies from its home, NED metres: PX4's differ too (measured 0.23 m in height).
         ports: each vehicle's ports.
-        physics_hz: physics and stream tick rate.
+        physics_hz: physics and stream tick rate, in simulated time (25 Hz: the kinematic model's steps of
+            0.04 s move a vehicle at most 0.5 m; PX4's own loop is faster, its response is what is modelled;
+            a quarter less CPU than 50 Hz, measured: 0.91 against 1.20 CPU-s per 5 s of 3 vehicles at 10x).
         speed: simulated seconds per wall second (PX4 SITL's speed factor).
         preflight_s: seconds after boot before pre-arm checks pass (PX4: about 3-4 s).
         host: address the sockets bind to and send to.
@@ -60,7 +66,7 @@ class SimConfig:
 
     homes: tuple[GeoPoint, ...]
     ports: tuple[VehiclePorts, ...]
-    physics_hz: float = 50.0
+    physics_hz: float = 25.0
     speed: float = 1.0
     preflight_s: float = 3.0
     host: str = "127.0.0.1"
@@ -68,6 +74,20 @@ class SimConfig:
     origin_offset_ned_m: tuple[float, float, float] = (2.0, -1.5, 0.23)
     battery_s: float = 1500.0
     signing_key: SigningKey | None = None
+
+
+#: How much lower `fm2gcs sim` runs than the processes beside it (os.nice increment): the vehicles' stand-in
+#: yields the CPU to the ground station's stream and its planners on a shared machine; its lockstep clock
+#: then runs slower, as PX4 SITL's does, and the ground station follows that clock.
+SIM_NICE = 10
+
+
+def yield_cpu_to_the_ground_station() -> None:
+    """Lower this process's CPU priority by SIM_NICE (where the system allows)."""
+    try:
+        os.nice(SIM_NICE)
+    except OSError:
+        logger.info("could not lower the simulator's priority; it runs at the ground station's")
 
 
 def line_of_homes(n: int, first: GeoPoint = DEFAULT_HOME, spacing_m: float = 5.0) -> tuple[GeoPoint, ...]:
@@ -85,7 +105,7 @@ class Simulator:
         if config.speed <= 0 or config.physics_hz <= 0:
             raise ValueError("speed and physics rate must be > 0")
         self.config = config
-        self._t0 = time.monotonic()
+        self._sim_s = 0.0  # the simulated clock: advanced by the physics loop, tick by tick (lockstep)
         self.vehicles: list[SimVehicle] = []
         h = config.host
         for i, (home, ports) in enumerate(zip(config.homes, config.ports)):
@@ -105,8 +125,10 @@ class Simulator:
         self._task: asyncio.Task | None = None
 
     def now(self) -> float:
-        """Simulated seconds since the simulator started."""
-        return (time.monotonic() - self._t0) * self.config.speed
+        """Simulated seconds since the simulator started: ticks x ``1 / physics_hz``, as PX4 SITL's
+        lockstep clock. A simulator that cannot keep ``speed`` on a busy machine runs slower, and its
+        vehicles' ``time_boot_ms`` say so; no motion is ever skipped."""
+        return self._sim_s
 
     async def __aenter__(self) -> "Simulator":
         for v in self.vehicles:
@@ -151,12 +173,14 @@ class Simulator:
             v.ap.params[name] = (int(value) if kind != M.MAV_PARAM_TYPE_REAL32 else float(value), kind)
 
     async def run(self) -> None:
-        """The physics loop: every vehicle ticks at ``physics_hz`` of simulated time."""
+        """The physics loop: every vehicle ticks at ``physics_hz`` of simulated time, paced to
+        ``speed`` x wall time when the machine allows, slower (never skipping) when it does not."""
         dt = 1.0 / self.config.physics_hz
         period = dt / self.config.speed
         next_wall = time.monotonic()
+        slow_since, slow_sim_s, warned_at = None, 0.0, -math.inf
         while True:
-            now = self.now()
+            now = self._sim_s
             for v in self.vehicles:
                 try:
                     v.tick(now, dt)
@@ -165,13 +189,22 @@ class Simulator:
                     if self.tick_errors == 1:  # the first with its traceback; the count says how many more
                         logger.exception("vehicle %d tick failed: %s", v.ap.system_id, e)
             self.ticks += 1
+            self._sim_s = self.ticks * dt
             next_wall += period
-            delay = next_wall - time.monotonic()
+            wall = time.monotonic()
+            delay = next_wall - wall
             if delay < 0:
                 self.late_ticks += 1
-                if delay < -1.0:  # far behind: do not try to catch up in a burst
-                    next_wall = time.monotonic()
-                    logger.warning("the simulator fell %.1f s of wall time behind (the machine is loaded): "
-                                   "%.1f s of simulated motion skipped", -delay, -delay * self.config.speed)
+                if delay < -LAG_RESET_S:  # behind: the clock slows rather than catching up in a burst
+                    if slow_since is None:
+                        slow_since, slow_sim_s = wall, self._sim_s
+                    elif wall - slow_since > 5.0 and wall - warned_at > 30.0:
+                        warned_at = wall
+                        logger.warning("the simulator runs at %.1fx instead of %gx (the machine is busy); "
+                                       "its clock, and so its vehicles' time_boot_ms, say so",
+                                       (self._sim_s - slow_sim_s) / (wall - slow_since), self.config.speed)
+                    next_wall = wall
                 delay = 0
+            elif delay > period / 2:
+                slow_since = None
             await asyncio.sleep(delay)

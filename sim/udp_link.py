@@ -32,7 +32,8 @@ PEER_SILENCE_S = 3.0
 class LinkFaults:
     """Faults injected on one link, both directions: loss probability, delay, duplication, a cut (now,
     or ``cut_after_arming_s`` simulated seconds after the vehicle armed; 0: never) that lasts
-    ``cut_for_s`` simulated seconds (0: for good, as a radio out of range)."""
+    ``cut_for_s`` simulated seconds (0: for good, as a radio out of range); ``max_stream_hz`` caps the
+    streams as a slow radio's data rate caps PX4's."""
 
     loss: float = 0.0
     delay_s: float = 0.0
@@ -40,6 +41,7 @@ class LinkFaults:
     cut: bool = False
     cut_after_arming_s: float = 0.0
     cut_for_s: float = 0.0
+    max_stream_hz: float = 0.0  #: every stream at most this often, whatever is asked (a radio's data rate; 0: none)
 
 
 class SimLink(asyncio.DatagramProtocol):
@@ -139,7 +141,10 @@ class SimLink(asyncio.DatagramProtocol):
     def stream(self, now_s: float) -> None:
         """Send every stream that is due."""
         ap = self.vehicle.ap
+        least = 1.0 / self.faults.max_stream_hz if self.faults.max_stream_hz > 0 else 0.0
         for mid, interval in self.intervals_s.items():
+            if least and interval > 0:
+                interval = max(interval, least)
             if interval > 0 and now_s >= self.next_due_s[mid]:
                 self.next_due_s[mid] = max(self.next_due_s[mid] + interval, now_s)
                 self.send(BUILDERS[mid](ap, now_s))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import stat
 from pathlib import Path
 
 
@@ -24,6 +25,16 @@ def positive(text: str) -> float:
     if not v > 0:
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
     return v
+
+
+def float_in(low: float, high: float, what: str = "a number"):
+    """A finite number ``low..high`` (a bound a vehicle or the machine can honour)."""
+    def parse(text: str) -> float:
+        v = _number(text)
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"must be {what} from {low:g} to {high:g}, got {text!r}")
+        return v
+    return parse
 
 
 def non_negative(text: str) -> float:
@@ -77,3 +88,35 @@ def out_file(text: str) -> str:
     if Path(text).is_dir():
         raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
     return text
+
+
+KIB, MIB, GIB = 1024, 1024 ** 2, 1024 ** 3
+
+
+def in_file(max_bytes: int, what: str = "file"):
+    """A file to read: it exists, it is a regular file (never a FIFO, a device or a socket: reading one
+    may block for ever or never end) and holds at most ``max_bytes``; refused before it is opened."""
+    def parse(text: str) -> str:
+        try:
+            st = Path(text).stat()
+        except FileNotFoundError:
+            raise argparse.ArgumentTypeError(f"{text!r}: no such file") from None
+        except OSError as e:
+            raise argparse.ArgumentTypeError(f"{text!r}: cannot read it ({e.strerror or e})") from None
+        if stat.S_ISDIR(st.st_mode):
+            raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+        if not stat.S_ISREG(st.st_mode):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a regular file (a FIFO, a device or a socket): "
+                                             f"give a {what} saved as a file")
+        if st.st_size > max_bytes:
+            raise argparse.ArgumentTypeError(f"{text!r} holds {st.st_size} bytes, more than a {what} may "
+                                             f"({_bytes(max_bytes)})")
+        return text
+    return parse
+
+
+def _bytes(n: int) -> str:
+    for unit, size in (("GiB", GIB), ("MiB", MIB), ("KiB", KIB)):
+        if n >= size:
+            return f"{n / size:g} {unit}"
+    return f"{n} bytes"

@@ -260,5 +260,11 @@ def _bench_replan(args) -> dict:
     return bench_replan(args)
 
 
-BENCHES = {"serve": _bench_serve, "workers": _bench_workers, "mqtt": _bench_mqtt, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
+def _bench_transfer(args) -> dict:
+    from gcs.cli.bench_transfer import bench_transfer
+
+    return bench_transfer(args)
+
+
+BENCHES = {"transfer": _bench_transfer, "serve": _bench_serve, "workers": _bench_workers, "mqtt": _bench_mqtt, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
            "fuzz": _bench_fuzz, "replan": _bench_replan}

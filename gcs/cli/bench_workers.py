@@ -69,10 +69,10 @@ async def _batch(port: int, fleet: str, n: int) -> float:
     import aiomqtt
 
     async with aiomqtt.Client("127.0.0.1", port, protocol=aiomqtt.ProtocolVersion.V5, identifier="bench") as c:
-        await c.subscribe("bench/answers", qos=1)
+        await c.subscribe(f"fm2gcs/{fleet}/replies/bench", qos=1)
         t0 = time.perf_counter()
         for k in range(n):
-            await c.publish(f"fm2gcs/{fleet}/requests", json.dumps({"id": f"b{k}", "reply_to": "bench/answers", **X2}),
+            await c.publish(f"fm2gcs/{fleet}/requests", json.dumps({"id": f"b{k}", "reply_to": f"fm2gcs/{fleet}/replies/bench", **X2}),
                             qos=1)
         done = set()
         async for m in c.messages:

@@ -117,7 +117,8 @@ def cmd_sim(a: argparse.Namespace) -> int:
     """``fm2gcs sim``: run N PX4-like vehicles on PX4 SITL's ports until Ctrl-C."""
     import asyncio
 
-    from sim.server import DEFAULT_HOME, SimConfig, Simulator, VehiclePorts, line_of_homes, sitl_ports
+    from sim.server import (DEFAULT_HOME, SimConfig, Simulator, VehiclePorts, line_of_homes, sitl_ports,
+                            yield_cpu_to_the_ground_station)
 
     home = a.home or DEFAULT_HOME
     ports = []
@@ -133,6 +134,8 @@ def cmd_sim(a: argparse.Namespace) -> int:
         homes, terrain = _homes_on_dem(a.dem, homes)
     cfg = SimConfig(homes, tuple(ports), speed=a.speed, preflight_s=a.preflight_s, terrain=terrain,
                     signing_key=key_from_options(a.signing_key_file))
+
+    yield_cpu_to_the_ground_station()
 
     async def run():
         async with Simulator(cfg) as sim:

@@ -65,10 +65,10 @@ def _map_options(p: argparse.ArgumentParser) -> None:
     from gcs.maps.scenario import MapOptions
 
     d = MapOptions()
-    p.add_argument("--dem", default=None, metavar="FILE",
+    p.add_argument("--dem", default=None, type=at.in_file(8 * at.GIB, "elevation model"), metavar="FILE",
                    help="terrain from an elevation model: GeoTIFF or SRTM .hgt (plain or .zip), any CRS; start and "
                         "goal may then be LAT,LON,HEIGHT_AGL_M")
-    p.add_argument("--zones", action="append", default=[], metavar="FILE",
+    p.add_argument("--zones", action="append", default=[], type=at.in_file(64 * at.MIB, "zones file"), metavar="FILE",
                    help="no-fly zones and fences: GeoJSON or a QGroundControl .plan geoFence (repeatable)")
     p.add_argument("--centre", type=_latlon, default=None, metavar="LAT,LON",
                    help="the DEM grid's centre (default: the middle of start and goal)")
@@ -131,8 +131,8 @@ def _sub(sub, name: str, help_text: str, func, *examples: str) -> argparse.Argum
 
 
 def _terrain_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--grid", default=None, metavar="FILE.npz", help="terrain: a grid.npz written by fm2gcs plan")
-    p.add_argument("--heightmap", default=None, metavar="FILE.npy", help="terrain: ground heights in metres, float (nx, ny)")
+    p.add_argument("--grid", default=None, type=at.in_file(4 * at.GIB, "grid"), metavar="FILE.npz", help="terrain: a grid.npz written by fm2gcs plan")
+    p.add_argument("--heightmap", default=None, type=at.in_file(4 * at.GIB, "heightmap"), metavar="FILE.npy", help="terrain: ground heights in metres, float (nx, ny)")
     p.add_argument("--cell-m", type=at.positive, default=None, help="cell size for --heightmap or --dem (default 15)")
     p.add_argument("--nz", type=at.count, default=None, help="layers for --heightmap")
 
@@ -160,7 +160,7 @@ def _add_sim(sub) -> None:
              "fm2gcs sim --vehicles 3 --home 47.397742,8.545594,0 --spacing 20 --dem zurich.tif")
     s.add_argument("--vehicles", type=at.int_in(1, 255, "a number of vehicles"), default=1)
     s.add_argument("--home", type=_latlonalt, default=None, metavar="LAT,LON,ALT", help="first vehicle's home (AMSL)")
-    s.add_argument("--dem", default=None, metavar="FILE",
+    s.add_argument("--dem", default=None, type=at.in_file(8 * at.GIB, "elevation model"), metavar="FILE",
                    help="the world's ground from an elevation model; each home's altitude is the ground there")
     s.add_argument("--spacing", type=at.non_negative, default=5.0, metavar="M", help="homes this far apart, eastward")
     s.add_argument("--speed", type=at.positive, default=1.0, help="simulated seconds per wall second")
@@ -178,7 +178,7 @@ def _add_sim(sub) -> None:
 def _add_replay(sub) -> None:
     r = _sub(sub, "replay", "summary and plots (track, altitude, modes) of a .tlog", commands.cmd_replay,
              "fm2gcs replay runs/demo/flight.tlog --out runs/demo/replay")
-    r.add_argument("file", metavar="FILE.tlog")
+    r.add_argument("file", type=at.in_file(16 * at.GIB, "telemetry log"), metavar="FILE.tlog")
     r.add_argument("--out", default=None, type=at.out_dir, metavar="DIR", help="where the PNGs go (default: beside the log)")
 
 
@@ -204,7 +204,8 @@ def _add_fly(sub) -> None:
     fl.add_argument("--case", choices=["case1", "case2"], default="case2",
                     help="on the paper's terrain: case2 holds the flight level 7, case1 none")
     _terrain_options(fl)
-    fl.add_argument("--flight-level", type=at.count, default=None, metavar="CELLS", help="hold CELLS above the ground")
+    fl.add_argument("--flight-level", type=at.int_in(1, 1000, "a number of cells"), default=None, metavar="CELLS",
+                    help="hold CELLS above the ground (1 to 1000; the grid must have room for it)")
     fl.add_argument("--hold-level-gain", type=at.non_negative, default=0.0, metavar="G",
                     help="slow the formation while a vehicle is off its level (0: the paper's constant speed; "
                          "16 holds Case 2 within +-1 cell for >= 90 %% of the route, 4.3x slower)")
@@ -228,13 +229,15 @@ def _add_fly(sub) -> None:
                     help="flight time on a full battery; the preflight wants the plan's time plus 25 %% reserve "
                          "(default 1200)")
     fl.add_argument("--mode", choices=["offboard", "mission"], default="offboard")
-    fl.add_argument("--rate", type=at.positive, default=20.0, help="setpoint rate in Hz (offboard)")
-    fl.add_argument("--speed", type=at.positive, default=1.0, help="the vehicles' time scale (SITL speed factor)")
+    fl.add_argument("--rate", type=at.float_in(1.0, 500.0, "a setpoint rate in Hz"), default=20.0,
+                    help="setpoint rate in Hz (offboard; 1 to 500)")
+    fl.add_argument("--speed", type=at.float_in(0.1, 50.0, "a time scale"), default=1.0,
+                    help="the vehicles' time scale (SITL speed factor; 0.1 to 50)")
     fl.add_argument("--on-abort", choices=["land", "return"], default="land")
     fl.add_argument("--lost-link-wait-s", type=at.positive, default=LOST_LINK_WAIT_S, metavar="S",
                     help="a vehicle whose link is lost is still commanded down, with back-off, for S seconds "
                          f"(of the vehicles' time), waiting to hear it again (default {LOST_LINK_WAIT_S:g})")
-    fl.add_argument("--events", default=None, metavar="FILE.json",
+    fl.add_argument("--events", default=None, type=at.in_file(4 * at.MIB, "events file"), metavar="FILE.json",
                     help="timed events (a no-fly zone appears, a new goal) that replan the formation in flight")
     fl.add_argument("--on-lost", choices=["abort", "reform"], default="abort",
                     help="a follower lost (link, offboard, battery): everyone holds and lands (abort), or the "
@@ -262,7 +265,7 @@ def _add_vehicle_commands(sub) -> None:
              "fm2gcs mission download back.plan --from udpin://0.0.0.0:14550 --sysid 1")
     msub = m.add_subparsers(dest="action", required=True, parser_class=_OneLineParser)
     up = msub.add_parser("upload", help="upload FILE.plan, each part verified by a download")
-    up.add_argument("file", metavar="FILE.plan")
+    up.add_argument("file", type=at.in_file(16 * at.MIB, "plan"), metavar="FILE.plan")
     up.add_argument("--to", required=True, metavar="URL")
     down = msub.add_parser("download", help="download a vehicle's plan into FILE.plan")
     down.add_argument("file", type=at.out_file, metavar="FILE.plan")
@@ -277,14 +280,14 @@ def _add_vehicle_commands(sub) -> None:
               "FM2GCS_SIGNING_KEY=$(cat old.key) fm2gcs signing setup --to udpout://127.0.0.1:18570 --key-file new.key")
     sg.add_argument("action", choices=["setup"])
     sg.add_argument("--to", required=True, metavar="URL")
-    sg.add_argument("--key-file", required=True, metavar="FILE", help="the new key: 32 bytes or 64 hex digits")
+    sg.add_argument("--key-file", required=True, type=at.in_file(4 * at.KIB, "signing key"), metavar="FILE", help="the new key: 32 bytes or 64 hex digits")
     sg.add_argument("--sysid", type=at.sysid, default=None, help="which vehicle (default: the first heard)")
     sg.add_argument("--connect-timeout", type=at.positive, default=10.0, metavar="S", help="wait S seconds for a heartbeat")
     _signing_option(sg, "the vehicle's current key, when it has one")
 
 
 def _signing_option(p, what: str = "sign every packet and hear only packets signed with this key") -> None:
-    p.add_argument("--signing-key-file", default=None, metavar="FILE",
+    p.add_argument("--signing-key-file", default=None, type=at.in_file(4 * at.KIB, "signing key"), metavar="FILE",
                    help=f"MAVLink 2 signing: {what}; 32 bytes or 64 hex digits in FILE (default $FM2GCS_SIGNING_KEY; "
                         "never on the command line)")
 
@@ -299,7 +302,7 @@ def _add_bench(sub) -> None:
     b.add_argument("--repeat", type=at.int_in(1, 100, "a number of runs"), default=3, help="runs per measure; the best is kept")
     b.add_argument("--frames", type=at.count, default=100_000, help="fuzz: hostile frames (default 100000)")
     b.add_argument("--seed", type=at.int_in(0, 2**31, "a seed"), default=0, help="fuzz: the frames' seed")
-    b.add_argument("--dem", default=None, metavar="FILE", help="planner: the DEM of the 9.6 M-cell grid "
+    b.add_argument("--dem", default=None, type=at.in_file(8 * at.GIB, "elevation model"), metavar="FILE", help="planner: the DEM of the 9.6 M-cell grid "
                    "(default tests/data/zurich_srtm_1arcsec.tif)")
     b.add_argument("--uploads", type=at.int_in(1, 10000, "a number of uploads"), default=50, help="link: verified mission uploads per link (default 50)")
 
@@ -308,8 +311,8 @@ def _broker_login(p) -> None:
     p.add_argument("--broker-host", default=None, metavar="HOST", help="the MQTT broker (default 127.0.0.1)")
     p.add_argument("--broker-port", type=at.port, default=None, metavar="PORT", help="its port (default 1883)")
     p.add_argument("--broker-username", default=None, metavar="NAME")
-    p.add_argument("--broker-password-file", default=None, metavar="FILE", help="the password, never on the command line")
-    p.add_argument("--broker-tls-ca-file", default=None, metavar="FILE", help="TLS to the broker, trusting this CA")
+    p.add_argument("--broker-password-file", default=None, type=at.in_file(4 * at.KIB, "password file"), metavar="FILE", help="the password, never on the command line")
+    p.add_argument("--broker-tls-ca-file", default=None, type=at.in_file(1 * at.MIB, "CA file"), metavar="FILE", help="TLS to the broker, trusting this CA")
 
 
 def _add_serve(sub) -> None:
@@ -317,7 +320,7 @@ def _add_serve(sub) -> None:
               commands.cmd_serve, "fm2gcs serve --config fleet.toml",
               "fm2gcs serve --fleet alpha --connect udpin://0.0.0.0:14550 --broker-host 127.0.0.1 --broker-port 1883",
               "mosquitto_sub -t 'fm2gcs/alpha/#' -v        # watch it")
-    sv.add_argument("--config", default=None, metavar="FILE.toml", help="the configuration (flags override it)")
+    sv.add_argument("--config", default=None, type=at.in_file(1 * at.MIB, "configuration"), metavar="FILE.toml", help="the configuration (flags override it)")
     sv.add_argument("--fleet", default=None, help="the fleet's name: the topics' second level")
     sv.add_argument("--connect", action="append", default=None, metavar="URL", help="a MAVLink connection (repeatable)")
     _broker_login(sv)

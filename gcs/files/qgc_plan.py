@@ -63,6 +63,8 @@ def _item_from_simple(d: dict) -> MissionItem:
     frame, command = _int_field(d, "frame", 256), _int_field(d, "command", 65536)
     if command in POSITION_COMMANDS and frame in _GLOBAL_FRAMES and not all(map(math.isfinite, params[4:6])):
         raise ValueError(f"command {command} needs a latitude and longitude, got {params[4]}, {params[5]}")
+    if command in POSITION_COMMANDS and not math.isfinite(params[6]):  # NaN must never become a waypoint at 0 m
+        raise ValueError("the altitude is not finite")
     p5, p6, z = (0.0 if math.isnan(v) else v for v in params[4:7])  # null: not used by the command
     if frame in _GLOBAL_FRAMES:
         if not (abs(p5) <= 90 and abs(p6) <= 180):

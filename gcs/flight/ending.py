@@ -11,33 +11,21 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
+
+import numpy as np
 
 from gcs.flight.log import FlightLog
 from gcs.flight.options import LOST_LINK_WAIT_S, AbortAction
-from gcs.protocol.geo import NedFrame
-from gcs.protocol.px4 import LandedState
+from gcs.protocol.px4 import FlightMode, LandedState
 from gcs.vehicles import commands
 from gcs.vehicles.errors import VehicleError
 from gcs.vehicles.link import VehicleLink
 
 logger = logging.getLogger(__name__)
 
-#: PX4's landing descent (MPC_Z_V_AUTO_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below MPC_LAND_ALT2) and
-#: COM_DISARM_LAND, as the defaults of px4-behaviour.md.
-LAND_FAST_MPS, LAND_SLOW_MPS, LAND_ALT1_M, LAND_ALT2_M, DISARM_LAND_S = 1.5, 0.7, 10.0, 5.0, 2.0
-RETURN_SPEED_MPS, RETURN_ALT_M = 5.0, 30.0
-
-
-def landing_time_s(height_m: float, distance_m: float = 0.0, returning: bool = False) -> float:
-    """How long PX4 takes to come down from ``height_m`` (and to fly ``distance_m`` home first when
-    ``returning``), at its landing speeds, plus the disarm delay and a margin of a third."""
-    h = max(0.0, height_m)
-    t = max(0.0, h - LAND_ALT1_M) / LAND_FAST_MPS
-    t += max(0.0, min(h, LAND_ALT1_M) - LAND_ALT2_M) * 2 / (LAND_FAST_MPS + LAND_SLOW_MPS)
-    t += min(h, LAND_ALT2_M) / LAND_SLOW_MPS
-    if returning:
-        t += max(0.0, RETURN_ALT_M - h) / 2.5 + distance_m / RETURN_SPEED_MPS + (max(h, RETURN_ALT_M) - h) / LAND_FAST_MPS
-    return 1.33 * (t + DISARM_LAND_S) + 10.0
+#: PX4's COM_DISARM_LAND default: it disarms itself this long after landing.
+DISARM_LAND_S = 2.0
 
 
 def end_state(link: VehicleLink) -> str:
@@ -64,7 +52,7 @@ async def _bring_down(link: VehicleLink, action: AbortAction, hold_first: bool, 
     """Hold (once, when asked), then land or return, until the vehicle is on the ground and disarmed.
     While it cannot be heard, the command goes on being sent with back-off for ``lost_wait_s``
     (simulated seconds) from when it was found lost; as soon as it is heard again, it is brought
-    down as any other."""
+    down as any other. One already landing or returning (LAND, RETURN) is left to it and waited for."""
     held = not hold_first
     commanded = False
     while True:
@@ -79,18 +67,53 @@ async def _bring_down(link: VehicleLink, action: AbortAction, hold_first: bool, 
         if t.landed_state is LandedState.ON_GROUND:
             await _disarm_on_ground(link, time_scale, log)
             return
+        if not commanded and t.mode in (FlightMode.LAND, FlightMode.RETURN):
+            held = commanded = True  # already on its way down (a lost follower, its failsafe): a HOLD would stop it
         if not held:
             held = True
             await _try(link, commands.hold(link), "hold", log)
         if not commanded:
             commanded = await _try(link, _command(link, action), action.value, log)
-        budget = _landing_budget_s(link, action) / time_scale + 10.0
+        if not await _while_coming_down(link, action, time_scale):
+            log.events.append(f"vehicle {link.system_id}: stopped coming down: {end_state(link)}")
+            return
+
+
+#: A vehicle that moves less than this (3-D) for STALL_S of its own time has stopped coming down.
+PROGRESS_M, STALL_S = 0.5, 20.0
+
+
+def _position_m(link: VehicleLink):
+    ned = link.telemetry.local_ned_m
+    return None if ned is None else np.asarray(ned, dtype=float)
+
+
+async def _while_coming_down(link: VehicleLink, action: AbortAction, time_scale: float) -> bool:
+    """Wait while the vehicle comes down (it descends, or flies home and climbs to return first): True once it
+    is on the ground or unheard (the caller goes on), False when it has not moved PROGRESS_M for STALL_S of its
+    time (PX4's slowest landing, MPC_LAND_SPEED 0.7 m/s, moves that in under a second; its time, so that a
+    simulator slowed by a busy machine is waited for)."""
+    stall_wall_s = STALL_S / time_scale + 2.0
+    mark, marked_at = _position_m(link), time.monotonic()
+    while True:
         try:
             await link.wait_until(lambda t: t.landed_state is LandedState.ON_GROUND or not link.connected,
-                                  budget, "on the ground")
+                                  min(1.0, stall_wall_s), "on the ground")
+            return True
         except VehicleError:
-            log.events.append(f"vehicle {link.system_id}: not down after {budget:.0f} s: {end_state(link)}")
-            return
+            pass
+        here = _position_m(link)
+        if here is not None and (mark is None or np.linalg.norm(here - mark) > PROGRESS_M):
+            mark, marked_at = here, time.monotonic()
+        elif time.monotonic() - marked_at > stall_wall_s:
+            logger.warning("vehicle %d: has not moved %.1f m in %.0f s while it should %s", link.system_id, PROGRESS_M,
+                           stall_wall_s, action.value)
+            return False
+
+
+def down_command(action: AbortAction) -> tuple[int, tuple]:
+    """The MAVLink command (id, params) that brings a vehicle down by ``action``: LAND or RETURN_TO_LAUNCH."""
+    return commands.LAND if action is AbortAction.LAND else commands.RETURN_TO_LAUNCH
 
 
 def _command(link: VehicleLink, action: AbortAction):
@@ -106,15 +129,6 @@ async def _try(link: VehicleLink, command, what: str, log: FlightLog) -> bool:
         return False
 
 
-def _landing_budget_s(link: VehicleLink, action: AbortAction) -> float:
-    t = link.telemetry
-    home_d = 0.0
-    if t.home is not None and t.position is not None:
-        n, e, _ = NedFrame(t.home).from_geodetic([t.position.lat_deg, t.position.lon_deg, t.position.alt_amsl_m])
-        home_d = float((n * n + e * e) ** 0.5)
-    return landing_time_s(t.alt_rel_m or 0.0, home_d, action is AbortAction.RETURN)
-
-
 async def _while_lost(link: VehicleLink, action: AbortAction, time_scale: float, log: FlightLog,
                       lost_wait_s: float) -> bool:
     """Send the command with back-off (one try each, no ack awaited: the uplink may work while the
@@ -124,7 +138,7 @@ async def _while_lost(link: VehicleLink, action: AbortAction, time_scale: float,
     log.events.append(f"vehicle {link.system_id}: link lost while bringing it down")
     end = link.now() + lost_wait_s / time_scale
     pause = LOST_FIRST_S
-    code, params = commands.LAND if action is AbortAction.LAND else commands.RETURN_TO_LAUNCH
+    code, params = down_command(action)
     while link.now() < end:
         link.send(commands.build_command_long(link, code, params))
         try:
@@ -155,18 +169,39 @@ async def _disarm_on_ground(link: VehicleLink, time_scale: float, log: FlightLog
         log.events.append(f"vehicle {link.system_id}: could not disarm on the ground: {e}")
 
 
+def critical_battery(link: VehicleLink, below: float) -> bool:
+    """The vehicle reports a charge (0-1) below ``below``."""
+    charge = link.telemetry.battery_remaining
+    return charge is not None and charge < below
+
+
+async def bring_down(link: VehicleLink, action: AbortAction, hold_first: bool, time_scale: float, log: FlightLog,
+                     lost_wait_s: float = LOST_LINK_WAIT_S, land_below_charge: float = 0.0) -> None:
+    """One vehicle down as :func:`safe_end` brings each (a lost follower while the others fly on); one
+    whose battery is below ``land_below_charge`` lands at once, without holding, whatever ``action``."""
+    if critical_battery(link, land_below_charge):
+        action, hold_first = AbortAction.LAND, False
+        log.events.append(f"vehicle {link.system_id}: battery at {link.telemetry.battery_remaining:.0%}: "
+                          f"landing where it is")
+    await _bring_down(link, action, hold_first, time_scale, log, lost_wait_s)
+
+
 async def safe_end(links: list[VehicleLink], action: AbortAction, log: FlightLog, hold_first: bool,
-                   time_scale: float = 1.0, lost_wait_s: float = LOST_LINK_WAIT_S) -> None:
+                   time_scale: float = 1.0, lost_wait_s: float = LOST_LINK_WAIT_S,
+                   land_below_charge: float = 0.0) -> None:
     """Bring every vehicle down (hold first when ``hold_first``), each waited for as long as its descent
-    takes, one that cannot be heard commanded for ``lost_wait_s`` more; record how each ended in
-    ``log.end_states`` and ``log.landed_disarmed``."""
-    results = await asyncio.gather(*(_bring_down(l, action, hold_first, time_scale, log, lost_wait_s)
-                                     for l in links), return_exceptions=True)
-    for l, r in zip(links, results):
-        if isinstance(r, Exception):
-            logger.error("vehicle %d: bringing it down failed: %s", l.system_id, r, exc_info=r)
-            log.events.append(f"vehicle {l.system_id}: {r}")
-    log.end_states = [end_state(l) for l in links]
-    log.landed_disarmed = [s == "landed and disarmed" for s in log.end_states]
-    for l, s in zip(links, log.end_states):
-        logger.info("vehicle %d: %s", l.system_id, s)
+    takes, one that cannot be heard commanded for ``lost_wait_s`` more, one whose battery is below
+    ``land_below_charge`` landed at once; record how each ended in ``log.end_states`` and
+    ``log.landed_disarmed``."""
+    try:
+        results = await asyncio.gather(*(bring_down(l, action, hold_first, time_scale, log, lost_wait_s,
+                                                    land_below_charge) for l in links), return_exceptions=True)
+        for l, r in zip(links, results):
+            if isinstance(r, Exception):
+                logger.error("vehicle %d: bringing it down failed: %s", l.system_id, r, exc_info=r)
+                log.events.append(f"vehicle {l.system_id}: {r}")
+    finally:  # abandoned too (gcs.flight.stop): how each vehicle was when it was left
+        log.end_states = [end_state(l) for l in links]
+        log.landed_disarmed = [s == "landed and disarmed" for s in log.end_states]
+        for l, s in zip(links, log.end_states):
+            logger.info("vehicle %d: %s", l.system_id, s)

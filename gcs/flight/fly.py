@@ -21,10 +21,12 @@ from gcs.flight.log import FlightLog
 from gcs.flight.mission_flight import fly_missions, takeoff_by_mission
 from gcs.flight.offboard_flight import fly_offboard
 from gcs.flight.options import AbortAction, FlightOptions, FlyMode
+from gcs.flight.stop import FlightStop
 from gcs.protocol.geo import EnuFrame, NedFrame
 from gcs.protocol.px4 import LandedState
 from gcs.vehicles import commands
 from gcs.vehicles.link import VehicleLink
+from gcs.vehicles.rates import ask_rates
 from planner.formation import FormationPlan
 
 logger = logging.getLogger(__name__)
@@ -73,12 +75,25 @@ async def _climbed(links: list[VehicleLink], opts: FlightOptions) -> None:
     budget = TAKEOFF_ALT_M / 1.0 / opts.time_scale + 20.0  # PX4's MPC_TKO_SPEED is 1.5 m/s
     end = time.monotonic() + budget
     airborne: set[int] = set()
+    armed_again: set[int] = set()
     while True:
         for l in links:
             t = l.telemetry
             if t.landed_state in (LandedState.TAKEOFF, LandedState.IN_AIR):
                 airborne.add(l.system_id)
             came_down = l.system_id in airborne and t.landed_state is LandedState.ON_GROUND
+            if (opts.mode is FlyMode.OFFBOARD and not t.armed and l.system_id not in airborne | armed_again
+                    and any("preflight disarming" in x for _, _, x in t.statustexts[-3:])):
+                # PX4 disarms a vehicle left on the ground COM_DISARM_PRFLT (10 s of its time, 1 s of wall
+                # time at 10x) after arming, if its take-off came too late: armed and sent up once more
+                armed_again.add(l.system_id)
+                logger.info("vehicle %d disarmed itself before its take-off: arming it again", l.system_id)
+                try:
+                    await commands.arm(l)
+                    await commands.takeoff(l, TAKEOFF_ALT_M)
+                except GcsError as e:
+                    raise FlightAborted(f"vehicle {l.system_id} did not take off when armed again: {e}") from None
+                continue
             if not t.armed or came_down:
                 texts = "; ".join(x for _, _, x in t.statustexts[-3:])
                 raise FlightAborted(f"vehicle {l.system_id} did not climb: it is "
@@ -94,7 +109,7 @@ async def _climbed(links: list[VehicleLink], opts: FlightOptions) -> None:
 
 async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_frame: EnuFrame,
                         opts: FlightOptions = FlightOptions(), progress=None, log: FlightLog | None = None,
-                        events=(), inbox=None, on_tracks=None, pool=None) -> FlightLog:
+                        events=(), inbox=None, on_tracks=None, pool=None, stop: FlightStop | None = None) -> FlightLog:
     """Fly ``plan`` with ``links[k]`` flying the plan's vehicle ``k``; returns what was flown.
 
     Every vehicle must be on the ground, ready, with its home and EKF origin known (the preflight's
@@ -104,7 +119,8 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
     ``events`` (:class:`gcs.flight.events.FlightEvent`), and those put in ``inbox`` (an
     :class:`gcs.flight.events.EventInbox`) while it flies, replan the formation in flight (offboard only);
     ``on_tracks`` is told the formation's tracks as they are flown, replans run in ``pool`` when given
-    (see :func:`gcs.flight.offboard_flight.fly_offboard`).
+    (see :func:`gcs.flight.offboard_flight.fly_offboard`). ``stop`` (:class:`gcs.flight.stop.FlightStop`) is
+    how signals and abort requests stop it; nothing cancels its safe end (a cancel then waits for it).
     """
     if len(links) != len(plan.trajectories):
         raise FlightError(f"the plan has {len(plan.trajectories)} vehicles but {len(links)} are connected")
@@ -112,8 +128,13 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
         raise FlightError("events replan the formation in flight, which only offboard streaming can follow")
     say = progress or logger.info
     log = log if log is not None else FlightLog(plan.vehicle_names)
+    stop = stop if stop is not None else FlightStop(say)
+    if stop.flight_task is None:
+        stop.flight_task = asyncio.current_task()
+    cancel: asyncio.CancelledError | None = None
     try:
         await asyncio.gather(*(commands.wait_ready(l, 30.0) for l in links))
+        await asyncio.gather(*(ask_rates(l) for l in links))  # what the flight reads, at the rates it reads it
         frames = [NedFrame(l.telemetry.local_origin) for l in links]  # each vehicle's own, built once
         log.homes_z_m = homes_z_m(links, grid_frame)
         say(f"arming and taking off to {TAKEOFF_ALT_M:g} m")
@@ -124,16 +145,28 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
         else:
             await fly_offboard(links, frames, plan, grid_frame, opts, log, say, events, inbox, on_tracks, pool)
         say("landing at the goal")
-        await safe_end(links, AbortAction.LAND, log, hold_first=False, time_scale=opts.time_scale,
-                       lost_wait_s=opts.lost_link_wait_s)
+        action, hold_first = AbortAction.LAND, False
     except (Exception, asyncio.CancelledError) as e:
-        log.aborted = cancelled(log.cancelled_by) if isinstance(e, asyncio.CancelledError) else str(e)
+        if isinstance(e, asyncio.CancelledError):
+            cancel = e
+            stop.cancelled_by = stop.cancelled_by or "Ctrl-C"  # a plain cancel (asyncio.run's) is a Ctrl-C
+            log.cancelled_by = stop.cancelled_by
+            log.aborted = cancelled(log.cancelled_by)
+        else:
+            log.aborted = str(e)
         if not isinstance(e, (asyncio.CancelledError, GcsError)):  # a bug of ours: its traceback, then the safe end
             logger.exception("flight failed in our own code")
             log.aborted = f"internal error: {type(e).__name__}: {e}"
         say(f"ABORT: {log.aborted}: holding, then {opts.abort_action.value}")
-        await asyncio.shield(safe_end(links, opts.abort_action, log, hold_first=True, time_scale=opts.time_scale,
-                                      lost_wait_s=opts.lost_link_wait_s))
-        if isinstance(e, asyncio.CancelledError):
-            raise
+        action, hold_first = opts.abort_action, True
+    # the safe end owns the vehicles until each is down: a cancel meanwhile waits for it (see gcs.flight.stop)
+    try:
+        await stop.run_safe_end(safe_end(links, action, log, hold_first=hold_first, time_scale=opts.time_scale,
+                                         lost_wait_s=opts.lost_link_wait_s,
+                                         land_below_charge=opts.battery_critical), links, action)
+    finally:
+        if stop.abandoned_by:
+            log.events.append(f"the safe end was abandoned by {stop.abandoned_by}")
+    if cancel is not None:
+        raise cancel
     return log

@@ -20,8 +20,9 @@ class FlightLog:
     landed_disarmed: list[bool] = field(default_factory=list)
     end_states: list[str] = field(default_factory=list)   # per vehicle, how it ended ("landed and disarmed", ...)
     homes_z_m: np.ndarray | None = None                   # (n,) grid ENU height of each home
-    cancelled_by: str | None = None                       # "SIGTERM", "SIGHUP" (None: Ctrl-C) when cancelled
+    cancelled_by: str | None = None                       # who cancelled it: "Ctrl-C", "SIGTERM", an abort request
     replans: list = field(default_factory=list)           # gcs.flight.events.ReplanRecord, in order
+    time_scale: float | None = None                       # the vehicles' seconds per wall second, measured
 
     def record(self, t_s: float, flown_enu_m: np.ndarray, planned_enu_m: np.ndarray, in_formation: bool) -> None:
         """One sample of every vehicle (each ``(n_vehicles, 3)``)."""

@@ -18,10 +18,14 @@ from gcs.flight.watch import check_sample, flown_enu
 from gcs.protocol.geo import EnuFrame, GeoPoint, deg_to_e7
 from gcs.protocol.mission_item import MissionItem
 from gcs.protocol.px4 import MAVLINK as M
-from gcs.protocol.px4 import FlightMode, LandedState
+from gcs.protocol.px4 import FlightMode, LandedState, MissionState
 from gcs.vehicles import commands, mission
+from gcs.vehicles.clock import VehicleClock
 from gcs.vehicles.link import VehicleLink
 from planner.trajectory import Trajectory
+
+#: How long PX4 may take to check a new mission before it can be started (wall seconds).
+MISSION_CHECK_S = 5.0
 
 
 def _waypoint_indices(traj: Trajectory, max_points: int) -> np.ndarray:
@@ -67,6 +71,9 @@ async def takeoff_by_mission(link: VehicleLink, alt_rel_m: float) -> None:
     item = MissionItem(M.MAV_CMD_NAV_TAKEOFF, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, math.nan),
                        deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg), float(alt_rel_m))
     await mission.upload_verified(link, [item])
+    # PX4 denies MISSION_START until its navigator has found the new mission feasible: wait until it says so
+    await link.wait_until(lambda t: t.mission_state in (MissionState.NOT_STARTED, MissionState.UNKNOWN)
+                          and t.mission_total == 1, MISSION_CHECK_S, "its take-off mission found valid (MISSION_CURRENT)")
     await commands.start_mission(link)
     await link.wait_until(lambda t: t.armed, commands.MODE_CONFIRM_S, "armed by mission start")
 
@@ -78,7 +85,7 @@ async def _watch_until(links, frames, grid_frame, opts, log, done, budget_s: flo
     after ``budget_s`` (naming ``what``)."""
     end = time.monotonic() + budget_s
     t0 = log.t_s[-1] if log.t_s else 0.0
-    start = time.monotonic()
+    clock = VehicleClock(links, opts.time_scale)
     while not done():
         if time.monotonic() > end:
             raise FlightAborted(f"{what}: not done after {budget_s:.0f} s")
@@ -88,7 +95,7 @@ async def _watch_until(links, frames, grid_frame, opts, log, done, budget_s: flo
             continue
         want = planned(flown) if planned is not None else flown
         now_in = in_formation()
-        log.record(t0 + (time.monotonic() - start) * opts.time_scale, flown, want, now_in)
+        log.record(t0 + clock.vehicle_elapsed_s(), flown, want, now_in)
         why = check_sample(links, flown, want, opts, now_in, False, log.homes_z_m, bound_m)
         if why is not None:
             raise FlightAborted(why)
@@ -117,12 +124,13 @@ async def _transfer(links, frames, plan, grid_frame, opts, log) -> None:
     """The spread transfer (:mod:`gcs.flight.spread`) flown with DO_REPOSITION: climbs one after another
     (each next one once the last is high enough above it), crossings at staggered heights, then down."""
     ups = flown_enu(links, frames, grid_frame)
-    legs = transfers_from_here(links, frames, plan, grid_frame)
+    legs = transfers_from_here(links, frames, plan, grid_frame, timed=False)
     starts = np.array([x[-1].b for x in legs])
     watch = dict(opts=opts, log=log)
     everyone = list(range(len(links)))
-    if any(x[0].t0_s > 0 for x in legs):  # staggered: one climb after another
-        for k, l in enumerate(links):
+    if any(x[0].t0_s > 0 for x in legs):  # staggered: one climb after another, in the plan's order
+        for k in sorted(everyone, key=lambda k: legs[k][0].t0_s):
+            l = links[k]
             gain = min(legs[k][0].b[2] - 1.0, ups[k][2] + NEAR_GROUND_M + opts.safe_distance_m + 4.0)
 
             def high_enough(k=k, gain=gain) -> bool:

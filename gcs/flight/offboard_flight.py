@@ -5,28 +5,31 @@ formation trajectories so that all leave and arrive in step; the transfer spread
 from __future__ import annotations
 
 import asyncio
-import time
 
 import numpy as np
 
+from gcs.errors import GcsError
 from gcs.flight.errors import FlightAborted
 from gcs.flight.events import LostPolicy
+from gcs.flight.plan_clock import HeldClock
 from gcs.flight.planning_pool import planning_pool
 from gcs.flight.replanner import InFlightReplanner
 from gcs.flight.frames import trajectory_to_vehicle_ned
-from gcs.flight.spread import plan_transfers, spread_trajectories
+from gcs.flight.spread import SAFE_MARGIN_M, plan_transfers, spread_trajectories
 from gcs.flight.transfer import chain_trajectories
 from gcs.flight.watch import check_sample, flown_enu
+from gcs.vehicles.clock import VehicleClock
 from gcs.vehicles.offboard import Follow, OffboardStreamer, start_offboard
 from planner.metrics import pairwise_distances
 
 
-def transfers_from_here(links, frames, plan, grid_frame):
-    """Each vehicle's spread transfer (grid ENU, one clock) from where it hovers now to its start."""
+def transfers_from_here(links, frames, plan, grid_frame, timed: bool = True):
+    """Each vehicle's spread transfer (grid ENU, one clock) from where it hovers now to its start
+    (``timed``: to be streamed on one clock; else flown phase by phase, as a mission flight does)."""
     ups = flown_enu(links, frames, grid_frame)
     if ups is None:
         raise FlightAborted("a vehicle reports no local position")
-    return plan_transfers(plan, ups)
+    return plan_transfers(plan, ups, timed)
 
 
 async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(), inbox=None, on_tracks=None,
@@ -38,7 +41,7 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
     ``pool`` (a process pool of the caller's), or in a worker process of the flight's own when needed."""
     legs = transfers_from_here(links, frames, plan, grid_frame)
     transfers = spread_trajectories(legs)
-    how = "one after another to staggered heights" if any(l[0].t0_s > 0 for l in legs) else "all together"
+    how = "one after another as their ways clear" if any(l[0].t0_s > 0 for l in legs) else "all together"
     full = [chain_trajectories(trajectory_to_vehicle_ned(a, grid_frame, f), trajectory_to_vehicle_ned(b, grid_frame, f))
             for a, b, f in zip(transfers, plan.trajectories, frames)]
     transfer_s = transfers[0].duration_s
@@ -48,31 +51,50 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
     pool = planning_pool(1) if own else pool
     replanner = InFlightReplanner(links, frames, plan, grid_frame, opts, log, say, pool, events, formation_t0, inbox,
                                   on_tracks)
+    vehicle_clock = VehicleClock(links, opts.time_scale)
+    clock = HeldClock(vehicle_clock.now)  # the spread-out waits for the vehicles (gcs.flight.plan_clock)
+    spacing_m = plan.params.safe_distance_cells * plan.grid.cell_m + SAFE_MARGIN_M
     try:
-        async with OffboardStreamer(rate_hz=opts.rate_hz) as streamer:
+        async with OffboardStreamer(rate_hz=opts.rate_hz, clock=clock.now, pace=lambda: clock.rate) as streamer:
             say("streaming, switching to offboard")
-            await asyncio.gather(*(start_offboard(streamer, l) for l in links))
-            t0 = time.monotonic()
+            try:
+                async with asyncio.TaskGroup() as tg:  # one refusing cancels the others' retries (the safe end follows)
+                    for l in links:
+                        tg.create_task(start_offboard(streamer, l))
+            except* GcsError as eg:
+                raise eg.exceptions[0] from None
+            t0 = clock.now()
             replanner.start([Follow(tr, t0, opts.time_scale) for tr in full], streamer)
             say(f"spreading out to the starts ({transfer_s:.0f} s, {how}), "
                 f"then the formation ({plan.trajectories[0].duration_s:.0f} s)")
-            if on_tracks is not None:  # one sample a second of the vehicles' time
-                every = max(1, int(round(1.0 / float(np.median(np.diff(plan.trajectories[0].t_s))))))
-                on_tracks(np.stack([tr.position_enu_m[::every] for tr in plan.trajectories]),
-                          t0 + formation_t0 / opts.time_scale, float(plan.trajectories[0].t_s[every]) / opts.time_scale)
-            last_report = -1
-            while not replanner.finished(time.monotonic()):
+            every = max(1, int(round(1.0 / float(np.median(np.diff(plan.trajectories[0].t_s))))))
+
+            def tell_tracks(formation_wall_s: float) -> None:  # one sample a second of the vehicles' time
+                if on_tracks is not None:
+                    on_tracks(np.stack([tr.position_enu_m[::every] for tr in plan.trajectories]), formation_wall_s,
+                              float(plan.trajectories[0].t_s[every]) / opts.time_scale)
+            tell_tracks(t0 + formation_t0 / opts.time_scale)
+            last_report, formation_started = -1, False
+            while not replanner.finished(clock.now()):
                 await asyncio.sleep(0.2 / max(1.0, opts.time_scale ** 0.5))
-                now = time.monotonic()
+                streamer.check()
+                now = clock.now()
                 tp = (now - t0) * opts.time_scale
                 replanner.step(now)
                 flown = flown_enu(links, frames, grid_frame)
                 if flown is None:
                     continue
-                planned = replanner.planned_enu(now)
+                planned = replanner.planned_enu(_measured_at(links, vehicle_clock, now))  # where each was to be then
                 in_form = tp >= formation_t0
-                log.record(tp - formation_t0, flown, planned, in_form)
                 on = replanner.active
+                if not in_form:
+                    clock.guard(flown[on], planned[on], spacing_m, vehicle_clock.vehicle_elapsed_s(),
+                                [log.names[k] for k in on])
+                elif not formation_started:
+                    formation_started = True
+                    if clock.held_s > 0.5:  # the formation began later than first said
+                        tell_tracks(now - (tp - formation_t0) / opts.time_scale)
+                log.record(tp - formation_t0, flown, planned, in_form)
                 why = check_sample([links[k] for k in on], flown[on], planned[on], opts, in_form, True,
                                    log.homes_z_m[on], bound_m)
                 if why is not None:
@@ -84,8 +106,28 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
             # the trajectory ended at the goal: hold there in offboard a moment, then land
             await asyncio.sleep(1.0 / opts.time_scale)
     finally:
+        await replanner.close()
+        log.time_scale = vehicle_clock.measured_scale()
+        if clock.held_s > 0.5:
+            log.events.append(f"the spread-out waited {clock.held_s * opts.time_scale:.0f} s of the vehicles' time "
+                              f"for vehicles to be seen where the next step needs them")
         if own:
             pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _measured_at(links, clock: VehicleClock, now: float) -> np.ndarray:
+    """``(n,)`` when (on the plan clock's scale, at most ``now``) each vehicle measured its latest local
+    position, by its own ``time_boot_ms``: a position is compared with where its setpoint was then, whether
+    it came late over the link or sat in the ground station's socket while the machine was busy (a link
+    that goes quiet is the lost-link watch's, not a tracking error). By its arrival when it has no time."""
+    out = []
+    for l in links:
+        t = l.telemetry
+        at = clock.at_vehicle_time(l, t.local_boot_s)
+        if at is None:
+            at = now - (max(0.0, l.now() - t.local_t_s) if t.local_t_s is not None else 0.0)
+        out.append(min(now, at))
+    return np.array(out)
 
 
 def _now_line(flown: np.ndarray, planned: np.ndarray, in_formation: bool) -> str:

@@ -35,8 +35,9 @@ class FlightOptions:
     be, in cells of the plan's grid (metres = cells * the grid's cell size); ``lost_link_wait_s``: how
     long a vehicle whose link is lost is still commanded down, with back-off, waiting to hear it again;
     ``on_lost``: what a lost follower does to the formation (abort, or re-form without it); ``battery_low``:
-    the charge below which a vehicle counts as lost to the formation when re-forming (its setpoints stop, so
-    PX4's offboard-loss failsafe, COM_OBL_RC_ACT, takes it; the flight's end commands it down with the rest).
+    the charge (0-1) below which a vehicle ends the flight (the leader always; a follower, when re-forming,
+    is lost to the formation instead and commanded down alone); ``battery_critical``: below it that vehicle
+    lands where it is, whatever the abort action (PX4's BAT_LOW_THR and BAT_CRIT_THR defaults).
     """
 
     mode: FlyMode = FlyMode.OFFBOARD
@@ -48,6 +49,7 @@ class FlightOptions:
     lost_link_wait_s: float = LOST_LINK_WAIT_S
     on_lost: LostPolicy = LostPolicy.ABORT
     battery_low: float = 0.15
+    battery_critical: float = 0.07
 
     def tracking_bound_m(self, cell_m: float) -> float:
         """The tracking bound in metres on a grid of ``cell_m`` cells."""

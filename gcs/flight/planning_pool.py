@@ -8,8 +8,10 @@ import multiprocessing as mp
 import os
 from concurrent.futures import ProcessPoolExecutor
 
-#: How much lower the planners' priority is (os.nice increment; 19 is the lowest).
-NICE = 10
+#: How much lower the planners' priority is (os.nice increment; 19 is the lowest): below the stream, above
+#: a simulator beside it (sim.server.SIM_NICE), which would otherwise starve a replan in flight (measured: a
+#: 0.4 s replan took 25 s at nice 10 beside two lockstep simulators on 2 cores).
+NICE = 5
 
 
 def _lower_priority() -> None:

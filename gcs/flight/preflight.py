@@ -13,12 +13,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gcs.errors import GcsError
 from gcs.flight.errors import PreflightRefused
 from gcs.flight.limits import VehicleParams, read_vehicle_params
+from gcs.vehicles.rates import check_rates
 from gcs.flight.placement import anchored_origin, ground_amsl_m
 from gcs.flight.spread import (NEAR_GROUND_M, least_separation_above_ground, plan_transfers, segment_points,
                                spread_trajectories)
 from gcs.protocol.geo import EnuFrame, GeoPoint
+from gcs.protocol.px4 import LandedState
 from gcs.protocol.px4 import SystemStatus
 from gcs.vehicles import commands
 from gcs.vehicles.errors import VehicleError
@@ -100,18 +103,57 @@ def check_vehicle(link: VehicleLink, needed_s: float, opts: PreflightOptions) ->
                                f"({needed_s:.0f} s and {opts.battery_reserve:.0%} reserve of {opts.endurance_s:.0f} s)")
 
 
+def not_on_the_ground(link: VehicleLink) -> str | None:
+    """Why a vehicle may not start a flight (armed, or its landed state says it is not on the ground), or None."""
+    t = link.telemetry
+    if t.armed:
+        mode = t.mode.name if t.mode else "unknown mode"
+        return f"vehicle {link.system_id} is armed ({mode}, {t.landed_state.name if t.landed_state else 'landed state unknown'})"
+    if t.landed_state in (LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING):
+        return f"vehicle {link.system_id} is not on the ground ({t.landed_state.name})"
+    return None
+
+
 async def vehicles_ready(links: list[VehicleLink], opts: PreflightOptions) -> list[VehicleParams]:
-    """Every vehicle ready (checks pass, home, EKF origin, local position) and its limits read."""
+    """Every vehicle ready (checks pass, home, EKF origin, local position), on the ground and disarmed (a flight
+    never takes a vehicle another flight or a pilot has in the air), and its limits read."""
     await asyncio.gather(*(_ready(l, opts.ready_timeout_s) for l in links))
-    return list(await asyncio.gather(*(read_vehicle_params(l) for l in links)))
+    busy = [why for why in map(not_on_the_ground, links) if why]
+    if busy:
+        raise PreflightRefused("; ".join(busy) + ": a flight starts only with every vehicle disarmed on the ground")
+    try:  # the streams counted while the parameters are read (a shorter preflight)
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(streams_fast_enough(links))
+            params = [tg.create_task(read_vehicle_params(l)) for l in links]
+    except* GcsError as eg:
+        raise eg.exceptions[0] from None
+    return [p.result() for p in params]
+
+
+async def streams_fast_enough(links: list[VehicleLink]) -> None:
+    """Ask every vehicle for the messages a flight reads (gcs.vehicles.rates) and count what comes;
+    PreflightRefused naming each vehicle and message that comes slower than a flight needs."""
+    try:
+        rates = await asyncio.gather(*(check_rates(l) for l in links))
+    except TimeoutError:
+        raise PreflightRefused("a vehicle's clock (time_boot_ms) did not run while its streams were counted") from None
+    slow = []
+    for link, rs in zip(links, rates):
+        logger.info("vehicle %d streams (Hz of its time): %s", link.system_id,
+                    ", ".join(f"{r.name} {r.measured_hz:.1f} (asked {r.asked_hz:g}: {r.answer})" for r in rs))
+        slow += [f"vehicle {link.system_id} sends {r.name} at {r.measured_hz:.1f} Hz of its time (asked {r.asked_hz:g} "
+                 f"Hz: {r.answer}; a flight needs {r.needed_hz:g})" for r in rs if not r.enough]
+    if slow:
+        raise PreflightRefused("; ".join(slow) + ": a slow radio link? (PX4: raise its MAV_<n>_RATE, or connect faster)")
 
 
 def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, takeoff_m: float,
-               opts: PreflightOptions) -> float:
+               opts: PreflightOptions, timed: bool = True) -> float:
     """Every home on the map and on its ground, within reach of its start; every crossing of the
     transfers and every trajectory sample inside the map and at least the planner's clearance above
     the ground (half a cell under its clearance in cells: cells are measured at their centres).
-    Returns how long the transfers take."""
+    Returns how long the transfers take. ``timed``: the transfers of a flight that streams them on one
+    clock (offboard), else a mission flight's (:func:`gcs.flight.spread.plan_transfers`)."""
     g, frame = plan.grid, place.frame
     tol = opts.ground_tolerance_m if opts.ground_tolerance_m is not None else g.cell_m
     clearance_m = (plan.params.min_clearance_cells - 0.5) * g.cell_m - 0.5
@@ -130,12 +172,14 @@ def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, 
         if abs(home.alt_amsl_m - float(ground)) > tol:
             raise PreflightRefused(f"{who}: its home at {home.alt_amsl_m:.1f} m AMSL is {home.alt_amsl_m - ground:+.1f} m "
                                    f"from the map's ground there ({ground:.1f} m; tolerance {tol:g} m): the terrain "
-                                   f"does not match where it stands ({place.how})")
+                                   f"does not match where it stands ({place.how}); fly over the ground the vehicles "
+                                   f"stand on with --dem FILE (an elevation model of the place), or stand them where "
+                                   f"the map's ground is at their height")
         _check_over_ground(g, tr.position_enu_m, clearance_m, f"{who}: its trajectory")
         ups.append(home_enu + [0.0, 0.0, takeoff_m])
     # the transfers as they will be flown (gcs.flight.spread): their crossings over the map and the ground
     ups_a = np.array(ups)
-    spread = plan_transfers(plan, ups_a)
+    spread = plan_transfers(plan, ups_a, timed)
     for k, legs in enumerate(spread):
         crossing = legs[1]
         pts = segment_points(crossing.a, crossing.b, g.cell_m / 2)

@@ -12,6 +12,7 @@ starts from there. A replan that finds no way aborts the flight (hold, then land
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import time
 from concurrent.futures import Future
@@ -19,10 +20,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from gcs.flight.ending import bring_down
 from gcs.flight.errors import FlightAborted
 from gcs.flight.events import EventInbox, EventKind, FlightEvent, LostPolicy, ReplanRecord
 from gcs.flight.frames import trajectory_to_vehicle_ned
 from gcs.protocol.geo import enu_velocity_to_ned, ned_to_enu
+from gcs.protocol.tasks import cancel_and_collect
 from gcs.protocol.px4 import FlightMode
 from gcs.vehicles.offboard import Follow
 from planner.errors import PlanningError
@@ -41,9 +44,17 @@ def next_lead_s(last_replan_s: float) -> float:
     """How long after an event the next switch is set (wall s): the last replan's time with a margin, within
     0.2 s and MAX_LEAD_S (a later plan is joined where it has got to: the blend takes up the difference)."""
     return min(MAX_LEAD_S, max(0.2, LEAD_MARGIN * last_replan_s))
-#: A follower whose position is older than this (wall s) counts as lost when re-forming: sooner than the link's
-#: heartbeat time-out, so that a fast simulator's vehicle is not taken for one flying off its trajectory.
-STALE_POSITION_S = 0.6
+#: A follower whose position is older than LOST_POSITION_PERIODS of its own position periods (measured on its
+#: link), and at least STALE_POSITION_S (wall s), counts as lost when re-forming: sooner than the link's heartbeat
+#: time-out, so that a fast simulator's vehicle is not taken for one flying off its trajectory, and never on a
+#: gap a lossy link or a busy loop makes (a radio's 1 Hz positions are 5 s).
+LOST_POSITION_PERIODS, STALE_POSITION_S = 5.0, 1.0
+
+
+def position_lost(link, now_s: float) -> bool:
+    """The vehicle's positions have stopped coming for longer than a few of its own periods."""
+    t = link.telemetry
+    return t.age_s(t.position_t_s, now_s) > max(STALE_POSITION_S, LOST_POSITION_PERIODS * (t.position_period_s or 0.0))
 #: Vehicles' seconds beyond the switch in which the old plan must not enter a new zone (the blend, then braking).
 HOLD_MARGIN_S = 6.0
 
@@ -119,6 +130,15 @@ class InFlightReplanner:
         self.deferred: list[str] = []  # causes acted on before the formation phase, replanned at its start
         self.t0_s = 0.0
         self.streamer = None
+        self.downs: list[asyncio.Task] = []  # lost followers being brought down while the others fly on
+
+    async def close(self) -> None:
+        """End the bring-downs of lost followers (the flight's safe end waits for every vehicle, those
+        included); a failure of one is recorded in the log's events, as the safe end records its own."""
+        downs, self.downs = self.downs, []
+        for t, e in await cancel_and_collect(*downs):
+            logger.error("%s failed: %s", t.get_name(), e, exc_info=e)
+            self.log.events.append(f"{t.get_name()}: {e}")
 
     # ----- the flight loop's view -------------------------------------------------------------
     def start(self, follows: list[Follow], streamer) -> None:
@@ -129,12 +149,14 @@ class InFlightReplanner:
         for link, f in zip(self.links, self.follows):
             streamer.set_source(link, f)
 
-    def planned_enu(self, now: float) -> np.ndarray:
-        """``(n, 3)`` grid ENU setpoints now (a lost vehicle: where it was last heard)."""
+    def planned_enu(self, now: float | np.ndarray) -> np.ndarray:
+        """``(n, 3)`` grid ENU setpoints at ``now`` (one time, or ``(n,)``: one per vehicle; a lost
+        vehicle: where it was last heard)."""
         out = []
+        at = np.broadcast_to(np.asarray(now, dtype=float), (len(self.links),))
         for k, (l, fr, f) in enumerate(zip(self.links, self.frames, self.follows)):
             if k in self.active or l.telemetry.local_ned_m is None:
-                out.append(ned_to_enu(self.grid_frame, fr, f.at(now)[0]))
+                out.append(ned_to_enu(self.grid_frame, fr, f.at(float(at[k]))[0]))
             else:
                 out.append(ned_to_enu(self.grid_frame, fr, np.asarray(l.telemetry.local_ned_m)))
         return np.array(out)
@@ -159,7 +181,7 @@ class InFlightReplanner:
         for k in self.active:
             l, t = self.links[k], self.links[k].telemetry
             why = None
-            if not l.connected or t.age_s(t.position_t_s, l.now()) > STALE_POSITION_S:
+            if not l.connected or position_lost(l, l.now()):
                 why = "link lost"
             elif t.mode is not FlightMode.OFFBOARD and any(c.mode is FlightMode.OFFBOARD for c in t.mode_changes):
                 why = f"left offboard (now {t.mode.name if t.mode else 'unknown'})"
@@ -181,6 +203,10 @@ class InFlightReplanner:
         k = ev.vehicle
         self.active.remove(k)
         self.streamer.remove(self.links[k])
+        o = self.opts  # hold it where it is, then land or return it (with the lost-link back-off if unheard)
+        self.downs.append(asyncio.create_task(
+            bring_down(self.links[k], o.abort_action, True, o.time_scale, self.log, o.lost_link_wait_s,
+                       o.battery_critical), name=f"bring-down-{self.links[k].system_id}"))
         self._keep_away_from(k)
         self.log.events.append(f"{self.log.names[k]} lost ({ev.why}): the others re-form")
         return f"{self.log.names[k]} lost: {ev.why}", None

@@ -1,14 +1,15 @@
 """Transfers for vehicles that stand close together: climb one after another to staggered heights,
 cross to above their starts each at its own height, then go down to the starts, so that no two
-vehicles more than :data:`NEAR_GROUND_M` above their homes are ever closer than the safe distance.
+vehicles more than :data:`NEAR_GROUND_M` above their homes are ever closer than the safe distance;
+each height as near the vehicle's own need as the stagger allows (a spread-out no longer than it must be).
 
 Everything in the plan's ENU grid frame (z up), as timed rest-to-rest legs; all the vehicles' transfers
 end together, where the formation's trajectories begin.
 
 Why this order: two vehicles climbing side by side at the same speed stay side by side, and two
 climbing one after another with the same profile keep the height the first one gained before the
-second started. So the first to climb goes highest, the next starts once the first is
-``NEAR_GROUND_M + safe`` higher, and stops a safe distance below it; crossing at distinct heights
+second started. So the first to climb goes highest (the one that must cross highest), the next starts
+once the first is ``NEAR_GROUND_M + safe`` higher, and stops at least a safe distance below it; crossing at distinct heights
 keeps them apart whatever their paths; the descents over the starts are apart horizontally (or
 made one after another when the starts are not).
 """
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.flight.transfer import TRANSFER_ACROSS, TRANSFER_DOWN, TRANSFER_UP, trapezoid_min_s, trapezoid_profile
+from gcs.flight.transfer import TransferLimits, trapezoid_min_s, trapezoid_profile
 from planner.formation import FormationPlan
 from planner.grid import Grid
 from planner.metrics import least_separation
@@ -32,12 +33,14 @@ SAMPLE_S = 0.1
 
 @dataclass(frozen=True)
 class Leg:
-    """One rest-to-rest leg from ``a`` to ``b`` (ENU ``(3,)``) starting at ``t0_s``, lasting ``duration_s``."""
+    """One rest-to-rest leg from ``a`` to ``b`` (ENU ``(3,)``) starting at ``t0_s``, lasting ``duration_s``,
+    accelerating and braking at ``accel_mps2``."""
 
     a: np.ndarray
     b: np.ndarray
     t0_s: float
     duration_s: float
+    accel_mps2: float
 
     @property
     def end_s(self) -> float:
@@ -45,14 +48,20 @@ class Leg:
         return self.t0_s + self.duration_s
 
 
-def _leg(a, b, t0_s: float, limits) -> Leg:
+def _leg(a, b, t0_s: float, profile: tuple[float, float]) -> Leg:
     a, b = np.asarray(a, float), np.asarray(b, float)
-    return Leg(a, b, t0_s, trapezoid_min_s(float(np.linalg.norm(b - a)), *limits))
+    return Leg(a, b, t0_s, trapezoid_min_s(float(np.linalg.norm(b - a)), *profile), profile[1])
 
 
-def _climb_delay_s(gain_m: float) -> float:
-    """Time for a climb (rest to rest within TRANSFER_UP) to gain ``gain_m``, as its profile runs."""
-    vmax, amax = TRANSFER_UP
+def vertical_profile(from_z_m: float, to_z_m: float, limits: TransferLimits) -> tuple[float, float]:
+    """The profile of a vertical leg: ``limits.down`` going down, ``limits.up`` otherwise."""
+    return limits.down if to_z_m < from_z_m else limits.up
+
+
+def _climb_delay_s(gain_m: float, up: tuple[float, float]) -> float:
+    """Time for a climb (rest to rest within ``up``: top speed, acceleration) to gain ``gain_m``, as its
+    profile runs."""
+    vmax, amax = up
     t_acc = vmax / amax
     d_acc = 0.5 * amax * t_acc ** 2
     return float(np.sqrt(2 * gain_m / amax)) if gain_m <= d_acc else t_acc + (gain_m - d_acc) / vmax
@@ -73,34 +82,81 @@ def starts_apart(starts_enu: np.ndarray, safe_m: float) -> bool:
     return len(starts_enu) < 2 or float(least_separation(flat)) >= safe_m
 
 
-def plan_spread(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndarray, safe_m: float) -> list[list[Leg]]:
-    """Each vehicle's legs from ``ups_enu[k]`` (hovering over its home after take-off) to ``starts_enu[k]``.
-    When their ways cross or run close (:func:`paths_apart`), vehicle 0 climbs first and highest, to
-    ``max(floors_z_m) + (n - 1) * safe``, vehicle ``k`` to ``safe`` less than the one before; otherwise
+def plan_spread(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndarray, safe_m: float,
+                limits: TransferLimits = TransferLimits()) -> list[list[Leg]]:
+    """Each vehicle's legs from ``ups_enu[k]`` (hovering over its home after take-off) to ``starts_enu[k]``:
+    climb, cross, go down. When their ways cross or run close (:func:`paths_apart`), they climb one after
+    another, the one that needs to cross highest first (:func:`climb_order`), each to its own floor unless
+    that is less than ``safe_m`` below the one climbing before it (:func:`staggered_heights`); otherwise
     all climb together, each to its own floor. ``floors_z_m (n,)``: each vehicle's least crossing height
-    (:func:`crossing_floors_z`). All legs are timed; the last ones end together."""
+    (:func:`crossing_floors_z`). All legs are timed within ``limits``; the last ones end together."""
     n = len(ups_enu)
     stagger = not paths_apart(ups_enu, starts_enu, safe_m)
     floors = np.asarray(floors_z_m, dtype=float)
-    heights = floors.max() + (n - 1 - np.arange(n)) * safe_m if stagger else floors
+    order = climb_order(floors) if stagger else list(range(n))
+    heights = staggered_heights(floors, order, safe_m) if stagger else floors
     legs: list[list[Leg]] = [[] for _ in range(n)]
     t_climb = 0.0
-    for k in range(n):
+    for i, k in enumerate(order):
         top = np.array([ups_enu[k][0], ups_enu[k][1], max(heights[k], ups_enu[k][2])])
-        climb = _leg(ups_enu[k], top, t_climb, TRANSFER_UP)
+        climb = _leg(ups_enu[k], top, t_climb, limits.up)
         legs[k].append(climb)
-        if stagger and k + 1 < n:  # the next may start once this one is NEAR_GROUND_M + safe above it
-            t_climb += min(climb.duration_s, _climb_delay_s(NEAR_GROUND_M + safe_m + 2.0))
+        if stagger and i + 1 < n:  # the next may start once this one is NEAR_GROUND_M + safe above it
+            below = max(0.0, float(ups_enu[order[i + 1]][2] - ups_enu[k][2]))  # the next hovers higher
+            t_climb += min(climb.duration_s, _climb_delay_s(NEAR_GROUND_M + safe_m + 2.0 + below, limits.up))
         over = np.array([starts_enu[k][0], starts_enu[k][1], top[2]])
-        legs[k].append(_leg(top, over, climb.end_s, TRANSFER_ACROSS))
+        legs[k].append(_leg(top, over, climb.end_s, limits.across))
     t_down = max(l[-1].end_s for l in legs)
     apart = starts_apart(starts_enu, safe_m)
     for k in sorted(range(n), key=lambda k: heights[k]):  # one after another: the lowest first
-        legs[k].append(_leg(legs[k][-1].b, starts_enu[k], t_down, TRANSFER_DOWN if starts_enu[k][2] < legs[k][-1].b[2]
-                            else TRANSFER_UP))
+        legs[k].append(_leg(legs[k][-1].b, starts_enu[k], t_down,
+                            vertical_profile(legs[k][-1].b[2], starts_enu[k][2], limits)))
         if not apart:
             t_down = legs[k][-1].end_s
     return legs
+
+
+def alone_transfer_s(floor_z_m: float, up_enu: np.ndarray, start_enu: np.ndarray,
+                     limits: TransferLimits = TransferLimits()) -> float:
+    """One vehicle's transfer if it flew alone: climb to its floor, cross, go down to its start, each leg
+    at its least time within ``limits`` (what a spread-out of many is measured against)."""
+    return (trapezoid_min_s(max(floor_z_m - float(up_enu[2]), 0.0), *limits.up)
+            + trapezoid_min_s(float(np.linalg.norm((np.asarray(start_enu) - up_enu)[:2])), *limits.across)
+            + trapezoid_min_s(max(floor_z_m - float(start_enu[2]), 0.0), *limits.down))
+
+
+def climb_order(floors_z_m: np.ndarray) -> list[int]:
+    """The order of a staggered climb: the vehicle that must cross highest first (it climbs longest, and
+    the ones after it stop below it), ties by index."""
+    return sorted(range(len(floors_z_m)), key=lambda k: (-float(floors_z_m[k]), k))
+
+
+def staggered_heights(floors_z_m: np.ndarray, order: list[int], safe_m: float) -> np.ndarray:
+    """``(n,)`` crossing heights for a climb in ``order``: each vehicle at its own floor, raised where
+    needed so that each is at least ``safe_m`` below the one climbing before it (from the last up: no
+    vehicle climbs higher than its floor and the ones after it ask). Distinct heights keep crossings apart
+    whatever their ways, and a vehicle that needs not climb high does not (it would only come down again)."""
+    heights = np.asarray(floors_z_m, dtype=float).copy()
+    for i in range(len(order) - 2, -1, -1):
+        heights[order[i]] = max(heights[order[i]], heights[order[i + 1]] + safe_m)
+    return heights
+
+
+def leg_states(legs: list[Leg], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity ``(len(t), 3)`` of one vehicle flying ``legs`` at times ``t``: at rest at the
+    first leg's start before it, between legs, and at the last one's end after it."""
+    p = np.repeat(legs[0].a[None, :], len(t), axis=0)
+    v = np.zeros((len(t), 3))
+    for leg in legs:
+        length = float(np.linalg.norm(leg.b - leg.a))
+        u = (leg.b - leg.a) / length if length > 0 else np.zeros(3)
+        during = (t >= leg.t0_s) & (t <= leg.end_s)
+        s, ds = trapezoid_profile(t[during] - leg.t0_s, length, leg.duration_s, leg.accel_mps2)
+        p[during] = leg.a + s[:, None] * u
+        v[during] = ds[:, None] * u
+        p[t > leg.end_s] = leg.b
+        v[t > leg.end_s] = 0.0
+    return p, v
 
 
 def spread_trajectories(legs: list[list[Leg]]) -> list[Trajectory]:
@@ -109,28 +165,7 @@ def spread_trajectories(legs: list[list[Leg]]) -> list[Trajectory]:
     t = np.arange(0.0, end + SAMPLE_S / 2, SAMPLE_S)
     if t[-1] < end:
         t = np.append(t, end)
-    out = []
-    for vehicle_legs in legs:
-        p = np.repeat(vehicle_legs[0].a[None, :], len(t), axis=0)
-        v = np.zeros((len(t), 3))
-        for leg in vehicle_legs:
-            length = float(np.linalg.norm(leg.b - leg.a))
-            u = (leg.b - leg.a) / length if length > 0 else np.zeros(3)
-            during = (t >= leg.t0_s) & (t <= leg.end_s)
-            s, ds = trapezoid_profile(t[during] - leg.t0_s, length, leg.duration_s, _accel(leg))
-            p[during] = leg.a + s[:, None] * u
-            v[during] = ds[:, None] * u
-            p[t > leg.end_s] = leg.b
-            v[t > leg.end_s] = 0.0
-        out.append(Trajectory(t, p, v))
-    return out
-
-
-def _accel(leg: Leg) -> float:
-    d = leg.b - leg.a
-    if np.linalg.norm(d[:2]) >= abs(d[2]):
-        return TRANSFER_ACROSS[1]
-    return (TRANSFER_UP if d[2] > 0 else TRANSFER_DOWN)[1]
+    return [Trajectory(t, *leg_states(vehicle_legs, t)) for vehicle_legs in legs]
 
 
 def segment_points(a: np.ndarray, b: np.ndarray, step_m: float) -> np.ndarray:
@@ -151,17 +186,35 @@ def crossing_floors_z(grid: Grid, ups_enu: np.ndarray, starts_enu: np.ndarray, c
     return out
 
 
-#: Metres added to the plan's safe distance between staggered heights (the watch's bound stays the plan's).
-SAFE_MARGIN_M = 2.0
+#: Metres added to the plan's safe distance between staggered heights (the watch's bound stays the plan's):
+#: what a vehicle below may still close in while the spread-out holds for it (gcs.flight.plan_clock).
+SAFE_MARGIN_M = 4.0
 
 
-def plan_transfers(plan: FormationPlan, ups_enu: np.ndarray) -> list[list[Leg]]:
+def plan_transfers(plan: FormationPlan, ups_enu: np.ndarray, timed: bool = True) -> list[list[Leg]]:
     """The spread transfers of ``plan``'s vehicles from ``ups_enu (n, 3)`` (hovering after take-off) to
-    their trajectories' starts, crossing with the plan's clearance, staggered by its safe distance."""
+    their trajectories' starts (:func:`plan_spread_out`), crossing with the plan's clearance, kept apart by
+    its safe distance, within the plan's limits (the vehicles' own once the preflight has read them)."""
     g, p = plan.grid, plan.params
     starts = np.array([tr.position_enu_m[0] for tr in plan.trajectories])
     floors = crossing_floors_z(g, ups_enu, starts, p.min_clearance_cells * g.cell_m)
-    return plan_spread(ups_enu, starts, floors, p.safe_distance_cells * g.cell_m + SAFE_MARGIN_M)
+    return plan_spread_out(ups_enu, starts, floors, p.safe_distance_cells * g.cell_m + SAFE_MARGIN_M,
+                           TransferLimits.within(p.limits), timed)
+
+
+def plan_spread_out(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndarray, safe_m: float,
+                    limits: TransferLimits = TransferLimits(), timed: bool = True) -> list[list[Leg]]:
+    """:func:`plan_spread`'s legs, or with ``timed`` (legs flown on one clock: offboard) those of
+    :func:`gcs.flight.spread_timed.plan_spread_timed`, apart in time as well as height, when their ways
+    cross and that plan is checked (every 0.1 s) to keep them ``safe_m`` apart once they climb."""
+    from gcs.flight.spread_timed import plan_spread_timed
+
+    if timed and not paths_apart(ups_enu, starts_enu, safe_m):
+        legs = plan_spread_timed(ups_enu, starts_enu, floors_z_m, safe_m, limits)
+        hover_z = np.asarray(ups_enu, float)[:, 2] + 0.5 - NEAR_GROUND_M  # "near the ground" = not yet climbing
+        if legs is not None and least_separation_above_ground(spread_trajectories(legs), hover_z) >= safe_m:
+            return legs
+    return plan_spread(ups_enu, starts_enu, floors_z_m, safe_m, limits)
 
 
 def least_separation_above_ground(trajs: list[Trajectory], homes_z_m: np.ndarray) -> float:

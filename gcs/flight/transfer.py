@@ -3,9 +3,12 @@ and a transfer chained to the formation's trajectory. The transfers themselves: 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from gcs.vehicles.offboard import NedTrajectory
+from planner.formation_model import VehicleLimits
 
 TRANSFER_SPEED_MPS = 5.0
 TRANSFER_CLIMB_MPS = 2.5
@@ -16,6 +19,25 @@ TRANSFER_CLIMB_MPS = 2.5
 TRANSFER_ACROSS = (TRANSFER_SPEED_MPS, 1.0)
 TRANSFER_UP = (TRANSFER_CLIMB_MPS, 0.5)
 TRANSFER_DOWN = (1.2, 0.5)
+
+
+@dataclass(frozen=True)
+class TransferLimits:
+    """(top speed m/s, acceleration m/s²) of transfer legs across, up and down."""
+
+    across: tuple[float, float] = TRANSFER_ACROSS
+    up: tuple[float, float] = TRANSFER_UP
+    down: tuple[float, float] = TRANSFER_DOWN
+
+    @classmethod
+    def within(cls, limits: VehicleLimits) -> "TransferLimits":
+        """The default transfer profiles, slowed where the vehicles' own limits (as read from them,
+        with headroom: :func:`gcs.flight.limits.formation_limits`) are tighter."""
+        def cap(default, speed, accel):
+            return (min(default[0], speed), min(default[1], accel))
+        return cls(cap(TRANSFER_ACROSS, limits.max_speed_mps, limits.max_accel_mps2),
+                   cap(TRANSFER_UP, limits.max_climb_mps, limits.max_accel_up_mps2),
+                   cap(TRANSFER_DOWN, limits.max_descent_mps, limits.max_accel_down_mps2))
 
 
 def trapezoid_min_s(length_m: float, vmax: float, amax: float) -> float:

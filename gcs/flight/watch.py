@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gcs.flight.events import LostPolicy
 from gcs.flight.options import FlightOptions
 from gcs.protocol.geo import EnuFrame, NedFrame, ned_to_enu
 from gcs.protocol.px4 import FlightMode
@@ -26,12 +27,17 @@ def flown_enu(links, frames, grid_frame: EnuFrame) -> np.ndarray | None:
 
 def check_sample(links, flown: np.ndarray, planned: np.ndarray, opts: FlightOptions, in_formation: bool,
                  offboard: bool, homes_z_m: np.ndarray, tracking_bound_m: float) -> str | None:
-    """Why the flight must stop at this sample (None: it goes on). ``flown``/``planned`` ``(n, 3)`` grid
-    ENU; separation is watched in every phase between vehicles both more than NEAR_GROUND_M above
+    """Why the flight must stop at this sample (None: it goes on). ``links``: the active vehicles, the
+    leader first (a follower's low battery, when re-forming, is the replanner's). ``flown``/``planned``
+    ``(n, 3)`` grid ENU; separation is watched in every phase between vehicles both more than NEAR_GROUND_M above
     their homes (``homes_z_m (n,)``), tracking in the formation phase."""
-    for l in links:
+    for i, l in enumerate(links):
         if not l.connected:
             return f"link to vehicle {l.system_id} lost"
+        charge = l.telemetry.battery_remaining
+        if charge is not None and charge < opts.battery_low and (i == 0 or opts.on_lost is not LostPolicy.REFORM):
+            return (f"vehicle {l.system_id} battery at {charge:.0%} (low: {opts.battery_low:.0%})"
+                    + (": it lands where it is" if charge < opts.battery_critical else ""))
         if offboard and l.telemetry.mode is not FlightMode.OFFBOARD and any(
                 c.mode is FlightMode.OFFBOARD for c in l.telemetry.mode_changes):
             mode = l.telemetry.mode.name if l.telemetry.mode else "unknown"

@@ -97,8 +97,9 @@ def check_events(events: list[FlightEvent], grid: Grid, source: str) -> None:
     """Every new goal inside the plan's grid and free; FileFormatError naming the one that is not."""
     for ev in events:
         if ev.kind is EventKind.GOAL:
+            when = f" at {ev.at_s:g} s" if ev.at_s is not None else ""
             if not grid.contains(ev.goal_ijk):
-                raise FileFormatError(f"{source}: the goal {list(ev.goal_ijk)} at {ev.at_s:g} s is outside the grid "
+                raise FileFormatError(f"{source}: the goal {list(ev.goal_ijk)}{when} is outside the grid "
                                       f"{list(grid.shape)}")
             if not grid.is_free(ev.goal_ijk):
-                raise FileFormatError(f"{source}: the goal {list(ev.goal_ijk)} at {ev.at_s:g} s is inside terrain")
+                raise FileFormatError(f"{source}: the goal {list(ev.goal_ijk)}{when} is inside terrain")

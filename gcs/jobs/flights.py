@@ -23,6 +23,7 @@ from gcs.flight.log import FlightLog
 from gcs.flight.options import FlightOptions
 from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start, terrain_function
 from gcs.flight.preflight import Placement, PreflightOptions
+from gcs.flight.stop import FlightStop
 from gcs.flight.run import hear_vehicles, prepare_flight
 from gcs.protocol.signing import SigningKey
 from gcs.jobs.run_log import run_log
@@ -39,7 +40,7 @@ logger = logging.getLogger(__name__)
 DEMO_SPEED = 12.0
 #: The demo's simulated vehicles carry a battery for an hour of flight (Case 2 holding its level takes 32 min).
 DEMO_ENDURANCE_S = 3600.0
-SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 def plan_case(case: str = "case2", goal_ijk=PAPER_GOAL_IJK, start_ijk=PAPER_START_IJK,
@@ -66,16 +67,22 @@ class _Run:
         self.plan = plan
         self.log = FlightLog(plan.vehicle_names)
         self.out: FsPath | None = None
+        self.stop = FlightStop()
+
+
+def _signal_name(sig: int) -> str:
+    return "Ctrl-C" if sig == signal.SIGINT else signal.Signals(sig).name
 
 
 def _on_signals(run: _Run) -> list[int]:
-    """SIGTERM and SIGHUP cancel the flight as Ctrl-C does (the main task, so the safe end runs)."""
-    loop, task = asyncio.get_running_loop(), asyncio.current_task()
+    """Ctrl-C, SIGTERM and SIGHUP stop the flight (the main task, so the safe end runs); later ones say what
+    the safe end waits for, and a third in quick succession abandons it (:class:`gcs.flight.stop.FlightStop`)."""
+    loop = asyncio.get_running_loop()
+    run.stop.flight_task = asyncio.current_task()
     installed = []
     for sig in SIGNALS:
         def stop(sig=sig) -> None:
-            run.log.cancelled_by = signal.Signals(sig).name
-            task.cancel()
+            run.stop.ask(_signal_name(sig), operator_signal=True)
         try:
             loop.add_signal_handler(sig, stop)
             installed.append(sig)
@@ -100,7 +107,7 @@ async def _fly_job(run: _Run, socks_urls: list[str] | None, socks: list[MavlinkS
             with run_log(run.out, mode="w"):
                 logger.info("preflight passed: plan placed with %s; %s", place.how,
                             f"slowed {run.plan.slowdown:.2f}x to the limits" if run.plan.slowdown > 1 else "no slow-down")
-                await fly_formation(links, run.plan, place.frame, opts, progress, run.log, events)
+                await fly_formation(links, run.plan, place.frame, opts, progress, run.log, events, stop=run.stop)
     finally:
         for sig in installed:
             asyncio.get_running_loop().remove_signal_handler(sig)
@@ -119,7 +126,7 @@ def _run_job(run: _Run, coro_factory, opts: FlightOptions, extra=lambda: []) -> 
         # asyncio.run cancelled the flight, which held and landed everyone first: report what was flown
         if run.out is None:
             raise KeyboardInterrupt from None  # cancelled before anything flew: nothing to report
-        run.log.aborted = run.log.aborted or cancelled(run.log.cancelled_by)
+        run.log.aborted = run.log.aborted or cancelled(run.stop.cancelled_by)
     return _finish(run, opts, extra())
 
 

@@ -1,4 +1,4 @@
-"""Geodesy: the planner's ENU grid <-> WGS84 <-> each vehicle's own local NED frame (pyproj).
+"""Geodesy: the planner's ENU grid <-> WGS84 (pyproj) <-> each vehicle's own local NED frame (PX4's formulas).
 
 Altitudes are named: ``alt_amsl_m`` (above mean sea level, as PX4's GLOBAL_POSITION_INT.alt),
 ``alt_rel_m`` (above the vehicle's home), ``agl`` (above ground). One vertical datum throughout:
@@ -72,27 +72,67 @@ class EnuFrame:
 
 @dataclass(frozen=True)
 class NedFrame:
-    """A vehicle's local NED frame as PX4 computes it, about reference point ``origin``."""
+    """A vehicle's local NED frame as PX4 computes it, about reference point ``origin``: PX4's own
+    MapProjection formulas (``src/lib/geo/geo.cpp``: azimuthal equidistant on its sphere), vectorised."""
 
     origin: GeoPoint
-    _proj: Transformer = field(init=False, repr=False, compare=False)
+    _ref: tuple[float, float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        crs = (f"+proj=aeqd +lat_0={self.origin.lat_deg!r} +lon_0={self.origin.lon_deg!r} "
-               f"+R={PX4_EARTH_RADIUS_M} +units=m +no_defs")
-        object.__setattr__(self, "_proj", Transformer.from_crs("+proj=longlat +R=6371000 +no_defs", crs, always_xy=True))
+        lat, lon = math.radians(self.origin.lat_deg), math.radians(self.origin.lon_deg)
+        object.__setattr__(self, "_ref", (lon, math.sin(lat), math.cos(lat)))
 
     def from_geodetic(self, lla) -> np.ndarray:
-        """(lat_deg, lon_deg, alt_amsl_m) ``(..., 3)`` -> NED metres ``(..., 3)``."""
+        """(lat_deg, lon_deg, alt_amsl_m) ``(..., 3)`` -> NED metres ``(..., 3)`` (MapProjection::project)."""
         p = np.asarray(lla, dtype=float)
-        e, n = self._proj.transform(p[..., 1], p[..., 0])
-        return np.stack([np.asarray(n), np.asarray(e), self.origin.alt_amsl_m - p[..., 2]], axis=-1)
+        ref_lon, ref_sin, ref_cos = self._ref
+        if p.shape == (3,):  # one point (a vehicle's, many times a second): the same formulas in scalars
+            return np.array(_project(self._ref, *map(float, p)) + (self.origin.alt_amsl_m - float(p[2]),))
+        lat, dlon = np.radians(p[..., 0]), np.radians(p[..., 1]) - ref_lon
+        sin_lat, cos_lat, cos_d = np.sin(lat), np.cos(lat), np.cos(dlon)
+        c = np.arccos(np.clip(ref_sin * sin_lat + ref_cos * cos_lat * cos_d, -1.0, 1.0))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            k = np.where(c != 0, c / np.sin(c), 1.0)
+        n = k * (ref_cos * sin_lat - ref_sin * cos_lat * cos_d) * PX4_EARTH_RADIUS_M
+        e = k * cos_lat * np.sin(dlon) * PX4_EARTH_RADIUS_M
+        return np.stack([n, e, self.origin.alt_amsl_m - p[..., 2]], axis=-1)
 
     def to_geodetic(self, ned_m) -> np.ndarray:
-        """NED metres ``(..., 3)`` -> (lat_deg, lon_deg, alt_amsl_m) ``(..., 3)``."""
+        """NED metres ``(..., 3)`` -> (lat_deg, lon_deg, alt_amsl_m) ``(..., 3)`` (MapProjection::reproject)."""
         p = np.asarray(ned_m, dtype=float)
-        lon, lat = self._proj.transform(p[..., 1], p[..., 0], direction="INVERSE")
-        return np.stack([np.asarray(lat), np.asarray(lon), self.origin.alt_amsl_m - p[..., 2]], axis=-1)
+        ref_lon, ref_sin, ref_cos = self._ref
+        if p.shape == (3,):
+            return np.array(_reproject(self._ref, float(p[0]), float(p[1])) + (self.origin.alt_amsl_m - float(p[2]),))
+        x, y = p[..., 0] / PX4_EARTH_RADIUS_M, p[..., 1] / PX4_EARTH_RADIUS_M
+        c = np.hypot(x, y)
+        sin_c, cos_c = np.sin(c), np.cos(c)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lat = np.where(c != 0, np.arcsin(cos_c * ref_sin + np.where(c != 0, x * sin_c * ref_cos / c, 0.0)),
+                           math.asin(ref_sin))
+        lon = ref_lon + np.where(c != 0, np.arctan2(y * sin_c, c * ref_cos * cos_c - x * ref_sin * sin_c), 0.0)
+        return np.stack([np.degrees(lat), np.degrees(lon), self.origin.alt_amsl_m - p[..., 2]], axis=-1)
+
+
+def _project(ref, lat_deg: float, lon_deg: float, _alt=None) -> tuple[float, float]:
+    ref_lon, ref_sin, ref_cos = ref
+    lat, dlon = math.radians(lat_deg), math.radians(lon_deg) - ref_lon
+    sin_lat, cos_lat, cos_d = math.sin(lat), math.cos(lat), math.cos(dlon)
+    c = math.acos(max(-1.0, min(1.0, ref_sin * sin_lat + ref_cos * cos_lat * cos_d)))
+    k = c / math.sin(c) if c != 0 else 1.0
+    return (k * (ref_cos * sin_lat - ref_sin * cos_lat * cos_d) * PX4_EARTH_RADIUS_M,
+            k * cos_lat * math.sin(dlon) * PX4_EARTH_RADIUS_M)
+
+
+def _reproject(ref, n_m: float, e_m: float) -> tuple[float, float]:
+    ref_lon, ref_sin, ref_cos = ref
+    x, y = n_m / PX4_EARTH_RADIUS_M, e_m / PX4_EARTH_RADIUS_M
+    c = math.hypot(x, y)
+    if c == 0.0:  # the reference point itself (a NaN goes on to give NaN)
+        return math.degrees(math.asin(ref_sin)), math.degrees(ref_lon)
+    sin_c, cos_c = math.sin(c), math.cos(c)
+    lat = math.asin(cos_c * ref_sin + x * sin_c * ref_cos / c)
+    lon = ref_lon + math.atan2(y * sin_c, c * ref_cos * cos_c - x * ref_sin * sin_c)
+    return math.degrees(lat), math.degrees(lon)
 
 
 def deg_to_e7(deg: float) -> int:

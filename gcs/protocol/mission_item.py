@@ -3,7 +3,7 @@ PX4 hands it back.
 
 PX4 stores an uploaded item and, on download, sends it in the ``_INT`` form of its frame
 (uploaded frame 0 GLOBAL comes back 5 GLOBAL_INT, 3 GLOBAL_RELATIVE_ALT comes back 6;
-``shared/notes/px4-behaviour.md``, measured on SITL). Coordinates travel as integer degrees * 1e7
+``gcs/protocol/px4_behaviour.md``, measured on SITL). Coordinates travel as integer degrees * 1e7
 and parameters as float32, so a comparison of what was sent with what came back is one of the
 frame's family, the integers and float32 values.
 """
@@ -65,10 +65,16 @@ class MissionItem:
     z: float = 0.0
     autocontinue: bool = True
 
-    def as_px4_returns(self) -> "MissionItem":
-        """The item as PX4 hands it back on download: its frame in the ``_INT`` form, floats as float32."""
-        return replace(self, frame=int_frame(self.frame), params=tuple(_f32(p) for p in self.params),
-                       z=_f32(self.z), autocontinue=bool(self.autocontinue))
+    def as_px4_returns(self, fence: bool = False) -> "MissionItem":
+        """The item as PX4 hands it back on download: its frame in the ``_INT`` form, floats as float32. A
+        ``fence`` item is kept as PX4's ``mission_fence_point_s`` (command, frame, position, and the vertex
+        count or radius in param1): it comes back with autocontinue 0 and params 2-4 zero, whatever was sent
+        (PX4's mavlink_mission.cpp; measured on SITL v1.17 alpha, 2026-12-17: gcs/protocol/px4_behaviour.md)."""
+        params = tuple(_f32(p) for p in self.params)
+        if fence:
+            params = params[:1] + (0.0,) * (len(params) - 1)
+        return replace(self, frame=int_frame(self.frame), params=params, z=_f32(self.z),
+                       autocontinue=bool(self.autocontinue) and not fence)
 
     def kept_as(self, other: "MissionItem") -> bool:
         """True when ``other`` (what a vehicle holds) is this item as the vehicle keeps it: the same

@@ -1,7 +1,7 @@
 """PX4 protocol facts shared by the ground station and the simulator: modes, flags, type masks.
 
 Numbers are PX4's (``px4_custom_mode.h``) and those measured on PX4 SITL
-(``shared/notes/px4-behaviour.md``): custom_mode = main_mode << 16 | sub_mode << 24.
+(``gcs/protocol/px4_behaviour.md``): custom_mode = main_mode << 16 | sub_mode << 24.
 """
 
 from __future__ import annotations
@@ -93,7 +93,7 @@ class BaseMode(IntEnum):
 
 
 def base_mode(mode: FlightMode, armed: bool) -> int:
-    """HEARTBEAT.base_mode as PX4 sends it (measured table in px4-behaviour.md)."""
+    """HEARTBEAT.base_mode as PX4 sends it (measured: gcs/protocol/px4_behaviour.md)."""
     if mode is FlightMode.OFFBOARD:
         flags = BaseMode.CUSTOM | BaseMode.STABILIZE
     elif mode in (FlightMode.POSITION, FlightMode.ALTITUDE, FlightMode.MANUAL):
@@ -148,6 +148,28 @@ class LandedState(IntEnum):
     IN_AIR = mavlink.MAV_LANDED_STATE_IN_AIR
     TAKEOFF = mavlink.MAV_LANDED_STATE_TAKEOFF
     LANDING = mavlink.MAV_LANDED_STATE_LANDING
+
+
+class MissionState(IntEnum):
+    """MISSION_CURRENT.mission_state (MAV_MISSION_STATE). PX4 reports NO_MISSION until its navigator has
+    checked an uploaded mission and found it feasible (mavlink_mission.cpp update_mission_state: no items, or
+    ``mission_result.valid`` false), and denies MISSION_START meanwhile ("Mission start denied! No valid
+    mission", Commander.cpp); NOT_STARTED once it may be started."""
+
+    UNKNOWN = 0
+    NO_MISSION = 1
+    NOT_STARTED = 2
+    ACTIVE = 3
+    PAUSED = 4
+    COMPLETE = 5
+
+    @classmethod
+    def of(cls, value) -> "MissionState":
+        """The state of a field value (UNKNOWN for one outside the enum, as an older dialect's 0)."""
+        try:
+            return cls(int(value))
+        except (TypeError, ValueError):
+            return cls.UNKNOWN
 
 
 class TypeMask(IntEnum):
@@ -217,7 +239,7 @@ PX4_PARAMS: dict[str, tuple[float, int]] = {
 
 #: The values the simulator accepts by PARAM_SET (inclusive): PX4's documented min and max where the
 #: parameter reference gives them, else what keeps a vehicle physical. Real PX4 stores any value sent
-#: over MAVLink (px4-behaviour.md, MPC_XY_CRUISE -1 measured), so the GCS checks what it reads too.
+#: over MAVLink (gcs/protocol/px4_behaviour.md; MPC_XY_CRUISE -1 measured), so the GCS checks what it reads too.
 PX4_PARAM_RANGES: dict[str, tuple[float, float]] = {
     "COM_DISARM_PRFLT": (-1.0, 20.0), "COM_DISARM_LAND": (-1.0, 20.0), "COM_OBL_RC_ACT": (0, 7),
     "COM_OF_LOSS_T": (0.0, 60.0), "COM_RC_IN_MODE": (0, 4), "GF_ACTION": (0, 5), "MIS_TAKEOFF_ALT": (0.0, 1000.0),

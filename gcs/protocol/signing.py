@@ -49,6 +49,9 @@ class SigningKey:
     def __post_init__(self) -> None:
         if not isinstance(self.secret, bytes) or len(self.secret) != 32:
             raise SigningError("a signing key is 32 bytes")
+        if len(set(self.secret)) < 8:  # all zeros (MAVLink's "signing off" key), or a byte repeated: no secret
+            raise SigningError("the signing key is not random (it repeats a few bytes; all zeros is MAVLink's "
+                               "no-key): make one with os.urandom(32)")
 
     @property
     def key_id(self) -> str:

@@ -5,16 +5,23 @@ from __future__ import annotations
 import asyncio
 
 
-async def cancel_and_wait(*tasks: asyncio.Task | None) -> None:
-    """Cancel the tasks and wait until each has finished (None entries are skipped)."""
+async def cancel_and_collect(*tasks: asyncio.Task | None) -> list[tuple[asyncio.Task, BaseException]]:
+    """Cancel the tasks and wait until each has finished (None entries are skipped); returns each task that
+    ended with an error of its own, with it. A cancel of the caller while it waits is the caller's and
+    propagates (the tasks' cancels are theirs, and are not): ``asyncio.wait`` raises only for the former."""
     live = [t for t in tasks if t is not None]
     for t in live:
         t.cancel()
-    for t in live:
-        try:
-            await t
-        except asyncio.CancelledError:
-            pass
+    if live:
+        await asyncio.wait(live)
+    return [(t, t.exception()) for t in live if not t.cancelled() and t.exception() is not None]
+
+
+async def cancel_and_wait(*tasks: asyncio.Task | None) -> None:
+    """:func:`cancel_and_collect`, with the first task's own error raised here."""
+    failed = await cancel_and_collect(*tasks)
+    if failed:
+        raise failed[0][1]
 
 
 async def within(aw, timeout_s: float | None):
@@ -42,3 +49,17 @@ def raise_if_cancelled_since(base: int) -> None:
     the others (seen: a service's connection task after a broker outage)."""
     if cancels_asked() > base:
         raise asyncio.CancelledError
+
+
+async def kept_cancel(aw, base: int):
+    """``await aw`` (a library's call that waits with ``asyncio.wait_for``) and keep a cancel it lost: raised
+    once it returns, and in place of the error it then fails with (seen: a SIGTERM landing with the PUBACK of
+    the service's online, then the next subscribe timing out 5 s later against a frozen broker; the error
+    was the lost cancel's). ``base``: :func:`cancels_asked` before the caller's calls."""
+    try:
+        result = await aw
+    except Exception:
+        raise_if_cancelled_since(base)
+        raise
+    raise_if_cancelled_since(base)
+    return result

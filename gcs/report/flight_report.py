@@ -167,6 +167,15 @@ def write_plan_files(out: FsPath, plan: FormationPlan, origin: GeoPoint) -> None
                                                  "cell_m": plan.grid.cell_m}))
 
 
+def _clock_lines(log: FlightLog, opts: FlightOptions) -> list[str]:
+    """The vehicles' clock as measured in flight (their time_boot_ms), against the time scale asked."""
+    if log.time_scale is None:
+        return []
+    slow = log.time_scale < 0.9 * opts.time_scale
+    return [f"vehicles' clock: {log.time_scale:.2f} s per wall second (time scale asked {opts.time_scale:g})"
+            + ("; the setpoints followed their clock" if slow else "")]
+
+
 def report_flight(out: FsPath, log: FlightLog, plan: FormationPlan, opts: FlightOptions,
                   extra_lines: list[str] = ()) -> tuple[FlightSummary, list[str]]:
     """Measure a flight, write its figures and ``summary.txt/json`` into ``out``; (summary, lines)."""
@@ -175,9 +184,10 @@ def report_flight(out: FsPath, log: FlightLog, plan: FormationPlan, opts: Flight
     lines = [f"run folder {out}: flight.tlog, trajectories.csv, waypoints_*.plan, tracks.png, altitude.png, "
              f"separation_tracking.png, summary.json",
              *summary.lines(log.names, plan.grid.cell_m, opts.safe_distance_m, opts.max_tracking_cells),
-             *replan_lines(log), *extra_lines]
+             *replan_lines(log), *_clock_lines(log, opts), *extra_lines]
     write_replans(out, log)
     write_text(out / "summary.json", json.dumps({**summary.__dict__, "events": log.events,
+                                                 "vehicle_time_scale": log.time_scale,
                                                  "replans": replan_lines(log)}, indent=2, default=str))
     write_text(out / "summary.txt", "\n".join(lines) + "\n")
     return summary, lines

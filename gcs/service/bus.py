@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import secrets
 from collections import deque
 from dataclasses import dataclass
 
@@ -15,8 +16,8 @@ from paho.mqtt.packettypes import PacketTypes
 from paho.mqtt.properties import Properties
 
 from gcs.service.config import ServiceConfig
-from gcs.service.topics import Topics
-from gcs.protocol.tasks import cancels_asked, raise_if_cancelled_since, within
+from gcs.service.topics import Topics, valid_topic
+from gcs.protocol.tasks import cancels_asked, kept_cancel, raise_if_cancelled_since, within
 
 logger = logging.getLogger(__name__)
 
@@ -42,6 +43,15 @@ def status_payload(online: bool, counters: dict | None = None) -> bytes:
     return json.dumps({"status": "online" if online else "offline", **({"counters": counters} if counters else {})}).encode()
 
 
+def _disconnect_reason(client) -> str | None:
+    """The reason a broker gave for ending a live session (aiomqtt keeps it only on its private future; a
+    MqttCodeError such as "[code:142] Session taken over"), or None."""
+    fut = getattr(client, "_disconnected", None)
+    if isinstance(fut, asyncio.Future) and fut.done() and not fut.cancelled() and fut.exception() is not None:
+        return str(fut.exception())
+    return None
+
+
 class Bus:
     """The MQTT side of the service: :meth:`run` until cancelled; :meth:`send` and :meth:`send_state` from
     anywhere in the loop; received requests go to ``on_message(message)``."""
@@ -59,10 +69,19 @@ class Bus:
         self.dropped = 0
         self.counters: dict = {}
         self.subscriptions: list[str] = [self.topics.requests]
+        self.client_id = cfg.client_id or f"fm2gcs-serve-{cfg.fleet}-{secrets.token_hex(4)}"
+        #: Set by the service as it ends, before it cancels :meth:`run`: a cancel that aiomqtt turns into a
+        #: time-out (Python 3.11's wait_for), or that a failing session's TaskGroup reports as an MqttError,
+        #: must still end the reconnect loop.
+        self.stopping = False
 
     def send(self, out: Outgoing) -> None:
         """Queue a message (kept through a broker outage, up to MAX_QUEUED); retained ones are also
         remembered and republished after a reconnection."""
+        if not valid_topic(out.topic):  # never reached by a checked request: a bug of ours, not a crash
+            self.counters["bad_topics"] = self.counters.get("bad_topics", 0) + 1
+            logger.error("not published: topic %r is not one to publish on", out.topic[:120])
+            return
         if out.retain:
             self.retained[out.topic] = out
         if len(self.queue) >= MAX_QUEUED:
@@ -86,17 +105,23 @@ class Bus:
     def _client(self) -> aiomqtt.Client:
         b = self.cfg.broker
         will = aiomqtt.Will(self.topics.service_status, status_payload(False), qos=1, retain=True)
-        return aiomqtt.Client(b.host, b.port, identifier=f"fm2gcs-serve-{self.cfg.fleet}", will=will,
+        return aiomqtt.Client(b.host, b.port, identifier=self.client_id, will=will,
                               protocol=aiomqtt.ProtocolVersion.V5, timeout=5, **b.client_options())
 
     async def _send_queued(self, client) -> None:
+        base = cancels_asked()
         while self.queue:
             out = self.queue[0]
             props = None
             if out.correlation is not None:
                 props = Properties(PacketTypes.PUBLISH)
                 props.CorrelationData = out.correlation
-            await client.publish(out.topic, out.payload, qos=out.qos, retain=out.retain, properties=props)
+            try:
+                await kept_cancel(client.publish(out.topic, out.payload, qos=out.qos, retain=out.retain,
+                                                  properties=props), base)
+            except ValueError as e:  # paho will not send it (its topic or size): dropped and counted, never a crash
+                self.counters["bad_topics"] = self.counters.get("bad_topics", 0) + 1
+                logger.error("not published on %r: %s", out.topic[:120], e)
             self.queue.popleft()  # only once the broker has it: an outage keeps it queued
 
     async def _sender(self, client) -> None:
@@ -125,12 +150,15 @@ class Bus:
             try:
                 await client.__aenter__()
             except aiomqtt.MqttError as e:
+                raise_if_cancelled_since(base)  # aiomqtt's connect may have swallowed the service's end
+                self._raise_if_stopping()
                 self._lost(e, delay)
             else:
                 try:
                     await self._session(client, base)
-                except* aiomqtt.MqttError as eg:
-                    self._lost(eg.exceptions[0], delay)
+                except* aiomqtt.MqttError as eg:  # no cancel count here: the session's TaskGroup leaves one itself
+                    self._raise_if_stopping()
+                    self._lost(eg.exceptions[0], delay, client)
                 finally:
                     if self.connected.is_set():
                         delay = 0.5
@@ -140,7 +168,17 @@ class Bus:
             await asyncio.sleep(delay)
             delay = min(delay * 2, self.cfg.broker.reconnect_max_s)
 
-    def _lost(self, error: Exception, delay: float) -> None:
+    def _raise_if_stopping(self) -> None:
+        if self.stopping:
+            raise asyncio.CancelledError("the service is ending")
+
+    def _lost(self, error: Exception, delay: float, client=None) -> None:
+        reason = _disconnect_reason(client)
+        if reason is not None:  # the broker ended a live session: a client taking our id does exactly this
+            self.counters["sessions_ended_by_broker"] = self.counters.get("sessions_ended_by_broker", 0) + 1
+            logger.error("broker %s:%d ended the session (%s): if this repeats, another client is using this "
+                         "service's client id %r (session taken over)", self.cfg.broker.host, self.cfg.broker.port,
+                         reason, self.client_id)
         logger.warning("broker %s:%d: %s; again in %.1f s", self.cfg.broker.host, self.cfg.broker.port, error, delay)
 
     async def _session(self, client, base: int) -> None:
@@ -149,24 +187,30 @@ class Bus:
         ``offline``). ``base``: the connection task's count of cancels asked before it connected."""
         self.client = client
         self.connections += 1
-        logger.info("connected to the broker %s:%d (connection %d)", self.cfg.broker.host, self.cfg.broker.port,
-                    self.connections)
+        logger.info("connected to the broker %s:%d (connection %d, client id %s)", self.cfg.broker.host,
+                    self.cfg.broker.port, self.connections, self.client_id)
         try:
             raise_if_cancelled_since(base)  # a stop asked for while connecting
-            await client.publish(self.topics.service_status, status_payload(True, self.counters), qos=1, retain=True)
+            await kept_cancel(client.publish(self.topics.service_status, status_payload(True, self.counters),
+                                              qos=1, retain=True), base)
             for out in list(self.retained.values()):
                 self.queue.appendleft(out)
             for topic in self.subscriptions:
-                await client.subscribe(topic, qos=1)
+                await kept_cancel(client.subscribe(topic, qos=1), base)
             self.connected.set()
-            raise_if_cancelled_since(base)
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._sender(client))
                 tg.create_task(self._receiver(client))
-        except asyncio.CancelledError:
-            await self._flush(client)  # answers and results queued before the end go out first
+        except BaseException as e:
+            if not (isinstance(e, asyncio.CancelledError) or (self.stopping and _only_mqtt_errors(e))):
+                raise
+            # The service ends, however the session saw it (a cancel, or the time-out of a call that lost
+            # it): answers and results queued before the end go out first, then offline, each bounded.
+            await self._flush(client)
             await self._say_offline(client)
-            raise
+            if isinstance(e, asyncio.CancelledError):
+                raise
+            raise asyncio.CancelledError("the service is ending") from e
 
     async def _close(self, client) -> None:
         """Disconnect, CLOSE_S at most: aiomqtt waits for the end of the connection without a bound, and paho
@@ -190,3 +234,11 @@ class Bus:
                                         qos=1, retain=True), OFFLINE_PUBLISH_S)
         except (aiomqtt.MqttError, TimeoutError):
             logger.warning("could not say offline: the broker's last will will")
+
+
+def _only_mqtt_errors(e: BaseException) -> bool:
+    """True when ``e`` is an MqttError, or a group of nothing but MqttErrors and cancels (a session's
+    TaskGroup reports a failing sender or receiver so)."""
+    if isinstance(e, BaseExceptionGroup):
+        return all(_only_mqtt_errors(x) or isinstance(x, asyncio.CancelledError) for x in e.exceptions)
+    return isinstance(e, aiomqtt.MqttError)

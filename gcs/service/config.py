@@ -75,8 +75,11 @@ class ServiceConfig(BaseModel):
         endurance_s: the vehicles' flight time on a full battery (the preflight wants a flight's time and a
             quarter in reserve).
         zone_clearance_m: how far a flight keeps from a zone a replan request adds.
-        end_flights_s: on SIGTERM or Ctrl-C, how long the service waits for its flights' safe end (hold,
-            then land or return) before it closes the links and leaves the vehicles to their failsafes.
+        replies_topic: the topic tree a request's own reply topic must lie under (default
+            ``fm2gcs/<fleet>/replies``); a request naming one elsewhere is refused, its answer on the
+            fleet's responses topic.
+        client_id: the service's MQTT client id (default ``fm2gcs-serve-<fleet>-<random>``, new each start:
+            a client that connects with it would throw the service off the broker).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -97,9 +100,10 @@ class ServiceConfig(BaseModel):
     runs_dir: str = Field("runs", min_length=1, max_length=4096)
     time_scale: float = Field(1.0, ge=0.1, le=50)
     setpoint_rate_hz: float = Field(20.0, ge=2, le=200)
-    end_flights_s: float = Field(300.0, gt=0, le=3600)
     endurance_s: float = Field(1200.0, gt=0, le=86400)
     zone_clearance_m: float = Field(15.0, ge=0, le=1000)
+    replies_topic: str | None = Field(None, pattern=r"^[A-Za-z0-9_.:@-]{1,64}(/[A-Za-z0-9_.:@-]{1,64}){0,7}$")
+    client_id: str | None = Field(None, pattern=r"^[A-Za-z0-9_.:@-]{1,64}$")
 
     @field_validator("grid_origin")
     @classmethod

@@ -24,7 +24,8 @@ from gcs.flight.events import EventInbox, LostPolicy
 from gcs.flight.fly import fly_formation
 from gcs.flight.log import FlightLog
 from gcs.flight.options import AbortAction, FlightOptions
-from gcs.flight.preflight import PreflightOptions
+from gcs.flight.preflight import PreflightOptions, not_on_the_ground
+from gcs.flight.stop import FlightStop
 from gcs.flight.run import prepare_flight
 from gcs.jobs.flights import start_run_folder
 from gcs.jobs.run_log import run_log
@@ -33,7 +34,7 @@ from gcs.service.bus import Bus, Outgoing
 from gcs.service.deconflict import TrajectoryMessage, least_delay
 from gcs.service.planning import formation_job
 from gcs.files.errors import FileFormatError
-from gcs.jobs.events_file import events_of
+from gcs.jobs.events_file import check_events, events_of
 from gcs.service.schema import AnswerStatus, FlyRequest, ReplanRequest
 from gcs.vehicles.link import MavlinkSocket, VehicleLink
 from gcs.vehicles.tlog import TlogWriter
@@ -56,6 +57,8 @@ class ActiveFlight:
     out: Path | None = None
     inbox: EventInbox = field(default_factory=EventInbox)
     tracks: list[str] = field(default_factory=list)  # topics of its published trajectories, cleared at its end
+    stop: FlightStop = field(default_factory=FlightStop)
+    plan: object | None = None  # the placed FormationPlan, once the preflight has passed
 
 
 def pick_vehicles(req: FlyRequest, links: dict[int, VehicleLink]) -> list[VehicleLink] | str:
@@ -63,9 +66,12 @@ def pick_vehicles(req: FlyRequest, links: dict[int, VehicleLink]) -> list[Vehicl
     n = req.followers + 1
     connected = sorted(sid for sid, link in links.items() if link.connected)
     if req.vehicles is None:
-        if len(connected) < n:
-            return f"fly: {n} vehicles needed, {len(connected)} connected ({connected})"
-        return [links[sid] for sid in connected[:n]]
+        free = [sid for sid in connected if not_on_the_ground(links[sid]) is None]
+        if len(free) < n:
+            busy = [why for sid in connected if (why := not_on_the_ground(links[sid]))]
+            return (f"fly: {n} vehicles needed, {len(free)} connected on the ground ({free})"
+                    + (f"; {'; '.join(busy)}" if busy else ""))
+        return [links[sid] for sid in free[:n]]
     if len(req.vehicles) != n:
         return f"fly: vehicles: {len(req.vehicles)} given for a formation of {n}"
     if len(set(req.vehicles)) != n:
@@ -73,6 +79,9 @@ def pick_vehicles(req: FlyRequest, links: dict[int, VehicleLink]) -> list[Vehicl
     missing = [sid for sid in req.vehicles if sid not in connected]
     if missing:
         return f"fly: no connected vehicle {missing} (connected {connected})"
+    busy = [why for sid in req.vehicles if (why := not_on_the_ground(links[sid]))]
+    if busy:
+        return "fly: " + "; ".join(busy)
     return [links[sid] for sid in req.vehicles]
 
 
@@ -94,25 +103,30 @@ class FlightDesk:
         a = self.active
         return a.request_id if a is not None and sysid in a.sysids else None
 
+    def in_progress(self) -> str | None:
+        """Why no flight may start now (one is in progress, its safe end included), or None."""
+        if self.active is not None:
+            return f"fly: flight {self.active.request_id} is in progress (one at a time)"
+        return None
+
     def start(self, target, req: FlyRequest, links: list[VehicleLink]) -> str | None:
         """Start the flight (its answers go to ``target``); or why not (None: started)."""
         if self.active is not None:
-            return f"fly: flight {self.active.request_id} is in progress (one at a time)"
+            return self.in_progress()
         self.active = ActiveFlight(req.id, tuple(l.system_id for l in links))
         self.active.task = asyncio.get_running_loop().create_task(self._fly(target, req, links, self.active))
+        self.active.stop.flight_task = self.active.task
         return None
 
-    def abort(self, flight_id: str | None, why: str) -> ActiveFlight | str:
-        """Cancel the flight in progress (its safe end runs in its task); or why there is none to abort."""
+    def abort(self, flight_id: str | None, why: str) -> tuple[ActiveFlight, str] | str:
+        """Stop the flight in progress (its safe end runs in its task; an abort while it runs leaves it running)
+        and say what was done (or what the safe end waits for); or why there is none to abort."""
         a = self.active
         if a is None or a.task is None or a.task.done():
             return "abort: no flight in progress"
         if flight_id is not None and flight_id != a.request_id:
             return f"abort: the flight in progress is {a.request_id}, not {flight_id}"
-        if a.log is not None:
-            a.log.cancelled_by = why
-        a.task.cancel()
-        return a
+        return a, a.stop.ask(why)
 
     def replan(self, req: ReplanRequest) -> str | None:
         """Hand a zone or a new goal to the flight in progress (None), or say why not."""
@@ -121,32 +135,33 @@ class FlightDesk:
             return "replan: no flight in the air"
         if req.flight is not None and req.flight != a.request_id:
             return f"replan: the flight in progress is {a.request_id}, not {req.flight}"
-        try:
-            for ev in events_of(req.zone, list(req.goal) if req.goal else None, f"replan {req.id}",
-                                self.cfg.zone_clearance_m):
-                a.inbox.put(ev)
+        if a.plan is None:
+            return "replan: the flight has no plan yet"
+        try:  # checked as fm2gcs fly --events checks a file's, before anything is handed to the flight
+            evs = events_of(req.zone, list(req.goal) if req.goal else None, f"replan {req.id}", self.cfg.zone_clearance_m)
+            check_events(evs, a.plan.grid, f"replan {req.id}")
         except FileFormatError as e:
             return str(e)
+        for ev in evs:
+            a.inbox.put(ev)
         return None
 
     async def end_all(self) -> None:
-        """Abort the flight in progress and wait (``end_flights_s`` at most) for its safe end; a second signal
-        meanwhile does not cut it short."""
+        """Stop the flight in progress and wait for its safe end, which follows the vehicles down; a signal
+        meanwhile says what it waits for, and only an operator's third in quick succession abandons it
+        (:class:`gcs.flight.stop.FlightStop`)."""
         a = self.active
         if a is None or a.task is None:
             return
         if not a.task.done():
             logger.info("the service is ending: flight %s holds, then comes down", a.request_id)
             self.abort(None, "service stopped")
-        end = time.monotonic() + self.cfg.end_flights_s
-        while not a.task.done() and time.monotonic() < end:
+        while not a.task.done():
             try:
-                await asyncio.wait([a.task], timeout=end - time.monotonic())
-            except asyncio.CancelledError:
-                logger.warning("still ending flight %s safely: the signal waits", a.request_id)
-        if not a.task.done():
-            logger.error("flight %s did not end within %.0f s: its vehicles are left to their failsafes",
-                         a.request_id, self.cfg.end_flights_s)
+                await asyncio.wait([a.task])
+            except asyncio.CancelledError:  # a signal again: the flight's stop says what it waits for
+                asyncio.current_task().uncancel()
+                a.stop.ask("a signal", operator_signal=True)
 
     def _publish(self, target, req: FlyRequest, status: AnswerStatus, detail: str, **extra) -> None:
         body = json.dumps({"id": req.id, "status": status.value, "detail": detail, **extra}, default=str).encode()
@@ -178,7 +193,7 @@ class FlightDesk:
                 await asyncio.sleep(wait_s)
             out = start_run_folder(self._run_folder(req.id), plan, place)
             tlog.attach(out / "flight.tlog")
-            flight.log, flight.out = FlightLog(plan.vehicle_names), out
+            flight.log, flight.out, flight.plan = FlightLog(plan.vehicle_names), out, plan
             with run_log(out, mode="w"):
                 logger.info("flight %s: preflight passed on vehicles %s, plan placed with %s", req.id, sysids, place.how)
                 await self._fly_formation(target, req, links, plan, place, opts, flight.log)
@@ -188,16 +203,17 @@ class FlightDesk:
             detail = "flown" if summary.ok else f"aborted: {summary.aborted}"
             self._publish(target, req, status, f"fly: {detail}; " + "; ".join(summary.end_states), run_folder=str(out),
                           summary={k: v for k, v in summary.__dict__.items()}, lines=lines)
-        except asyncio.CancelledError:  # before take-off: nothing was armed
+        except asyncio.CancelledError:
             self.counters["flights_cancelled"] += 1
-            self._publish(target, req, AnswerStatus.ERROR, "fly: cancelled before take-off; nothing was armed")
+            self._publish(target, req, AnswerStatus.ERROR, f"fly: cancelled {self._armed_or_not(flight)}")
         except (GcsError, PreflightRefused, OSError) as e:
-            self.counters["flights_refused"] += 1
-            logger.info("flight %s refused: %s", req.id, e)
-            self._publish(target, req, AnswerStatus.ERROR, f"fly: {e}; nothing was armed")
+            self.counters["flights_refused" if flight.log is None else "flights_failed"] += 1
+            logger.info("flight %s ended: %s", req.id, e)
+            self._publish(target, req, AnswerStatus.ERROR, f"fly: {e}; {self._armed_or_not(flight)}")
         except Exception as e:  # a bug of ours: its traceback, an answer, and the service goes on
             logger.exception("flight %s failed in our own code", req.id)
-            self._publish(target, req, AnswerStatus.ERROR, f"fly: internal error: {type(e).__name__}: {e}")
+            self._publish(target, req, AnswerStatus.ERROR, f"fly: internal error: {type(e).__name__}: {e}; "
+                          f"{self._armed_or_not(flight)}")
         finally:
             for s in self.sockets:
                 s.tlog = None
@@ -205,6 +221,16 @@ class FlightDesk:
             for topic in flight.tracks:  # the flight is over: its trajectories are no one's to keep clear of
                 self.bus.send(Outgoing(topic, b"", 1, True))
             self.active = None
+
+    @staticmethod
+    def _armed_or_not(flight: ActiveFlight) -> str:
+        """What the vehicles went through, for an answer on a flight that ended without its report."""
+        if flight.log is None:
+            return "before take-off; nothing was armed"
+        if flight.log.end_states:
+            return "after take-off; " + "; ".join(f"vehicle {sid}: {s}" for sid, s in zip(flight.sysids,
+                                                                                           flight.log.end_states))
+        return "after take-off; the vehicles' end is not known"
 
     def _wait_to_keep_clear(self, plan, place, others: list[TrajectoryMessage]) -> float:
         """Wall seconds to wait before take-off so that each vehicle's formation trajectory keeps the safe
@@ -234,6 +260,7 @@ class FlightDesk:
 
         try:
             await fly_formation(links, plan, place.frame, opts, say, log, inbox=self.active.inbox, pool=self.pool(),
+                                stop=self.active.stop,
                                 on_tracks=lambda tr, t0, step: self._publish_tracks(req, links, place.frame, tr, t0, step))
         except asyncio.CancelledError:
             asyncio.current_task().uncancel()  # the safe end is done: report it

@@ -15,17 +15,20 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
+from gcs.service.topics import LEVEL
 from planner.scenarios import PAPER_START_IJK
 
-#: A reply topic: printable, no wildcards, not a system topic.
+#: A reply topic: printable, no wildcards, not a system topic (and under the service's replies tree, which
+#: the service checks: :meth:`gcs.service.serve.FleetService` answers nowhere else).
 REPLY_TOPIC = r"^[^#+$\x00-\x1f][^#+\x00-\x1f]{0,254}$"
-REQUEST_ID = r"^[\x21-\x7e]{1,64}$"
-#: A flight's id: one topic level and a file name.
+#: A request's id: it may become a topic level (a plan's trajectory, a flight's topics) and part of a file name.
+REQUEST_ID = LEVEL
 FLIGHT_ID = r"^[A-Za-z0-9_.-]{1,64}$"
 
 
 class _Request(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    # strict: "1" is not the vehicle 1 and true is not 1; JSON arrays still make tuples
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
 
     id: str = Field(pattern=REQUEST_ID)
     reply_to: str | None = Field(None, pattern=REPLY_TOPIC)
@@ -130,18 +133,37 @@ class RequestRefused(ValueError):
         self.reply_to = reply_to
 
 
+class DuplicateKey(ValueError):
+    """A JSON object that names one key twice (which json.loads would settle silently, the last one winning)."""
+
+
+def _no_duplicate_keys(pairs: list[tuple[str, object]]) -> dict:
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise DuplicateKey(k)
+        out[k] = v
+    return out
+
+
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not JSON")
+
+
 def parse_request(payload: bytes, max_bytes: int):
     """The request in ``payload``; RequestRefused with one line saying why."""
     if len(payload) > max_bytes:
         raise RequestRefused(f"request of {len(payload)} bytes is larger than {max_bytes}")
     try:
-        doc = json.loads(payload)
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
-        raise RequestRefused(f"request is not JSON ({type(e).__name__})") from None
+        doc = json.loads(payload, object_pairs_hook=_no_duplicate_keys, parse_constant=_no_constant)
+    except DuplicateKey as e:
+        raise RequestRefused(f"request has the key {str(e)!r} twice") from None
+    except (ValueError, UnicodeDecodeError, RecursionError) as e:
+        raise RequestRefused(f"request is not JSON ({str(e)[:80] or type(e).__name__})") from None
     rid = doc.get("id") if isinstance(doc, dict) and isinstance(doc.get("id"), str) and len(doc["id"]) <= 64 else None
     reply = doc.get("reply_to") if isinstance(doc, dict) and isinstance(doc.get("reply_to"), str) else None
     try:
-        return _REQUEST.validate_python(doc)
+        return _REQUEST.validate_json(payload)
     except ValidationError as e:
         err = e.errors()[0]
         where = ".".join(str(p) for p in err["loc"]) or "request"

@@ -25,6 +25,7 @@ from gcs.service.config import ServiceConfig
 from gcs.service.deconflict import MAX_TRACKS, TrajectoryMessage, least_delay, timed_track
 from gcs.service.fleet_state import EventWatch, vehicle_state
 from gcs.service.planning import plan_job
+from gcs.service.topics import valid_topic
 from gcs.service.workers import jobs_topic, results_topic
 from gcs.files.qgc_plan import parse_plan
 from gcs.flight.planning_pool import planning_pool
@@ -91,6 +92,7 @@ class FleetService:
                         await asyncio.Event().wait()  # until cancelled (SIGTERM, Ctrl-C)
                     finally:
                         await self.flights.end_all()  # with the bus still up: the flight's end is told
+                        self.bus.stopping = True
             finally:
                 for t in self._tasks:
                     t.cancel()
@@ -136,14 +138,25 @@ class FleetService:
             self.bus.send(Outgoing(self.topics.vehicle_events(sid), json.dumps({"sysid": sid, **ev}).encode(), 1))
 
     # ----- requests ----------------------------------------------------------------------------
-    def _reply_target(self, message, body_reply_to: str | None) -> tuple[str, bytes | None]:
+    def _reply_target(self, message, body_reply_to: str | None) -> tuple[tuple[str, bytes | None], str | None]:
+        """Where the answers go, and why the request is refused for its reply topic (None: it is not). A reply
+        topic (the MQTT 5 response topic, else ``reply_to``) must lie under the replies tree, so that a
+        requester cannot make the service write where only the service may (its status, a vehicle's, another
+        fleet's requests); the answer to one that does not goes to the fleet's responses topic."""
         props = getattr(message, "properties", None)
         topic = getattr(props, "ResponseTopic", None) if props is not None else None
         corr = getattr(props, "CorrelationData", None) if props is not None else None
+        corr = corr if isinstance(corr, bytes) and len(corr) <= 256 else None
+        tree = self.cfg.replies_topic or self.topics.replies
         for cand in (topic, body_reply_to):
-            if isinstance(cand, str) and re.match(REPLY_TOPIC, cand):
-                return cand, corr
-        return self.topics.responses, corr
+            if cand is None:
+                continue
+            if isinstance(cand, str) and cand.startswith(tree + "/") and valid_topic(cand) \
+                    and re.match(REPLY_TOPIC, cand):
+                return (cand, corr), None
+            return (self.topics.responses, corr), (f"reply topic {str(cand)[:80]!r} is not under {tree}/ "
+                                                   f"(the only tree answers go to)")
+        return (self.topics.responses, corr), None
 
     def _answer(self, target, request_id, status: AnswerStatus, detail: str, **extra) -> None:
         topic, corr = target
@@ -152,7 +165,7 @@ class FleetService:
     def _refuse(self, target, request_id, why: str, reason: str) -> None:
         self.counters["requests_refused"] += 1
         self.counters[f"refused_{reason}"] += 1
-        logger.info("request %s refused: %s", request_id, why)
+        logger.info("request %r refused: %s", request_id, why)
         self._answer(target, request_id, AnswerStatus.ERROR, why)
 
     def _job_result(self, message) -> None:
@@ -206,10 +219,22 @@ class FleetService:
         try:
             req = parse_request(bytes(payload), self.cfg.max_request_bytes)
         except RequestRefused as e:
-            target = self._reply_target(message, e.reply_to)
+            target, _ = self._reply_target(message, e.reply_to)
             self._refuse(target, e.request_id, str(e), "malformed")
             return
-        target = self._reply_target(message, req.reply_to)
+        target, why = self._reply_target(message, req.reply_to)
+        if why is not None:
+            self._refuse(target, req.id, why, "reply_topic")
+            return
+        try:
+            self._act_on(target, req)
+        except Exception as e:  # a bug of ours: its traceback in the log, an answer, and the service goes on
+            logger.exception("request %r failed in our own code", req.id)
+            self.counters["requests_internal_errors"] += 1
+            self._answer(target, req.id, AnswerStatus.ERROR, f"{req.action}: internal error: {type(e).__name__}")
+
+    def _act_on(self, target, req) -> None:
+        """Act on a checked request (its answers go to ``target``)."""
         if isinstance(req, StatusRequest):
             self.counters["requests_done"] += 1
             vehicles = [vehicle_state(link) for link in self.links().values()]
@@ -226,6 +251,10 @@ class FleetService:
                          "not_allowed")
             return
         if isinstance(req, FlyRequest):
+            busy = self.flights.in_progress()
+            if busy is not None:  # one flight at a time: said before which vehicles are free
+                self._refuse(target, req.id, busy, "not_allowed")
+                return
             links = pick_vehicles(req, self.links())
             why = links if isinstance(links, str) else self.flights.start(target, req, links)
             if why is not None:
@@ -244,8 +273,9 @@ class FleetService:
             if isinstance(got, str):
                 self._refuse(target, req.id, got, "not_allowed")
                 return
-            self._answer(target, req.id, AnswerStatus.ACCEPTED, f"abort flight {got.request_id}: holding, then down")
-            self._start(self._aborted(target, req, got))
+            flight, what = got
+            self._answer(target, req.id, AnswerStatus.ACCEPTED, f"abort flight {flight.request_id}: {what}")
+            self._start(self._aborted(target, req, flight))
             return
         link = self.links().get(req.vehicle)
         if link is None:
@@ -329,15 +359,13 @@ class FleetService:
             self._jobs.pop(job_id, None)
 
     async def _aborted(self, target, req: AbortRequest, flight) -> None:
-        """The abort's result once the flight's safe end is done (its own answers say how each vehicle ended)."""
-        try:
-            await within(asyncio.shield(flight.task), self.cfg.end_flights_s)
-        except TimeoutError:
-            self._answer(target, req.id, AnswerStatus.ERROR, f"abort: flight {flight.request_id} not ended within "
-                         f"{self.cfg.end_flights_s:g} s")
-            return
+        """The abort's result once the flight's safe end is done (its own answers say how each vehicle ended);
+        the safe end's waits follow the vehicles, so this waits for it."""
+        await asyncio.wait([flight.task])
         self.counters["requests_done"] += 1
-        self._answer(target, req.id, AnswerStatus.RESULT, f"abort: flight {flight.request_id} ended")
+        ends = "; ".join(f"vehicle {sid}: {s}" for sid, s in zip(flight.sysids, flight.log.end_states)) \
+            if flight.log is not None and flight.log.end_states else "before take-off, nothing was armed"
+        self._answer(target, req.id, AnswerStatus.RESULT, f"abort: flight {flight.request_id} ended: {ends}")
 
     async def _command(self, target, req, link: VehicleLink) -> None:
         """A vehicle command or a plan upload; its result or the vehicle's refusal answered."""

@@ -2,7 +2,25 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
+
+#: One topic level a request's id may become (a plan's trajectory, a flight's progress): no wildcard, no
+#: separator, no NUL or control character, no leading ``$`` (the broker's own topics), a length bound.
+LEVEL = r"^[A-Za-z0-9_.:@-]{1,64}$"
+MAX_TOPIC_BYTES = 1024
+
+
+def valid_level(name: str) -> bool:
+    """True when ``name`` may stand as one level of a topic the service publishes on (see LEVEL)."""
+    return isinstance(name, str) and re.match(LEVEL, name) is not None and name not in (".", "..")
+
+
+def valid_topic(topic: str) -> bool:
+    """True when ``topic`` may be published on: MQTT's rules (no ``+`` or ``#``, no NUL, not empty) and ours
+    (no control character, no leading ``$``, at most MAX_TOPIC_BYTES)."""
+    return (isinstance(topic, str) and 0 < len(topic.encode("utf-8", "replace")) <= MAX_TOPIC_BYTES
+            and not topic.startswith("$") and re.search(r"[#+\x00-\x1f\x7f]", topic) is None)
 
 
 @dataclass(frozen=True)
@@ -62,6 +80,12 @@ class Topics:
         return f"{self.base}/flights/{flight_id}/result"
 
     @property
+    def replies(self) -> str:
+        """The tree a request's own reply topic (MQTT 5 response topic or ``reply_to``) must lie under, unless
+        the configuration names another: ``fm2gcs/<fleet>/replies``; the service publishes nothing else there."""
+        return f"{self.base}/replies"
+
+    @property
     def responses(self) -> str:
         """Where answers go unless a request names its own reply topic (QoS 1)."""
         return f"{self.base}/responses"
@@ -79,5 +103,7 @@ TABLE = (
     ("fm2gcs/<fleet>/flights/<request id>/result", 1, True, "how a flight ended: its summary, each vehicle's end state"),
     ("fm2gcs/<fleet>/requests", 1, False, "requests in (JSON, the schema in gcs/service/schema.py)"),
     ("fm2gcs/<fleet>/responses", 1, False, "answers: accepted, result or error, with the request's id and MQTT 5 "
-                                           "correlation data; or the request's own reply_to topic"),
+                                           "correlation data"),
+    ("fm2gcs/<fleet>/replies/<anything>", 1, False, "answers to a request that names its own reply topic there "
+                                                    "(MQTT 5 response topic or reply_to; nowhere else)"),
 )

@@ -23,7 +23,7 @@ import aiomqtt
 from gcs.service.config import BrokerConfig
 from gcs.service.planning import plan_job
 from gcs.service.topics import Topics
-from gcs.protocol.tasks import cancels_asked, raise_if_cancelled_since
+from gcs.protocol.tasks import cancels_asked, kept_cancel
 
 logger = logging.getLogger(__name__)
 
@@ -72,8 +72,7 @@ async def run_worker(cfg: WorkerConfig) -> None:
                 async with aiomqtt.Client(cfg.broker.host, cfg.broker.port, identifier=f"fm2gcs-worker-{name}",
                                           timeout=5, protocol=aiomqtt.ProtocolVersion.V5,
                                           **cfg.broker.client_options()) as client:
-                    await client.subscribe(shared_jobs_topic(topics, cfg.group), qos=1)
-                    raise_if_cancelled_since(base)  # a stop asked for while subscribing
+                    await kept_cancel(client.subscribe(shared_jobs_topic(topics, cfg.group), qos=1), base)
                     logger.info("worker %s taking plan jobs of fleet %r in group %r", name, cfg.fleet, cfg.group)
                     delay = 0.5
                     async with asyncio.TaskGroup() as tg:

@@ -128,6 +128,18 @@ class VehicleLink:
         """Seconds since the vehicle's last heartbeat."""
         return self.telemetry.age_s(self.telemetry.heartbeat_t_s, self.now())
 
+    def silent_for(self, loss_s: float) -> bool:
+        """No heartbeat for ``loss_s`` (PX4's and QGroundControl's link loss), unless the vehicle's timed
+        messages still come and its own clock has run less than ``loss_s`` since that heartbeat: a lockstep
+        simulator slowed by a busy machine sends its 1 Hz heartbeat less often in wall time, and is heard."""
+        t = self.telemetry
+        if self.heartbeat_age_s() <= loss_s:
+            return False
+        timed_recently = t.boot_t_s is not None and self.now() - t.boot_t_s <= loss_s
+        slow_clock = (t.boot_s is not None and t.heartbeat_boot_s is not None
+                      and t.boot_s - t.heartbeat_boot_s <= loss_s)
+        return not (timed_recently and slow_clock)
+
     def on_message(self, callback: Callable) -> Callable[[], None]:
         """Call ``callback(msg)`` for every message from this vehicle; returns a function that stops it."""
         self._listeners.append(callback)
@@ -240,8 +252,9 @@ class VehicleLink:
         self._seq_lost = self._seq_lost * SEQ_DECAY + gap
 
     def copies(self) -> int:
-        """How many copies of each mission step to send: two on a link that loses more than
-        :data:`LOSSY_RATIO` of its packets (each step's answer then fails less than a third as often),
+        """How many copies of each mission step and offboard setpoint to send: two on a link that loses
+        more than :data:`LOSSY_RATIO` of its packets (each step's answer then fails less than a third as
+        often; five setpoints in a row, PX4's COM_OF_LOSS_T at 5 Hz, are lost 300 times less often at 30 %),
         one otherwise."""
         return 2 if self.loss_ratio > LOSSY_RATIO else 1
 
@@ -364,7 +377,7 @@ class MavlinkSocket:
         while True:
             await asyncio.sleep(0.1)
             for v in self.vehicles.values():
-                if v.connected and v.heartbeat_age_s() > self.link_loss_s:
+                if v.connected and v.silent_for(self.link_loss_s):
                     v.connected = False
                     v.losses += 1
 

@@ -231,7 +231,7 @@ async def upload_verified(link: VehicleLink, items: Sequence[MissionItem],
     if len(back) != len(items):
         raise MissionError(f"vehicle {link.system_id}: {kind} verify: uploaded {len(items)} items, vehicle holds {len(back)}")
     for i, (a, b) in enumerate(zip(items, back)):
-        if not a.kept_as(b):
+        if not a.as_px4_returns(fence=mission_type is MissionType.FENCE).kept_as(b):
             raise MissionError(f"vehicle {link.system_id}: {kind} verify: item {i} differs: sent {a}, vehicle holds {b}")
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -103,16 +104,22 @@ def build_setpoint(link: VehicleLink, time_boot_ms: int, position_ned_m, velocit
 class OffboardStreamer:
     """Sends every vehicle's current setpoint at ``rate_hz`` from one clock, until closed.
 
-    ``async with OffboardStreamer(rate_hz=20) as s:`` then ``s.set_source(link, Hold(...))``.
+    ``async with OffboardStreamer(rate_hz=20) as s:`` then ``s.set_source(link, Hold(...))``. Sends are
+    paced by the wall clock; the sources are asked at ``clock()`` (monotonic seconds unless the caller
+    follows the vehicles' own time, :class:`gcs.vehicles.clock.VehicleClock`), whose ``pace()`` (1 unless a
+    governor slows it, :mod:`gcs.flight.plan_clock`) scales the velocity feed-forward.
     Send times are kept per vehicle (``send_times_s``) to measure the period's jitter.
     """
 
-    def __init__(self, rate_hz: float = DEFAULT_RATE_HZ, keep_times: bool = False) -> None:
+    def __init__(self, rate_hz: float = DEFAULT_RATE_HZ, keep_times: bool = False,
+                 clock: Callable[[], float] = time.monotonic, pace: Callable[[], float] = lambda: 1.0) -> None:
         if not rate_hz > 0:
             raise VehicleError(f"setpoint rate must be > 0 Hz, got {rate_hz}")
         self.period_s = 1.0 / rate_hz
         self.sources: dict[int, tuple[VehicleLink, Hold | Follow]] = {}
         self.keep_times = keep_times
+        self.clock = clock  # the time the sources are asked at (the vehicles' clock, gcs.vehicles.clock)
+        self.pace = pace    # how fast that clock runs now (0-1): the velocity feed-forward is scaled by it
         self.send_times_s: dict[int, list[float]] = {}
         self.sent = 0
         self.late = 0
@@ -134,6 +141,16 @@ class OffboardStreamer:
     async def __aexit__(self, *exc) -> None:
         await self.stop()
 
+    def check(self) -> None:
+        """Raise the stream's own error if its task has died (VehicleError if it ended without one): a
+        flight loop calls this on every step, so a dead stream is seen at once, not at ``stop()``."""
+        t = self._task
+        if t is not None and t.done():
+            self._task = None  # told once, here (stop() has nothing left to raise)
+            if not t.cancelled() and t.exception() is not None:
+                raise t.exception()
+            raise VehicleError("the setpoint stream stopped")
+
     async def stop(self) -> None:
         """Stop the stream (the vehicles' offboard-loss failsafe takes over if they are still in OFFBOARD)."""
         await cancel_and_wait(self._task)
@@ -142,9 +159,13 @@ class OffboardStreamer:
     def send_all(self, now_s: float) -> None:
         """Send one setpoint to every vehicle (one tick of the stream)."""
         ms = int((now_s - self._t0) * 1000)
+        pace = self.pace()
         for sysid, (link, source) in list(self.sources.items()):
             pos, vel = source.at(now_s)
-            link.send(build_setpoint(link, ms, pos, vel))
+            if vel is not None and pace != 1.0:
+                vel = vel * pace
+            for _ in range(link.copies()):  # a lossy link: twice, so that COM_OF_LOSS_T is not met by chance
+                link.send(build_setpoint(link, ms, pos, vel))
             self.sent += 1
             if self.keep_times:
                 self.send_times_s.setdefault(sysid, []).append(time.monotonic())
@@ -152,7 +173,7 @@ class OffboardStreamer:
     async def _run(self) -> None:
         next_s = time.monotonic()
         while True:
-            self.send_all(time.monotonic())
+            self.send_all(self.clock())
             next_s += self.period_s
             delay = next_s - time.monotonic()
             if delay < 0:

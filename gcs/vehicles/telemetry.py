@@ -12,7 +12,7 @@ from pymavlink import mavutil
 
 from gcs.protocol.geo import GeoPoint
 from gcs.protocol.px4 import MAVLINK as M
-from gcs.protocol.px4 import FlightMode, LandedState, is_armed
+from gcs.protocol.px4 import FlightMode, LandedState, MissionState, is_armed
 
 
 #: Farther than this from its origin, a local position is not a vehicle's (PX4's local frame spans kilometres).
@@ -20,6 +20,9 @@ MAX_LOCAL_M = 1.0e6
 #: Kept at most: the latest texts and mode changes (a vehicle spamming them cannot grow the ground
 #: station's memory without bound), and texts still being reassembled from chunks.
 MAX_TEXTS, MAX_MODE_CHANGES, MAX_PENDING_TEXTS = 1000, 10000, 8
+#: The position period is smoothed over about 1 / PERIOD_SMOOTHING messages; gaps of MAX_PERIOD_S or more
+#: (seconds) are outages, not the rate.
+PERIOD_SMOOTHING, MAX_PERIOD_S = 0.05, 5.0
 
 
 def printable(text: str) -> str:
@@ -73,9 +76,11 @@ class VehicleTelemetry:
     position: GeoPoint | None = None
     alt_rel_m: float | None = None
     position_t_s: float | None = None
+    position_period_s: float | None = None  # smoothed interval between GLOBAL_POSITION_INTs (the link's rate)
     velocity_ned_mps: tuple[float, float, float] | None = None
     local_ned_m: tuple[float, float, float] | None = None
     local_t_s: float | None = None
+    local_boot_s: float | None = None      # the vehicle's clock when it measured that local position
     attitude_rpy_rad: tuple[float, float, float] | None = None
     attitude_t_s: float | None = None
     landed_state: LandedState | None = None
@@ -90,7 +95,11 @@ class VehicleTelemetry:
     gps_fix: int | None = None
     gps_satellites: int | None = None
     mission_seq: int | None = None        # MISSION_CURRENT: the item flown now
+    mission_state: "MissionState | None" = None  # MISSION_CURRENT: NO_MISSION until PX4 has checked a new one
     mission_total: int | None = None
+    boot_s: float | None = None            # the vehicle's own clock (time_boot_ms) in its latest timed message
+    boot_t_s: float | None = None          # when that message arrived (the ground station's clock)
+    heartbeat_boot_s: float | None = None  # the vehicle's clock (boot_s) when its last HEARTBEAT came
     statustexts: list[tuple[float, int, str]] = field(default_factory=list)
     mode_changes: list[ModeChange] = field(default_factory=list)
     messages: int = 0
@@ -139,6 +148,7 @@ class VehicleTelemetry:
         if kind == "MISSION_CURRENT":
             self.mission_seq = int(msg.seq)
             self.mission_total = int(getattr(msg, "total", 0)) or None
+            self.mission_state = MissionState.of(getattr(msg, "mission_state", 0))
         elif kind == "HEARTBEAT":
             if not is_vehicle_heartbeat(msg):
                 return
@@ -151,14 +161,17 @@ class VehicleTelemetry:
             self.autopilot, self.armed, self.vehicle_type = msg.autopilot, armed, msg.type
             self.custom_mode, self.base_mode, self.system_status = msg.custom_mode, msg.base_mode, msg.system_status
             self.heartbeat_t_s = t_s
+            self.heartbeat_boot_s = self.boot_s
         elif kind == "GLOBAL_POSITION_INT":
             position = _geo_or_none(msg.lat, msg.lon, msg.alt)
             if position is None:
                 self.rejected += 1
                 return
             self.position = position
+            self._boot(msg.time_boot_ms, t_s)
             self.alt_rel_m = msg.relative_alt / 1000
             self.velocity_ned_mps = (msg.vx / 100, msg.vy / 100, msg.vz / 100)
+            self._position_period(t_s)
             self.position_t_s = t_s
         elif kind == "LOCAL_POSITION_NED":
             if not all(math.isfinite(v) and abs(v) < MAX_LOCAL_M for v in (msg.x, msg.y, msg.z)):
@@ -166,9 +179,12 @@ class VehicleTelemetry:
                 return
             self.local_ned_m = (msg.x, msg.y, msg.z)
             self.local_t_s = t_s
+            self.local_boot_s = msg.time_boot_ms / 1000.0
+            self._boot(msg.time_boot_ms, t_s)
         elif kind == "ATTITUDE":
             self.attitude_rpy_rad = (msg.roll, msg.pitch, msg.yaw)
             self.attitude_t_s = t_s
+            self._boot(msg.time_boot_ms, t_s)
         elif kind == "EXTENDED_SYS_STATE":
             try:
                 self.landed_state = LandedState(msg.landed_state)
@@ -196,6 +212,15 @@ class VehicleTelemetry:
             self.gps_fix, self.gps_satellites = msg.fix_type, msg.satellites_visible
         elif kind == "STATUSTEXT":
             self._statustext(msg, t_s)
+
+    def _position_period(self, t_s: float) -> None:
+        gap = t_s - self.position_t_s if self.position_t_s is not None else None
+        if gap is not None and 0.0 < gap < MAX_PERIOD_S:  # a gap of a lost link is not the link's rate
+            p = self.position_period_s
+            self.position_period_s = gap if p is None else p + PERIOD_SMOOTHING * (gap - p)
+
+    def _boot(self, time_boot_ms: int, t_s: float) -> None:
+        self.boot_s, self.boot_t_s = time_boot_ms / 1000.0, t_s
 
     def _statustext(self, msg, t_s: float) -> None:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "ignore")

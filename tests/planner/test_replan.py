@@ -83,3 +83,18 @@ def test_the_first_part_of_a_replan_is_the_whole_ones_beginning(mid_flight):
     assert len(first.cycles) == 5 < len(whole.cycles) and first.trajectories
     assert np.allclose(first.positions, whole.positions[:5])
     assert np.allclose(first.trajectories[0].velocity_enu_mps[-1], 0.0)  # it ends at rest if nothing follows
+
+
+@settings(max_examples=40, deadline=None)
+@given(offset=offsets, dv=dvs, seconds=st.sampled_from([0.0, 0.1, 0.3, 1.0]))
+def test_a_blend_into_a_route_nearly_flown_goes_to_its_end_and_keeps_the_limits(offset, dv, seconds):
+    """A replan that comes when the vehicle is past (nearly) all of the new route: one point left, or a
+    fraction of a second (seen in flight: a new goal joined late gave a one-sample trajectory)."""
+    n = int(round(seconds / 0.1)) + 1
+    t = np.arange(n) * 0.1
+    tr = Trajectory(t, np.tile([100.0, 20.0, 50.0], (n, 1)), np.zeros((n, 3)))
+    p0, v0 = tr.position_enu_m[0] + np.array(offset), np.array(dv)
+    b = blend_into(p0, v0, tr, LIM)
+    assert np.all(np.diff(b.t_s) > 0) and len(b.t_s) == len(b.position_enu_m) == len(b.velocity_enu_mps)
+    assert np.allclose(b.position_enu_m[0], p0) and np.allclose(b.position_enu_m[-1], tr.position_enu_m[-1])
+    assert limit_ratios(b.t_s, b.position_enu_m[None], LIM).max() <= 1.05

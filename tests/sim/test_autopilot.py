@@ -31,6 +31,9 @@ def _fly_mission(speeds):
     frame = NedFrame(HOME)
     pts = [GeoPoint(*frame.to_geodetic((n, 0.0, -20.0))) for n in (0.0, 100.0, 200.0)]
     ap.store_mission(M.MAV_MISSION_TYPE_MISSION, waypoint_mission(pts, land=False, leg_speeds_mps=speeds))
+    while not ap.mission_valid:  # PX4's navigator checks it first
+        now += DT
+        ap.tick(now, DT)
     ap.command(M.MAV_CMD_MISSION_START, (0, 0, 0, 0, 0, 0, 0), now)
     top = {1: 0.0, 2: 0.0}
     while not ap.mission_finished:

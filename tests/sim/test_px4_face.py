@@ -167,8 +167,14 @@ async def test_a_first_waypoint_beyond_mis_dist_1wp_is_stored_but_never_started(
     ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_MISSION_START)
     assert ack.result == M.MAV_RESULT_DENIED and not sim.vehicles[0].ap.armed
     await c.collect(None, 0.3)  # what queued up (repeated requests and acks of the first upload)
-    ack = await _upload(c, [waypoint(100.0)])  # within the limit: startable
+    ack = await _upload(c, [waypoint(100.0)])  # within the limit: startable once PX4 has checked it
     assert ack.type == M.MAV_MISSION_ACCEPTED
+    c.cmd(M.MAV_CMD_MISSION_START, 0, 0)  # at once after the upload, as SITL answered a first ground station
+    ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_MISSION_START)
+    assert ack.result == M.MAV_RESULT_DENIED and not sim.vehicles[0].ap.armed
+    # what a ground station waits for: MISSION_CURRENT saying NOT_STARTED (mission_state 2) for the new mission
+    assert await c.wait("MISSION_CURRENT", lambda m: m.mission_state == 2 and m.total == 1, timeout=5) is not None
+    await c.collect(None, 0.3)
     c.cmd(M.MAV_CMD_MISSION_START, 0, 0)
     ack = await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_MISSION_START)
     assert ack.result == M.MAV_RESULT_ACCEPTED

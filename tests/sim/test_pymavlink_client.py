@@ -154,6 +154,8 @@ async def test_mission_upload_download_and_flight(flying):
         got.append(await c.wait("MISSION_ITEM_INT", lambda m, i=i: m.seq == i))
     c.mav.mission_ack_send(1, 1, 0, 0)
     assert [g.command for g in got] == [w[0] for w in wps]
+    # PX4 may be started once MISSION_CURRENT says the new mission is NOT_STARTED (its check passed)
+    assert await c.wait("MISSION_CURRENT", lambda m: m.mission_state == 2 and m.total == 4, timeout=5) is not None
     c.cmd(M.MAV_CMD_MISSION_START, 0, 3)
     assert (await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_MISSION_START)).result == 0
     reached = set()

@@ -2,6 +2,7 @@
 naming what and where, exit status 2, no traceback, and nothing written (``fm2gcs`` in its own process)."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -22,7 +23,13 @@ def _files(tmp):
         {"type": "SimpleItem", "command": 16, "frame": 3, "params": [0, 0, 0, 0, 95, 8.5, 10]}]}}))
     (tmp / "nested.plan").write_text('{"fileType": "Plan", "mission": ' + "[" * 100000 + "]" * 100000 + "}")
     (tmp / "junk.key").write_text("0123")
+    (tmp / "zero.key").write_text("00" * 32)
+    (tmp / "nanalt.plan").write_text(json.dumps({"fileType": "Plan", "mission": {"items": [
+        {"type": "SimpleItem", "command": 16, "frame": 3, "params": [0, 0, 0, 0, 47.4, 8.5, None]}]}}))
     (tmp / "shape.csv").write_text("forward,left,up\nx,1,2\n")
+    os.mkfifo(tmp / "fifo.plan")  # reading it would block for ever: refused by its type before it is opened
+    with open(tmp / "huge.plan", "wb") as f:  # 17 MiB, sparse: refused by its size before it is read
+        f.truncate(17 * 1024 * 1024)
 
 
 UDP = "udpin://127.0.0.1:0"
@@ -64,19 +71,36 @@ TABLE = [
     (["mission", "upload", "{t}/items1.plan", "--to", UDP], "mission item 0: is 1, not an item object"),
     (["mission", "upload", "{t}/inf.plan", "--to", UDP], "mission item 0: param1 is infinite"),
     (["mission", "upload", "{t}/lat95.plan", "--to", UDP], "is no place on Earth"),
+    (["mission", "upload", "{t}/nanalt.plan", "--to", UDP], "mission item 0: the altitude is not finite"),
     (["mission", "upload", "{t}/nested.plan", "--to", UDP], "nested too deeply"),
-    (["mission", "upload", "{t}/folder", "--to", UDP], "Is a directory"),
+    (["mission", "upload", "{t}/folder", "--to", UDP], "argument FILE.plan: '{t}/folder' is a folder, not a file"),
+    (["mission", "upload", "{t}/fifo.plan", "--to", UDP], "fifo.plan' is not a regular file (a FIFO"),
+    (["mission", "upload", "{t}/huge.plan", "--to", UDP], "huge.plan' holds 17825792 bytes, more than a plan may (16 MiB)"),
+    (["mission", "upload", "/dev/zero", "--to", UDP], "'/dev/zero' is not a regular file"),
     (["mission", "download", "{t}/folder", "--from", UDP], "is a folder, not a file"),
-    (["replay", "{t}/folder"], "no such telemetry log"),
+    (["replay", "{t}/folder"], "argument FILE.tlog: '{t}/folder' is a folder, not a file"),
+    (["replay", "{t}/none.tlog"], "argument FILE.tlog: '{t}/none.tlog': no such file"),
+    (["replay", "{t}/fifo.plan"], "is not a regular file"),
     (["replay", "{t}/nan.npy", "--out", "{t}/text.txt"], "is a file, not a folder"),
-    (["fly", "--connect", UDP, "--rate", "0"], "argument --rate: must be a positive number"),
+    (["fly", "--connect", UDP, "--rate", "0"], "argument --rate: must be a setpoint rate in Hz from 1 to 500"),
+    (["fly", "--connect", UDP, "--rate", "1e300"], "argument --rate: must be a setpoint rate in Hz from 1 to 500"),
+    (["fly", "--connect", UDP, "--speed", "1e300"], "argument --speed: must be a time scale from 0.1 to 50"),
+    (["fly", "--connect", UDP, "--flight-level", "1000000"], "argument --flight-level: must be a number of cells"),
+    (["signing", "setup", "--to", UDP, "--key-file", "{t}/zero.key"], "the signing key is not random"),
     (["fly", "--connect", UDP, "--speed", "inf"], "argument --speed: must be a finite number"),
     (["fly", "--connect", UDP, "--hold-level-gain", "nan"], "argument --hold-level-gain: must be a finite number"),
     (["fly", "--connect", UDP, "--anchor", "-1"], "argument --anchor: must be a MAVLink system id"),
     (["fly", "--connect", UDP, "--out", "{t}/text.txt"], "argument --out: '{t}/text.txt' is a file"),
     (["fly", "--connect", UDP, "--lost-link-wait-s", "nan"], "argument --lost-link-wait-s: must be a finite"),
     (["fly", "--connect", UDP, "--signing-key-file", "{t}/junk.key"], "junk.key: a signing key is"),
-    (["fly", "--connect", UDP, "--signing-key-file", "{t}/none.key"], "cannot read the signing key file"),
+    (["fly", "--connect", UDP, "--signing-key-file", "{t}/none.key"], "argument --signing-key-file: '{t}/none.key': no such"),
+    (["fly", "--connect", UDP, "--signing-key-file", "/dev/urandom"], "argument --signing-key-file: '/dev/urandom' is not a"),
+    (["fly", "--connect", UDP, "--events", "{t}/fifo.plan"], "argument --events: '{t}/fifo.plan' is not a regular file"),
+    (["fly", "--connect", UDP, "--zones", "/dev/zero"], "argument --zones: '/dev/zero' is not a regular file"),
+    (["fly", "--connect", UDP, "--dem", "{t}/folder"], "argument --dem: '{t}/folder' is a folder"),
+    (["plan", "--out", "{t}/p", "--grid", "{t}/fifo.plan"], "argument --grid: '{t}/fifo.plan' is not a regular"),
+    (["serve", "--config", "{t}/fifo.plan"], "argument --config: '{t}/fifo.plan' is not a regular file"),
+    (["serve", "--fleet", "a", "--broker-password-file", "{t}/huge.plan"], "more than a password file may (4 KiB)"),
     (["fly", "--connect", UDP, "--shape", "offsets:{t}/shape.csv"], "shape.csv"),
     (["fly", "--connect", UDP, "--shape", "polygon:2,100"], "at least 3 sides"),
     (["fly", "--connect", UDP, "--goal", "500,40,20"], "outside the grid"),
@@ -86,7 +110,7 @@ TABLE = [
     (["reproduce", "case2", "--out", "{t}/text.txt"], "is a file, not a folder"),
     (["bench", "planner", "--repeat", "0"], "argument --repeat: must be a number of runs from 1 to 100"),
     (["bench", "link", "--uploads", "-1"], "argument --uploads"),
-    (["signing", "setup", "--to", UDP, "--key-file", "{t}/none.key"], "cannot read the signing key file"),
+    (["signing", "setup", "--to", UDP, "--key-file", "{t}/none.key"], "argument --key-file: '{t}/none.key': no such file"),
     (["nonsense"], "invalid choice"),
 ]
 

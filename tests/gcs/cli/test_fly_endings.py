@@ -216,3 +216,50 @@ def test_an_exception_in_our_own_code_is_logged_and_lands_everyone(sim_factory, 
     log = (out / "run.log").read_text()
     assert "Traceback" in log and "injected bug in the watch" in log and "check_sample" in log
     _assert_all_down(url)
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_second_signal_says_what_the_safe_end_waits_for_and_lets_it_finish(sim_factory, tmp_path, sig, code):
+    url = sim_factory()
+    out = tmp_path / f"twice-{sig.name}"
+    proc = Started(_fly(url, out))
+    proc.started("spreading out to the starts", 60, "the flight")
+    time.sleep(3.0)
+    proc.send_signal(sig)
+    assert proc.wait_for_line("ABORT", 30) is not None, proc.tail()
+    time.sleep(0.5)
+    proc.send_signal(sig)  # an operator presses Ctrl-C again when the flight does not stop at once
+    line = proc.wait_for_line("still bringing the vehicles down", 30)
+    assert line is not None and "vehicle 1 (" in line, proc.tail()
+    assert proc.finish(240) == code, proc.tail()
+    assert "Traceback" not in proc.stderr_text
+    s = json.loads((out / "summary.json").read_text())
+    assert s["all_landed_disarmed"] and s["end_states"] == ["landed and disarmed"] * 3, s
+    _assert_all_down(url)
+
+
+def test_a_third_signal_in_quick_succession_lands_them_once_more_names_them_and_exits_3(sim_factory, tmp_path):
+    url = sim_factory()
+    out = tmp_path / "thrice"
+    proc = Started(_fly(url, out))
+    proc.started("spreading out to the starts", 60, "the flight")
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait_for_line("ABORT", 30) is not None, proc.tail()
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait_for_line("still bringing the vehicles down", 30) is not None, proc.tail()
+    proc.send_signal(signal.SIGTERM)
+    line = proc.wait_for_line("told once more to", 30)
+    assert line is not None and "vehicle 1 (" in line, proc.tail()
+    assert proc.finish(60) == 3, proc.tail()  # vehicles left in the air: named, exit 3
+    assert "Traceback" not in proc.stderr_text
+    s = json.loads((out / "summary.json").read_text())
+    assert not s["all_landed_disarmed"] and any(e.startswith("still in the air") for e in s["end_states"]), s
+    # told once more before the ground station left: they come down by themselves, as another station sees
+    end = time.monotonic() + 120
+    while time.monotonic() < end:
+        if all("disarmed" in _status(url, sid) for sid in (1, 2, 3)):
+            break
+        time.sleep(2.0)
+    _assert_all_down(url)

@@ -19,7 +19,9 @@ from tests.sim.conftest import free_udp_port
 NOFLY = DATA / "zurich_nofly.geojson"
 ROUTE = ["--dem", str(ZURICH), "--zones", str(NOFLY), "--start", "47.3977,8.5456,40", "--goal", "47.3977,8.5640,40",
          "--margin-m", "500", "--shape", "triangle:30,60", "--flight-level", "3"]
-SPEED = 6.0  # 12x flew it too, alone; with a second flight on the other core it left the tracking bound at 12x and (once, by 0.2 m) at 8x
+# Asked of the simulator; on a busy machine it runs slower, and the ground station follows its clock
+# (gcs.vehicles.clock): before that, 12x left the tracking bound with a second flight on the other core.
+SPEED = 12.0
 
 
 def _zone() -> shapely.Polygon:

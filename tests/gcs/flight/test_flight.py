@@ -103,3 +103,72 @@ def test_mission_legs_keep_the_plans_timing():
     path = np.array([[0.0, 0, 0], [10, 0, 0], [10, 10, 0]])
     assert np.allclose(nearest_on_path(path, np.array([4.0, 3.0, 1.0])), [4, 0, 0])
     assert np.allclose(nearest_on_path(path, np.array([12.0, 7.0, 0.0])), [10, 7, 0])
+
+
+async def test_a_simulator_slower_than_asked_is_flown_on_its_own_clock():
+    """The ground station is told 12x, the simulator runs at 6x or less (as one on a busy machine would): the
+    setpoints follow the vehicles' time_boot_ms, the formation tracks within one cell, and the report
+    gives the measured scale."""
+    from gcs.report.flight_report import summarize
+
+    plan = plan_case("case2", SHORT_GOAL, hold_level=False)
+    homes = homes_under_start(plan, DEFAULT_ORIGIN)
+    port = free_udp_port()
+    cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=6.0, preflight_s=0.5)
+    async with Simulator(cfg) as sim, MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
+        links = await sock.wait_vehicles(3, timeout_s=10)
+        log = await asyncio.wait_for(fly_formation(links, plan, EnuFrame(DEFAULT_ORIGIN),
+                                                   FlightOptions(time_scale=12.0, rate_hz=60.0)), 300)
+    s = summarize(log, plan)
+    assert s.aborted is None, s.aborted
+    assert s.max_tracking_error_cells <= 1.0
+    assert s.all_landed_disarmed and not any(v.ap.armed for v in sim.vehicles)
+    assert 1.0 < log.time_scale < 6.3, log.time_scale
+
+
+async def test_a_vehicle_climbing_slower_than_planned_holds_the_staggered_climb_for_it():
+    """Three vehicles 5 m apart climb one after another; the first (the highest) climbs at 1 m/s where
+    the plan and its parameters say 2.5: the spread-out waits for it (the next climbs only once it is
+    seen high enough), nobody comes within the safe distance, and the flight completes."""
+    from gcs.report.flight_report import summarize
+    from sim.server import line_of_homes
+
+    plan = plan_case("case2", SHORT_GOAL, hold_level=False)
+    homes = line_of_homes(3, homes_under_start(plan, DEFAULT_ORIGIN)[0], spacing_m=5.0)
+    port = free_udp_port()
+    cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=10.0, preflight_s=0.5)
+    async with Simulator(cfg) as sim, MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
+        sim.set_faults(0, "vehicle", climb_mps=1.0)
+        links = await sock.wait_vehicles(3, timeout_s=10)
+        log = await asyncio.wait_for(fly_formation(links, plan, EnuFrame(DEFAULT_ORIGIN),
+                                                   FlightOptions(time_scale=10.0, rate_hz=60.0)), 400)
+    s = summarize(log, plan)
+    assert s.aborted is None, s.aborted
+    assert s.min_separation_m >= 30.0
+    assert any("the spread-out waited" in e for e in log.events), log.events
+    assert s.all_landed_disarmed and not any(v.ap.armed for v in sim.vehicles)
+
+
+async def test_a_vehicle_that_disarmed_itself_before_its_take_off_is_armed_and_sent_up_again():
+    """PX4 disarms a vehicle left on the ground COM_DISARM_PRFLT after arming ("Disarmed by auto preflight
+    disarming"), which at a high time scale a slow take-off command can miss: the climb wait arms it and
+    sends it up once more."""
+    from gcs.flight.fly import TAKEOFF_ALT_M, _climbed
+    from gcs.vehicles import commands
+    from tests.gcs.conftest import shared_port_config
+
+    port = free_udp_port()
+    async with Simulator(shared_port_config(2, port)) as sim, MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
+        links = await sock.wait_vehicles(2, timeout_s=10)
+        await asyncio.gather(*(commands.wait_ready(l, 10) for l in links))
+        sim.set_param("COM_DISARM_PRFLT", 1.0)
+        await commands.arm(links[1])
+        await links[1].wait_until(lambda t: not t.armed, 10, "disarmed by itself")
+        sim.set_param("COM_DISARM_PRFLT", 10.0)
+        await commands.arm(links[0])
+        await commands.takeoff(links[0], TAKEOFF_ALT_M)
+        await asyncio.wait_for(_climbed(links, FlightOptions()), 60)
+        assert all(v.ap.armed and not v.ap.kin.on_ground for v in sim.vehicles)
+        for l in links:
+            await commands.land(l)
+        await asyncio.gather(*(commands.wait_landed_disarmed(l, 60) for l in links))

@@ -116,7 +116,7 @@ def test_a_zone_dropped_just_ahead_is_never_entered_and_a_new_goal_turns_the_for
 
 
 def test_a_follower_cut_off_leaves_the_other_two_flying_to_the_goal(plan, tmp_path):
-    sim, url = _sim(plan, "2:gcs:cut_after_arming_s=290")
+    sim, url = _sim(plan, "2:gcs:cut_after_arming_s=215")
     try:
         run = _fly(url, tmp_path / "out", "--on-lost", "reform", "--lost-link-wait-s", "30")
     finally:

@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from gcs.protocol.tasks import cancels_asked, raise_if_cancelled_since, within
+from gcs.protocol.tasks import cancels_asked, kept_cancel, raise_if_cancelled_since, within
 from gcs.service.bus import Bus, Outgoing
 from gcs.service.config import ServiceConfig
 
@@ -48,6 +48,10 @@ async def test_python_3_11_wait_for_loses_a_cancel_that_meets_the_result():
 
 async def test_within_keeps_it():
     assert not await _went_on_after_the_cancel(lambda fut: within(fut, 5.0))
+
+
+async def test_kept_cancel_keeps_what_a_library_wait_for_lost():
+    assert not await _went_on_after_the_cancel(lambda fut: kept_cancel(asyncio.wait_for(fut, 5.0), cancels_asked()))
 
 
 @pytest.mark.skipif(sys.version_info >= (3, 12), reason="3.12's TaskGroup uncancels its parent")
@@ -98,3 +102,53 @@ async def test_the_bus_sender_ends_when_its_cancel_met_a_publish():
         sender.cancel()
     assert done and sender.cancelled(), "the sender went back to waiting for work after its cancel"
     assert client.published[0] == "fm2gcs/t/a"  # the acknowledged one is not sent again
+
+
+class _FrozenAfterOnline(_AckingPublisher):
+    """A broker that acknowledges the service's online as SIGTERM arrives, then freezes: the subscribe that
+    follows times out as aiomqtt says it (seen in CI: 'Operation timed out' 5 s later, and no offline)."""
+
+    async def subscribe(self, topic, qos=0):
+        await asyncio.sleep(0.05)
+        import aiomqtt
+        raise aiomqtt.MqttError("Operation timed out")
+
+
+async def test_a_session_whose_stop_met_the_online_acknowledgement_still_says_offline():
+    bus = Bus(ServiceConfig(fleet="t"), on_message=None)
+    client = _FrozenAfterOnline()
+
+    async def connection():
+        await bus._session(client, cancels_asked())
+
+    session = asyncio.create_task(connection())
+    done, _ = await asyncio.wait([session], timeout=5.0)
+    assert done and session.cancelled(), "the session did not end as cancelled"
+    assert client.published == [bus.topics.service_status, bus.topics.service_status]  # online, then offline
+
+
+async def test_cancel_and_wait_keeps_the_callers_own_cancel():
+    """The tasks' cancels are swallowed, the caller's is not (a stop asked while it waits must propagate)."""
+    import asyncio
+
+    from gcs.protocol.tasks import cancel_and_wait
+
+    async def slow_to_end():
+        try:
+            await asyncio.sleep(10)
+        except asyncio.CancelledError:
+            await asyncio.sleep(0.5)  # its own clean-up takes a while
+            raise
+
+    child = asyncio.create_task(slow_to_end())
+    await asyncio.sleep(0)
+    await cancel_and_wait(child)  # its cancel: swallowed
+    assert child.cancelled()
+    child = asyncio.create_task(slow_to_end())
+    await asyncio.sleep(0)
+    waiter = asyncio.create_task(cancel_and_wait(child))
+    await asyncio.sleep(0.1)
+    waiter.cancel()  # the caller is stopped while it waits
+    with pytest.raises(asyncio.CancelledError):
+        await waiter
+    assert waiter.cancelled()

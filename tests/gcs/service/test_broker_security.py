@@ -3,7 +3,9 @@ user reads the fleet, and its commands never reach the service or a vehicle), an
 with a self-signed certificate."""
 
 import asyncio
+import json
 import subprocess
+from pathlib import Path
 
 import aiomqtt
 import pytest
@@ -14,16 +16,16 @@ from tests.gcs.service.test_serve import _json, _until
 
 FLEET = "secure"
 USERS = {"gcs": "gcs-secret", "viewer": "viewer-secret", "operator": "op-secret"}
-ACL = f"""user gcs
-topic readwrite fm2gcs/#
-topic write me/#
-user viewer
-topic read fm2gcs/{FLEET}/#
-user operator
-topic write fm2gcs/{FLEET}/requests
-topic read me/#
-topic write me/#
-"""
+
+
+def readme_acl() -> str:
+    """The ACL file of the README's service section (the one users are told to start from)."""
+    text = (Path(__file__).parents[3] / "README.md").read_text()
+    start = text.index("# mosquitto acl_file:")
+    return text[start:text.index("```", start)]
+
+
+ACL = readme_acl()
 
 
 @pytest.fixture
@@ -60,9 +62,9 @@ async def test_a_telemetry_only_user_reads_but_its_commands_never_arrive(secured
             await v.publish(f"fm2gcs/{FLEET}/requests", b'{"id": "v1", "action": "hold", "vehicle": 1, '
                             b'"reply_to": "fm2gcs/secure/responses"}', qos=1)  # the broker drops it
             async with _login(broker.port, "operator", "operator") as op:
-                await op.subscribe("me/answers", qos=1)
-                await op.publish(f"fm2gcs/{FLEET}/requests", b'{"id": "o1", "action": "status", "reply_to": "me/answers"}',
-                                 qos=1)
+                await op.subscribe(f"fm2gcs/{FLEET}/replies/op", qos=1)
+                await op.publish(f"fm2gcs/{FLEET}/requests", b'{"id": "o1", "action": "status", '
+                                 b'"reply_to": "fm2gcs/secure/replies/op"}', qos=1)
                 a = await _until(op, lambda m: True, 20)
                 assert _json(a)["id"] == "o1" and _json(a)["status"] == "result"
             with pytest.raises(asyncio.TimeoutError):  # no answer to the viewer's command, ever
@@ -107,3 +109,48 @@ async def test_tls_to_the_broker_with_a_self_signed_certificate(tmp_path):
         svc.terminate()
         svc.wait(timeout=15)
         broker.stop()
+
+
+async def test_a_requester_cannot_name_where_the_service_writes_nor_break_it_with_topic_characters(secured):
+    """Under the README's ACL, an operator (who may write only the fleet's requests): answers never go to a
+    topic outside the fleet's replies tree (the service's status, a vehicle's, another fleet's requests);
+    ids that would be topic wildcards or levels are refused and the service stays up; a client that takes
+    the service's client id is noticed and logged."""
+    broker, tmp = secured
+    (tmp / "serve.toml").write_text('client_id = "svc-fixed"\n')
+    svc = serve_process(broker.port, free_udp_port(), FLEET, "--broker-username", "gcs", "--broker-password-file",
+                        str(tmp / "gcs.pass"), "--config", str(tmp / "serve.toml"))
+    try:
+        async with _login(broker.port, "operator", "operator") as op:
+            await op.subscribe(f"fm2gcs/{FLEET}/#", qos=1)
+            await _until(op, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/service/status"), 20)
+            for k, reply in enumerate([f"fm2gcs/{FLEET}/service/status", f"fm2gcs/{FLEET}/vehicles/1/status",
+                                       "fm2gcs/g/requests", "me/answers", f"fm2gcs/{FLEET}/replies"]):
+                await op.publish(f"fm2gcs/{FLEET}/requests", json.dumps({"id": f"d{k}", "action": "status",
+                                                                          "reply_to": reply}), qos=1)
+                a = await _until(op, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/responses") and _json(m)["id"] == f"d{k}", 10)
+                assert _json(a)["status"] == "error" and "is not under fm2gcs/secure/replies/" in _json(a)["detail"], _json(a)
+            for k, rid in enumerate(["p#1", "p+2", "x#", "$SYS", "a/b", "", "a" * 65, "a\u0000b"]):
+                await op.publish(f"fm2gcs/{FLEET}/requests", json.dumps({"id": rid, "action": "plan", "start": [30, 40, 25],
+                                                                          "goal": [48, 40, 26]}), qos=1)
+                a = await _until(op, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/responses"), 10)
+                assert _json(a)["status"] == "error" and "id" in _json(a)["detail"], (rid, _json(a))
+            # the service is up and answers, and published nothing on a topic named by a request
+            await op.publish(f"fm2gcs/{FLEET}/requests", json.dumps({"id": "ok", "action": "status",
+                                                                      "reply_to": f"fm2gcs/{FLEET}/replies/op"}), qos=1)
+            seen = []
+            while True:
+                m = await _until(op, lambda m: True, 10)
+                seen.append(m)
+                if m.topic.matches(f"fm2gcs/{FLEET}/replies/op"):
+                    break
+            assert _json(seen[-1])["status"] == "result" and svc.poll() is None
+            for m in seen:
+                if m.topic.matches(f"fm2gcs/{FLEET}/service/status") or m.topic.matches(f"fm2gcs/{FLEET}/vehicles/+/status"):
+                    assert b'"id"' not in m.payload, m.payload
+        async with _login(broker.port, "viewer", "svc-fixed"):  # takes the service's id: the service is thrown off
+            await asyncio.sleep(1.0)
+        assert svc.wait_for_line("another client is using this service's client id 'svc-fixed'", 20) is not None, \
+            svc.tail()
+    finally:
+        assert svc.stop(30) == 0, svc.tail()

@@ -5,7 +5,7 @@ keeps clear, or refused when no allowed delay does, the answer saying where and 
 import time
 
 from tests.gcs.service.conftest import free_udp_port, serve_process
-from tests.gcs.service.test_serve import _ask, _client, _json, _until
+from tests.gcs.service.test_serve import REPLIES, _ask, _client, _json, _until
 from tests.processes import stop_all
 
 ROUTE = {"action": "plan", "scenario": "paper", "start": [30, 40, 25], "goal": [112, 40, 30]}
@@ -19,7 +19,7 @@ def _service(broker, tmp_path, fleet: str, max_delay_s: float):
 
 async def _plan(c, fleet: str, rid: str, start_at: float) -> dict:
     await _ask(c, {"id": rid, **ROUTE, "start_at_unix_s": start_at}, rid.encode(), fleet)
-    m = await _until(c, lambda m: m.topic.matches("client/answers") and m.properties.CorrelationData == rid.encode()
+    m = await _until(c, lambda m: m.topic.matches(REPLIES) and m.properties.CorrelationData == rid.encode()
                      and _json(m)["status"] != "accepted", 60)
     return _json(m)
 
@@ -28,7 +28,7 @@ async def test_a_second_fleet_keeps_clear_of_the_first(broker, tmp_path):
     services = [_service(broker, tmp_path, "a", 0), _service(broker, tmp_path, "b", 60), _service(broker, tmp_path, "c", 0)]
     try:
         async with _client(broker.port, "client") as c:
-            await c.subscribe("client/answers", qos=1)
+            await c.subscribe(REPLIES, qos=1)
             for f in ("a", "b", "c"):
                 await c.subscribe(f"fm2gcs/{f}/service/status", qos=1)
                 await _until(c, lambda m, f=f: m.topic.matches(f"fm2gcs/{f}/service/status") and _json(m)["status"] == "online")
@@ -48,7 +48,7 @@ async def test_a_second_fleet_keeps_clear_of_the_first(broker, tmp_path):
             assert "m from fleet " in third["detail"] and " N, " in third["detail"] and "Z (safe distance 30 m" in third["detail"]
             # b sees a's trajectory
             await _ask(c, {"id": "sb", "action": "status"}, b"sb", "b")
-            st = await _until(c, lambda m: m.topic.matches("client/answers") and m.properties.CorrelationData == b"sb", 10)
+            st = await _until(c, lambda m: m.topic.matches(REPLIES) and m.properties.CorrelationData == b"sb", 10)
             assert "a/pa" in _json(st)["other_trajectories"]
             # a later plan of a, well after both, is not delayed
             late = await _plan(c, "a", "pa2", t0 + 3600)

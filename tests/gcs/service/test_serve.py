@@ -38,6 +38,9 @@ async def _until(client, predicate, timeout_s: float = 15.0):
                 return m
     return await asyncio.wait_for(look(), timeout_s)
 
+#: Where the tests' clients ask to be answered: under each fleet's replies tree.
+REPLIES = "fm2gcs/+/replies/client"
+
 
 def _client(port: int, name: str) -> aiomqtt.Client:
     return aiomqtt.Client("127.0.0.1", port, identifier=name, protocol=aiomqtt.ProtocolVersion.V5, timeout=5)
@@ -49,7 +52,7 @@ def _json(m) -> dict:
 
 async def _ask(client, request: dict | bytes, corr: bytes, fleet: str = FLEET):
     props = Properties(PacketTypes.PUBLISH)
-    props.ResponseTopic = "client/answers"
+    props.ResponseTopic = f"fm2gcs/{fleet}/replies/client"
     props.CorrelationData = corr
     payload = request if isinstance(request, bytes) else json.dumps(request).encode()
     await client.publish(f"fm2gcs/{fleet}/requests", payload, qos=1, properties=props)
@@ -59,7 +62,6 @@ async def test_the_service_publishes_the_fleet_and_answers_requests(fleet):
     broker, svc = fleet
     async with _client(broker.port, "watcher") as c:
         await c.subscribe(f"fm2gcs/{FLEET}/#", qos=1)
-        await c.subscribe("client/answers", qos=1)
         await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/service/status") and _json(m)["status"] == "online")
         states = {}
         while len(states) < 2:
@@ -74,21 +76,21 @@ async def test_the_service_publishes_the_fleet_and_answers_requests(fleet):
                                         ({"id": "r3", "action": "land", "vehicle": 9}, "no vehicle 9")]):
             corr = f"c{k}".encode()
             await _ask(c, req, corr)
-            a = await _until(c, lambda m: m.topic.matches("client/answers") and m.properties.CorrelationData == corr)
+            a = await _until(c, lambda m: m.topic.matches(REPLIES) and m.properties.CorrelationData == corr)
             assert _json(a)["status"] == "error" and why in _json(a)["detail"], _json(a)
         # a good one: accepted, then the result; the vehicle really is in HOLD
         await _ask(c, {"id": "h1", "action": "hold", "vehicle": 2}, b"h")
         got = []
         while len(got) < 2:
-            a = await _until(c, lambda m: m.topic.matches("client/answers") and m.properties.CorrelationData == b"h")
+            a = await _until(c, lambda m: m.topic.matches(REPLIES) and m.properties.CorrelationData == b"h")
             got.append(_json(a)["status"])
         assert got == ["accepted", "result"]
         m = await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/vehicles/2/state") and _json(m)["mode"] == "HOLD")
         assert m is not None
         # a 3.1.1-style client: the reply topic in the payload
         await c.publish(f"fm2gcs/{FLEET}/requests", json.dumps({"id": "s1", "action": "status",
-                                                                "reply_to": "client/answers"}), qos=1)
-        a = await _until(c, lambda m: m.topic.matches("client/answers") and _json(m)["id"] == "s1")
+                                                                "reply_to": f"fm2gcs/{FLEET}/replies/client"}), qos=1)
+        a = await _until(c, lambda m: m.topic.matches(REPLIES) and _json(m)["id"] == "s1")
         assert [v["sysid"] for v in _json(a)["vehicles"]] == [1, 2]
     async with _client(broker.port, "late-online") as c:  # a late subscriber learns the status: retained
         await c.subscribe(f"fm2gcs/{FLEET}/service/status", qos=1)
@@ -146,11 +148,11 @@ async def test_a_telemetry_only_service_refuses_commands(broker):
     svc = serve_process(broker.port, port, FLEET, "--telemetry-only")
     try:
         async with _client(broker.port, "watcher") as c:
-            await c.subscribe("client/answers", qos=1)
+            await c.subscribe(REPLIES, qos=1)
             await c.subscribe(f"fm2gcs/{FLEET}/vehicles/1/state", qos=0)
             await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/vehicles/1/state"))
             await _ask(c, {"id": "l1", "action": "land", "vehicle": 1}, b"l")
-            a = await _until(c, lambda m: m.topic.matches("client/answers"))
+            a = await _until(c, lambda m: m.topic.matches(REPLIES))
             assert _json(a)["status"] == "error" and "does not take commands" in _json(a)["detail"]
     finally:
         for p in (svc, sim):
@@ -215,7 +217,7 @@ async def test_a_plan_is_made_in_a_worker_process_while_the_states_keep_coming(f
 
     broker, _ = fleet
     async with _client(broker.port, "planner-client") as c:
-        await c.subscribe("client/answers", qos=1)
+        await c.subscribe(REPLIES, qos=1)
         await c.subscribe(f"fm2gcs/{FLEET}/vehicles/1/state", qos=0)
         await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/vehicles/1/state"))
         await _ask(c, {"id": "p1", "action": "plan", "scenario": "paper-x2", "start": [60, 80, 50],
@@ -223,7 +225,7 @@ async def test_a_plan_is_made_in_a_worker_process_while_the_states_keep_coming(f
         states, answers = [], []
         while not answers or answers[-1]["status"] == "accepted":
             m = await _until(c, lambda m: True, 120)
-            if m.topic.matches("client/answers"):
+            if m.topic.matches(REPLIES):
                 answers.append(_json(m))
             else:
                 states.append(time.monotonic())
@@ -233,5 +235,5 @@ async def test_a_plan_is_made_in_a_worker_process_while_the_states_keep_coming(f
         gaps = [b - a for a, b in zip(states, states[1:])]
         assert len(states) >= 3 and max(gaps) < 1.0  # 5 Hz states on through the plan
         await _ask(c, {"id": "p2", "action": "plan", "start": [30, 40, 0], "goal": [112, 40, 30]}, b"q")
-        a = await _until(c, lambda m: m.topic.matches("client/answers") and _json(m)["status"] != "accepted", 60)
+        a = await _until(c, lambda m: m.topic.matches(REPLIES) and _json(m)["status"] != "accepted", 60)
         assert _json(a)["status"] == "error" and "inside terrain" in _json(a)["detail"]

@@ -16,7 +16,7 @@ from gcs.protocol.geo import EnuFrame
 from tests.gcs.conftest import sim_process
 from tests.gcs.service.conftest import free_udp_port, serve_process
 from tests.processes import stop_all
-from tests.gcs.service.test_serve import _ask, _client, _json, _until
+from tests.gcs.service.test_serve import REPLIES, _ask, _client, _json, _until
 
 FLEET = "air"
 SHORT_GOAL = [48, 40, 26]
@@ -47,12 +47,12 @@ def flying_fleet(broker, tmp_path):
 
 
 def _answers(corr: bytes):
-    return lambda m: m.topic.matches("client/answers") and m.properties.CorrelationData == corr
+    return lambda m: m.topic.matches(REPLIES) and m.properties.CorrelationData == corr
 
 
 async def _all_heard(c) -> None:
     """Subscribe to the answers and the flights; return once the service has heard the three vehicles."""
-    await c.subscribe("client/answers", qos=1)
+    await c.subscribe(REPLIES, qos=1)
     await c.subscribe(f"fm2gcs/{FLEET}/flights/#", qos=1)
     await c.subscribe(f"fm2gcs/{FLEET}/vehicles/+/status", qos=1)
     heard = set()
@@ -122,7 +122,7 @@ async def test_a_flight_flies_through_a_broker_outage_and_its_result_waits_for_t
     folder = runs / res["run_folder"].rsplit("/", 1)[1]
     assert (folder / "flight.tlog").stat().st_size > 100_000 and (folder / "summary.json").exists()
     log = (folder / "run.log").read_text()  # the outage, in the flight's log, while it flew
-    assert log.index("10 % of the flight") < log.index("again in") < log.index("(connection 2)") < log.index("landing at")
+    assert log.index("10 % of the flight") < log.index("again in") < log.index("(connection 2,") < log.index("landing at")
 
 
 async def test_a_flight_across_another_fleets_trajectory_is_refused_or_waits_before_anything_is_armed(flying_fleet):
@@ -222,4 +222,103 @@ async def _abort_and_sigterm(broker, svc, port) -> None:
     async with _client(broker.port, "late") as c:
         await c.subscribe(f"fm2gcs/{FLEET}/service/status", qos=1)
         assert _json(await _until(c, lambda m: True, 5))["status"] == "offline"
+    _assert_all_down(port)
+
+
+async def test_an_abort_while_aborting_then_sigterm_leave_the_safe_end_to_bring_every_vehicle_down(flying_fleet):
+    """A second abort, a fly request for the same vehicles, then SIGTERM, all during the safe end: none cuts it
+    short or frees a vehicle; the result says how each vehicle ended, as the vehicles themselves do."""
+    broker, svc, port, _ = flying_fleet
+    async with _client(broker.port, "pilot") as c:
+        await _all_heard(c)
+        await _fly_until(c, "f4", b"f4", "% of the flight")
+        await _ask(c, {"id": "a1", "action": "abort", "flight": "f4"}, b"a1", FLEET)
+        assert _json(await _until(c, _answers(b"a1"), 10))["status"] == "accepted"
+        await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/flights/f4/progress") and "ABORT" in _json(m)["detail"], 20)
+        await _ask(c, {"id": "a2", "action": "abort", "flight": "f4"}, b"a2", FLEET)
+        got = _json(await _until(c, _answers(b"a2"), 10))
+        assert got["status"] == "accepted" and "still bringing the vehicles down" in got["detail"], got
+        await _ask(c, {"id": "f5", "action": "fly", "case": "case1", "goal": SHORT_GOAL}, b"f5", FLEET)
+        got = _json(await _until(c, _answers(b"f5"), 10))
+        assert got["status"] == "error" and "flight f4 is in progress" in got["detail"], got
+    svc.send_signal(15)  # SIGTERM while it comes down
+    assert svc.finish(180) == 0, svc.tail()
+    assert "still bringing the vehicles down" in svc.stdout_text + svc.stderr_text
+    res = await _result(broker.port, "f4", 10)
+    assert res["summary"]["aborted"] == "cancelled (abort request a1)", res["summary"]
+    assert res["summary"]["end_states"] == ["landed and disarmed"] * 3, res["summary"]
+    _assert_all_down(port)
+
+
+async def test_sigterm_during_a_broker_outage_ends_the_flight_safely(flying_fleet):
+    broker, svc, port, runs = flying_fleet
+    async with _client(broker.port, "pilot") as c:
+        await _all_heard(c)
+        await _fly_until(c, "f6", b"f6", "spreading out to the starts")
+    broker.stop()
+    await asyncio.sleep(2.0)
+    assert svc.stop(180) == 0, svc.tail()
+    summary = json.loads(next(runs.glob("*-f6/summary.json")).read_text())
+    assert summary["aborted"] == "cancelled (service stopped)" and summary["all_landed_disarmed"], summary
+    _assert_all_down(port)
+    broker.start()
+
+
+#: Values no field of any request takes: wildcards and levels for ids and topics, wrong types, huge numbers.
+HOSTILE = ["x#", "+", "$SYS/x", "a/b", "a\u0000b", "é" * 100, -1, 2 ** 70, 1e308, True, [], {}, [1, 2],
+           {"a": [[[[]]]]}, "1"]
+#: One request of each action, each refused by the service as it is (an unknown vehicle, a flight that is not
+#: the one flying, a goal inside the terrain), so that no mutation of one field can act on the flight.
+BASES = [{"action": "status"}, {"action": "hold", "vehicle": 200}, {"action": "land", "vehicle": 200},
+         {"action": "return", "vehicle": 200}, {"action": "plan", "start": [30, 40, 25], "goal": [30, 40, 0]},
+         {"action": "fly", "goal": [48, 40, 26]}, {"action": "replan", "flight": "zz", "goal": [58, 30, 28]},
+         {"action": "abort", "flight": "zz"}, {"action": "upload", "vehicle": 200, "plan": {}}]
+FIELDS = {"status": [], "hold": ["vehicle"], "land": ["vehicle"], "return": ["vehicle"],
+          "plan": ["scenario", "start", "goal", "flight_level", "alpha", "start_at_unix_s"],
+          "fly": ["case", "followers", "start", "goal", "vehicles", "abort_action", "on_lost"],
+          "replan": ["flight", "zone", "goal"], "abort": ["flight"], "upload": ["vehicle", "plan"]}
+#: Replans of the flight in progress that are refused, as fm2gcs fly --events refuses them in a file.
+BAD_REPLANS = [({"goal": [999, 999, 999]}, "outside the grid"), ({"goal": [48, 40, 0]}, "inside terrain"),
+               ({"goal": [1, 2]}, "goal"), ({"zone": {"type": "Nope"}}, "not GeoJSON"),
+               ({"zone": {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates":
+                 [[[8.52, 47.38], [8.53, 47.39], [8.53, 47.38], [8.52, 47.39], [8.52, 47.38]]]}}}, ""),
+               ({"goal": [58, 30, 28], "zone": {"type": "Nope"}}, ""), ({}, "")]
+
+
+async def test_hostile_requests_mid_flight_are_refused_and_the_formation_flies_on(flying_fleet):
+    """Every field of every request given a hostile value, and replans that cannot be flown, while a formation
+    flies: each is answered with an error, none acts on the flight, the service stays up and the flight lands."""
+    broker, svc, port, _ = flying_fleet
+    requests = []
+    for base in BASES:
+        requests.append({"id": f"b-{base['action']}", **base})
+        for name in ["id", "reply_to", "action"] + FIELDS[base["action"]]:
+            requests += [{"id": f"h{len(requests)}", **base, name: v} for v in HOSTILE]
+    requests += [{"id": f"r{k}", "action": "replan", "flight": "f8", **fields} for k, (fields, _) in enumerate(BAD_REPLANS)]
+    async with _client(broker.port, "hostile") as c:
+        await _all_heard(c)
+        await _fly_until(c, "f8", b"f8", "% of the flight")
+        await c.subscribe(f"fm2gcs/{FLEET}/responses", qos=1)
+        for k, req in enumerate(requests):
+            await _ask(c, json.dumps(req).encode(), f"q{k}".encode(), FLEET)
+        answered: dict[bytes, dict] = {}
+        async with asyncio.timeout(120):
+            while len(answered) < len(requests):
+                m = await c.messages.__anext__()
+                corr = getattr(m.properties, "CorrelationData", None) if m.properties else None
+                if corr and corr.startswith(b"q") and (m.topic.matches(REPLIES) or m.topic.matches(f"fm2gcs/{FLEET}/responses")) \
+                        and _json(m)["status"] != "accepted":
+                    answered.setdefault(corr, _json(m))
+        # only a status (it reads, it acts on nothing) may be answered with a result
+        wrong = [(requests[int(k[1:])], a) for k, a in answered.items()
+                 if a["status"] != "error" and requests[int(k[1:])].get("action") != "status"]
+        assert not wrong, wrong[:5]
+        for k, (fields, why) in enumerate(BAD_REPLANS):
+            a = answered[f"q{len(requests) - len(BAD_REPLANS) + k}".encode()]
+            assert why in a["detail"], (fields, a)
+        assert svc.poll() is None
+    res = await _result(broker.port, "f8", 240)
+    assert res["status"] == "result" and res["summary"]["aborted"] is None, res["detail"]
+    assert res["summary"]["end_states"] == ["landed and disarmed"] * 3
+    assert svc.stop(60) == 0, svc.tail()
     _assert_all_down(port)

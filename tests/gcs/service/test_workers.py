@@ -8,7 +8,7 @@ import signal
 import json
 
 from tests.gcs.service.conftest import free_udp_port, serve_process, worker_process
-from tests.gcs.service.test_serve import _ask, _client, _json, _until
+from tests.gcs.service.test_serve import REPLIES, _ask, _client, _json, _until
 from tests.processes import stop_all
 
 FLEET = "workers"
@@ -23,7 +23,7 @@ async def _wait_ready(c, topic_filter: str) -> None:
 async def _answers(c, ids: set[str], timeout_s: float) -> dict:
     done = {}
     while len(done) < len(ids):
-        m = await _until(c, lambda m: m.topic.matches("client/answers") and _json(m)["status"] != "accepted", timeout_s)
+        m = await _until(c, lambda m: m.topic.matches(REPLIES) and _json(m)["status"] != "accepted", timeout_s)
         done[_json(m)["id"]] = _json(m)
     return done
 
@@ -33,7 +33,7 @@ async def test_two_workers_share_the_jobs(broker):
     workers = [worker_process(broker.port, FLEET, f"w{k}") for k in (1, 2)]
     try:
         async with _client(broker.port, "client") as c:
-            await c.subscribe("client/answers", qos=1)
+            await c.subscribe(REPLIES, qos=1)
             await _wait_ready(c, f"fm2gcs/{FLEET}/service/status")
             await asyncio.sleep(3.0)  # the workers' subscriptions in place
             ids = {f"j{k}" for k in range(6)}
@@ -55,7 +55,7 @@ async def test_a_worker_killed_mid_plan_loses_no_request(broker):
     second = None
     try:
         async with _client(broker.port, "client") as c:
-            await c.subscribe("client/answers", qos=1)
+            await c.subscribe(REPLIES, qos=1)
             await c.subscribe(f"fm2gcs/{FLEET}/plan-jobs", qos=1)
             await _wait_ready(c, f"fm2gcs/{FLEET}/service/status")
             await asyncio.sleep(3.0)

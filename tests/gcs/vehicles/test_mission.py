@@ -44,6 +44,13 @@ async def test_upload_verified_download_and_clear_for_all_three_types(gcs_and_si
     assert len(ap.missions[M.MAV_MISSION_TYPE_FENCE]) == 5 and len(ap.missions[M.MAV_MISSION_TYPE_RALLY]) == 1
     back = await mission.download(link)
     assert all(a.kept_as(b) for a, b in zip(wps, back)) and len(back) == len(wps)
+    # fence points come back as PX4 keeps them (mission_fence_point_s): frame _INT, autocontinue 0 though sent
+    # 1, only param1 (vertex count, radius); rally points keep their autocontinue
+    fence_back = await mission.download(link, MissionType.FENCE)
+    assert [f.frame for f in fence_back] == [M.MAV_FRAME_GLOBAL_INT] * 5
+    assert not any(f.autocontinue for f in fence_back) and all(i.autocontinue for i in _fence(home))
+    assert [f.params[0] for f in fence_back] == [4.0] * 4 + [15.0]
+    assert all(r.autocontinue for r in await mission.download(link, MissionType.RALLY))
     await mission.clear(link, MissionType.FENCE)
     assert await mission.download(link, MissionType.FENCE) == []
     assert len(await mission.download(link, MissionType.MISSION)) == len(wps)  # other types untouched

@@ -79,3 +79,21 @@ async def test_offboard_refused_without_stream_and_bad_rate(gcs_and_sim):
         await link.wait_until(lambda t: t.mode is FlightMode.OFFBOARD, 2.0, "offboard")
         await commands.hold(link)
     assert sim.vehicles[0].ap.mode is FlightMode.HOLD
+
+
+async def test_a_stream_that_dies_is_seen_at_the_next_check_with_its_own_error():
+    class Broken:
+        def at(self, now_s):
+            raise ZeroDivisionError("a source's bug")
+
+    class Link:  # what the streamer reads of a link before it sends
+        system_id = 7
+
+    s = OffboardStreamer(rate_hz=50.0)
+    async with s:
+        s.check()  # alive
+        s.set_source(Link(), Broken())
+        await asyncio.sleep(0.1)
+        with pytest.raises(ZeroDivisionError, match="a source's bug"):
+            s.check()
+    # seen once: stopping it does not raise the same error a second time

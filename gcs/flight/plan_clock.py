@@ -1,0 +1,90 @@
+"""Plan time for a formation's transfer: the vehicles' clock, held while two vehicles are seen closer
+than the spread-out keeps them, so that it goes on only as the vehicles are seen to fly it.
+
+The spread (:mod:`gcs.flight.spread`) is timed: the next vehicle climbs once the one before is
+``NEAR_GROUND_M`` + the stagger's spacing higher *by the plan*, and both climb alike. A vehicle that
+climbs slower than planned (a heavy or weak one, wind, a lower ``MPC_Z_VEL_MAX_UP`` than read) would
+have the next one climb into it. Held, every setpoint stops where it is (the feed-forward too): the
+vehicle behind goes on to its setpoint above, the one below stops at its own, and the two draw apart;
+the plan goes on once every pair is back at the stagger's spacing (or what the plan has for them).
+Two vehicles seen by the same link with the same delay keep their distance whatever the delay, so
+this holds on a busy machine and at any time scale, where a vehicle's lag behind its own setpoint
+would not. A hold that brings no pair apart ends the flight (:class:`SpreadStalled`), as the safe
+end's landing wait does.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from gcs.flight.errors import FlightAborted
+from planner.metrics import pairwise_distances
+
+#: A pair planned closer than the stagger's spacing holds the plan this far (m) below its planned distance.
+PLANNED_SLACK_M = 1.0
+#: A hold ends once every pair is this much (m) outside its bound.
+RELEASE_M = 0.5
+#: A hold in which the closest pair draws apart less than PROGRESS_M in STALL_S of the vehicles' time stalls.
+PROGRESS_M, STALL_S = 0.5, 20.0
+
+
+class SpreadStalled(FlightAborted):
+    """The spread-out was held and the vehicles it waited for stopped drawing apart."""
+
+
+def closest_shortfall(flown_enu: np.ndarray, planned_enu: np.ndarray, spacing_m: float) -> tuple[float, int, int]:
+    """``(shortfall m, a, b)``: how far the pair of vehicles most inside its bound is inside it (< 0: every
+    pair is outside). A pair's bound is the stagger's ``spacing_m``, or its planned distance less
+    PLANNED_SLACK_M when the plan has them closer (side by side at take-off). Arrays ``(n, 3)``."""
+    if len(flown_enu) < 2:
+        return -np.inf, 0, 0
+    bound = np.minimum(pairwise_distances(planned_enu) - PLANNED_SLACK_M, spacing_m)
+    short = bound - pairwise_distances(flown_enu)
+    np.fill_diagonal(short, -np.inf)
+    a, b = np.unravel_index(int(np.argmax(short)), short.shape)
+    return float(short[a, b]), int(a), int(b)
+
+
+class HeldClock:
+    """``now()``: the ``base`` clock (wall-like seconds, :class:`gcs.vehicles.clock.VehicleClock`), stopped
+    while held. ``rate`` is 0 while held, else 1 (the streamer scales the feed-forward by it); ``held_s``:
+    base seconds held in all."""
+
+    def __init__(self, base: Callable[[], float]) -> None:
+        self._base = base
+        self._base_last = base()
+        self._t = self._base_last
+        self.rate = 1.0
+        self.held_s = 0.0
+        self.holds = 0
+        self._progress: tuple[float, float] | None = None  # (least shortfall in this hold, vehicle time then)
+
+    def now(self) -> float:
+        """The plan's clock now (never backwards)."""
+        b = self._base()
+        step = max(0.0, b - self._base_last)
+        self._base_last = b
+        self._t += step * self.rate
+        self.held_s += step * (1.0 - self.rate)
+        return self._t
+
+    def guard(self, flown_enu: np.ndarray, planned_enu: np.ndarray, spacing_m: float, vehicle_s: float,
+              names: list[str]) -> None:
+        """Hold or go on from where the vehicles are seen (``flown_enu``) against their setpoints now
+        (``planned_enu``, both ``(n, 3)``); SpreadStalled when a hold draws no pair apart for STALL_S of
+        ``vehicle_s`` (the vehicles' clock)."""
+        self.now()
+        short, a, b = closest_shortfall(flown_enu, planned_enu, spacing_m)
+        if self.rate == 1.0:
+            if short > 0.0:
+                self.rate, self.holds, self._progress = 0.0, self.holds + 1, (short, vehicle_s)
+            return
+        if short <= -RELEASE_M:
+            self.rate, self._progress = 1.0, None
+        elif short < self._progress[0] - PROGRESS_M:
+            self._progress = (short, vehicle_s)
+        elif vehicle_s - self._progress[1] > STALL_S:
+            raise SpreadStalled(f"the spread-out held for {names[a]} and {names[b]} to draw apart "
+                                f"({short:.1f} m short of {spacing_m:g} m), and they did not for {STALL_S:g} s")

@@ -1,0 +1,63 @@
+"""The spread-out's clock (gcs.flight.plan_clock): held while two vehicles are seen closer than the
+stagger keeps them, on again once they are apart, an error when they stop drawing apart."""
+
+import numpy as np
+import pytest
+
+from gcs.flight.plan_clock import HeldClock, SpreadStalled, closest_shortfall
+
+SPACING = 34.0
+NAMES = ["leader", "follower 1"]
+
+
+class Base:
+    def __init__(self):
+        self.t = 10.0
+
+    def __call__(self):
+        return self.t
+
+
+def pair(z_low: float, z_high: float) -> np.ndarray:
+    return np.array([[0.0, 0.0, z_low], [2.0, 0.0, z_high]])
+
+
+def test_side_by_side_as_planned_does_not_hold_but_closer_than_planned_does():
+    planned = np.array([[0.0, 0.0, 10.0], [5.0, 0.0, 10.0]])
+    assert closest_shortfall(planned + [[0, 0, 0], [-0.3, 0, 0]], planned, SPACING)[0] < 0  # within the slack
+    short, a, b = closest_shortfall(planned + [[0, 0, 0], [-2.0, 0, 0]], planned, SPACING)
+    assert short > 0 and {a, b} == {0, 1}
+
+
+def test_a_vehicle_climbing_into_the_one_above_holds_the_plan_until_they_are_apart():
+    base, clock = Base(), None
+    clock = HeldClock(base)
+    planned = pair(20.0, 70.0)  # the plan has them 50 m apart
+    clock.guard(pair(20.0, 60.0), planned, SPACING, 0.0, NAMES)
+    assert clock.rate == 1.0
+    base.t += 1.0
+    clock.guard(pair(30.0, 62.0), planned, SPACING, 1.0, NAMES)  # 32 m: inside the stagger's spacing
+    assert clock.rate == 0.0
+    held_at = clock.now()
+    base.t += 2.0
+    assert clock.now() == held_at  # stopped
+    clock.guard(pair(30.0, 64.2), planned, SPACING, 3.0, NAMES)  # 34.2: not yet 0.5 m outside
+    assert clock.rate == 0.0
+    clock.guard(pair(30.0, 65.0), planned, SPACING, 4.0, NAMES)
+    assert clock.rate == 1.0
+    base.t += 1.0
+    assert clock.now() == pytest.approx(held_at + 1.0)
+    assert clock.held_s == pytest.approx(2.0) and clock.holds == 1
+
+
+def test_a_hold_in_which_nobody_draws_apart_ends_the_flight():
+    base = Base()
+    clock = HeldClock(base)
+    planned = pair(20.0, 70.0)
+    clock.guard(pair(30.0, 60.0), planned, SPACING, 0.0, NAMES)
+    for s in range(1, 20):
+        base.t += 1.0
+        clock.guard(pair(30.0, 60.0 + 0.4 * s / 20), planned, SPACING, float(s), NAMES)
+    base.t += 2.0
+    with pytest.raises(SpreadStalled, match="leader and follower 1 to draw apart"):
+        clock.guard(pair(30.0, 60.4), planned, SPACING, 21.0, NAMES)
