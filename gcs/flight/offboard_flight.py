@@ -11,13 +11,13 @@ import numpy as np
 from gcs.errors import GcsError
 from gcs.flight.errors import FlightAborted
 from gcs.flight.events import LostPolicy
-from gcs.flight.plan_clock import HeldClock
+from gcs.flight.plan_clock import BRAKE_S, HeldClock, LoopGaps, heading_to
 from gcs.flight.planning_pool import planning_pool
 from gcs.flight.replanner import InFlightReplanner
 from gcs.flight.frames import trajectory_to_vehicle_ned
 from gcs.flight.spread import SAFE_MARGIN_M, plan_transfers, spread_trajectories
 from gcs.flight.transfer import chain_trajectories
-from gcs.flight.watch import check_sample, flown_enu
+from gcs.flight.watch import check_sample, flown_enu, flown_velocity_enu
 from gcs.vehicles.clock import VehicleClock
 from gcs.vehicles.offboard import Follow, OffboardStreamer, start_offboard
 from planner.metrics import pairwise_distances
@@ -75,8 +75,11 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
                               float(plan.trajectories[0].t_s[every]) / opts.time_scale)
             tell_tracks(t0 + formation_t0 / opts.time_scale)
             last_report, formation_started = -1, False
+            period_s = 0.2 / max(1.0, opts.time_scale ** 0.5)
+            gaps = LoopGaps(period_s)
             while not replanner.finished(clock.now()):
-                await asyncio.sleep(0.2 / max(1.0, opts.time_scale ** 0.5))
+                await asyncio.sleep(period_s)
+                gap_s = gaps.tick()
                 streamer.check()
                 now = clock.now()
                 tp = (now - t0) * opts.time_scale
@@ -84,12 +87,14 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
                 flown = flown_enu(links, frames, grid_frame)
                 if flown is None:
                     continue
-                planned = replanner.planned_enu(_measured_at(links, vehicle_clock, now))  # where each was to be then
+                ages = _position_ages(links, vehicle_clock)
+                planned = replanner.planned_enu(now - ages)  # where each was to be when it measured its position
                 in_form = tp >= formation_t0
                 on = replanner.active
                 if not in_form:
+                    run_on_s = (ages + gap_s) * opts.time_scale + BRAKE_S
                     clock.guard(flown[on], planned[on], spacing_m, vehicle_clock.vehicle_elapsed_s(),
-                                [log.names[k] for k in on])
+                                [log.names[k] for k in on], heading_to(flown, flown_velocity_enu(links), run_on_s)[on])
                 elif not formation_started:
                     formation_started = True
                     if clock.held_s > 0.5:  # the formation began later than first said
@@ -115,18 +120,22 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
             pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _measured_at(links, clock: VehicleClock, now: float) -> np.ndarray:
-    """``(n,)`` when (on the plan clock's scale, at most ``now``) each vehicle measured its latest local
+def _position_ages(links, clock: VehicleClock) -> np.ndarray:
+    """``(n,)`` how long ago (wall-like seconds of ``clock``, >= 0) each vehicle measured its latest local
     position, by its own ``time_boot_ms``: a position is compared with where its setpoint was then, whether
     it came late over the link or sat in the ground station's socket while the machine was busy (a link
-    that goes quiet is the lost-link watch's, not a tracking error). By its arrival when it has no time."""
+    that goes quiet is the lost-link watch's, not a tracking error). By its arrival when it has no time.
+    An age, not a moment: the plan's clock is the vehicles' less the spread-out's holds."""
+    now = clock.now()
     out = []
     for l in links:
         t = l.telemetry
         at = clock.at_vehicle_time(l, t.local_boot_s)
         if at is None:
-            at = now - (max(0.0, l.now() - t.local_t_s) if t.local_t_s is not None else 0.0)
-        out.append(min(now, at))
+            age = max(0.0, l.now() - t.local_t_s) if t.local_t_s is not None else 0.0
+        else:
+            age = max(0.0, now - at)
+        out.append(age)
     return np.array(out)
 
 

@@ -11,10 +11,19 @@ Two vehicles seen by the same link with the same delay keep their distance whate
 this holds on a busy machine and at any time scale, where a vehicle's lag behind its own setpoint
 would not. A hold that brings no pair apart ends the flight (:class:`SpreadStalled`), as the safe
 end's landing wait does.
+
+A hold stops the setpoints, not the vehicles: a vehicle goes on for as long as the ground station takes
+to see it (its position's age, the guard's period as the busy machine keeps it: :class:`LoopGaps`) and
+then to brake. So the guard also judges where
+each vehicle is headed (:func:`heading_to`: its position run on at its reported velocity for that
+long) and holds when either is inside a bound. Without it a vehicle climbing at 2.5 m/s under a slow
+one came 4 m closer than the hold's bound on a busy machine (CI: 29.7 m with a safe distance of 30).
 """
 
 from __future__ import annotations
 
+import time
+from collections import deque
 from typing import Callable
 
 import numpy as np
@@ -26,6 +35,9 @@ from planner.metrics import pairwise_distances
 PLANNED_SLACK_M = 1.0
 #: A hold ends once every pair is this much (m) outside its bound.
 RELEASE_M = 0.5
+#: Seconds of a vehicle's velocity that cover its braking distance (v^2 / 2a = v x v / 2a: at 5.6 m/s and
+#: PX4's MPC_ACC_HOR of 3 m/s^2, 0.93 s; a climb at 2.5 m/s and MPC_ACC_UP_MAX 4 m/s^2, 0.3 s).
+BRAKE_S = 1.0
 #: A hold in which the closest pair draws apart less than PROGRESS_M in STALL_S of the vehicles' time stalls.
 PROGRESS_M, STALL_S = 0.5, 20.0
 
@@ -45,6 +57,29 @@ def closest_shortfall(flown_enu: np.ndarray, planned_enu: np.ndarray, spacing_m:
     np.fill_diagonal(short, -np.inf)
     a, b = np.unravel_index(int(np.argmax(short)), short.shape)
     return float(short[a, b]), int(a), int(b)
+
+
+def heading_to(flown_enu: np.ndarray, velocity_enu_mps: np.ndarray, run_on_s: np.ndarray) -> np.ndarray:
+    """``(n, 3)``: each vehicle's position ``flown_enu (n, 3)`` run on at its ``velocity_enu_mps (n, 3)``
+    for its ``run_on_s (n,)`` (vehicle seconds: its position's age, the guard's period, BRAKE_S)."""
+    return flown_enu + velocity_enu_mps * np.asarray(run_on_s, float)[:, None]
+
+
+class LoopGaps:
+    """The longest gap (wall s) between the last ``keep`` calls of :meth:`tick`, at least ``period_s``: how
+    long the guard may take to see a vehicle again, on a machine busy enough to stretch its sleeps."""
+
+    def __init__(self, period_s: float, keep: int = 10, wall: Callable[[], float] = time.monotonic) -> None:
+        self.period_s, self._wall = float(period_s), wall
+        self._last = wall()
+        self._gaps: deque[float] = deque(maxlen=keep)
+
+    def tick(self) -> float:
+        """Note a turn of the guard's loop; the longest recent gap."""
+        now = self._wall()
+        self._gaps.append(now - self._last)
+        self._last = now
+        return max(self.period_s, max(self._gaps))
 
 
 class HeldClock:
@@ -71,12 +106,15 @@ class HeldClock:
         return self._t
 
     def guard(self, flown_enu: np.ndarray, planned_enu: np.ndarray, spacing_m: float, vehicle_s: float,
-              names: list[str]) -> None:
-        """Hold or go on from where the vehicles are seen (``flown_enu``) against their setpoints now
-        (``planned_enu``, both ``(n, 3)``); SpreadStalled when a hold draws no pair apart for STALL_S of
+              names: list[str], heading_enu: np.ndarray | None = None) -> None:
+        """Hold or go on from where the vehicles are seen (``flown_enu``) and where they are headed
+        (``heading_enu``, :func:`heading_to`; the worse of the two) against their setpoints now
+        (``planned_enu``, all ``(n, 3)``); SpreadStalled when a hold draws no pair apart for STALL_S of
         ``vehicle_s`` (the vehicles' clock)."""
         self.now()
         short, a, b = closest_shortfall(flown_enu, planned_enu, spacing_m)
+        if heading_enu is not None:
+            short, a, b = max((short, a, b), closest_shortfall(heading_enu, planned_enu, spacing_m))
         if self.rate == 1.0:
             if short > 0.0:
                 self.rate, self.holds, self._progress = 0.0, self.holds + 1, (short, vehicle_s)

@@ -25,6 +25,17 @@ def flown_enu(links, frames, grid_frame: EnuFrame) -> np.ndarray | None:
     return None if any(f is None for f in flown) else np.array(flown)
 
 
+def flown_velocity_enu(links) -> np.ndarray:
+    """``(n_vehicles, 3)`` ENU velocities (m/s) from each vehicle's LOCAL_POSITION_NED, zero until it has
+    sent one (the vehicles' local frames are a few kilometres apart at most: their axes agree to 1e-3)."""
+    out = np.zeros((len(links), 3))
+    for k, l in enumerate(links):
+        v = l.telemetry.local_velocity_ned_mps
+        if v is not None:
+            out[k] = (v[1], v[0], -v[2])
+    return out
+
+
 def check_sample(links, flown: np.ndarray, planned: np.ndarray, opts: FlightOptions, in_formation: bool,
                  offboard: bool, homes_z_m: np.ndarray, tracking_bound_m: float) -> str | None:
     """Why the flight must stop at this sample (None: it goes on). ``links``: the active vehicles, the

@@ -17,6 +17,8 @@ from gcs.protocol.px4 import FlightMode, LandedState, MissionState, is_armed
 
 #: Farther than this from its origin, a local position is not a vehicle's (PX4's local frame spans kilometres).
 MAX_LOCAL_M = 1.0e6
+#: Beyond this speed (m/s) a LOCAL_POSITION_NED is junk, as beyond MAX_LOCAL_M.
+MAX_LOCAL_MPS = 300.0
 #: Kept at most: the latest texts and mode changes (a vehicle spamming them cannot grow the ground
 #: station's memory without bound), and texts still being reassembled from chunks.
 MAX_TEXTS, MAX_MODE_CHANGES, MAX_PENDING_TEXTS = 1000, 10000, 8
@@ -79,6 +81,7 @@ class VehicleTelemetry:
     position_period_s: float | None = None  # smoothed interval between GLOBAL_POSITION_INTs (the link's rate)
     velocity_ned_mps: tuple[float, float, float] | None = None
     local_ned_m: tuple[float, float, float] | None = None
+    local_velocity_ned_mps: tuple[float, float, float] | None = None  # with local_ned_m (LOCAL_POSITION_NED)
     local_t_s: float | None = None
     local_boot_s: float | None = None      # the vehicle's clock when it measured that local position
     attitude_rpy_rad: tuple[float, float, float] | None = None
@@ -174,10 +177,12 @@ class VehicleTelemetry:
             self._position_period(t_s)
             self.position_t_s = t_s
         elif kind == "LOCAL_POSITION_NED":
-            if not all(math.isfinite(v) and abs(v) < MAX_LOCAL_M for v in (msg.x, msg.y, msg.z)):
+            if not (all(math.isfinite(v) and abs(v) < MAX_LOCAL_M for v in (msg.x, msg.y, msg.z))
+                    and all(math.isfinite(v) and abs(v) < MAX_LOCAL_MPS for v in (msg.vx, msg.vy, msg.vz))):
                 self.rejected += 1  # a position no vehicle can have: dropped, counted, never flown against
                 return
             self.local_ned_m = (msg.x, msg.y, msg.z)
+            self.local_velocity_ned_mps = (msg.vx, msg.vy, msg.vz)
             self.local_t_s = t_s
             self.local_boot_s = msg.time_boot_ms / 1000.0
             self._boot(msg.time_boot_ms, t_s)

@@ -4,7 +4,7 @@ stagger keeps them, on again once they are apart, an error when they stop drawin
 import numpy as np
 import pytest
 
-from gcs.flight.plan_clock import HeldClock, SpreadStalled, closest_shortfall
+from gcs.flight.plan_clock import BRAKE_S, HeldClock, LoopGaps, SpreadStalled, closest_shortfall, heading_to
 
 SPACING = 34.0
 NAMES = ["leader", "follower 1"]
@@ -61,3 +61,33 @@ def test_a_hold_in_which_nobody_draws_apart_ends_the_flight():
     base.t += 2.0
     with pytest.raises(SpreadStalled, match="leader and follower 1 to draw apart"):
         clock.guard(pair(30.0, 60.4), planned, SPACING, 21.0, NAMES)
+
+
+def test_a_vehicle_headed_inside_the_spacing_holds_the_plan_before_it_is_there():
+    """37 m apart, the lower one climbing at 2.5 m/s: the positions alone go on; where the climb takes it
+    before the guard sees it again and it has braked (0.6 s + BRAKE_S) holds the plan. Once it has stopped,
+    it goes on; one that climbs away from the other is judged by where it is."""
+    base = Base()
+    clock = HeldClock(base)
+    planned, flown = pair(20.0, 70.0), pair(27.0, 64.0)
+    still, climbing = np.zeros((2, 3)), np.array([[0.0, 0.0, 2.5], [0.0, 0.0, 0.0]])
+    run_on = np.full(2, 0.6 + BRAKE_S)
+    clock.guard(flown, planned, SPACING, 0.0, NAMES, heading_to(flown, climbing, run_on))
+    assert clock.rate == 0.0
+    base.t += 1.0
+    clock.guard(flown, planned, SPACING, 1.0, NAMES, heading_to(flown, still, run_on))
+    assert clock.rate == 1.0
+    away = np.array([[0.0, 0.0, -2.5], [0.0, 0.0, 0.0]])
+    clock.guard(pair(31.0, 64.0), planned, SPACING, 2.0, NAMES, heading_to(pair(31.0, 64.0), away, run_on))
+    assert clock.rate == 0.0  # 33 m: inside, wherever it is headed
+
+
+def test_the_guards_period_is_the_longest_recent_gap_of_its_loop():
+    wall = Base()
+    gaps = LoopGaps(0.06, keep=3, wall=wall)
+    for dt in (0.06, 0.35, 0.06, 0.06):
+        wall.t += dt
+        seen = gaps.tick()
+    assert seen == pytest.approx(0.35)  # a stall three turns ago is still in the window
+    wall.t += 0.06
+    assert gaps.tick() == pytest.approx(0.06)

@@ -66,6 +66,10 @@ GCS_TABLE = [
      lambda s: s.position is None and s.rejected == 1),
     (M.MAVLink_local_position_ned_message(0, _INF, 0, 0, 0, 0, 0), lambda s: s.local_ned_m is None and s.rejected == 1),
     (M.MAVLink_local_position_ned_message(0, 0, _NAN, 0, 0, 0, 0), lambda s: s.local_ned_m is None and s.rejected == 1),
+    (M.MAVLink_local_position_ned_message(0, 0, 0, 0, 0, _NAN, 0),  # a velocity the spread-out's guard would fly by
+     lambda s: s.local_velocity_ned_mps is None and s.local_ned_m is None and s.rejected == 1),
+    (M.MAVLink_local_position_ned_message(0, 0, 0, 0, 0, 0, 1e6),
+     lambda s: s.local_velocity_ned_mps is None and s.rejected == 1),
     (M.MAVLink_home_position_message(950000000, 0, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0),
      lambda s: s.home is None and s.rejected == 1),
     (M.MAVLink_gps_global_origin_message(0, 1900000000, 0), lambda s: s.ekf_origin is None and s.rejected == 1),
