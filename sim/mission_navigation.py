@@ -15,8 +15,10 @@ from sim.kinematics import MotionTarget
 
 
 #: How long after an upload PX4's navigator has checked a new mission (simulated seconds; its loop runs at
-#: tens of Hz, and the commander's mission flag follows at its own rate).
-MISSION_CHECK_S = 0.3
+#: tens of Hz, and the commander's mission flag follows at its own rate). On SITL B a one-item mission armed
+#: 1.0 s after its upload (check, MISSION_CURRENT, MISSION_START, arming); half of that is the check here, long
+#: enough that a ground station switching to Mission straight after its verify is refused, as on PX4.
+MISSION_CHECK_S = 0.5
 
 
 class MissionNavigation:

@@ -64,6 +64,14 @@ def nearest_on_path(points_enu: np.ndarray, p: np.ndarray) -> np.ndarray:
     return q[int(np.argmin(np.linalg.norm(q - p[None, :], axis=1)))]
 
 
+async def wait_mission_checked(link: VehicleLink, n_items: int, what: str) -> None:
+    """Until the vehicle says (MISSION_CURRENT) that its navigator has found the mission of ``n_items`` it
+    was just sent feasible: PX4 denies MISSION_START and refuses the switch to Mission ("Switching to
+    Mission is currently not available") until then. A GcsError after MISSION_CHECK_S."""
+    await link.wait_until(lambda t: t.mission_state in (MissionState.NOT_STARTED, MissionState.UNKNOWN)
+                          and t.mission_total == n_items, MISSION_CHECK_S, f"{what} found valid (MISSION_CURRENT)")
+
+
 async def takeoff_by_mission(link: VehicleLink, alt_rel_m: float) -> None:
     """Take off as a PX4 mission does: a one-item mission (NAV_TAKEOFF over home, ``alt_rel_m`` above it)
     uploaded and verified, then MISSION_START, on which PX4 arms itself ("Armed by mission start")."""
@@ -71,9 +79,7 @@ async def takeoff_by_mission(link: VehicleLink, alt_rel_m: float) -> None:
     item = MissionItem(M.MAV_CMD_NAV_TAKEOFF, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, math.nan),
                        deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg), float(alt_rel_m))
     await mission.upload_verified(link, [item])
-    # PX4 denies MISSION_START until its navigator has found the new mission feasible: wait until it says so
-    await link.wait_until(lambda t: t.mission_state in (MissionState.NOT_STARTED, MissionState.UNKNOWN)
-                          and t.mission_total == 1, MISSION_CHECK_S, "its take-off mission found valid (MISSION_CURRENT)")
+    await wait_mission_checked(link, 1, "its take-off mission")
     await commands.start_mission(link)
     await link.wait_until(lambda t: t.armed, commands.MODE_CONFIRM_S, "armed by mission start")
 
@@ -156,15 +162,27 @@ async def fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
     say("spreading out to the starts (one after another to staggered heights)")
     await _transfer(links, frames, plan, grid_frame, opts, log)
     # uploaded at the start: PX4's feasibility check measures the first waypoint from where the vehicle is
+    lengths = []
     for l, tr in zip(links, plan.trajectories):
         items = formation_mission(tr, grid_frame)
+        lengths.append(len(items))
         try:
             await mission.check_first_waypoint(l, items)
         except GcsError as e:
             raise FlightAborted(str(e)) from None
         await mission.upload_verified(l, items)
-    say("every vehicle at its start, missions uploaded and verified; starting the missions together")
-    await asyncio.gather(*(commands.set_mode(l, FlightMode.MISSION) for l in links))
+    try:  # all uploaded first: the checks run side by side
+        for l, n in zip(links, lengths):
+            await wait_mission_checked(l, n, f"vehicle {l.system_id}'s mission")
+    except GcsError as e:
+        raise FlightAborted(str(e)) from None
+    say("every vehicle at its start, missions uploaded, verified and found valid; starting the missions together")
+    try:
+        async with asyncio.TaskGroup() as tg:  # one refusing cancels the others' waits (the safe end follows)
+            for l in links:
+                tg.create_task(commands.set_mode(l, FlightMode.MISSION))
+    except* GcsError as eg:
+        raise eg.exceptions[0] from None
     paths = [tr.position_enu_m for tr in plan.trajectories]
     budget = plan.trajectories[0].duration_s * 4 / opts.time_scale + 600.0
     await _watch_until(links, frames, grid_frame, opts, log,
