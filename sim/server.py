@@ -62,6 +62,8 @@ class SimConfig:
         terrain: ``(lat_deg, lon_deg) -> ground AMSL m`` under the vehicles (None: flat, at each home).
         signing_key: a MAVLink 2 signing key every vehicle holds from boot (PX4's key on its SD card);
             None: no key until a SETUP_SIGNING sets one.
+        params: ``(name, value)`` pairs set on every vehicle at boot (``fm2gcs sim --param``), checked as
+            :meth:`Simulator.set_param` checks them.
     """
 
     homes: tuple[GeoPoint, ...]
@@ -74,6 +76,7 @@ class SimConfig:
     origin_offset_ned_m: tuple[float, float, float] = (2.0, -1.5, 0.23)
     battery_s: float = 1500.0
     signing_key: SigningKey | None = None
+    params: tuple[tuple[str, float], ...] = ()
 
 
 #: How much lower `fm2gcs sim` runs than the processes beside it (os.nice increment): the vehicles' stand-in
@@ -119,6 +122,8 @@ class Simulator:
             if config.signing_key is not None:
                 vehicle.enable_signing(config.signing_key)
             self.vehicles.append(vehicle)
+        for name, value in config.params:
+            self.set_param(name, value)
         self.ticks = 0
         self.late_ticks = 0
         self.tick_errors = 0

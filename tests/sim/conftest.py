@@ -5,6 +5,18 @@ import pytest
 from sim.server import DEFAULT_HOME, SimConfig, Simulator, VehiclePorts, line_of_homes
 
 
+#: The test flights' vehicles descend at 3 m/s (PX4's defaults: 1.5; it allows up to 4): the simulator's ground
+#: is flat at each home, as SITL's, so a landing at the goal comes down 280 m, 40 % of a test flight's time at
+#: the defaults. The plans keep their own descent limit (1.5 m/s), and every landing wait follows the vehicle;
+#: the demo, the benches and the tests of landing itself fly PX4's defaults.
+FAST_DESCENT = (("MPC_Z_V_AUTO_DN", 3.0), ("MPC_Z_VEL_MAX_DN", 3.0))
+
+
+def fast_descent_args() -> list[str]:
+    """FAST_DESCENT as ``fm2gcs sim`` options."""
+    return [a for name, value in FAST_DESCENT for a in ("--param", f"{name}={value:g}")]
+
+
 def free_udp_port() -> int:
     """A UDP port the OS says is free on 127.0.0.1."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:

@@ -93,3 +93,14 @@ def test_each_offboard_loss_action_without_rc(action, mode):
         ap.tick(now, DT)
     assert ap.mode is mode and ap.failsafe and ap.armed
     assert (M.MAV_SEVERITY_CRITICAL, "Failsafe activated") in ap.texts
+
+
+def test_a_simulators_params_are_set_on_every_vehicle_at_boot_and_checked():
+    from sim.server import SimConfig, Simulator
+    from tests.sim.conftest import sim_config
+
+    base = sim_config(n=2, api=False)
+    sim = Simulator(SimConfig(base.homes, base.ports, params=(("MPC_Z_V_AUTO_DN", 3.0),)))
+    assert [v.ap.param("MPC_Z_V_AUTO_DN") for v in sim.vehicles] == [3.0, 3.0]
+    with pytest.raises(ValueError, match="MPC_Z_V_AUTO_DN must be a number from"):
+        Simulator(SimConfig(base.homes, base.ports, params=(("MPC_Z_V_AUTO_DN", -1.0),)))

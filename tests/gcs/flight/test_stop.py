@@ -17,7 +17,7 @@ from gcs.protocol.geo import EnuFrame
 from gcs.protocol.px4 import FlightMode, LandedState
 from gcs.vehicles.link import MavlinkSocket
 from sim.server import SimConfig, Simulator, VehiclePorts
-from tests.sim.conftest import free_udp_port
+from tests.sim.conftest import FAST_DESCENT, free_udp_port
 
 SHORT_GOAL = (48, 40, 26)
 SPEED = 10.0
@@ -30,7 +30,8 @@ async def _flight_in_offboard():
     plan = plan_case("case2", SHORT_GOAL, hold_level=False)
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
     port = free_udp_port()
-    cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=SPEED, preflight_s=0.5)
+    cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=SPEED, preflight_s=0.5,
+                    params=FAST_DESCENT)
     async with Simulator(cfg) as sim, MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
         links = await sock.wait_vehicles(3, timeout_s=10)
         log, said = FlightLog(plan.vehicle_names), []

@@ -16,6 +16,7 @@ from gcs.protocol.geo import EnuFrame
 from tests.gcs.conftest import sim_process
 from tests.gcs.service.conftest import free_udp_port, serve_process
 from tests.processes import stop_all
+from tests.sim.conftest import fast_descent_args
 from tests.gcs.service.test_serve import REPLIES, _ask, _client, _json, _until
 
 FLEET = "air"
@@ -34,7 +35,7 @@ def flying_fleet(broker, tmp_path):
     ground station 1 s of wall time, and so does this one. Offboard loss itself is flown in tests/sim/test_pymavlink_client.py."""
     home = homes_under_start(plan_case("case1", tuple(SHORT_GOAL)), DEFAULT_ORIGIN)[0]
     port = free_udp_port()
-    sim = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5",
+    sim = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
                       "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
                       "--param", f"COM_OF_LOSS_T={1.0 * SPEED:g}", "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(port),
                       "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()))
