@@ -191,6 +191,9 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
             if math.isnan(alt_amsl):
                 self.say(f"Using default takeoff altitude: {rel:.2f} m")
             self._takeoff_down_m = self.home_ned[2] - max(1.0, rel)
+            if self._takeoff_down_m > self.kin.d_m:  # PX4's takeoff.cpp: "let's not go down"
+                self._takeoff_down_m = self.kin.d_m
+                self.say("Already higher than takeoff altitude", SEVERITY_CRITICAL)
             self._hold_ned = (self.kin.n_m, self.kin.e_m, self._takeoff_down_m)
             self._set_mode(FlightMode.TAKEOFF, user=True)
             self._fail_takeoff()

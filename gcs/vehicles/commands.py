@@ -10,7 +10,7 @@ from __future__ import annotations
 import asyncio
 import math
 
-from gcs.vehicles.errors import CommandRefused, LinkTimeout
+from gcs.vehicles.errors import CommandRefused, LinkTimeout, VehicleError
 from gcs.protocol.geo import GeoPoint, deg_to_e7
 from gcs.vehicles.link import VehicleLink
 from gcs.protocol.px4 import MAVLINK as M
@@ -99,10 +99,17 @@ async def disarm(link: VehicleLink, force: bool = False, timeout_s: float = MODE
     await _arm_disarm(link, False, force, timeout_s)
 
 
+#: The highest take-off the ground station asks for (m above home; PX4 takes any altitude it is given).
+MAX_TAKEOFF_REL_M = 1000.0
+
+
 async def takeoff(link: VehicleLink, alt_rel_m: float | None = None) -> None:
     """Take off to ``alt_rel_m`` above home (PX4's MIS_TAKEOFF_ALT if None); PX4 wants it AMSL."""
     alt_amsl = math.nan
     if alt_rel_m is not None:
+        if not (math.isfinite(alt_rel_m) and 0.0 < alt_rel_m <= MAX_TAKEOFF_REL_M):
+            raise VehicleError(f"vehicle {link.system_id}: take-off height {alt_rel_m} m above home: "
+                               f"must be a number over 0 and at most {MAX_TAKEOFF_REL_M:g} m (nothing sent)")
         home = link.telemetry.home
         if home is None:
             await link.wait_until(lambda t: t.home is not None, 5.0, "reporting a home")

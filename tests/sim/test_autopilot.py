@@ -104,3 +104,17 @@ def test_a_simulators_params_are_set_on_every_vehicle_at_boot_and_checked():
     assert [v.ap.param("MPC_Z_V_AUTO_DN") for v in sim.vehicles] == [3.0, 3.0]
     with pytest.raises(ValueError, match="MPC_Z_V_AUTO_DN must be a number from"):
         Simulator(SimConfig(base.homes, base.ports, params=(("MPC_Z_V_AUTO_DN", -1.0),)))
+
+
+@pytest.mark.parametrize("alt_amsl_m", [-1e30, HOME.alt_amsl_m + 2.0, math.nan])
+def test_a_take_off_below_where_the_vehicle_flies_keeps_its_height(alt_amsl_m):
+    """PX4's navigator (takeoff.cpp) never goes down for a take-off: a NAV_TAKEOFF in flight to -1e30 m, to
+    2 m over home or to MIS_TAKEOFF_ALT (NaN) holds where it is, with "Already higher than takeoff altitude"
+    (the simulator once dropped the vehicle from 18 m to 1.6 m)."""
+    ap, now = _airborne(18.0)
+    assert ap.command(M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan, alt_amsl_m), now) == [0]
+    for _ in range(int(10.0 / DT)):
+        now += DT
+        ap.tick(now, DT)
+        assert -ap.kin.d_m > 17.0
+    assert any("Already higher than takeoff altitude" in t for t in ap.texts)

@@ -5,7 +5,7 @@ import asyncio
 import pytest
 
 from gcs.vehicles import commands
-from gcs.vehicles.errors import CommandRefused, LinkTimeout
+from gcs.vehicles.errors import CommandRefused, LinkTimeout, VehicleError
 from gcs.protocol.geo import NedFrame
 from gcs.protocol.px4 import FlightMode, LandedState
 
@@ -44,6 +44,15 @@ async def test_refusals_name_the_command_and_the_answer(gcs_and_sim):
         await commands.disarm(link)
     with pytest.raises(CommandRefused, match="command 31999 refused: UNSUPPORTED"):
         await commands.send_command(link, 31999)
+
+
+@pytest.mark.parametrize("alt_rel_m", [float("nan"), -1e30, 0.0, float("inf"), 1e4])
+async def test_a_take_off_height_no_vehicle_should_fly_is_never_sent(gcs_and_sim, alt_rel_m):
+    sock, sim, link = gcs_and_sim
+    with pytest.raises(VehicleError, match=r"take-off height .* \(nothing sent\)"):
+        await commands.takeoff(link, alt_rel_m)
+    await asyncio.sleep(0.3)  # a command sent would have reached the simulator by now (4x, loopback)
+    assert sim.vehicles[0].ap.mode is not FlightMode.TAKEOFF
 
 
 async def test_retries_survive_loss_and_silence_times_out(gcs_and_sim):
