@@ -13,6 +13,7 @@ from pathlib import Path
 
 from gcs.files.atomic import write_text
 from gcs.files.errors import FileFormatError
+from gcs.files.outline import check_outline
 from gcs.protocol.geo import GeoPoint, deg_to_e7
 from gcs.protocol.mission_item import (POSITION_COMMANDS, MissionItem, item_refusal, plain_frame,
                                        refusal_text)
@@ -158,6 +159,7 @@ def parse_plan(text: str, source: str = "plan") -> Plan:
             for lat, lon in verts:
                 fence.append(_checked(MissionItem(cmd, M.MAV_FRAME_GLOBAL, (float(len(verts)), 0.0, 0.0, 0.0),
                                                   _e7(lat), _e7(lon), 0.0)))
+            check_outline(tuple((float(lat), float(lon)) for lat, lon in verts))  # PX4 would take a crossing one
         for k, c in enumerate(_list(g, "circles")):
             where = f"geoFence circle {k}"
             circle = c["circle"]

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
 
-from shapely import validation
 from shapely.geometry import Point, Polygon
 
 from gcs.files.errors import FileFormatError
+from gcs.files.outline import check_outline
 
 
 class ZoneKind(Enum):
@@ -89,14 +89,6 @@ def _metres(props: dict, key: str, where: str, positive: bool = False) -> float 
     return float(v)
 
 
-def _check_outline(outline: tuple[tuple[float, float], ...], where: str) -> None:
-    if len(set(outline)) < 3:
-        raise ValueError(f"{where}: a polygon needs 3 distinct vertices, it has {len(set(outline))}")
-    poly = Polygon([(lon, lat) for lat, lon in outline])
-    if not poly.is_valid:
-        raise ValueError(f"{where}: the polygon is not simple ({validation.explain_validity(poly)})")
-
-
 def _zone_from_feature(f: dict, k: int) -> list[Zone]:
     if not isinstance(f, dict) or not isinstance(f.get("geometry"), dict):
         raise ValueError(f"feature {k}: not a GeoJSON feature with a geometry")
@@ -138,7 +130,7 @@ def _zone_from_feature(f: dict, k: int) -> list[Zone]:
         ring = [_latlon(v, where) for v in poly[0]]
         outline = tuple(ring[:-1] if len(ring) > 1 and ring[0] == ring[-1] else ring)
         zname = name if len(rings) == 1 else f"{name} part {r}"
-        _check_outline(outline, f"{where}" if len(rings) == 1 else f"{where} part {r}")
+        check_outline(outline, f"{where}" if len(rings) == 1 else f"{where} part {r}")
         out.append(Zone(zname, outline=outline, **common))
     return out
 
@@ -190,7 +182,7 @@ def zones_from_fence(fence, source: str) -> list[Zone]:
                 n = int(it.params[0])
                 verts = fence[i:i + n]
                 outline = tuple((v.x / 1e7, v.y / 1e7) for v in verts)
-                _check_outline(outline, f"geoFence polygon {len([z for z in out if not z.is_cylinder])}")
+                check_outline(outline, f"geoFence polygon {len([z for z in out if not z.is_cylinder])}")
                 out.append(Zone(f"fence polygon {len(out)}", polygon[it.command], outline=outline))
                 i += max(n, 1)
             elif it.command in circle:

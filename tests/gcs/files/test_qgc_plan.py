@@ -72,6 +72,12 @@ def _mutated(change) -> str:
     return json.dumps(doc)  # Python's json writes NaN and Infinity, as some tools do
 
 
+def _bow_tie(polygon):
+    """The polygon's first four vertices with the middle two swapped: its edges cross."""
+    a, b, c, d = polygon[:4]
+    return [a, c, b, d]
+
+
 def _wp(doc):
     return doc["mission"]["items"][1]
 
@@ -89,6 +95,8 @@ def _wp(doc):
     (lambda d: _wp(d).update(params=[0] * 6), "mission item 1: an item needs a list of 7 params"),
     (lambda d: d.update(mission=[]), "the plan: mission is a list, not an object"),
     (lambda d: d["geoFence"]["polygons"][0]["polygon"][0].__setitem__(0, math.inf), "geoFence polygon 0: coordinate"),
+    (lambda d: d["geoFence"]["polygons"][0].update(polygon=_bow_tie(d["geoFence"]["polygons"][0]["polygon"])),
+     "geoFence polygon 0: the polygon is not simple (Self-intersection"),
     (lambda d: d["geoFence"]["circles"][0]["circle"].update(radius=-1), "geoFence circle 0: radius -1.0"),
     (lambda d: d["rallyPoints"]["points"][0].__setitem__(0, "x"), "rally point 0: 'x' is not a number"),
     (lambda d: d["rallyPoints"].update(points=[[1, 2]]), "rally point 0: "),
