@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs.files.errors import FileFormatError
+
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.report.figures import plt, save_png
 from gcs.vehicles.telemetry import FleetTelemetry
@@ -45,6 +47,9 @@ def vehicle_kind(v) -> str:
 def write_replay_report(path: Path, out_dir: Path) -> list[str]:
     """Write ``track.png``, ``altitude.png``, ``modes.png``; return the summary lines."""
     fleet, tracks, packets = replay_with_tracks(path)
+    if not fleet.vehicles:  # text, junk, a .plan: refused before anything is written
+        raise FileFormatError(f"{path}: no vehicle in its {packets} packets ({fleet.bad_frames} corrupt "
+                              f"frames): not a MAVLink telemetry log")
     out_dir.mkdir(parents=True, exist_ok=True)
     lines = [f"{path.name}: {packets} packets, {fleet.bad_frames} corrupt frames skipped, {len(fleet.vehicles)} vehicle(s)"]
     t0 = min((tr[0, 0] for tr in tracks.values() if len(tr)), default=0.0)

@@ -82,6 +82,8 @@ TABLE = [
     (["replay", "{t}/none.tlog"], "argument FILE.tlog: '{t}/none.tlog': no such file"),
     (["replay", "{t}/fifo.plan"], "is not a regular file"),
     (["replay", "{t}/nan.npy", "--out", "{t}/text.txt"], "is a file, not a folder"),
+    (["replay", "{t}/text.txt"], "text.txt: no vehicle in its 1 packets (1 corrupt frames): not a MAVLink telemetry log"),
+    (["replay", "{t}/items1.plan"], "not a MAVLink telemetry log"),
     (["fly", "--connect", UDP, "--rate", "0"], "argument --rate: must be a setpoint rate in Hz from 1 to 500"),
     (["fly", "--connect", UDP, "--rate", "1e300"], "argument --rate: must be a setpoint rate in Hz from 1 to 500"),
     (["fly", "--connect", UDP, "--speed", "1e300"], "argument --speed: must be a time scale from 0.1 to 50"),

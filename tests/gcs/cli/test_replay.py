@@ -49,7 +49,8 @@ def test_replay_of_a_corrupt_file_is_one_line(tmp_path, capsys):
     bad = tmp_path / "junk.tlog"
     bad.write_bytes(b"\x00\x01garbage" * 100)
     code = main(["replay", str(bad), "--out", str(tmp_path / "o")])
-    cap = capsys.readouterr()
-    assert code == 0 and "0 vehicle(s)" in cap.out  # nothing decodable: said, not a traceback
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "junk.tlog: no vehicle in its" in err[0]  # not four empty plots
+    assert not (tmp_path / "o").exists()
     assert main(["replay", str(tmp_path / "missing.tlog")]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
