@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import stat
+import tempfile
 from pathlib import Path
 
 
@@ -76,18 +78,42 @@ count = int_in(1, 1_000_000, "a whole number")
 
 
 def out_dir(text: str) -> str:
-    """A folder to write into: it may not exist yet, but it is not a file."""
+    """A folder to write into: it may not exist yet, but it is not a file, nor under one, and the folder
+    it is (or would be made in) takes new files: probed with an empty folder made and removed at once."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty name is no folder")
     p = Path(text)
     if p.exists() and not p.is_dir():
         raise argparse.ArgumentTypeError(f"{text!r} is a file, not a folder")
+    _probe_writable(text, p if p.is_dir() else p.parent)
     return text
 
 
 def out_file(text: str) -> str:
-    """A file to write: it may exist (it is replaced whole), but it is not a folder."""
-    if Path(text).is_dir():
+    """A file to write: it may exist (it is replaced whole), but it is not a folder, and its folder (or
+    the nearest one there is above it) takes new files."""
+    p = Path(text)
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty name is no file")
+    if p.is_dir():
         raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+    _probe_writable(text, p.parent)
     return text
+
+
+def _probe_writable(text: str, folder: Path) -> None:
+    """ArgumentTypeError unless ``folder``, or the nearest existing folder above it, is a folder in which
+    a new folder can be made (as root, permission bits say nothing: a read-only or virtual file system does)."""
+    here = folder if str(folder) else Path(".")
+    while not here.exists():
+        here = here.parent
+    if not here.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is under {str(here)!r}, which is a file, not a folder")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".fm2gcs-probe-", dir=here))
+    except OSError as e:
+        raise argparse.ArgumentTypeError(f"{text!r}: nothing can be written in {str(here)!r} "
+                                         f"({e.strerror or e})") from None
 
 
 KIB, MIB, GIB = 1024, 1024 ** 2, 1024 ** 3

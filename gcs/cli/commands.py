@@ -7,6 +7,7 @@ import json
 import logging
 from pathlib import Path as FsPath
 
+from gcs.cli import arg_types as at
 from gcs.errors import GcsError
 
 EXIT_INTERRUPTED = 130
@@ -206,6 +207,11 @@ def cmd_replay(a: argparse.Namespace) -> int:
     from gcs.report.replay_report import write_replay_report
 
     out = FsPath(a.out) if a.out else FsPath(a.file).with_suffix("")
+    if not a.out:  # beside the log: checked as --out is
+        try:
+            at.out_dir(str(out))
+        except argparse.ArgumentTypeError as e:
+            raise GcsError(f"the plots' folder beside the log: {e} (give --out)") from None
     for line in write_replay_report(FsPath(a.file), out):
         print(line)
     print(f"plots in {out}")
@@ -366,6 +372,10 @@ def cmd_serve(a: argparse.Namespace) -> int:
                                  "plan_processes": a.plan_processes, "plan_retry_s": a.plan_retry_s,
                                  "runs_dir": a.runs_dir, "time_scale": a.speed, "setpoint_rate_hz": a.rate,
                                  "endurance_s": a.endurance_s})
+    try:  # checked at start (the configuration file's too), not at the first flight
+        at.out_dir(cfg.runs_dir)
+    except argparse.ArgumentTypeError as e:
+        raise GcsError(f"runs_dir: {e}") from None
 
     _until_signal(serve(cfg), "service")
     return 0

@@ -330,7 +330,7 @@ def _add_serve(sub) -> None:
                     help="planning processes of its own (default 1); 0: plans go to fm2gcs worker processes")
     sv.add_argument("--plan-retry-s", type=at.positive, default=None, metavar="S",
                     help="a plan job with no worker's result by then is sent again (default 30)")
-    sv.add_argument("--runs-dir", default=None, metavar="DIR", help="where flights' run folders go (default runs)")
+    sv.add_argument("--runs-dir", default=None, type=at.out_dir, metavar="DIR", help="where flights' run folders go (default runs)")
     sv.add_argument("--speed", type=at.positive, default=None, metavar="X",
                     help="the vehicles' time scale: 1 for real ones (default), the simulator's --speed")
     sv.add_argument("--endurance-s", type=at.positive, default=None, metavar="S",

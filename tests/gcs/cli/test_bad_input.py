@@ -27,6 +27,7 @@ def _files(tmp):
     (tmp / "nanalt.plan").write_text(json.dumps({"fileType": "Plan", "mission": {"items": [
         {"type": "SimpleItem", "command": 16, "frame": 3, "params": [0, 0, 0, 0, 47.4, 8.5, None]}]}}))
     (tmp / "shape.csv").write_text("forward,left,up\nx,1,2\n")
+    (tmp / "runs_in_proc.toml").write_text('fleet = "a"\nruns_dir = "/proc/fm2gcs-runs"\n')
     os.mkfifo(tmp / "fifo.plan")  # reading it would block for ever: refused by its type before it is opened
     with open(tmp / "huge.plan", "wb") as f:  # 17 MiB, sparse: refused by its size before it is read
         f.truncate(17 * 1024 * 1024)
@@ -102,6 +103,13 @@ TABLE = [
     (["fly", "--connect", UDP, "--dem", "{t}/folder"], "argument --dem: '{t}/folder' is a folder"),
     (["plan", "--out", "{t}/p", "--grid", "{t}/fifo.plan"], "argument --grid: '{t}/fifo.plan' is not a regular"),
     (["serve", "--config", "{t}/fifo.plan"], "argument --config: '{t}/fifo.plan' is not a regular file"),
+    (["serve", "--fleet", "a", "--runs-dir", "/proc/fm2gcs-runs"], "argument --runs-dir: '/proc/fm2gcs-runs': nothing can be written in '/proc'"),
+    (["serve", "--config", "{t}/runs_in_proc.toml"], "runs_dir: '/proc/fm2gcs-runs': nothing can be written in '/proc'"),
+    (["plan", "--out", "{t}/text.txt/sub"], "argument --out: '{t}/text.txt/sub' is under '{t}/text.txt', which is a file"),
+    (["plan", "--out", ""], "argument --out: an empty name is no folder"),
+    (["demo", "--out", "/sys/fm2gcs-demo"], "argument --out: '/sys/fm2gcs-demo': nothing can be written in '/sys'"),
+    (["replay", "{t}/text.txt", "--out", "/proc/fm2gcs-plots"], "nothing can be written in '/proc'"),
+    (["mission", "download", "{t}/text.txt/x.plan", "--from", UDP], "is under '{t}/text.txt', which is a file"),
     (["serve", "--fleet", "a", "--broker-password-file", "{t}/huge.plan"], "more than a password file may (4 KiB)"),
     (["fly", "--connect", UDP, "--shape", "offsets:{t}/shape.csv"], "shape.csv"),
     (["fly", "--connect", UDP, "--shape", "polygon:2,100"], "at least 3 sides"),
