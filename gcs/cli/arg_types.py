@@ -6,9 +6,10 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import stat
 import tempfile
 from pathlib import Path
+
+from gcs.files.input_file import GIB, KIB, MIB, check_input_file  # noqa: F401 (KIB, MIB, GIB: the options' sizes)
 
 
 def _number(text: str) -> float:
@@ -116,33 +117,14 @@ def _probe_writable(text: str, folder: Path) -> None:
                                          f"({e.strerror or e})") from None
 
 
-KIB, MIB, GIB = 1024, 1024 ** 2, 1024 ** 3
-
-
 def in_file(max_bytes: int, what: str = "file"):
     """A file to read: it exists, it is a regular file (never a FIFO, a device or a socket: reading one
-    may block for ever or never end) and holds at most ``max_bytes``; refused before it is opened."""
+    may block for ever or never end) and holds at most ``max_bytes``; refused before it is opened
+    (:func:`gcs.files.input_file.check_input_file`)."""
     def parse(text: str) -> str:
         try:
-            st = Path(text).stat()
-        except FileNotFoundError:
-            raise argparse.ArgumentTypeError(f"{text!r}: no such file") from None
-        except OSError as e:
-            raise argparse.ArgumentTypeError(f"{text!r}: cannot read it ({e.strerror or e})") from None
-        if stat.S_ISDIR(st.st_mode):
-            raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
-        if not stat.S_ISREG(st.st_mode):
-            raise argparse.ArgumentTypeError(f"{text!r} is not a regular file (a FIFO, a device or a socket): "
-                                             f"give a {what} saved as a file")
-        if st.st_size > max_bytes:
-            raise argparse.ArgumentTypeError(f"{text!r} holds {st.st_size} bytes, more than a {what} may "
-                                             f"({_bytes(max_bytes)})")
+            check_input_file(text, max_bytes, what)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
         return text
     return parse
-
-
-def _bytes(n: int) -> str:
-    for unit, size in (("GiB", GIB), ("MiB", MIB), ("KiB", KIB)):
-        if n >= size:
-            return f"{n / size:g} {unit}"
-    return f"{n} bytes"

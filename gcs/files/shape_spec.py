@@ -8,9 +8,12 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
+from gcs.files.input_file import MIB, check_input_file
 from planner.errors import PlanningError
 from planner.shapes import Shape, block, offsets_m, polygon, swarm, triangle
 
+#: An offsets file's most bytes (a row a follower: a few dozen bytes each).
+MAX_OFFSETS_BYTES = 1 * MIB
 #: What ``--shape`` accepts, for help texts and errors.
 SHAPE_HELP = ("triangle (the paper's: 2 followers 8 cells behind and to the side), triangle:D1,D2, polygon:SIDES,R, "
               "block:FOLLOWERS,SPACING, swarm:VEHICLES,R (metres) or offsets:FILE.csv (forward,left,up m per follower)")
@@ -56,6 +59,7 @@ def parse_shape(spec: str, cell_m: float) -> Shape:
         if not args:
             raise PlanningError(f"shape {spec!r}: give a file, offsets:FILE.csv")
         try:
+            check_input_file(args, MAX_OFFSETS_BYTES, "file of offsets")  # a FIFO would hang the planner, /dev/zero fill it
             rows = np.loadtxt(FsPath(args), delimiter=",", comments="#", ndmin=2)
         except (OSError, ValueError) as e:
             raise PlanningError(f"cannot read offsets {args}: {e}") from None
