@@ -354,6 +354,9 @@ class MavlinkSocket:
         """Encode ``msg`` as the GCS and send it to ``remote`` (recorded in the tlog)."""
         if self._transport is None:
             raise VehicleError("the link is closed")
+        if self._signing is not None and getattr(msg, "target_system", None) == 0:
+            # signed for one vehicle, a broadcast would be obeyed by every vehicle holding the key if replayed
+            raise VehicleError(f"{msg.get_type()} to every system (target 0) is never sent on a signed link")
         buf = encode(self._mav, msg)
         self._transport.sendto(buf, remote)
         self.counters.tx_packets += 1

@@ -12,6 +12,7 @@ from pymavlink.dialects.v20 import common as M
 from gcs.protocol.counters import LinkCounters
 from gcs.protocol.signing import MAX_AGE_TICKS, SigningKey, SigningState, signing_timestamp_now
 from gcs.vehicles import commands
+from gcs.vehicles.errors import VehicleError
 from gcs.vehicles.link import MavlinkSocket
 from sim.server import Simulator
 from tests.gcs.conftest import sim_process
@@ -74,6 +75,11 @@ async def test_the_ground_station_flies_with_the_key_and_hears_nothing_unsigned(
         await commands.arm(link)
         assert sim.vehicles[0].ap.armed
         await commands.disarm(link)
+        # a command to every system, signed with a fleet's key, would be obeyed by any vehicle it is replayed to
+        with pytest.raises(VehicleError, match="target 0.* never sent on a signed link"):
+            link.send(M.MAVLink_command_long_message(0, 0, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+        await asyncio.sleep(0.5)
+        assert not sim.vehicles[0].ap.armed
     refused = sim.vehicles[0].links["gcs"].counters.bad_signature
     async with MavlinkSocket(f"udpout://127.0.0.1:{gcs_port}", signing=OTHER) as sock:
         with pytest.raises(Exception, match="no heartbeat"):
