@@ -19,6 +19,7 @@ from gcs.flight.log import FlightLog
 from gcs.flight.options import LOST_LINK_WAIT_S, AbortAction
 from gcs.protocol.px4 import FlightMode, LandedState
 from gcs.vehicles import commands
+from gcs.vehicles.clock import VehicleClock
 from gcs.vehicles.errors import VehicleError
 from gcs.vehicles.link import VehicleLink
 
@@ -48,17 +49,18 @@ LOST_FIRST_S, LOST_MAX_S = 1.0, 8.0
 
 
 async def _bring_down(link: VehicleLink, action: AbortAction, hold_first: bool, time_scale: float,
-                      log: FlightLog, lost_wait_s: float) -> None:
+                      log: FlightLog, lost_wait_s: float, fleet_clock: VehicleClock) -> None:
     """Hold (once, when asked), then land or return, until the vehicle is on the ground and disarmed.
     While it cannot be heard, the command goes on being sent with back-off for ``lost_wait_s``
-    (simulated seconds) from when it was found lost; as soon as it is heard again, it is brought
-    down as any other. One already landing or returning (LAND, RETURN) is left to it and waited for."""
+    (seconds of the vehicles' time, ``fleet_clock``'s) from when it was found lost; as soon as it is heard
+    again, it is brought down as any other. One already landing or returning (LAND, RETURN) is left to it
+    and waited for."""
     held = not hold_first
     commanded = False
     while True:
         t = link.telemetry
         if not link.connected:
-            if not await _while_lost(link, action, time_scale, log, lost_wait_s):
+            if not await _while_lost(link, action, time_scale, log, lost_wait_s, fleet_clock):
                 return  # not heard again: its own failsafe has it (end_state names it)
             commanded = False  # heard again: command it afresh, whatever it did meanwhile
             continue
@@ -129,20 +131,29 @@ async def _try(link: VehicleLink, command, what: str, log: FlightLog) -> bool:
         return False
 
 
+#: A lost vehicle is waited for at most this many times ``lost_wait_s`` of wall time (at the nominal scale),
+#: however slowly the other vehicles' clocks run: a bound for a simulator that has stopped altogether.
+LOST_WAIT_MAX_SLOWDOWN = 10.0
+
+
 async def _while_lost(link: VehicleLink, action: AbortAction, time_scale: float, log: FlightLog,
-                      lost_wait_s: float) -> bool:
+                      lost_wait_s: float, fleet_clock: VehicleClock) -> bool:
     """Send the command with back-off (one try each, no ack awaited: the uplink may work while the
-    downlink does not) until the vehicle is heard again (True) or ``lost_wait_s`` has passed (False)."""
-    logger.warning("vehicle %d: link lost; sending %s with back-off for %.0f s", link.system_id, action.value,
-                   lost_wait_s / time_scale)
+    downlink does not) until the vehicle is heard again (True) or ``lost_wait_s`` of the vehicles' time has
+    passed (False): the others' clocks (``fleet_clock``), the nominal scale when none is heard. A cut that
+    lasts 120 s of the vehicles' time is waited out on a machine that runs them at 3x instead of 10x."""
+    logger.warning("vehicle %d: link lost; sending %s with back-off for %.0f s of the vehicles' time",
+                   link.system_id, action.value, lost_wait_s)
     log.events.append(f"vehicle {link.system_id}: link lost while bringing it down")
-    end = link.now() + lost_wait_s / time_scale
+    end_v = fleet_clock.vehicle_elapsed_s() + lost_wait_s
+    wall_end = link.now() + LOST_WAIT_MAX_SLOWDOWN * lost_wait_s / time_scale
     pause = LOST_FIRST_S
     code, params = down_command(action)
-    while link.now() < end:
+    while fleet_clock.vehicle_elapsed_s() < end_v and link.now() < wall_end:
         link.send(commands.build_command_long(link, code, params))
+        left_s = max(0.05, (end_v - fleet_clock.vehicle_elapsed_s()) / time_scale)
         try:
-            await link.wait_until(lambda t: link.connected, min(pause, max(0.05, end - link.now())), "heard again")
+            await link.wait_until(lambda t: link.connected, min(pause, left_s), "heard again")
         except VehicleError:
             pause = min(2 * pause, LOST_MAX_S)
             continue
@@ -176,14 +187,18 @@ def critical_battery(link: VehicleLink, below: float) -> bool:
 
 
 async def bring_down(link: VehicleLink, action: AbortAction, hold_first: bool, time_scale: float, log: FlightLog,
-                     lost_wait_s: float = LOST_LINK_WAIT_S, land_below_charge: float = 0.0) -> None:
+                     lost_wait_s: float = LOST_LINK_WAIT_S, land_below_charge: float = 0.0,
+                     fleet: list[VehicleLink] | VehicleClock | None = None) -> None:
     """One vehicle down as :func:`safe_end` brings each (a lost follower while the others fly on); one
-    whose battery is below ``land_below_charge`` lands at once, without holding, whatever ``action``."""
+    whose battery is below ``land_below_charge`` lands at once, without holding, whatever ``action``.
+    ``fleet``: the vehicles whose clock times a lost link's wait (their :class:`VehicleClock`, or the
+    links to make one of; None: this vehicle alone)."""
+    fleet_clock = fleet if isinstance(fleet, VehicleClock) else VehicleClock(fleet or [link], time_scale)
     if critical_battery(link, land_below_charge):
         action, hold_first = AbortAction.LAND, False
         log.events.append(f"vehicle {link.system_id}: battery at {link.telemetry.battery_remaining:.0%}: "
                           f"landing where it is")
-    await _bring_down(link, action, hold_first, time_scale, log, lost_wait_s)
+    await _bring_down(link, action, hold_first, time_scale, log, lost_wait_s, fleet_clock)
 
 
 async def safe_end(links: list[VehicleLink], action: AbortAction, log: FlightLog, hold_first: bool,
@@ -193,9 +208,11 @@ async def safe_end(links: list[VehicleLink], action: AbortAction, log: FlightLog
     takes, one that cannot be heard commanded for ``lost_wait_s`` more, one whose battery is below
     ``land_below_charge`` landed at once; record how each ended in ``log.end_states`` and
     ``log.landed_disarmed``."""
+    fleet_clock = VehicleClock(links, time_scale)
     try:
         results = await asyncio.gather(*(bring_down(l, action, hold_first, time_scale, log, lost_wait_s,
-                                                    land_below_charge) for l in links), return_exceptions=True)
+                                                    land_below_charge, fleet_clock) for l in links),
+                                       return_exceptions=True)
         for l, r in zip(links, results):
             if isinstance(r, Exception):
                 logger.error("vehicle %d: bringing it down failed: %s", l.system_id, r, exc_info=r)

@@ -206,7 +206,7 @@ class InFlightReplanner:
         o = self.opts  # hold it where it is, then land or return it (with the lost-link back-off if unheard)
         self.downs.append(asyncio.create_task(
             bring_down(self.links[k], o.abort_action, True, o.time_scale, self.log, o.lost_link_wait_s,
-                       o.battery_critical), name=f"bring-down-{self.links[k].system_id}"))
+                       o.battery_critical, self.links), name=f"bring-down-{self.links[k].system_id}"))
         self._keep_away_from(k)
         self.log.events.append(f"{self.log.names[k]} lost ({ev.why}): the others re-form")
         return f"{self.log.names[k]} lost: {ev.why}", None

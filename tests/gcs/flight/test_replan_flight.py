@@ -28,10 +28,15 @@ def plan():
 
 
 def _sim(plan, *faults):
+    """Three vehicles under the start. COM_OF_LOSS_T scaled with the speed, as the service's flight tests have it:
+    PX4's 1 s is the vehicles' time, 0.1 s of wall time at 10x, and a replan's blending on a loaded machine
+    (seen under stress-ng beside the suite) once let a setpoint gap pass that; a real vehicle gives the ground
+    station 1 s of wall time, and so does this one. Offboard loss itself: tests/sim/test_pymavlink_client.py."""
     home = homes_under_start(plan, DEFAULT_ORIGIN)[0]
     port = free_udp_port()
     proc = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
                        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
+                       "--param", f"COM_OF_LOSS_T={1.0 * SPEED:g}",
                        "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(port),
                        "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()),
                        *[x for f in faults for x in ("--fault", f)])
