@@ -14,7 +14,20 @@ FAST_DESCENT = (("MPC_Z_V_AUTO_DN", 3.0), ("MPC_Z_VEL_MAX_DN", 3.0))
 
 def fast_descent_args() -> list[str]:
     """FAST_DESCENT as ``fm2gcs sim`` options."""
-    return [a for name, value in FAST_DESCENT for a in ("--param", f"{name}={value:g}")]
+    return as_sim_args(FAST_DESCENT)
+
+
+def offboard_loss_after_a_wall_second(speed: float) -> tuple[tuple[str, float], ...]:
+    """COM_OF_LOSS_T for a simulator at ``speed``, for the flight tests that are not about offboard loss: PX4's
+    1 s of the vehicles' time is 0.1 s of wall time at 10x, less than any real vehicle gives its ground station,
+    and a machine running the suite beside stress-ng let one setpoint gap pass that (fly offboard, the simulator
+    at 6.2x). Offboard loss itself: tests/sim/test_pymavlink_client.py and the cut-link endings."""
+    return (("COM_OF_LOSS_T", 1.0 * speed),)
+
+
+def as_sim_args(params: tuple[tuple[str, float], ...]) -> list[str]:
+    """``(name, value)`` pairs as ``fm2gcs sim`` options."""
+    return [a for name, value in params for a in ("--param", f"{name}={value:g}")]
 
 
 def free_udp_port() -> int:

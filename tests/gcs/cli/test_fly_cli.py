@@ -13,7 +13,7 @@ from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
 from gcs.jobs.flights import plan_case
 from tests.gcs.conftest import sim_process
 from tests.processes import Started
-from tests.sim.conftest import fast_descent_args, free_udp_port
+from tests.sim.conftest import as_sim_args, fast_descent_args, free_udp_port, offboard_loss_after_a_wall_second
 
 SHORT_GOAL = (48, 40, 26)
 SPEED = 10.0
@@ -25,6 +25,7 @@ def sim_three():
     home = homes_under_start(plan_case("case2", SHORT_GOAL), DEFAULT_ORIGIN)[0]
     gcs_port = free_udp_port()
     proc = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
+                       *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
                        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
                        "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(gcs_port),
                        "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()))

@@ -17,7 +17,7 @@ from gcs.protocol.geo import EnuFrame
 from gcs.vehicles.link import MavlinkSocket
 from gcs.protocol.px4 import FlightMode
 from sim.server import SimConfig, Simulator, VehiclePorts
-from tests.sim.conftest import FAST_DESCENT, free_udp_port
+from tests.sim.conftest import FAST_DESCENT, free_udp_port, offboard_loss_after_a_wall_second
 
 SHORT_GOAL = (48, 40, 26)
 
@@ -116,7 +116,7 @@ async def test_a_simulator_slower_than_asked_is_flown_on_its_own_clock():
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
     port = free_udp_port()
     cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=6.0, preflight_s=0.5,
-                    params=FAST_DESCENT)
+                    params=FAST_DESCENT + offboard_loss_after_a_wall_second(6.0))
     async with Simulator(cfg) as sim, MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
         links = await sock.wait_vehicles(3, timeout_s=10)
         log = await asyncio.wait_for(fly_formation(links, plan, EnuFrame(DEFAULT_ORIGIN),
@@ -139,7 +139,7 @@ async def test_a_vehicle_climbing_slower_than_planned_holds_the_staggered_climb_
     homes = line_of_homes(3, homes_under_start(plan, DEFAULT_ORIGIN)[0], spacing_m=5.0)
     port = free_udp_port()
     cfg = SimConfig(homes, tuple(VehiclePorts(0, port, None, None) for _ in homes), speed=10.0, preflight_s=0.5,
-                    params=FAST_DESCENT)
+                    params=FAST_DESCENT + offboard_loss_after_a_wall_second(10.0))
     async with Simulator(cfg) as sim, MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
         sim.set_faults(0, "vehicle", climb_mps=1.0)
         links = await sock.wait_vehicles(3, timeout_s=10)

@@ -14,7 +14,7 @@ from gcs.jobs.flights import plan_case
 from gcs.protocol.geo import EnuFrame
 from gcs.vehicles.tlog import read_tlog
 from tests.gcs.conftest import sim_process
-from tests.sim.conftest import fast_descent_args, free_udp_port
+from tests.sim.conftest import as_sim_args, fast_descent_args, free_udp_port, offboard_loss_after_a_wall_second
 
 GOAL = (60, 40, 26)
 NEW_GOAL = [58, 30, 28]
@@ -36,7 +36,7 @@ def _sim(plan, *faults):
     port = free_udp_port()
     proc = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
                        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
-                       "--param", f"COM_OF_LOSS_T={1.0 * SPEED:g}",
+                       *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
                        "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(port),
                        "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()),
                        *[x for f in faults for x in ("--fault", f)])

@@ -16,7 +16,7 @@ from gcs.protocol.geo import EnuFrame
 from tests.gcs.conftest import sim_process
 from tests.gcs.service.conftest import free_udp_port, serve_process
 from tests.processes import stop_all
-from tests.sim.conftest import fast_descent_args
+from tests.sim.conftest import as_sim_args, fast_descent_args, offboard_loss_after_a_wall_second
 from tests.gcs.service.test_serve import REPLIES, _ask, _client, _json, _until
 
 FLEET = "air"
@@ -37,7 +37,8 @@ def flying_fleet(broker, tmp_path):
     port = free_udp_port()
     sim = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
                       "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
-                      "--param", f"COM_OF_LOSS_T={1.0 * SPEED:g}", "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(port),
+                      *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
+                      "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(port),
                       "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()))
     runs = tmp_path / "runs"
     svc = serve_process(broker.port, port, FLEET, "--speed", str(SPEED), "--rate", "60", "--runs-dir", str(runs),
