@@ -99,12 +99,20 @@ class FM2Params:
         if self.flight_level is not None:
             self.flight_level.validate()
 
+    def check_grid(self, grid: Grid) -> None:
+        """Raise :class:`PlanningError` when these parameters make no sense on ``grid``: a saturation
+        distance under one cell gives every free cell full speed, and the path would graze the ground."""
+        if self.saturation_m is not None and self.saturation_m < grid.cell_m:
+            raise PlanningError(f"saturation distance {self.saturation_m:g} m is less than one cell "
+                                f"({grid.cell_m:g} m): the path would graze the ground")
+
 
 def velocity_map(grid: Grid, params: FM2Params = FM2Params(), distance_m: np.ndarray | None = None) -> np.ndarray:
     """``W``: float array shape ``(nx, ny, nz)``, 0 at obstacles, up to 1 (or ``w_max``) in free space.
 
     ``distance_m`` may pass a distance map already computed for ``grid.occupied``.
     """
+    params.check_grid(grid)
     d = distance_to_obstacles_m(grid.occupied, grid.cell_m) if distance_m is None else distance_m
     scale = params.saturation_m
     if scale is None:

@@ -17,6 +17,10 @@ import numpy as np
 
 from planner.errors import PlanningError
 
+#: The most cells a grid may have: FM² keeps a few float arrays of the grid's size (8 bytes a cell each),
+#: beyond it a plan would not fit a field computer's memory.
+MAX_CELLS = 200_000_000
+
 
 @dataclass(frozen=True)
 class Grid:
@@ -40,6 +44,12 @@ class Grid:
             raise PlanningError(f"occupancy grid must be 3-D (nx, ny, nz), got shape {occ.shape}")
         if occ.size == 0:
             raise PlanningError(f"occupancy grid is empty (shape {occ.shape})")
+        if occ.size > MAX_CELLS:
+            raise PlanningError(f"occupancy grid of {occ.size:,} cells: at most {MAX_CELLS:,}")
+        if occ.dtype != bool:
+            raise PlanningError(f"occupancy grid must hold booleans, got {occ.dtype}")
+        if len(self.origin_enu_m) != 3 or not np.all(np.isfinite(self.origin_enu_m)):
+            raise PlanningError(f"the grid's origin must be 3 finite ENU metres, got {self.origin_enu_m}")
         if not np.isfinite(self.cell_m) or self.cell_m <= 0:
             raise PlanningError(f"cell size must be a positive number of metres, got {self.cell_m}")
         occ = np.ascontiguousarray(occ, dtype=bool)
@@ -133,11 +143,17 @@ def grid_from_heightmap(
     """
     if not np.isfinite(cell_m) or cell_m <= 0:
         raise PlanningError(f"cell size must be a positive number of metres, got {cell_m}")
-    h = np.asarray(ground_m, dtype=float)
+    raw = np.asarray(ground_m)
+    if raw.dtype.kind not in "iuf":
+        raise PlanningError(f"heightmap must hold real numbers (metres), got {raw.dtype}")
+    h = raw.astype(float)
     if h.ndim != 2 or h.size == 0:
         raise PlanningError(f"heightmap must be a non-empty 2-D array (nx, ny), got shape {h.shape}")
     if nz <= 0:
         raise PlanningError(f"grid needs at least one layer, got nz={nz}")
+    if h.size * nz > MAX_CELLS:
+        raise PlanningError(f"the grid would be {h.shape[0]} x {h.shape[1]} x {nz} = {h.size * nz:,} cells, "
+                            f"more than {MAX_CELLS:,}: use fewer layers or larger cells")
     bad = ~np.isfinite(h)
     if bad.any():
         i, j = np.argwhere(bad)[0]

@@ -48,6 +48,7 @@ class CycleMaps:
         self.grid = grid          # terrain plus the clearance layers: what the vehicles plan in
         self.terrain = terrain    # the terrain itself: heights above ground are measured on it
         self.params = params
+        params.fm2.check_grid(grid)
         self.terrain_d_m = distance_to_obstacles_m(grid.occupied, grid.cell_m)
         self.band = flight_level_mask(grid, params.fm2.flight_level) if params.fm2.flight_level is not None else None
         self.shape = np.array(grid.shape)

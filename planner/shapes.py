@@ -41,6 +41,9 @@ class Shape:
             raise PlanningError("formation offsets must be finite numbers")
         if len(o) == 0 and not self.has_leader:
             raise PlanningError("a swarm needs at least one vehicle")
+        if len(o) + self.has_leader > MAX_VEHICLES:
+            raise PlanningError(f"a formation of {len(o) + self.has_leader} vehicles: at most {MAX_VEHICLES} "
+                                "(MAVLink's system ids)")
         object.__setattr__(self, "offsets_cells", o)
 
     @property
@@ -67,21 +70,33 @@ class Shape:
         return float(pairwise_distances(pts).max())
 
 
+#: The most vehicles a formation may have: MAVLink has 255 system ids, one of them the ground station's.
+MAX_VEHICLES = 254
+
+
+def _check_count(n, shape: str, things: str, least: int) -> int:
+    """``n`` as an int when it is a whole number of ``things`` from ``least`` to what a formation may hold."""
+    if not (isinstance(n, (int, float, np.integer, np.floating)) and math.isfinite(n) and int(n) == n and n >= least):
+        at_least = f"at least one {things[:-1]}" if least == 1 else f"a whole number of at least {least} {things}"
+        raise PlanningError(f"{shape} needs {at_least}, got {n}")
+    if n > MAX_VEHICLES:
+        raise PlanningError(f"{shape} may have at most {MAX_VEHICLES} {things} (MAVLink's system ids), got {n:g}")
+    return int(n)
+
+
 def triangle(d1_cells: float, d2_cells: float, followers: int = 2) -> Shape:
     """Equations (1)-(2): followers ``2 d1`` behind and ``d2`` to each side; more followers extend the
     wedge (row r: ``2 r d1`` behind, ``r d2`` to the side, left then right)."""
     if not (d1_cells > 0 and d2_cells > 0):
         raise PlanningError(f"triangle distances must be > 0, got d1={d1_cells}, d2={d2_cells}")
-    if followers < 1:
-        raise PlanningError(f"a triangle needs at least one follower, got {followers}")
+    followers = _check_count(followers, "a triangle", "followers", 1)
     rows = [((k // 2) + 1, 1 if k % 2 == 0 else -1) for k in range(followers)]
     return Shape(np.array([[-2 * d1_cells * r, side * d2_cells * r, 0.0] for r, side in rows]), True, "triangle")
 
 
 def polygon(n_sides: int, radius_cells: float) -> Shape:
     """A regular n-gon of radius ``r`` with the leader at the first vertex: ``n - 1`` followers."""
-    if int(n_sides) != n_sides or n_sides < 3:
-        raise PlanningError(f"a polygon needs a whole number of at least 3 sides, got {n_sides}")
+    n_sides = _check_count(n_sides, "a polygon", "sides", 3)
     if not radius_cells > 0:
         raise PlanningError(f"polygon radius must be > 0, got {radius_cells}")
     k = np.arange(1, int(n_sides))
@@ -95,8 +110,7 @@ def block(n_followers: int, spacing_cells: float, columns: int | None = None) ->
     """Rows of followers behind the leader, ``columns`` across (default ``ceil(sqrt(2 n))``, wider than
     deep), ``spacing_cells`` between neighbours, each row centred on the leader's track: a compact
     shape for large formations."""
-    if int(n_followers) != n_followers or n_followers < 1:
-        raise PlanningError(f"a block needs at least one follower, got {n_followers}")
+    n_followers = _check_count(n_followers, "a block", "followers", 1)
     if not spacing_cells > 0:
         raise PlanningError(f"block spacing must be > 0, got {spacing_cells}")
     n = int(n_followers)
@@ -113,8 +127,7 @@ def block(n_followers: int, spacing_cells: float, columns: int | None = None) ->
 
 def swarm(n_vehicles: int, radius_cells: float) -> Shape:
     """A swarm without a leader: ``n`` vehicles on a circle about a virtual leader that flies the path."""
-    if int(n_vehicles) != n_vehicles or n_vehicles < 1:
-        raise PlanningError(f"a swarm needs at least one vehicle, got {n_vehicles}")
+    n_vehicles = _check_count(n_vehicles, "a swarm", "vehicles", 1)
     if not radius_cells > 0 and n_vehicles > 1:
         raise PlanningError(f"swarm radius must be > 0, got {radius_cells}")
     a = 2 * math.pi * np.arange(int(n_vehicles)) / n_vehicles

@@ -49,10 +49,10 @@ def non_negative(text: str) -> float:
 
 
 def exponent(text: str) -> float:
-    """A finite number > 0 and at most 100 (FM²'s exponents and saturations: beyond, W is all 0 or 1)."""
+    """A finite number from 0.01 to 100 (FM²'s exponents: beyond either end, W is all 0 or all 1)."""
     v = positive(text)
-    if v > 100:
-        raise argparse.ArgumentTypeError(f"must be at most 100, got {text!r}")
+    if not 0.01 <= v <= 100:
+        raise argparse.ArgumentTypeError(f"must be from 0.01 to 100, got {text!r}")
     return v
 
 

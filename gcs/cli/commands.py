@@ -27,7 +27,9 @@ def _fm2_params(a: argparse.Namespace):
     return FM2Params(alpha=a.alpha, saturation_m=sat, flight_level=level)
 
 
-def _indices_only(a: argparse.Namespace) -> None:
+def _check_without_dem(a: argparse.Namespace) -> None:
+    """Refuse the options that do nothing without ``--dem`` (or without ``--heightmap``), and two terrains
+    at once: an option given and silently ignored is a flight the user did not ask for."""
     from gcs.maps.scenario import GeoEndpoint
 
     for name in ("start", "goal"):
@@ -35,6 +37,16 @@ def _indices_only(a: argparse.Namespace) -> None:
             raise GcsError(f"--{name} as LAT,LON,HEIGHT_AGL_M needs --dem (a grid without one has no place on Earth)")
     if a.zones:
         raise GcsError("--zones needs --dem (zones are placed on the DEM's ground)")
+    for name in ("centre", "size_m"):
+        if getattr(a, name) is not None:
+            raise GcsError(f"--{name.replace('_', '-')} places the DEM's grid: it needs --dem")
+    if a.grid and a.heightmap:
+        raise GcsError("give one terrain: --grid or --heightmap, not both")
+    if not a.heightmap:
+        if a.nz is not None:
+            raise GcsError("--nz sizes a --heightmap's grid: without --heightmap it would do nothing")
+        if a.cell_m is not None:
+            raise GcsError("--cell-m sizes the cells of a --heightmap or a --dem: without either it would do nothing")
 
 
 def _map_scenario(a: argparse.Namespace):
@@ -43,6 +55,8 @@ def _map_scenario(a: argparse.Namespace):
 
     if a.start is None or a.goal is None:
         raise GcsError("--dem needs --start and --goal (LAT,LON,HEIGHT_AGL_M or I,J,K)")
+    if a.nz is not None:
+        raise GcsError("--nz sizes a --heightmap's grid: a --dem's layers follow its ground and --headroom-m")
     if (a.centre is None or a.size_m is None) and not all(hasattr(p, "lat_deg") for p in (a.start, a.goal)):
         raise GcsError("grid indices on a DEM need --centre and --size-m (the grid they index)")
     cell_m = a.cell_m or MapOptions.cell_m
@@ -84,7 +98,7 @@ def cmd_plan(a: argparse.Namespace) -> int:
         if a.grid or a.heightmap:
             raise GcsError("give one terrain: --dem, --grid or --heightmap")
         return _plan_on_map(a, params)
-    _indices_only(a)
+    _check_without_dem(a)
     if a.shape:
         raise GcsError("--shape plans a formation over a --dem; fm2gcs reproduce flies the paper's")
     if a.grid or a.heightmap:
@@ -122,6 +136,11 @@ def cmd_sim(a: argparse.Namespace) -> int:
                             yield_cpu_to_the_ground_station)
 
     home = a.home or DEFAULT_HOME
+    for option in ("gcs_port_base", "api_port_base", "api_remote_base"):
+        base = getattr(a, option)
+        if base and base + a.vehicles - 1 > 65535:
+            raise GcsError(f"--{option.replace('_', '-')} {base}: {a.vehicles} vehicles would need ports up to "
+                           f"{base + a.vehicles - 1}, past 65535")
     ports = []
     for i in range(a.vehicles):
         p = sitl_ports(i)
@@ -311,11 +330,11 @@ def cmd_fly(a: argparse.Namespace) -> int:
                   f"the vehicles' fence does not hold it")
         level = a.flight_level
     elif a.grid or a.heightmap:
-        _indices_only(a)
+        _check_without_dem(a)
         sc = scenario_from_files(a.grid, a.heightmap, a.cell_m, a.nz, a.start, a.goal)
         level = a.flight_level
     else:
-        _indices_only(a)
+        _check_without_dem(a)
         sc = paper_scenario()
         level = a.flight_level if a.flight_level is not None else (PAPER_FLIGHT_LEVEL_CELLS if a.case == "case2" else None)
     fm2 = FM2Params(flight_level=FlightLevel(level)) if level else FM2Params()

@@ -95,7 +95,7 @@ def _add_fm2_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--w-max", type=at.positive, default=d.w_max, help=f"headroom: W scaled into [0, w_max] (default {d.w_max})")
     p.add_argument("--paper-literal", action="store_true", help="Algorithm 1 exactly as printed: p1=1, p2=0.5, one layer, no headroom")
     p.add_argument("--alpha", type=at.exponent, default=1.0, help="adjustment exponent of W (default 1)")
-    p.add_argument("--saturation-m", type=at.positive, default=DEFAULT_SATURATION_M,
+    p.add_argument("--saturation-m", type=at.non_negative, default=DEFAULT_SATURATION_M,
                    help=f"distance beyond which the speed is full (default {DEFAULT_SATURATION_M:g} m; 0 for none)")
 
 
@@ -107,15 +107,16 @@ class _OneLineParser(argparse.ArgumentParser):
 
 
 def _latlonalt(text: str):
-    from gcs.protocol.geo import GeoPoint
+    from gcs.protocol.geo import MAX_ALT_AMSL_M, MIN_ALT_AMSL_M, GeoPoint
 
     try:
         lat, lon, alt = (float(v) for v in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT_AMSL_M, got {text!r}") from None
-    if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt)):
+    if not GeoPoint(lat, lon, alt).is_on_earth():
         raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT_AMSL_M with a latitude in -90..90, a longitude in "
-                                         f"-180..180 and a finite altitude, got {text!r}")
+                                         f"-180..180 and an altitude of {MIN_ALT_AMSL_M:g}..{MAX_ALT_AMSL_M:g} m, "
+                                         f"got {text!r}")
     return GeoPoint(lat, lon, alt)
 
 
@@ -163,7 +164,8 @@ def _add_sim(sub) -> None:
     s.add_argument("--dem", default=None, type=at.in_file(8 * at.GIB, "elevation model"), metavar="FILE",
                    help="the world's ground from an elevation model; each home's altitude is the ground there")
     s.add_argument("--spacing", type=at.non_negative, default=5.0, metavar="M", help="homes this far apart, eastward")
-    s.add_argument("--speed", type=at.positive, default=1.0, help="simulated seconds per wall second")
+    s.add_argument("--speed", type=at.float_in(0.1, 50.0, "a time scale"), default=1.0,
+                   help="simulated seconds per wall second (0.1 to 50)")
     s.add_argument("--preflight-s", type=at.non_negative, default=3.0, help="seconds before pre-arm checks pass")
     s.add_argument("--gcs-port-base", type=at.port, default=0, help="GCS link listen port of vehicle 0 (default 18570)")
     s.add_argument("--gcs-remote", type=at.port, default=0, help="GCS link destination port (default 14550)")

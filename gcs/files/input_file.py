@@ -32,3 +32,18 @@ def size_text(n: int) -> str:
         if n >= size:
             return f"{n / size:g} {unit}"
     return f"{n} bytes"
+
+
+def read_text_file(path: str | Path, what: str = "file") -> str:
+    """The UTF-8 text of ``path``; :class:`gcs.files.errors.FileFormatError` (one line naming the file and,
+    for bytes that are not text, where the first one is) when it cannot be read or is not text."""
+    from gcs.files.errors import FileFormatError
+
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise FileFormatError(f"cannot read the {what} {p}: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise FileFormatError(f"{p}: byte {e.object[e.start]:#04x} at offset {e.start} is not UTF-8 text: "
+                              f"this is no {what}") from None

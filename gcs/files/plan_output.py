@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -54,9 +55,22 @@ def save_grid(file: FsPath, grid: Grid) -> None:
 
 
 def load_grid(file: FsPath) -> Grid:
-    """The grid written by :func:`save_grid`."""
-    with np.load(file) as z:
-        return Grid(z["occupancy"], float(z["cell_m"]), tuple(z["origin_enu_m"].tolist()))
+    """The grid written by :func:`save_grid`; ValueError naming what is wrong when the file is not one
+    (not a zip, truncated, a key missing or of the wrong kind), PlanningError when its grid is invalid."""
+    try:
+        z = np.load(file, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ValueError("not a grid.npz (one array, not an archive of arrays)")
+        with z:
+            missing = {"occupancy", "cell_m", "origin_enu_m"} - set(z.files)
+            if missing:
+                raise ValueError(f"not a grid.npz of fm2gcs plan: no {', '.join(sorted(missing))}")
+            cell_m, origin = z["cell_m"], z["origin_enu_m"]
+            if cell_m.shape != () or cell_m.dtype.kind != "f" or origin.shape != (3,) or origin.dtype.kind != "f":
+                raise ValueError("cell_m must be one number and origin_enu_m three")
+            return Grid(z["occupancy"], float(cell_m), tuple(origin.tolist()))
+    except zipfile.BadZipFile as e:
+        raise ValueError(f"not a grid.npz (a damaged or truncated archive: {e})") from None
 
 
 def path_of_points(grid: Grid, points_ijk: np.ndarray) -> Path:

@@ -185,12 +185,9 @@ def parse_plan(text: str, source: str = "plan") -> Plan:
 
 def load_plan(path: Path) -> Plan:
     """Read a ``.plan`` file."""
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise FileFormatError(f"cannot read {p}: {e.strerror}") from None
-    return parse_plan(text, str(p))
+    from gcs.files.input_file import read_text_file
+
+    return parse_plan(read_text_file(path, "plan"), str(path))
 
 
 def plan_to_json(plan: Plan) -> dict:

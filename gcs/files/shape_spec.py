@@ -24,6 +24,8 @@ def _numbers(spec: str, args: str, count: tuple[int, ...]) -> list[float]:
         vals = [float(x) for x in args.split(",")] if args else []
     except ValueError:
         raise PlanningError(f"shape {spec!r}: expected numbers after ':'") from None
+    if not all(np.isfinite(vals)):
+        raise PlanningError(f"shape {spec!r}: expected finite numbers after ':'")
     if len(vals) not in count:
         want = " or ".join(str(c) for c in count)
         raise PlanningError(f"shape {spec!r}: expected {want} numbers after ':', got {len(vals)}")

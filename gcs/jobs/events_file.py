@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.files.errors import FileFormatError
+from gcs.files.input_file import read_text_file
 from gcs.flight.events import EventKind, FlightEvent
 from gcs.maps.area import area_of_grid
 from gcs.maps.zone_grid import outline_enu, zone_mask
@@ -85,11 +86,9 @@ def load_events(path: Path | str, clearance_m: float = 15.0) -> list[FlightEvent
     try:
         if p.stat().st_size > MAX_BYTES:
             raise FileFormatError(f"{p}: larger than {MAX_BYTES // (1024 * 1024)} MB")
-        text = p.read_text()
     except OSError as e:
         raise FileFormatError(f"cannot read the events file {p}: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise FileFormatError(f"{p}: not text") from None
+    text = read_text_file(p, "events file")
     return parse_events(text, str(p), clearance_m)
 
 

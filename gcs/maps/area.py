@@ -17,11 +17,10 @@ import numpy as np
 from gcs.errors import GcsError
 from gcs.maps.dem import Dem
 from gcs.protocol.geo import EnuFrame, GeoPoint
-from planner.grid import Grid, grid_from_heightmap
+from planner.grid import MAX_CELLS, Grid, grid_from_heightmap
 
 #: Most columns a DEM grid may have (a 10 km x 10 km area at 5 m): beyond it a plan would not fit memory.
 MAX_COLUMNS = 4_000_000
-MAX_CELLS = 200_000_000
 
 
 @dataclass(frozen=True)

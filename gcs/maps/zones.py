@@ -18,6 +18,7 @@ from pathlib import Path
 from shapely.geometry import Point, Polygon
 
 from gcs.files.errors import FileFormatError
+from gcs.files.input_file import read_text_file
 from gcs.files.outline import check_outline
 
 
@@ -199,10 +200,7 @@ def zones_from_fence(fence, source: str) -> list[Zone]:
 def load_zones(path: Path | str) -> list[Zone]:
     """Zones from a GeoJSON file or from the geoFence of a QGroundControl ``.plan``."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise FileFormatError(f"cannot read zones {p}: {getattr(e, 'strerror', None) or e}") from None
+    text = read_text_file(p, "zones file")
     if p.suffix.lower() == ".plan":
         from gcs.files.qgc_plan import parse_plan
 

@@ -31,9 +31,20 @@ _FROM_ECEF = Transformer.from_crs("EPSG:4978", "EPSG:4979", always_xy=True)
 PX4_EARTH_RADIUS_M = 6371000.0
 
 
+#: Altitudes a home or a grid corner may have: the Dead Sea's shore is at -430 m, the highest airfields
+#: at 4400 m; beyond, a number is a typo or an attack.
+MIN_ALT_AMSL_M, MAX_ALT_AMSL_M = -500.0, 9000.0
+
+
 @dataclass(frozen=True)
 class GeoPoint:
     """A geodetic position: latitude and longitude in degrees (WGS84), altitude AMSL in metres."""
+
+    def is_on_earth(self) -> bool:
+        """Whether it is a place a multicopter's home or grid may be (latitude, longitude and an altitude
+        within ``MIN_ALT_AMSL_M..MAX_ALT_AMSL_M``)."""
+        return (abs(self.lat_deg) <= 90 and abs(self.lon_deg) <= 180
+                and MIN_ALT_AMSL_M <= self.alt_amsl_m <= MAX_ALT_AMSL_M)
 
     lat_deg: float
     lon_deg: float

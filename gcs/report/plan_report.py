@@ -44,6 +44,9 @@ def scenario_from_files(grid_npz: str | None, heightmap_npy: str | None, cell_m:
             if cell_m is None or nz is None:
                 raise PlanningError("a heightmap needs --cell-m and --nz")
             heights = np.load(heightmap_npy, allow_pickle=False)
+            if isinstance(heights, np.lib.npyio.NpzFile):
+                heights.close()
+                raise ValueError("an archive of arrays (.npz), not one heightmap (.npy)")
             try:
                 grid = grid_from_heightmap(heights, cell_m, nz)
             except PlanningError as e:

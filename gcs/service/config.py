@@ -19,6 +19,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from gcs.errors import GcsError
+from gcs.files.input_file import KIB, MIB, check_input_file, read_text_file
 
 #: A fleet name is one MQTT topic level: no wildcards, no separators.
 FLEET_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
@@ -38,16 +39,33 @@ class BrokerConfig(BaseModel):
     reconnect_max_s: float = Field(10.0, gt=0, le=600)
     tls_ca_file: str | None = None
 
+    @field_validator("password_file")
+    @classmethod
+    def _password_file(cls, v):
+        if v is not None:
+            check_input_file(v, 4 * KIB, "password file")  # at start, not at the first connect
+        return v
+
+    @field_validator("tls_ca_file")
+    @classmethod
+    def _ca_file(cls, v):
+        import ssl
+
+        if v is not None:
+            check_input_file(v, 1 * MIB, "CA file")
+            try:
+                ssl.create_default_context(cafile=v)
+            except ssl.SSLError as e:
+                raise ValueError(f"{v!r} holds no certificate authority this machine can load ({e.reason or e})") from None
+        return v
+
     def client_options(self) -> dict:
         """aiomqtt.Client keyword arguments for this broker: login (the password read from its file) and TLS."""
         import aiomqtt
 
         password = None
         if self.password_file is not None:
-            try:
-                password = Path(self.password_file).read_text().strip()
-            except OSError as e:
-                raise GcsError(f"cannot read the broker password file {self.password_file}: {e.strerror}") from None
+            password = read_text_file(self.password_file, "broker password file").strip()
         tls = aiomqtt.TLSParameters(ca_certs=self.tls_ca_file) if self.tls_ca_file else None
         return {"username": self.username, "password": password, "tls_params": tls, "keepalive": self.keepalive_s}
 
@@ -108,8 +126,9 @@ class ServiceConfig(BaseModel):
     @field_validator("grid_origin")
     @classmethod
     def _origin(cls, v):
-        lat, lon, alt = v
-        if not (abs(lat) <= 90 and abs(lon) <= 180 and -500 <= alt <= 9000):
+        from gcs.protocol.geo import GeoPoint
+
+        if not GeoPoint(*v).is_on_earth():
             raise ValueError("grid_origin must be [latitude, longitude, altitude AMSL m] on Earth")
         return v
 
@@ -126,7 +145,7 @@ class ServiceConfig(BaseModel):
 def _first_error(e: ValidationError) -> str:
     err = e.errors()[0]
     where = ".".join(str(p) for p in err["loc"]) or "the file"
-    return f"{where}: {err['msg']}"
+    return f"{where}: {err['msg'].removeprefix('Value error, ')}"
 
 
 def load_config(path: Path | str | None, overrides: dict) -> ServiceConfig:
@@ -135,10 +154,8 @@ def load_config(path: Path | str | None, overrides: dict) -> ServiceConfig:
     if path is not None:
         p = Path(path)
         try:
-            data = tomllib.loads(p.read_text())
-        except OSError as e:
-            raise GcsError(f"cannot read the configuration {p}: {e.strerror}") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+            data = tomllib.loads(read_text_file(p, "configuration"))
+        except tomllib.TOMLDecodeError as e:
             raise GcsError(f"{p}: not TOML ({e})") from None
     for key, value in overrides.items():
         if value is None:

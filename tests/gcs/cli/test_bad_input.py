@@ -29,6 +29,13 @@ def _files(tmp):
     (tmp / "shape.csv").write_text("forward,left,up\nx,1,2\n")
     (tmp / "runs_in_proc.toml").write_text('fleet = "a"\nruns_dir = "/proc/fm2gcs-runs"\n')
     os.mkfifo(tmp / "fifo.plan")  # reading it would block for ever: refused by its type before it is opened
+    (tmp / "binary.plan").write_bytes(bytes(range(256)) * 4)
+    (tmp / "truncated.npz").write_bytes(b"PK\x03\x04" + bytes(60))  # a zip's first bytes, then nothing
+    np.savez(tmp / "other.npz", x=np.ones(3))
+    np.save(tmp / "bool.npy", np.zeros((20, 20), dtype=bool))
+    np.save(tmp / "complex.npy", np.zeros((20, 20), dtype=complex))
+    np.save(tmp / "ground.npy", np.zeros((20, 20)))
+    (tmp / "password_missing.toml").write_text('fleet = "a"\n[broker]\npassword_file = "/no/such/password"\n')
     with open(tmp / "huge.plan", "wb") as f:  # 17 MiB, sparse: refused by its size before it is read
         f.truncate(17 * 1024 * 1024)
 
@@ -36,7 +43,7 @@ def _files(tmp):
 UDP = "udpin://127.0.0.1:0"
 # (arguments, a piece of the one line that names the problem); {t} is the test's folder
 TABLE = [
-    (["sim", "--speed", "0"], "argument --speed: must be a positive number"),
+    (["sim", "--speed", "0"], "argument --speed: must be a time scale from 0.1 to 50"),
     (["sim", "--speed", "nan"], "argument --speed: must be a finite number"),
     (["sim", "--vehicles", "0"], "argument --vehicles: must be a number of vehicles from 1 to 255"),
     (["sim", "--vehicles", "100000"], "from 1 to 255"),
@@ -55,7 +62,7 @@ TABLE = [
     (["sim", "--signing-key-file", "{t}/junk.key"], "junk.key: a signing key is 32 raw bytes or 64 hexadecimal"),
     (["plan", "--out", "{t}/text.txt"], "argument --out: '{t}/text.txt' is a file, not a folder"),
     (["plan", "--out", "{t}/p", "--p1", "nan"], "argument --p1: must be a finite number"),
-    (["plan", "--out", "{t}/p", "--p2", "1e9"], "argument --p2: must be at most 100"),
+    (["plan", "--out", "{t}/p", "--p2", "1e9"], "argument --p2: must be from 0.01 to 100"),
     (["plan", "--out", "{t}/p", "--flight-level", "-3"], "argument --flight-level"),
     (["plan", "--out", "{t}/p", "--start", "1,2"], "argument --start"),
     (["plan", "--out", "{t}/p", "--heightmap", "{t}/nan.npy", "--cell-m", "15", "--nz", "40", "--start", "1,1,5",
@@ -125,6 +132,43 @@ TABLE = [
     (["bench", "link", "--uploads", "-1"], "argument --uploads"),
     (["signing", "setup", "--to", UDP, "--key-file", "{t}/none.key"], "argument --key-file: '{t}/none.key': no such file"),
     (["nonsense"], "invalid choice"),
+    (["fly", "--connect", UDP, "--shape", "polygon:nan,3"], "expected finite numbers after ':'"),
+    (["fly", "--connect", UDP, "--shape", "block:1e9,10"], "a block may have at most 254 followers"),
+    (["fly", "--connect", UDP, "--shape", "swarm:inf,10"], "expected finite numbers after ':'"),
+    (["sim", "--home", "47,8,1e300"], "argument --home: expected LAT,LON,ALT_AMSL_M"),
+    (["sim", "--speed", "1e300"], "argument --speed: must be a time scale from 0.1 to 50"),
+    (["sim", "--gcs-port-base", "65530", "--vehicles", "10"], "--gcs-port-base 65530: 10 vehicles would need ports up to 65539"),
+    (["sim", "--api-remote-base", "65535", "--vehicles", "2"], "--api-remote-base 65535: 2 vehicles"),
+    (["fly", "--connect", UDP, "--origin", "47,8,1e300"], "argument --origin: expected LAT,LON,ALT_AMSL_M"),
+    (["plan", "--out", "{t}/p", "--nz", "1000000"], "--nz sizes a --heightmap's grid"),
+    (["plan", "--out", "{t}/p", "--heightmap", "{t}/ground.npy", "--cell-m", "15", "--nz", "1000000", "--start", "1,1,5",
+      "--goal", "10,10,5"], "20 x 20 x 1000000 = 400,000,000 cells, more than 200,000,000"),
+    (["plan", "--out", "{t}/p", "--cell-m", "3"], "--cell-m sizes the cells of a --heightmap or a --dem"),
+    (["plan", "--out", "{t}/p", "--centre", "47,8"], "--centre places the DEM's grid: it needs --dem"),
+    (["fly", "--connect", UDP, "--size-m", "500"], "--size-m places the DEM's grid: it needs --dem"),
+    (["plan", "--out", "{t}/p", "--grid", "{t}/other.npz", "--heightmap", "{t}/ground.npy", "--start", "1,1,5",
+      "--goal", "10,10,5"], "give one terrain: --grid or --heightmap, not both"),
+    (["plan", "--out", "{t}/p", "--grid", "{t}/truncated.npz", "--start", "1,1,5", "--goal", "10,10,5"],
+     "truncated.npz: not a grid.npz (a damaged or truncated archive"),
+    (["plan", "--out", "{t}/p", "--grid", "{t}/other.npz", "--start", "1,1,5", "--goal", "10,10,5"],
+     "other.npz: not a grid.npz of fm2gcs plan: no cell_m, occupancy, origin_enu_m"),
+    (["plan", "--out", "{t}/p", "--grid", "{t}/ground.npy", "--start", "1,1,5", "--goal", "10,10,5"],
+     "ground.npy: not a grid.npz (one array"),
+    (["plan", "--out", "{t}/p", "--heightmap", "{t}/other.npz", "--cell-m", "15", "--nz", "40", "--start", "1,1,5",
+      "--goal", "10,10,5"], "other.npz: an archive of arrays (.npz), not one heightmap"),
+    (["plan", "--out", "{t}/p", "--heightmap", "{t}/bool.npy", "--cell-m", "15", "--nz", "40", "--start", "1,1,5",
+      "--goal", "10,10,5"], "heightmap must hold real numbers (metres), got bool"),
+    (["plan", "--out", "{t}/p", "--heightmap", "{t}/complex.npy", "--cell-m", "15", "--nz", "40", "--start", "1,1,5",
+      "--goal", "10,10,5"], "heightmap must hold real numbers (metres), got complex128"),
+    (["plan", "--out", "{t}/p", "--alpha", "1e-300"], "argument --alpha: must be from 0.01 to 100"),
+    (["plan", "--out", "{t}/p", "--saturation-m", "1e-300"], "saturation distance 1e-300 m is less than one cell (15 m)"),
+    (["mission", "upload", "{t}/binary.plan", "--to", UDP], "binary.plan: byte 0x80 at offset 128 is not UTF-8 text: this is no plan"),
+    (["fly", "--connect", UDP, "--events", "{t}/binary.plan"], "is not UTF-8 text: this is no events file"),
+    (["serve", "--config", "{t}/binary.plan"], "is not UTF-8 text: this is no configuration"),
+    (["serve", "--config", "{t}/password_missing.toml"], "broker.password_file: '/no/such/password': no such file"),
+    (["serve", "--fleet", "a", "--broker-tls-ca-file", "{t}/binary.plan"], "broker.tls_ca_file: '{t}/binary.plan' holds no "
+                                                                            "certificate authority"),
+    (["worker", "--fleet", "a", "--broker-tls-ca-file", "{t}/text.txt"], "holds no certificate authority"),
 ]
 
 

@@ -28,7 +28,9 @@ def test_offsets_from_a_csv_file(tmp_path):
 @pytest.mark.parametrize("spec, why", [
     ("hexagon", "unknown shape"), ("triangle:1", "expected 2 numbers"), ("polygon:2,100", "at least 3 sides"),
     ("block:x,1", "expected numbers"), ("swarm:0,10", "at least one"), ("offsets:/no/such.csv", "cannot read"),
-    ("polygon:4.5,100", "whole number of at least 3 sides"),
+    ("polygon:4.5,100", "whole number of at least 3 sides"), ("polygon:nan,3", "expected finite numbers"),
+    ("swarm:inf,5", "expected finite numbers"), ("block:1e9,10", "at most 254 followers"),
+    ("block:254,10", "a formation of 255 vehicles: at most 254"), ("swarm:255,100", "at most 254 vehicles"),
 ])
 def test_bad_specs_say_why(spec, why):
     with pytest.raises(PlanningError, match=why):
