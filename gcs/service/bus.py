@@ -82,8 +82,10 @@ class Bus:
             self.counters["bad_topics"] = self.counters.get("bad_topics", 0) + 1
             logger.error("not published: topic %r is not one to publish on", out.topic[:120])
             return
-        if out.retain:
+        if out.retain and out.payload:
             self.retained[out.topic] = out
+        elif out.retain:  # an empty retained message clears the topic: nothing to republish
+            self.retained.pop(out.topic, None)
         if len(self.queue) >= MAX_QUEUED:
             self.queue.popleft()
             self.dropped += 1

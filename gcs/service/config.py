@@ -87,6 +87,9 @@ class ServiceConfig(BaseModel):
             plans are trajectories on the Earth that other fleets can keep clear of.
         cruise_mps: the speed a plan is timed at; safe_distance_m: how close another fleet's trajectory
             may come at the same time; max_delay_s: how long a plan may be delayed to keep clear.
+        max_other_trajectories, max_other_points: how many of the other fleets' trajectories (and points
+            in all, 32 bytes each) are kept; the excess is refused and counted
+            (:mod:`gcs.service.trajectories`).
         runs_dir: where each flight's run folder is made (``<runs_dir>/<UTC time>-<request id>``).
         time_scale: the vehicles' clock against the wall's (1 for real vehicles; a simulator's speed).
         setpoint_rate_hz: the offboard setpoint stream of a flight (wall time).
@@ -115,6 +118,8 @@ class ServiceConfig(BaseModel):
     cruise_mps: float = Field(5.0, gt=0, le=50)
     safe_distance_m: float = Field(30.0, ge=0, le=10_000)
     max_delay_s: float = Field(120.0, ge=0, le=86400)
+    max_other_trajectories: int = Field(200, ge=0, le=10_000)
+    max_other_points: int = Field(1_000_000, ge=0, le=50_000_000)
     runs_dir: str = Field("runs", min_length=1, max_length=4096)
     time_scale: float = Field(1.0, ge=0.1, le=50)
     setpoint_rate_hz: float = Field(20.0, ge=2, le=200)

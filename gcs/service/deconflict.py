@@ -18,9 +18,8 @@ from gcs.protocol.geo import EnuFrame, GeoPoint
 from planner.route_geometry import horizontal_arc_length
 
 STEP_S = 1.0
-#: Most points a trajectory message may carry, and most trajectories kept per other fleet.
+#: Most points a trajectory message may carry (how many are kept: :mod:`gcs.service.trajectories`).
 MAX_POINTS = 20_000
-MAX_TRACKS = 200
 
 
 class TrajectoryMessage(BaseModel):
@@ -79,9 +78,10 @@ def _at(t: np.ndarray, x: np.ndarray, ts: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(ts, t, x[:, k]) for k in range(x.shape[1])], axis=-1)
 
 
-def closest_approach(own_t, own_lla, other: TrajectoryMessage, delay_s: float = 0.0) -> Conflict | None:
-    """The closest approach of our trajectory (delayed by ``delay_s``) to ``other`` while both fly; None
-    when they never fly at the same time."""
+def closest_approach(own_t, own_lla, other, delay_s: float = 0.0) -> Conflict | None:
+    """The closest approach of our trajectory (delayed by ``delay_s``) to ``other`` (a
+    :class:`TrajectoryMessage` or a kept :class:`gcs.service.trajectories.HeardTrajectory`) while both
+    fly; None when they never fly at the same time."""
     t1 = np.asarray(own_t) + delay_s
     t2 = np.asarray(other.t_unix_s)
     lo, hi = max(t1[0], t2[0]), min(t1[-1], t2[-1])
@@ -95,7 +95,7 @@ def closest_approach(own_t, own_lla, other: TrajectoryMessage, delay_s: float = 
     return Conflict(float(d[k]), float(ts[k]), tuple(float(v) for v in a[k]), other.fleet, other.id)
 
 
-def least_delay(own: list[tuple[np.ndarray, np.ndarray]], others: list[TrajectoryMessage], safe_m: float,
+def least_delay(own: list[tuple[np.ndarray, np.ndarray]], others: list, safe_m: float,
                 max_delay_s: float, step_s: float = 10.0) -> tuple[float | None, Conflict | None]:
     """``(delay, None)``: the least delay (0, step_s, 2 step_s ... up to ``max_delay_s``) that keeps every
     one of our trajectories ``own`` (each ``(t_unix_s (N,), lla (N, 3))``) at the safe distance from every

@@ -95,7 +95,7 @@ class FlightDesk:
         self.answer = answer          # answer(target, request_id, AnswerStatus, detail, **extra)
         self.counters = counters
         self.pool = pool              # () -> the process pool the formation is planned in
-        self.others = others          # () -> the other fleets' trajectories (TrajectoryMessage) heard
+        self.others = others          # () -> the other fleets' trajectories heard (HeardTrajectory)
         self.active: ActiveFlight | None = None
 
     def busy_with(self, sysid: int) -> str | None:
@@ -232,7 +232,7 @@ class FlightDesk:
                                                                                            flight.log.end_states))
         return "after take-off; the vehicles' end is not known"
 
-    def _wait_to_keep_clear(self, plan, place, others: list[TrajectoryMessage]) -> float:
+    def _wait_to_keep_clear(self, plan, place, others: list) -> float:
         """Wall seconds to wait before take-off so that each vehicle's formation trajectory keeps the safe
         distance from ``others`` (the other fleets' published ones), for any start within START_WINDOW_S (the
         climb and the spreading out to the starts are not checked); GcsError saying where and when if no wait

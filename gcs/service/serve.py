@@ -22,10 +22,11 @@ from contextlib import AsyncExitStack
 from gcs.errors import GcsError
 from gcs.service.bus import Bus, Outgoing
 from gcs.service.config import ServiceConfig
-from gcs.service.deconflict import MAX_TRACKS, TrajectoryMessage, least_delay, timed_track
+from gcs.service.deconflict import TrajectoryMessage, least_delay, timed_track
 from gcs.service.fleet_state import EventWatch, vehicle_state
 from gcs.service.planning import plan_job
 from gcs.service.topics import valid_topic
+from gcs.service.trajectories import MAX_TRAJECTORY_BYTES, OtherFleetsTrajectories, OwnRetainedTrajectories
 from gcs.service.workers import jobs_topic, results_topic
 from gcs.files.qgc_plan import parse_plan
 from gcs.flight.planning_pool import planning_pool
@@ -60,12 +61,13 @@ class FleetService:
         self.pool = None  # the planning processes, while running
         self._flight_pool = None  # a process for flights' formations when plans go to the workers
         self.flights = FlightDesk(cfg, self.bus, self.sockets, self._answer, self.counters, self._formation_pool,
-                                  lambda: list(self.others.values()))
+                                  lambda: self.others.current())
         self._jobs: dict[str, asyncio.Future] = {}  # plan jobs sent to the workers, by job id
         if not cfg.plan_processes:
             self.bus.subscriptions.append(results_topic(self.topics, "+"))
         self.bus.subscriptions += [self.topics.every_fleets_trajectories, self.topics.every_fleets_vehicle_status]
-        self.others: dict[tuple[str, str], TrajectoryMessage] = {}  # other fleets' trajectories, (fleet, id)
+        self.others = OtherFleetsTrajectories(cfg.max_other_trajectories, cfg.max_other_points, self.counters)
+        self.own_trajectories = OwnRetainedTrajectories()  # the plans' retained ones, cleared when over
         self.other_vehicles: dict[str, dict[int, str]] = {}      # other fleets' vehicles and their status
 
     def links(self) -> dict[int, VehicleLink]:
@@ -116,6 +118,8 @@ class FleetService:
                     self._watch[sid] = EventWatch()
                     link.on_message(lambda msg, link=link: self._on_vehicle_message(link, msg))
                 self._publish_events(sid, link)
+            for topic in self.own_trajectories.due():  # a plan's trajectory that is over: off the broker
+                self.bus.send(Outgoing(topic, b"", 1, True))
             await asyncio.sleep(EVENT_PERIOD_S)
 
     def _on_vehicle_message(self, link: VehicleLink, msg) -> None:
@@ -193,17 +197,20 @@ class FleetService:
                 self.other_vehicles.setdefault(fleet, {})[int(parts[3])] = status
             return
         if not message.payload:  # a trajectory cleared (its flight is over)
-            self.others.pop((fleet, parts[3] if len(parts) > 3 else ""), None)
+            self.others.drop(fleet, parts[3] if len(parts) > 3 else "")
+            return
+        if len(message.payload) > MAX_TRAJECTORY_BYTES:  # refused unread
+            self.counters["bad_trajectories"] += 1
             return
         try:
             tr = TrajectoryMessage.model_validate_json(message.payload)
         except ValueError:
             self.counters["bad_trajectories"] += 1
             return
-        if tr.fleet != fleet or len(self.others) >= MAX_TRACKS * 8:
+        if tr.fleet != fleet:
             self.counters["bad_trajectories"] += 1
             return
-        self.others[(fleet, tr.id)] = tr
+        self.others.put(tr)
 
     async def on_message(self, message) -> None:
         """One message off the bus: a request, a worker's plan result, or another fleet's news."""
@@ -240,7 +247,7 @@ class FleetService:
             vehicles = [vehicle_state(link) for link in self.links().values()]
             self._answer(target, req.id, AnswerStatus.RESULT, f"{len(vehicles)} vehicles", vehicles=vehicles,
                          other_fleets={f: sorted(v) for f, v in self.other_vehicles.items()},
-                         other_trajectories=sorted(f"{f}/{i}" for f, i in self.others),
+                         other_trajectories=self.others.names(), counters=dict(self.counters),
                          flight=self.flights.active.request_id if self.flights.active else None)
             return
         if isinstance(req, PlanRequest):
@@ -325,7 +332,7 @@ class FleetService:
         start = req.start_at_unix_s or time.time()
         t, lla = timed_track(np.asarray(out["points_enu_m"]), EnuFrame(GeoPoint(*self.cfg.grid_origin)), start,
                              self.cfg.cruise_mps)
-        delay, conflict = least_delay([(t, lla)], list(self.others.values()), self.cfg.safe_distance_m,
+        delay, conflict = least_delay([(t, lla)], self.others.current(), self.cfg.safe_distance_m,
                                       self.cfg.max_delay_s)
         if delay is None:
             self.counters["plans_in_conflict"] += 1
@@ -336,6 +343,7 @@ class FleetService:
         msg = TrajectoryMessage(fleet=self.cfg.fleet, id=req.id, t_unix_s=[round(float(v), 3) for v in t],
                                 lla=[(round(float(a), 7), round(float(b), 7), round(float(c), 2)) for a, b, c in lla])
         self.bus.send(Outgoing(self.topics.trajectory(req.id), msg.model_dump_json().encode(), 1, True))
+        self.own_trajectories.published(self.topics.trajectory(req.id), float(t[-1]))
         self.counters["requests_done"] += 1
         note = f", delayed {delay:.0f} s to keep clear of the other fleets" if delay else ""
         self._answer(target, req.id, AnswerStatus.RESULT, f"planned {out['length_m']:.0f} m in {out['plan_s']:.2f} s{note}",
