@@ -60,8 +60,9 @@ class SimConfig:
         preflight_s: seconds after boot before pre-arm checks pass (PX4: about 3-4 s).
         host: address the sockets bind to and send to.
         terrain: ``(lat_deg, lon_deg) -> ground AMSL m`` under the vehicles (None: flat, at each home).
-        signing_key: a MAVLink 2 signing key every vehicle holds from boot (PX4's key on its SD card);
-            None: no key until a SETUP_SIGNING sets one.
+        signing_key: the fleet's MAVLink 2 signing secret: each vehicle holds its own key derived from it
+            (:meth:`gcs.protocol.signing.SigningKey.for_vehicle`) from boot (PX4's key on its SD card, as
+            ``fm2gcs signing setup`` gives it); None: no key until a SETUP_SIGNING sets one.
         params: ``(name, value)`` pairs set on every vehicle at boot (``fm2gcs sim --param``), checked as
             :meth:`Simulator.set_param` checks them.
     """
@@ -120,7 +121,7 @@ class Simulator:
             api_remote = (h, ports.api_remote) if ports.api_remote is not None else None
             vehicle = SimVehicle(ap, (h, ports.gcs_local), (h, ports.gcs_remote), api_local, api_remote, self.now)
             if config.signing_key is not None:
-                vehicle.enable_signing(config.signing_key)
+                vehicle.enable_signing(config.signing_key.for_vehicle(vehicle.ap.system_id))
             self.vehicles.append(vehicle)
         for name, value in config.params:
             self.set_param(name, value)

@@ -71,15 +71,16 @@ def download_plan(url: str, path: Path, sysid: int | None = None,
 
 def setup_signing(url: str, key: SigningKey, sysid: int | None = None, current: SigningKey | None = None,
                   connect_timeout_s: float = CONNECT_TIMEOUT_S) -> list[str]:
-    """Give a vehicle the signing key ``key`` with SETUP_SIGNING (signed with ``current`` when the vehicle
-    has a key already), then hear it sign with the new key; run it over a link you trust, the key
-    travels in the clear."""
+    """Give a vehicle its own signing key, derived from the fleet key ``key`` and its system id, with
+    SETUP_SIGNING (signed with ``current``'s key for it when the vehicle has one already), then hear it sign
+    with the new key; run it over a link you trust, the key travels in the clear."""
     async def job(sock: MavlinkSocket, link: VehicleLink) -> list[str]:
-        link.send(M.MAVLink_setup_signing_message(link.system_id, link.component_id, list(key.secret),
+        own = key.for_vehicle(link.system_id)  # its own key: what is signed for it is no use on another
+        link.send(M.MAVLink_setup_signing_message(link.system_id, link.component_id, list(own.secret),
                                                   signing_timestamp_now()))
         sock.enable_signing(key)  # from now on only packets signed with the new key are heard
         heard = link.telemetry.heartbeat_t_s
         await link.wait_until(lambda t: t.heartbeat_t_s != heard, 5.0, "heartbeat signed with the new key")
-        return [f"vehicle {link.system_id}: signing on, key id {key.key_id}"]
+        return [f"vehicle {link.system_id}: signing on, its key id {own.key_id} (of the fleet key {key.key_id})"]
 
     return asyncio.run(_with_vehicle(url, sysid, job, connect_timeout_s, current))

@@ -16,6 +16,7 @@ cannot sign, as the MAVLink guide allows). Each refusal is counted by its reason
 from __future__ import annotations
 
 import hashlib
+import hmac
 import os
 import time
 from dataclasses import dataclass, field
@@ -32,6 +33,8 @@ SIGNING_EPOCH_UNIX_S = 1420070400
 TICKS_PER_S = 100_000
 #: A new or known stream more than this far behind this end's clock is refused (the guide's minute).
 MAX_AGE_TICKS = 60 * TICKS_PER_S
+#: What a vehicle's key is derived with (:meth:`SigningKey.for_vehicle`); changing it changes every key.
+VEHICLE_KEY_LABEL = b"fm2gcs mavlink signing key of vehicle "
 #: Unsigned messages accepted even with signing on.
 UNSIGNED_ALLOWED = frozenset({M.MAVLINK_MSG_ID_RADIO_STATUS})
 
@@ -60,6 +63,15 @@ class SigningKey:
 
     def __repr__(self) -> str:
         return f"SigningKey(id {self.key_id})"
+
+    def for_vehicle(self, system_id: int) -> "SigningKey":
+        """Vehicle ``system_id``'s own key when this one is the fleet's secret: HMAC-SHA256 of the system id
+        under it. Every vehicle holds a different key, so a packet signed for one is a bad signature to
+        every other (a command for vehicle 1 cannot be replayed to vehicle 2); the ground station, holding
+        the fleet's secret, derives each vehicle's key from the system id a packet names."""
+        if not 1 <= system_id <= 255:
+            raise SigningError(f"no vehicle key for system id {system_id}")
+        return SigningKey(hmac.new(self.secret, VEHICLE_KEY_LABEL + bytes([system_id]), hashlib.sha256).digest())
 
     @classmethod
     def parse(cls, text_or_bytes: bytes, source: str) -> "SigningKey":
@@ -100,15 +112,34 @@ def signing_timestamp_now() -> int:
 
 
 class SigningState:
-    """One end's signing: its key, the last timestamp of each incoming stream, and counters."""
+    """One end's signing: its key, the last timestamp of each incoming stream, and counters.
+
+    A vehicle holds one key (``per_vehicle`` False: PX4's). A ground station holds the fleet's secret
+    (``per_vehicle`` True): it checks a packet with the key of the system that sent it and signs what it
+    sends with the key of the vehicle it goes to (:meth:`sign_for`)."""
 
     def __init__(self, key: SigningKey, counters: LinkCounters, link_id: int = 0,
-                 streams: dict[tuple[int, int, int], int] | None = None) -> None:
+                 streams: dict[tuple[int, int, int], int] | None = None, per_vehicle: bool = False) -> None:
         self.key = key
         self.counters = counters
         self.link_id = link_id
+        self.per_vehicle = per_vehicle
+        self._vehicle_keys: dict[int, SigningKey] = {}
         #: (link id, system, component) -> last accepted timestamp; pass one dict to share it between ends
         self.stream_timestamps: dict[tuple[int, int, int], int] = {} if streams is None else streams
+
+    def key_of(self, system_id: int) -> SigningKey:
+        """The key packets from or to ``system_id`` are signed with."""
+        if not self.per_vehicle:
+            return self.key
+        key = self._vehicle_keys.get(system_id)
+        if key is None:
+            key = self._vehicle_keys[system_id] = self.key.for_vehicle(system_id)
+        return key
+
+    def sign_for(self, mav: M.MAVLink, system_id: int) -> None:
+        """What ``mav`` sends next is signed with ``system_id``'s key."""
+        mav.signing.secret_key = self.key_of(system_id).secret
 
     def attach(self, mav: M.MAVLink) -> None:
         """Make ``mav`` sign what it sends and check what it receives against this state."""
@@ -135,8 +166,11 @@ class SigningState:
 
     def verify(self, msgbuf: bytearray, system_id: int, component_id: int) -> bool:
         """The signature first, then the timestamp (newer than its stream's, at most a minute old)."""
+        if not 1 <= system_id <= 255:
+            self.counters.bad_signature += 1
+            return False
         h = hashlib.sha256()
-        h.update(self.key.secret)
+        h.update(self.key_of(system_id).secret)
         h.update(msgbuf[:-6])
         if h.digest()[:6] != bytes(msgbuf[-6:]):
             self.counters.bad_signature += 1

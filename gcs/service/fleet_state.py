@@ -9,6 +9,20 @@ from gcs.protocol.px4 import LandedState
 from gcs.vehicles.link import VehicleLink
 
 
+#: A vehicle is one of the fleet once its positions have come for this long (and at least
+#: ``LISTED_AFTER_POSITIONS`` of them): one packet with a new system id, forged or stray, invents none.
+LISTED_AFTER_S = 2.0
+LISTED_AFTER_POSITIONS = 3
+
+
+def is_established(link: VehicleLink) -> bool:
+    """Whether the service lists, publishes and commands this vehicle: heard with valid positions for
+    ``LISTED_AFTER_S`` (on a signed link only signed packets reach it); once listed, it stays listed."""
+    t = link.telemetry
+    return (t.positions_heard >= LISTED_AFTER_POSITIONS and t.first_position_t_s is not None
+            and t.position_t_s - t.first_position_t_s >= LISTED_AFTER_S)
+
+
 def _num(v, nd: int = 7):
     return None if v is None or not math.isfinite(v) else round(float(v), nd)
 

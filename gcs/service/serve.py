@@ -23,7 +23,7 @@ from gcs.errors import GcsError
 from gcs.service.bus import Bus, Outgoing
 from gcs.service.config import ServiceConfig
 from gcs.service.deconflict import TrajectoryMessage, least_delay, timed_track
-from gcs.service.fleet_state import EventWatch, vehicle_state
+from gcs.service.fleet_state import EventWatch, is_established, vehicle_state
 from gcs.service.planning import plan_job
 from gcs.service.topics import valid_topic
 from gcs.service.trajectories import MAX_TRAJECTORY_BYTES, OtherFleetsTrajectories, OwnRetainedTrajectories
@@ -71,8 +71,9 @@ class FleetService:
         self.other_vehicles: dict[str, dict[int, str]] = {}      # other fleets' vehicles and their status
 
     def links(self) -> dict[int, VehicleLink]:
-        """Every vehicle heard, by system id."""
-        return {sid: link for s in self.sockets for sid, link in s.vehicles.items()}
+        """Every vehicle of the fleet by system id: heard with positions for a while
+        (:func:`gcs.service.fleet_state.is_established`), not every system id one packet named."""
+        return {sid: link for s in self.sockets for sid, link in s.vehicles.items() if is_established(link)}
 
     async def run(self) -> None:
         """Open the MAVLink connections and the bus; publish and answer until cancelled."""

@@ -305,6 +305,8 @@ class MavlinkSocket:
         self._parsers: dict[tuple[str, int], M.MAVLink] = {}  # per sender, at most MAX_SENDERS
         self._impostors_seen: set[tuple[int, tuple]] = set()
         self._signing: SigningState | None = None
+        #: the vehicle a ``udpout`` socket talks to, before it is heard (set by :meth:`vehicle`)
+        self.expected_sysid: int | None = None
         if signing is not None:
             self.enable_signing(signing)
         self._transport = None
@@ -357,11 +359,24 @@ class MavlinkSocket:
         if self._signing is not None and getattr(msg, "target_system", None) == 0:
             # signed for one vehicle, a broadcast would be obeyed by every vehicle holding the key if replayed
             raise VehicleError(f"{msg.get_type()} to every system (target 0) is never sent on a signed link")
+        if self._signing is not None:
+            self._signing.sign_for(self._mav, self._destination(msg, remote))
         buf = encode(self._mav, msg)
         self._transport.sendto(buf, remote)
         self.counters.tx_packets += 1
         if self.tlog is not None:
             self.tlog.write(buf)
+
+    def _destination(self, msg, remote: tuple[str, int]) -> int:
+        """The system a message goes to: its target, else the vehicle heard at ``remote``, else the one this
+        socket expects (``udpout`` before the vehicle is heard: PX4's default system id 1 unless told)."""
+        target = getattr(msg, "target_system", None)
+        if target:
+            return target
+        for sysid, v in self.vehicles.items():
+            if v.remote == remote:
+                return sysid
+        return self.expected_sysid or 1
 
     def _remotes(self) -> set[tuple[str, int]]:
         out = {v.remote for v in self.vehicles.values()}
@@ -388,7 +403,7 @@ class MavlinkSocket:
     def enable_signing(self, key: SigningKey) -> None:
         """Sign everything sent and accept only packets signed with ``key`` (MAVLink 2 signing; the
         streams' timestamps are shared by every sender's parser, so a replay from elsewhere is one too)."""
-        self._signing = SigningState(key, self.counters)
+        self._signing = SigningState(key, self.counters, per_vehicle=True)
         for mav in (self._mav, *self._parsers.values()):
             self._signing.attach(mav)
         logger.info("signing on: key id %s", key.key_id)
@@ -451,6 +466,8 @@ class MavlinkSocket:
             return bool(self.vehicles) if system_id is None else system_id in self.vehicles
 
         who = "any vehicle" if system_id is None else f"vehicle {system_id}"
+        if system_id is not None and self.expected_sysid is None:
+            self.expected_sysid = system_id
         await self._wait_heard(heard, timeout_s, lambda: f"no heartbeat from {who}")
         return self.vehicles[system_id] if system_id is not None else next(iter(self.vehicles.values()))
 

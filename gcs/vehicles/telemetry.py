@@ -78,6 +78,8 @@ class VehicleTelemetry:
     position: GeoPoint | None = None
     alt_rel_m: float | None = None
     position_t_s: float | None = None
+    first_position_t_s: float | None = None  # when the first valid position came (link clock)
+    positions_heard: int = 0                 # valid GLOBAL_POSITION_INTs heard
     position_period_s: float | None = None  # smoothed interval between GLOBAL_POSITION_INTs (the link's rate)
     velocity_ned_mps: tuple[float, float, float] | None = None
     local_ned_m: tuple[float, float, float] | None = None
@@ -176,6 +178,9 @@ class VehicleTelemetry:
             self.velocity_ned_mps = (msg.vx / 100, msg.vy / 100, msg.vz / 100)
             self._position_period(t_s)
             self.position_t_s = t_s
+            if self.first_position_t_s is None:
+                self.first_position_t_s = t_s
+            self.positions_heard += 1
         elif kind == "LOCAL_POSITION_NED":
             if not (all(math.isfinite(v) and abs(v) < MAX_LOCAL_M for v in (msg.x, msg.y, msg.z))
                     and all(math.isfinite(v) and abs(v) < MAX_LOCAL_MPS for v in (msg.vx, msg.vy, msg.vz))):

@@ -34,7 +34,7 @@ async def signed():
         c = Client(cfg.ports[0].gcs_local)
         c.mav = c.conn.mav = M.MAVLink(c.conn, 255, 190)  # MAVLink 2: signing needs it (mavutil speaks 1.0 here)
         c.mav.robust_parsing = True
-        SigningState(KEY, LinkCounters()).attach(c.mav)
+        SigningState(KEY.for_vehicle(1), LinkCounters()).attach(c.mav)  # vehicle 1's own key
         await c.hello()  # the vehicle's answers are signed, and heard
         yield sim, c
         c.close()
@@ -56,7 +56,7 @@ async def test_only_commands_signed_with_the_key_and_fresh_are_executed(signed):
     SigningState(OTHER, LinkCounters()).attach(wrong)
     assert not await _armed_after(c, _arm(wrong)) and link.counters.bad_signature >= 1
     stale = M.MAVLink(None, 255, 190)
-    SigningState(KEY, LinkCounters(), link_id=7).attach(stale)
+    SigningState(KEY.for_vehicle(1), LinkCounters(), link_id=7).attach(stale)
     stale.signing.timestamp = signing_timestamp_now() - MAX_AGE_TICKS - 10 * 100_000
     assert not await _armed_after(c, _arm(stale)) and link.counters.stale >= 1
     good = _arm(c.mav)  # signed with the key: executed once
@@ -100,7 +100,7 @@ def test_signing_setup_sets_and_the_key_is_then_required(tmp_path):
                               env=env)
     try:
         up = fm2gcs("signing", "setup", "--to", url, "--key-file", str(key))
-        assert up.returncode == 0 and f"vehicle 1: signing on, key id {KEY.key_id}" in up.stdout, up.stderr
+        assert up.returncode == 0 and f"vehicle 1: signing on, its key id {KEY.for_vehicle(1).key_id} (of the fleet key {KEY.key_id})" in up.stdout, up.stderr
         assert KEY.secret.hex() not in up.stdout + up.stderr
         st = fm2gcs("status", url, "--duration", "1", "--signing-key-file", str(key))
         assert st.returncode == 0 and "LINK OK" in st.stdout, st.stderr
@@ -117,3 +117,34 @@ async def test_a_signing_ground_station_never_takes_an_unsigned_vehicle():
         with pytest.raises(Exception, match="no heartbeat"):
             await sock.vehicle(1, 3.0)
         assert sock.counters.unsigned > 0 and sock.vehicles == {}
+
+
+async def test_a_command_signed_for_one_vehicle_is_refused_by_another_of_the_fleet():
+    """Each vehicle holds its own key, derived from the fleet's: the ground station's signed ARM for vehicle 1,
+    captured off the air and sent to vehicle 2, is a bad signature there (with one key for the whole fleet it
+    verified, and only the target stood in the way; a broadcast target armed the other vehicle)."""
+    import socket
+
+    from gcs.vehicles.tlog import TlogWriter
+
+    cfg = dataclasses.replace(sim_config(n=2, speed=4.0, preflight_s=0.2), signing_key=KEY)
+    air = TlogWriter(None)  # what a listener on the radio hears the ground station send
+    async with Simulator(cfg) as sim, MavlinkSocket(f"udpout://127.0.0.1:{cfg.ports[0].gcs_local}", signing=KEY,
+                                                    tlog=air) as sock:
+        link = await sock.vehicle(1, 5.0)
+        await commands.wait_ready(link, 10.0)
+        await commands.arm(link)
+        await commands.disarm(link)
+        parser = M.MAVLink(None)
+        parser.robust_parsing = True
+        arms = [rec[8:] for rec in air._held if (m := parser.parse_char(rec[8:])) is not None
+                and m.get_type() == "COMMAND_LONG" and m.command == M.MAV_CMD_COMPONENT_ARM_DISARM and m.param1 == 1]
+        assert arms, "the ground station's ARM was not in its log"
+        other = sim.vehicles[1]
+        before = other.links["gcs"].counters.bad_signature
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as radio:
+            for packet in arms:
+                radio.sendto(packet, ("127.0.0.1", cfg.ports[1].gcs_local))
+        await asyncio.sleep(0.5)
+        assert other.links["gcs"].counters.bad_signature >= before + len(arms) and not other.ap.armed
+        assert KEY.for_vehicle(1).key_id != KEY.for_vehicle(2).key_id != KEY.key_id

@@ -102,3 +102,24 @@ def test_keys_come_from_files_or_the_environment_never_shown(tmp_path, monkeypat
             SigningKey.from_file(path)
         assert str(path) in str(e.value) and "\n" not in str(e.value)
     assert os.environ.get(SIGNING_KEY_ENV) is None
+
+
+def test_each_vehicle_key_is_derived_from_the_fleet_key_and_its_system_id():
+    keys = [KEY.for_vehicle(s) for s in range(1, 256)]
+    assert len({k.secret for k in keys}) == 255 and KEY.secret not in {k.secret for k in keys}
+    assert KEY.for_vehicle(7) == SigningKey(bytes(range(32))).for_vehicle(7)  # the same on every machine
+    assert OTHER.for_vehicle(7) != KEY.for_vehicle(7)
+    for bad in (0, 256):
+        with pytest.raises(SigningError, match="no vehicle key"):
+            KEY.for_vehicle(bad)
+
+
+def test_a_ground_station_checks_each_vehicle_with_its_own_key():
+    counters = LinkCounters()
+    gcs = new_parser(255, 190)
+    SigningState(KEY, counters, per_vehicle=True).attach(gcs)
+    v1, v2 = _sender(KEY.for_vehicle(1), 1), _sender(KEY.for_vehicle(2), 2)
+    posing = _sender(KEY.for_vehicle(1), 2)  # vehicle 1's key on packets that say they are vehicle 2's
+    fleet_key = _sender(KEY, 3)              # the fleet's secret itself, as a vehicle's key
+    heard, _ = parse_datagram(gcs, _heartbeat(v1) + _heartbeat(v2) + _heartbeat(posing) + _heartbeat(fleet_key))
+    assert [m.get_srcSystem() for m in heard] == [1, 2] and counters.bad_signature == 2

@@ -237,3 +237,39 @@ async def test_a_plan_is_made_in_a_worker_process_while_the_states_keep_coming(f
         await _ask(c, {"id": "p2", "action": "plan", "start": [30, 40, 0], "goal": [112, 40, 30]}, b"q")
         a = await _until(c, lambda m: m.topic.matches(REPLIES) and _json(m)["status"] != "accepted", 60)
         assert _json(a)["status"] == "error" and "inside terrain" in _json(a)["detail"]
+
+
+async def test_system_ids_named_by_a_packet_or_two_are_not_listed_as_the_fleet(broker):
+    """253 system ids invented by one heartbeat each (and three by a heartbeat and one position) are not the
+    fleet: the service lists, and takes commands for, only vehicles heard with positions for a while."""
+    import socket
+
+    from pymavlink.dialects.v20 import common as mavlink
+
+    port = free_udp_port()
+    sim = sim_process("--vehicles", "1", "--speed", "4", "--preflight-s", "0.5", "--gcs-port-base", str(free_udp_port()),
+                      "--gcs-remote", str(port), "--api-port-base", str(free_udp_port()),
+                      "--api-remote-base", str(free_udp_port()))
+    svc = serve_process(broker.port, port, FLEET)
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        async with _client(broker.port, "watcher") as c:
+            await c.subscribe(f"fm2gcs/{FLEET}/#", qos=1)
+            await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/service/status") and _json(m)["status"] == "online")
+            for sid in range(3, 256):
+                mav = mavlink.MAVLink(None, srcSystem=sid, srcComponent=1)
+                peer.sendto(mav.heartbeat_encode(2, 12, 0, 0, 3).pack(mav), ("127.0.0.1", port))
+                if sid < 6:
+                    pos = mav.global_position_int_encode(1000, 473977420, 85455940, 488000, 0, 0, 0, 0, 0)
+                    peer.sendto(pos.pack(mav), ("127.0.0.1", port))
+            await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/vehicles/1/state") and _json(m)["lat_deg"], 20)
+            await asyncio.sleep(3.0)  # longer than a vehicle takes to be listed
+            await _ask(c, {"id": "s", "action": "status"}, b"s")
+            a = await _until(c, lambda m: m.topic.matches(REPLIES) and m.properties.CorrelationData == b"s")
+            assert [v["sysid"] for v in _json(a)["vehicles"]] == [1]
+            await _ask(c, {"id": "l4", "action": "land", "vehicle": 4}, b"l4")
+            a = await _until(c, lambda m: m.topic.matches(REPLIES) and m.properties.CorrelationData == b"l4")
+            assert _json(a)["status"] == "error" and "no vehicle 4 (heard [1])" in _json(a)["detail"]
+    finally:
+        peer.close()
+        stop_all(svc, sim)
