@@ -31,6 +31,11 @@ class VehicleLimits:
     max_accel_up_mps2: float = 3.0    # within PX4's MPC_ACC_UP_MAX (4)
     max_accel_down_mps2: float = 3.0  # PX4's MPC_ACC_DOWN_MAX
 
+    def describe(self) -> str:
+        """The limits in words and units, for a person."""
+        return (f"{self.max_speed_mps:g} m/s across, {self.max_accel_mps2:g} m/s² acceleration, climb "
+                f"{self.max_climb_mps:g} m/s, descent {self.max_descent_mps:g} m/s")
+
     def validate(self) -> None:
         """PlanningError naming the first limit that is not a positive finite number (PX4 takes any value
         a parameter is set to, so a limit read from a vehicle is checked here)."""

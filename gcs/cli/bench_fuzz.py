@@ -100,13 +100,19 @@ def _spam(sock, vehicle_addr, texts: int = 200_000, ports: int = 20_000) -> dict
 
 
 def bench_fuzz(args) -> dict:
-    """``--frames`` (default 100,000) hostile frames into both ends of a flying link."""
+    """``--frames`` (default 100,000) hostile frames into both ends of a flying link, then as many hostile
+    bus messages to ``fm2gcs serve`` (:mod:`gcs.cli.bench_bus_fuzz`)."""
     quiet = getattr(args, "json", False)
     out = asyncio.run(_fuzz(getattr(args, "frames", 100_000), getattr(args, "seed", 0), quiet))
     ok = (out["vehicle"]["handler_errors"] == 0 and out["vehicle"]["tick_errors"] == 0
           and out["ground_station"]["handler_errors"] == 0 and out["vehicle"]["hears_the_ground_station"]
           and out["ground_station"]["hears_the_vehicle"])
     out["survived"] = ok
+    from gcs.cli.bench_bus_fuzz import VEHICLES, bench_bus_fuzz
+
+    bus = out["bus"] = bench_bus_fuzz(getattr(args, "frames", 100_000), getattr(args, "seed", 0), quiet)
+    bus["survived"] = bus["service_up_after"] and bus["vehicles_listed_after"] == list(range(1, VEHICLES + 1))
+    out["survived"] = ok and bus["survived"]
     if not quiet:
         v, g = out["vehicle"], out["ground_station"]
         print(f"{out['frames']} hostile frames (seed {out['seed']}) into both ends in {out['seconds']:.0f} s")
@@ -122,4 +128,15 @@ def bench_fuzz(args) -> dict:
               f"parsers kept, +{sp['rss_growth_mb_ports']:.1f} MB")
         print(f"peak memory {out['peak_rss_mb_before']:.0f} MB before, {out['peak_rss_mb_after']:.0f} MB after: "
               f"{'survived' if ok else 'FAILED'}")
+        c = bus["counters"]
+        print(f"bus: {bus['messages']} hostile requests and other fleets' messages (seed {bus['seed']}) to fm2gcs serve "
+              f"in {bus['sent_s']:.0f} s: {c.get('requests_received', 0)} requests received, "
+              f"{c.get('requests_refused', 0)} refused, {c.get('requests_internal_errors', 0)} internal errors; "
+              f"{bus['other_trajectories_kept']} other trajectories kept "
+              f"({c.get('other_trajectories_refused_full', 0)} refused as over the bounds, "
+              f"{c.get('other_trajectories_expired', 0)} over already, {c.get('bad_trajectories', 0)} malformed)")
+        print(f"bus: service memory {bus['rss_before_mb']:.0f} MB before, {bus['rss_after_mb']:.0f} MB after; status "
+              f"answered in {bus['status_ms_before_p50']:.1f} ms (worst {bus['status_ms_before_max']:.1f}) before, "
+              f"{bus['status_ms_after_p50']:.1f} ms (worst {bus['status_ms_after_max']:.1f}) after; vehicles listed "
+              f"after: {bus['vehicles_listed_after']}: {'survived' if bus['survived'] else 'FAILED'}")
     return out

@@ -49,8 +49,8 @@ def _check_without_dem(a: argparse.Namespace) -> None:
             raise GcsError("--cell-m sizes the cells of a --heightmap or a --dem: without either it would do nothing")
 
 
-def _map_scenario(a: argparse.Namespace):
-    """The DEM scenario of ``--dem`` and its options."""
+def _map_scenario(a: argparse.Namespace, flat_ground_amsl_m: float | None = None):
+    """The DEM scenario of ``--dem`` and its options (no ``--dem``: flat ground at ``flat_ground_amsl_m``)."""
     from gcs.maps.scenario import MapOptions, map_scenario
 
     if a.start is None or a.goal is None:
@@ -65,7 +65,7 @@ def _map_scenario(a: argparse.Namespace):
     need_m = max(((a.flight_level or 0) + 4) * cell_m, max(heights, default=0.0) + 3 * cell_m)
     opts = MapOptions(cell_m=cell_m, headroom_m=max(a.headroom_m, need_m), centre=a.centre, size_m=a.size_m,
                       margin_m=a.margin_m, clearance_m=a.zone_clearance_m, max_void_px=a.max_void_px)
-    return map_scenario(a.dem, a.start, a.goal, opts, a.zones, progress=print)
+    return map_scenario(a.dem, a.start, a.goal, opts, a.zones, progress=print, flat_ground_amsl_m=flat_ground_amsl_m)
 
 
 def _plan_on_map(a: argparse.Namespace, params) -> int:
@@ -315,13 +315,18 @@ def cmd_fly(a: argparse.Namespace) -> int:
 
     for url in a.connect:  # a bad connection string is refused before anything is planned or written
         parse_connection(url)
+    from gcs.protocol.signing import key_from_options
+
+    key = key_from_options(a.signing_key_file)  # before anything is planned: a bad key is bad input
     fence, origin = [], a.origin
-    if a.dem:
+    flat_ground = _ground_from_the_vehicles(a, key)
+    if a.dem or flat_ground is not None:
         if a.grid or a.heightmap or a.origin:
-            raise GcsError("--dem places the grid itself: give no --grid, --heightmap or --origin with it")
+            raise GcsError(f"{'--dem' if a.dem else 'a LAT,LON,AGL goal'} places the grid itself: give no --grid, "
+                           "--heightmap or --origin with it")
         from gcs.maps.zone_grid import fence_items
 
-        ms = _map_scenario(a)
+        ms = _map_scenario(a, flat_ground)
         sc = Scenario(ms.name, ms.zoned.grid, ms.start_ijk, ms.goal_ijk)
         a.start, a.goal, origin = ms.start_ijk, ms.goal_ijk, ms.area.origin
         fence, kept_by_plan = fence_items(list(ms.zones))
@@ -351,19 +356,40 @@ def cmd_fly(a: argparse.Namespace) -> int:
         events = load_events(a.events, a.zone_clearance_m)
         check_events(events, sc.grid, a.events)
     checks = PreflightOptions(max_distance_m=a.max_distance_m, endurance_s=a.endurance_s)
-    from gcs.protocol.signing import key_from_options
-
-    key = key_from_options(a.signing_key_file)  # before anything is planned: a bad key is bad input
     summary, lines = run_fly(a.connect, FsPath(a.out), sc.grid, a.start or PAPER_START_IJK, a.goal or PAPER_GOAL_IJK,
                              params, origin, opts, anchor=a.anchor, checks=checks, signing=key, fence=fence,
                              events=events)
-    if a.dem and (FsPath(a.out) / "flight.tlog").is_file():
+    if (a.dem or flat_ground is not None) and (FsPath(a.out) / "flight.tlog").is_file():
         from gcs.report.flown_map import write_flown_map
 
         lines += write_flown_map(FsPath(a.out), ms)[1]
     for line in lines:
         print(line)
     return fly_exit_status(summary)
+
+
+def _ground_from_the_vehicles(a: argparse.Namespace, key) -> float | None:
+    """For a LAT,LON,AGL goal: the start, when not given, over the leader's home (at the goal's height above
+    the ground); and, without ``--dem``, the ground: flat at the leader's home altitude (PX4 SITL's ground),
+    returned. Asks the vehicles where their homes are; None when nothing needs them."""
+    from gcs.files.shape_spec import parse_shape
+    from gcs.jobs.homes import leader_home, vehicle_homes
+    from gcs.maps.scenario import GeoEndpoint, MapOptions
+
+    if not isinstance(a.goal, GeoEndpoint) or (a.start is not None and a.dem):
+        return None
+    n = parse_shape(a.shape, a.cell_m or MapOptions.cell_m).n_vehicles
+    print(f"asking the {n} vehicles where they stand")
+    sysid, home = leader_home(vehicle_homes(a.connect, n, key), a.anchor)
+    if a.start is None:
+        a.start = GeoEndpoint(home.lat_deg, home.lon_deg, a.goal.height_agl_m)
+        print(f"start: over vehicle {sysid}'s home ({home.lat_deg:.6f}, {home.lon_deg:.6f}), "
+              f"{a.goal.height_agl_m:g} m above the ground")
+    if a.dem:
+        return None
+    print(f"ground: flat at vehicle {sysid}'s home altitude, {home.alt_amsl_m + 0.0:.1f} m AMSL (as PX4 SITL's; "
+          f"--dem FILE for real ground)")
+    return home.alt_amsl_m
 
 
 #: A vehicle not known to be landed and disarmed at the end (in its own failsafe, or still in the air).

@@ -10,26 +10,31 @@ import sys
 OUR_LOGGERS = ("gcs", "sim", "planner")
 
 
-class _StdoutHandler(logging.StreamHandler):
-    """A stream handler on whatever ``sys.stdout`` is when it writes: one set up by an in-process ``main``
-    call never writes to a stream closed since (a test's captured output), which would make every later
-    record print a "Logging error" traceback, slowly, from inside a flight's event loop."""
+class _ConsoleHandler(logging.StreamHandler):
+    """A stream handler on whatever ``sys.stdout`` (or ``sys.stderr``) is when it writes: one set up by an
+    in-process ``main`` call never writes to a stream closed since (a test's captured output), which would
+    make every later record print a "Logging error" traceback, slowly, from inside a flight's event loop."""
+
+    def __init__(self, to_stderr: bool = False) -> None:
+        super().__init__()
+        self.to_stderr = to_stderr
 
     @property
     def stream(self):
-        return sys.stdout
+        return sys.stderr if self.to_stderr else sys.stdout
 
     @stream.setter
     def stream(self, value) -> None:
         pass
 
 
-def setup_console(verbosity: int) -> None:
-    """Console logging on stdout: ``verbosity`` -1 (``-q``: warnings and errors only), 0 (progress),
-    1 (``-v``: debug, with the logger's name). Replaces an earlier setup (a second ``main`` call)."""
+def setup_console(verbosity: int, to_stderr: bool = False) -> None:
+    """Console logging on stdout (on stderr with ``to_stderr``: a command whose stdout is data, such as
+    ``--json``): ``verbosity`` -1 (``-q``: warnings and errors only), 0 (progress), 1 (``-v``: debug, with
+    the logger's name). Replaces an earlier setup (a second ``main`` call)."""
     level = logging.WARNING if verbosity < 0 else logging.INFO if verbosity == 0 else logging.DEBUG
     fmt = "[%(asctime)s] %(message)s" if verbosity <= 0 else "[%(asctime)s] %(levelname)s %(name)s: %(message)s"
-    handler = _StdoutHandler()
+    handler = _ConsoleHandler(to_stderr)
     handler.setFormatter(logging.Formatter(fmt, datefmt="%H:%M:%S"))
     handler.set_name("fm2gcs-console")
     handler.setLevel(level)

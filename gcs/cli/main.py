@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
         a = ap.parse_args(argv)
     except SystemExit as e:  # --help, or a usage error already printed on one line
         return int(e.code or 0)
-    setup_console(a.verbose - a.quiet)
+    setup_console(a.verbose - a.quiet, to_stderr=bool(getattr(a, "json", False)))  # --json: stdout is the JSON
     try:
         return a.func(a)
     except (PlanningError, GcsError) as e:

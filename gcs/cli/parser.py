@@ -120,13 +120,25 @@ def _latlonalt(text: str):
     return GeoPoint(lat, lon, alt)
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Examples kept as written; every option's default shown, unless its help says it already or it has
+    none (None, False, an empty list)."""
+
+    def _get_help_string(self, action) -> str:
+        text = action.help or ""
+        default = action.default
+        if "default" in text or default in (None, False, [], argparse.SUPPRESS) or not action.option_strings:
+            return text
+        return f"{text} (default %(default)s)" if text else "(default %(default)s)"
+
+
 def _examples(*lines: str) -> str:
     return "examples:\n" + "\n".join(f"  {line}" for line in lines)
 
 
 def _sub(sub, name: str, help_text: str, func, *examples: str) -> argparse.ArgumentParser:
     p = sub.add_parser(name, help=help_text, description=help_text, epilog=_examples(*examples) if examples else None,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+                       formatter_class=_HelpFormatter)
     p.set_defaults(func=func)
     return p
 
@@ -187,7 +199,8 @@ def _add_replay(sub) -> None:
 def _add_demo(sub) -> None:
     dm = _sub(sub, "demo", "the main job: plan Case 2 and fly it on 3 simulated vehicles, with a report",
               commands.cmd_demo, "fm2gcs demo", "fm2gcs demo --goal 48,40,26 --speed 10 --out runs/short")
-    dm.add_argument("--out", default="runs/demo", type=at.out_dir, metavar="DIR")
+    dm.add_argument("--out", default="runs/demo", type=at.out_dir, metavar="DIR",
+                    help="the run folder: plan, log, tlog, report, plots")
     dm.add_argument("--speed", type=at.positive, default=12.0, help="simulator speed-up (default 12x)")
     dm.add_argument("--goal", type=_triple, default=None, metavar="I,J,K", help="a nearer goal for a shorter flight")
 
@@ -230,12 +243,14 @@ def _add_fly(sub) -> None:
     fl.add_argument("--endurance-s", type=at.positive, default=1200.0, metavar="S",
                     help="flight time on a full battery; the preflight wants the plan's time plus 25 %% reserve "
                          "(default 1200)")
-    fl.add_argument("--mode", choices=["offboard", "mission"], default="offboard")
+    fl.add_argument("--mode", choices=["offboard", "mission"], default="offboard",
+                    help="offboard: setpoints streamed from here; mission: each vehicle flies an uploaded mission")
     fl.add_argument("--rate", type=at.float_in(1.0, 500.0, "a setpoint rate in Hz"), default=20.0,
                     help="setpoint rate in Hz (offboard; 1 to 500)")
     fl.add_argument("--speed", type=at.float_in(0.1, 50.0, "a time scale"), default=1.0,
                     help="the vehicles' time scale (SITL speed factor; 0.1 to 50)")
-    fl.add_argument("--on-abort", choices=["land", "return"], default="land")
+    fl.add_argument("--on-abort", choices=["land", "return"], default="land",
+                    help="what every vehicle does after holding when the flight is aborted")
     fl.add_argument("--lost-link-wait-s", type=at.positive, default=LOST_LINK_WAIT_S, metavar="S",
                     help="a vehicle whose link is lost is still commanded down, with back-off, for S seconds "
                          f"(of the vehicles' time), waiting to hear it again (default {LOST_LINK_WAIT_S:g})")
@@ -244,7 +259,8 @@ def _add_fly(sub) -> None:
     fl.add_argument("--on-lost", choices=["abort", "reform"], default="abort",
                     help="a follower lost (link, offboard, battery): everyone holds and lands (abort), or the "
                          "others re-form without it and fly on (reform)")
-    fl.add_argument("--out", default="runs/fly", type=at.out_dir, metavar="DIR")
+    fl.add_argument("--out", default="runs/fly", type=at.out_dir, metavar="DIR",
+                    help="the run folder: log, tlog, summary, plots")
     _signing_option(fl)
 
 
@@ -302,7 +318,7 @@ def _add_bench(sub) -> None:
     b.add_argument("what", choices=sorted(bench.BENCHES))
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--repeat", type=at.int_in(1, 100, "a number of runs"), default=3, help="runs per measure; the best is kept")
-    b.add_argument("--frames", type=at.count, default=100_000, help="fuzz: hostile frames (default 100000)")
+    b.add_argument("--frames", type=at.count, default=100_000, help="fuzz: hostile frames into a link, and as many bus messages to the service (default 100000)")
     b.add_argument("--seed", type=at.int_in(0, 2**31, "a seed"), default=0, help="fuzz: the frames' seed")
     b.add_argument("--dem", default=None, type=at.in_file(8 * at.GIB, "elevation model"), metavar="FILE", help="planner: the DEM of the 9.6 M-cell grid "
                    "(default tests/data/zurich_srtm_1arcsec.tif)")
@@ -348,11 +364,21 @@ def _add_serve(sub) -> None:
     wk.add_argument("--name", default="", help="how results name this worker (default host-pid)")
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("fm2gcs")
+    except PackageNotFoundError:  # run from a checkout that was never installed
+        return "(not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
     ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.",
                         epilog=_examples("fm2gcs demo", "fm2gcs fly --connect udpin://0.0.0.0:14550", "fm2gcs fly --help"),
                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--version", action="version", version=f"fm2gcs {_version()}")
     ap.add_argument("-v", "--verbose", action="count", default=0, help="more detail (debug, with logger names)")
     ap.add_argument("-q", "--quiet", action="count", default=0, help="only warnings and errors")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)

@@ -66,7 +66,7 @@ def place_plan(plan: FormationPlan, links: list[VehicleLink], origin: GeoPoint |
     ``links[k]``; the anchor (the leader, or the vehicle with ``anchor_sysid``) has its start over its
     home, the terrain's ground there at the home's altitude."""
     if origin is not None:
-        return Placement(origin, EnuFrame(origin), "the georeferenced grid (--origin or --dem)")
+        return Placement(origin, EnuFrame(origin), "the grid where it lies on the Earth (a DEM, flat ground at a home, or --origin)")
     ids = [l.system_id for l in links]
     if anchor_sysid is not None and anchor_sysid not in ids:
         raise PreflightRefused(f"--anchor {anchor_sysid}: no such vehicle (heard {ids})")
@@ -173,8 +173,9 @@ def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, 
             raise PreflightRefused(f"{who}: its home at {home.alt_amsl_m:.1f} m AMSL is {home.alt_amsl_m - ground:+.1f} m "
                                    f"from the map's ground there ({ground:.1f} m; tolerance {tol:g} m): the terrain "
                                    f"does not match where it stands ({place.how}); fly over the ground the vehicles "
-                                   f"stand on with --dem FILE (an elevation model of the place), or stand them where "
-                                   f"the map's ground is at their height")
+                                   f"stand on: --goal LAT,LON,AGL (flat ground at the leader's home, as PX4 SITL's), "
+                                   f"with --dem FILE for an elevation model of the place, or stand them where the "
+                                   f"map's ground is at their height")
         _check_over_ground(g, tr.position_enu_m, clearance_m, f"{who}: its trajectory")
         ups.append(home_enu + [0.0, 0.0, takeoff_m])
     # the transfers as they will be flown (gcs.flight.spread): their crossings over the map and the ground

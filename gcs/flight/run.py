@@ -67,12 +67,12 @@ async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: 
     params = await vehicles_ready(links, checks)
     place = place_plan(plan, links, origin, anchor)
     logger.info("plan placed with %s: ENU frame origin %.6f, %.6f, %.1f m AMSL", place.how, place.origin.lat_deg,
-                place.origin.lon_deg, place.origin.alt_amsl_m)
+                place.origin.lon_deg, place.origin.alt_amsl_m + 0.0)  # + 0.0: never "-0.0 m"
     limits = formation_limits(plan.params.limits, params)
     if limits != plan.params.limits:
         trajectories, slowdown = fit_to_limits(plan.trajectories, limits)
         if slowdown > 1.0 + 1e-6:
-            logger.info("the vehicles' limits (%s) slow the formation %.2fx", limits, slowdown)
+            logger.info("the vehicles' limits (%s) slow the formation %.2fx", limits.describe(), slowdown)
         # the plan's limits become the vehicles': a replan in flight keeps them too
         plan = replace(plan, trajectories=trajectories, slowdown=plan.slowdown * slowdown,
                        params=replace(plan.params, limits=limits))

@@ -188,6 +188,21 @@ def read_dem(path: Path | str, bounds_lonlat: tuple[float, float, float, float],
     return Dem(str(path), h, transform, crs.to_wkt(), datum, filled)
 
 
+def flat_dem(bounds_lonlat: tuple[float, float, float, float], alt_amsl_m: float, source: str) -> Dem:
+    """Flat ground at ``alt_amsl_m`` over the WGS84 box ``(west, south, east, north)``: the ground a PX4
+    SITL vehicle has (flat at its home's altitude), as a DEM, so that a plan over it is a plan over a map."""
+    from pyproj import CRS
+    from rasterio.transform import from_bounds
+
+    if not PLAUSIBLE_M[0] <= alt_amsl_m <= PLAUSIBLE_M[1]:
+        raise FileFormatError(f"{source}: {alt_amsl_m:.1f} m AMSL is no ground on Earth")
+    west, south, east, north = bounds_lonlat
+    h = np.full((2, 2), float(alt_amsl_m))
+    h.setflags(write=False)
+    return Dem(source, h, from_bounds(west, south, east, north, 2, 2), CRS.from_epsg(4326).to_wkt(),
+               "flat, at the home's altitude")
+
+
 def terrain_of(dem: Dem, beyond_m: float):
     """``(lat_deg, lon_deg) -> ground AMSL m`` of the DEM (for a simulator's world); ``beyond_m`` outside
     the window read."""

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from gcs.errors import GcsError
 from gcs.maps.area import AreaSpec, MapArea, area_from_dem, bounds_lonlat
-from gcs.maps.dem import MAX_VOID_PX, read_dem
+from gcs.maps.dem import MAX_VOID_PX, flat_dem, read_dem
 from gcs.maps.zone_grid import ZonedGrid, ZoneError, check_endpoints, explain_blocked, zoned_grid
 from gcs.maps.zones import Zone, load_zones
 from planner.errors import PlanningError
@@ -76,19 +76,24 @@ def _cell(area: MapArea, p: Endpoint, what: str) -> tuple[int, int, int]:
     return tuple(int(v) for v in p)  # type: ignore[return-value]
 
 
-def map_scenario(dem_path: str | Path, start: Endpoint, goal: Endpoint, opts: MapOptions = MapOptions(),
+def map_scenario(dem_path: str | Path | None, start: Endpoint, goal: Endpoint, opts: MapOptions = MapOptions(),
                  zone_files: list[str] = (), extra_points: tuple[tuple[float, float], ...] = (),
-                 progress=None) -> MapScenario:
-    """Read the zones and the DEM, grid the area, place start and goal; GcsError (one line) on bad input."""
+                 progress=None, flat_ground_amsl_m: float | None = None) -> MapScenario:
+    """Read the zones and the DEM (or, ``dem_path`` None, flat ground at ``flat_ground_amsl_m``), grid the
+    area, place start and goal; GcsError (one line) on bad input."""
     say = progress or logger.info
     zones: list[Zone] = []
     for f in zone_files:
         zones.extend(load_zones(f))
     pts = tuple((p.lat_deg, p.lon_deg) for p in (start, goal) if isinstance(p, GeoEndpoint)) + tuple(extra_points)
     spec = AreaSpec(opts.cell_m, opts.headroom_m, opts.centre, opts.size_m, pts, opts.margin_m)
-    say(f"reading {dem_path}")
-    dem = read_dem(dem_path, bounds_lonlat(spec), opts.max_void_px)
-    say(f"resampling {dem.heights_m.shape[1]} x {dem.heights_m.shape[0]} posts into cells of {opts.cell_m:g} m")
+    if dem_path is None:
+        dem = flat_dem(bounds_lonlat(spec), flat_ground_amsl_m, f"flat ground at {flat_ground_amsl_m:.1f} m AMSL")
+        dem_path = dem.source
+    else:
+        say(f"reading {dem_path}")
+        dem = read_dem(dem_path, bounds_lonlat(spec), opts.max_void_px)
+        say(f"resampling {dem.heights_m.shape[1]} x {dem.heights_m.shape[0]} posts into cells of {opts.cell_m:g} m")
     try:
         area = area_from_dem(dem, spec)
     except PlanningError as e:

@@ -8,6 +8,7 @@ import asyncio
 import json
 import logging
 import secrets
+import socket
 from collections import deque
 from dataclasses import dataclass
 
@@ -36,6 +37,12 @@ class Outgoing:
     qos: int = 1
     retain: bool = False
     correlation: bytes | None = None
+
+
+#: Small messages sent at once: with Nagle's algorithm a QoS 1 answer waited for the broker's delayed
+#: ACK of the one before, 40 ms a hop (a status answer took 88 ms on loopback, measured with
+#: ``fm2gcs bench fuzz``).
+NO_DELAY = ((socket.IPPROTO_TCP, socket.TCP_NODELAY, 1),)
 
 
 def status_payload(online: bool, counters: dict | None = None) -> bytes:
@@ -108,7 +115,8 @@ class Bus:
         b = self.cfg.broker
         will = aiomqtt.Will(self.topics.service_status, status_payload(False), qos=1, retain=True)
         return aiomqtt.Client(b.host, b.port, identifier=self.client_id, will=will,
-                              protocol=aiomqtt.ProtocolVersion.V5, timeout=5, **b.client_options())
+                              protocol=aiomqtt.ProtocolVersion.V5, timeout=5, socket_options=NO_DELAY,
+                              **b.client_options())
 
     async def _send_queued(self, client) -> None:
         base = cancels_asked()

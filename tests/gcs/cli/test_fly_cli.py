@@ -76,3 +76,27 @@ def test_ctrl_c_holds_lands_and_reports(sim_three, tmp_path):
                              "--duration", "1.0"], capture_output=True, text=True, timeout=60)
         assert st.returncode == 0, st.stderr
         assert "disarmed" in st.stdout and "landed ON_GROUND" in st.stdout, st.stdout
+
+
+def test_fly_to_a_place_from_where_the_vehicles_stand_all_at_one_home(tmp_path):
+    """``fly --goal LAT,LON,AGL`` with no map: the start over the leader's home, flat ground at its altitude
+    (PX4 SITL's ground), three vehicles standing at one spot taking off one after another."""
+    gcs_port = free_udp_port()
+    sim = sim_process("--vehicles", "3", "--spacing", "0", "--speed", str(SPEED), "--preflight-s", "0.5",
+                      *fast_descent_args(), *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
+                      "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(gcs_port),
+                      "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()))
+    out = tmp_path / "place"
+    try:
+        run = subprocess.run([sys.executable, "-m", "gcs.cli.main", "fly", "--connect", f"udpin://127.0.0.1:{gcs_port}",
+                              "--goal", "47.3977,8.5490,30", "--speed", str(SPEED), "--rate", "60", "--out", str(out)],
+                             capture_output=True, text=True, timeout=300)
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "start: over vehicle 1's home (47.397742, 8.545594), 30 m above the ground" in run.stdout
+    assert "ground: flat at vehicle 1's home altitude, 488.0 m AMSL" in run.stdout
+    s = json.loads((out / "summary.json").read_text())
+    assert s["aborted"] is None and s["all_landed_disarmed"] and s["min_separation_m"] >= 30.0
+    assert s["max_tracking_error_cells"] <= 1.0

@@ -36,7 +36,7 @@ class Broker:
         # as root, mosquitto would drop to its own user, which cannot read files in the test's private folder
         keep_user = "user root\n" if os.geteuid() == 0 else ""
         self.conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous {'true' if anonymous else 'false'}\n"
-                             f"persistence false\n{keep_user}{extra}")
+                             f"persistence false\nset_tcp_nodelay true\n{keep_user}{extra}")
         self.proc = None
 
     def start(self) -> None:
