@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import multiprocessing as mp
 import random
 import sys
 import time
@@ -20,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.cli.bench_workers import _fm2gcs, _free_port, bench_broker
+from gcs.cli.bench_workers import bench_broker, service_and_sim
 
 FLEET = "fuzz"
 VEHICLES = 2
@@ -159,23 +158,7 @@ async def _run(port: int, messages: int, seed: int, pid: int, quiet: bool) -> di
 
 def bench_bus_fuzz(messages: int, seed: int, quiet: bool) -> dict:
     """The bus part of ``bench fuzz`` (see the module docstring)."""
-    from gcs.cli.bench import _sim_child
-
-    with bench_broker() as port:
-        gcs_port = _free_port()
-        svc = _fm2gcs("serve", "--fleet", FLEET, "--connect", f"udpin://127.0.0.1:{gcs_port}", "--broker-port",
-                      str(port), "--plan-processes", "0")
-        ctx = mp.get_context("spawn")
-        ready, stop = ctx.Event(), ctx.Event()
-        sim = ctx.Process(target=_sim_child, args=(VEHICLES, gcs_port, ready, stop), daemon=True)
-        sim.start()
-        try:
-            ready.wait(60)
-            out = asyncio.run(_run(port, messages, seed, svc.pid, quiet))
-            out["service_up_after"] = svc.poll() is None
-        finally:
-            stop.set()
-            sim.join(timeout=10)
-            svc.terminate()
-            svc.wait(timeout=15)
+    with bench_broker() as port, service_and_sim(port, FLEET, VEHICLES) as svc:
+        out = asyncio.run(_run(port, messages, seed, svc.pid, quiet))
+        out["service_up_after"] = svc.poll() is None
     return out

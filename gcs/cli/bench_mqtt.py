@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import asyncio
 import json
-import multiprocessing as mp
 import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-from gcs.cli.bench_workers import _fm2gcs, _free_port, bench_broker
+from gcs.cli.bench_workers import bench_broker, service_and_sim
 
 TARGET_P99_MS = 50.0
 TARGET_CPU = 0.25
@@ -47,25 +46,11 @@ async def _listen(port: int, fleet: str, n: int, seconds: float) -> tuple[list[f
 
 
 def _run(port: int, n: int) -> dict:
-    from gcs.cli.bench import _sim_child
-
-    fleet, gcs_port = f"load{n}", _free_port()
-    svc = _fm2gcs("serve", "--fleet", fleet, "--connect", f"udpin://127.0.0.1:{gcs_port}", "--broker-port", str(port),
-                  "--state-rate-hz", "10", "--plan-processes", "0")
-    ctx = mp.get_context("spawn")
-    ready, stop = ctx.Event(), ctx.Event()
-    sim = ctx.Process(target=_sim_child, args=(n, gcs_port, ready, stop), daemon=True)
-    sim.start()
-    try:
-        ready.wait(60)
+    fleet = f"load{n}"
+    with service_and_sim(port, fleet, n, "--state-rate-hz", "10") as svc:
         c0, t0 = _cpu_s(svc.pid), time.monotonic()  # includes the wait until every vehicle is heard
         lat, count = asyncio.run(asyncio.wait_for(_listen(port, fleet, n, SECONDS), 120))
         wall, cpu = time.monotonic() - t0, _cpu_s(svc.pid) - c0
-    finally:
-        stop.set()
-        sim.join(timeout=10)
-        svc.terminate()
-        svc.wait(timeout=15)
     a = np.array(lat)
     return {"vehicles": n, "states_per_s": round(count / SECONDS, 1), "latency_p50_ms": round(float(np.percentile(a, 50)), 2),
             "latency_p99_ms": round(float(np.percentile(a, 99)), 2), "service_cpu_share_of_one_core": round(cpu / wall, 3)}

@@ -48,6 +48,31 @@ def _mosquitto(folder: Path, port: int) -> subprocess.Popen:
 
 
 @contextlib.contextmanager
+def service_and_sim(broker_port: int, fleet: str, vehicles: int, *extra: str):
+    """``fm2gcs serve`` for ``fleet`` (planning on the bus only) and a simulator process with ``vehicles``
+    sending to it, both started for a benchmark (the service's Popen yielded) and stopped afterwards."""
+    import multiprocessing as mp
+
+    from gcs.cli.bench import _sim_child
+
+    gcs_port = _free_port()
+    svc = _fm2gcs("serve", "--fleet", fleet, "--connect", f"udpin://127.0.0.1:{gcs_port}", "--broker-port",
+                  str(broker_port), "--plan-processes", "0", *extra)
+    ctx = mp.get_context("spawn")
+    ready, stop = ctx.Event(), ctx.Event()
+    sim = ctx.Process(target=_sim_child, args=(vehicles, gcs_port, ready, stop), daemon=True)
+    sim.start()
+    try:
+        ready.wait(60)
+        yield svc
+    finally:
+        stop.set()
+        sim.join(timeout=10)
+        svc.terminate()
+        svc.wait(timeout=15)
+
+
+@contextlib.contextmanager
 def bench_broker():
     """A mosquitto for one benchmark run, on a free port (yielded), stopped afterwards."""
     with tempfile.TemporaryDirectory() as tmp:

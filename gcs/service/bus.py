@@ -192,7 +192,8 @@ class Bus:
         logger.warning("broker %s:%d: %s; again in %.1f s", self.cfg.broker.host, self.cfg.broker.port, error, delay)
 
     async def _session(self, client, base: int) -> None:
-        """One connection: say online, republish the retained messages, subscribe, then send and receive until
+        """One connection: subscribe, say online (so that a request sent on seeing ``online`` is heard),
+        republish the retained messages, then send and receive until
         the connection breaks (MqttError) or the service ends (cancelled: what is queued goes out, then
         ``offline``). ``base``: the connection task's count of cancels asked before it connected."""
         self.client = client
@@ -201,12 +202,12 @@ class Bus:
                     self.cfg.broker.port, self.connections, self.client_id)
         try:
             raise_if_cancelled_since(base)  # a stop asked for while connecting
+            for topic in self.subscriptions:
+                await kept_cancel(client.subscribe(topic, qos=1), base)
             await kept_cancel(client.publish(self.topics.service_status, status_payload(True, self.counters),
                                               qos=1, retain=True), base)
             for out in list(self.retained.values()):
                 self.queue.appendleft(out)
-            for topic in self.subscriptions:
-                await kept_cancel(client.subscribe(topic, qos=1), base)
             self.connected.set()
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._sender(client))
