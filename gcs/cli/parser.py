@@ -385,4 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
     for add in (_add_plan, _add_sim, _add_replay, _add_demo, _add_fly, _add_reproduce, _add_vehicle_commands, _add_bench,
                 _add_serve):
         add(sub)
+    from gcs.cli.web_command import add_web
+
+    add_web(sub, _sub, _broker_login, at.in_file, at.float_in)
     return ap

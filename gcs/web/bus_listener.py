@@ -1,0 +1,112 @@
+"""The web server's own MQTT client: it subscribes to what the page shows, feeds :class:`FleetView`, rides
+out broker outages (the page says "bus offline" and catches up on the retained messages when it is back),
+and sends the page's commands as the service's own requests, waiting for their answers."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import secrets
+import time
+
+import aiomqtt
+from paho.mqtt.packettypes import PacketTypes
+from paho.mqtt.properties import Properties
+
+from gcs.service.bus import NO_DELAY
+from gcs.service.config import BrokerConfig
+from gcs.web.fleet_view import FleetView
+
+logger = logging.getLogger(__name__)
+
+#: How long a command waits for the service's answer.
+ANSWER_TIMEOUT_S = 15.0
+#: Answers awaited at once (a page that clicks faster is told to wait).
+MAX_PENDING = 32
+
+
+def subscriptions(fleets: list[str]) -> list[str]:
+    """The topics the page needs, per watched fleet, and every fleet's trajectories."""
+    out = ["fm2gcs/+/trajectories/+"]
+    for f in fleets:
+        out += [f"fm2gcs/{f}/service/status", f"fm2gcs/{f}/vehicles/+/state", f"fm2gcs/{f}/flights/+/progress",
+                f"fm2gcs/{f}/flights/+/result", f"fm2gcs/{f}/replies/web/#"]
+    return out
+
+
+class BusListener:
+    """Keeps ``view`` fed from the broker of ``broker``; :meth:`request` sends a request and awaits its answer."""
+
+    def __init__(self, broker: BrokerConfig, view: FleetView) -> None:
+        self.broker = broker
+        self.view = view
+        self.client: aiomqtt.Client | None = None
+        self.client_id = f"fm2gcs-web-{secrets.token_hex(4)}"
+        self._pending: dict[bytes, asyncio.Future] = {}
+
+    async def run(self) -> None:
+        """Connect, subscribe and read until cancelled; after a broken connection, again with back-off."""
+        delay = 0.5
+        while True:
+            try:
+                async with aiomqtt.Client(self.broker.host, self.broker.port, identifier=self.client_id,
+                                          protocol=aiomqtt.ProtocolVersion.V5, timeout=5, socket_options=NO_DELAY,
+                                          **self.broker.client_options()) as client:
+                    for topic in subscriptions(list(self.view.fleets)):
+                        await client.subscribe(topic, qos=1)
+                    self.client, self.view.bus_online, delay = client, True, 0.5
+                    self.view.version += 1
+                    logger.info("web: connected to the broker %s:%d", self.broker.host, self.broker.port)
+                    async for m in client.messages:
+                        self._message(m)
+            except aiomqtt.MqttError as e:
+                logger.warning("web: broker %s:%d: %s; again in %.1f s", self.broker.host, self.broker.port, e, delay)
+            finally:
+                self.client = None
+                if self.view.bus_online:
+                    self.view.bus_online = False
+                    self.view.version += 1
+            await asyncio.sleep(delay)
+            delay = min(delay * 2, self.broker.reconnect_max_s)
+
+    def _message(self, m) -> None:
+        payload = m.payload if isinstance(m.payload, (bytes, bytearray)) else str(m.payload).encode()
+        topic = str(m.topic)
+        if "/replies/web" in topic:
+            corr = getattr(m.properties, "CorrelationData", None) if m.properties is not None else None
+            fut = self._pending.get(corr) if isinstance(corr, bytes) else None
+            if fut is not None and not fut.done():
+                try:
+                    answer = json.loads(payload)
+                except ValueError:
+                    return
+                if isinstance(answer, dict) and answer.get("status") != "accepted":
+                    fut.set_result(answer)
+            return
+        self.view.on_message(topic, bytes(payload), time.time())
+
+    async def request(self, fleet: str, body: dict) -> dict:
+        """Send ``body`` (a checked request) to ``fleet``'s service with this server's login; its answer, or an
+        error answer saying why there is none."""
+        client = self.client
+        if client is None:
+            return {"status": "error", "detail": "the bus is offline"}
+        if len(self._pending) >= MAX_PENDING:
+            return {"status": "error", "detail": "too many commands waiting for an answer"}
+        corr = secrets.token_hex(8).encode()
+        props = Properties(PacketTypes.PUBLISH)
+        props.ResponseTopic, props.CorrelationData = f"fm2gcs/{fleet}/replies/web", corr
+        fut = asyncio.get_running_loop().create_future()
+        self._pending[corr] = fut
+        try:
+            await client.publish(f"fm2gcs/{fleet}/requests", json.dumps({**body, "id": corr.decode()}), qos=1,
+                                 properties=props)
+            return await asyncio.wait_for(fut, ANSWER_TIMEOUT_S)
+        except TimeoutError:
+            return {"status": "error", "detail": f"no answer from the service within {ANSWER_TIMEOUT_S:g} s (is this "
+                                                 "login allowed to send requests?)"}
+        except aiomqtt.MqttError as e:
+            return {"status": "error", "detail": f"not sent: {e}"}
+        finally:
+            self._pending.pop(corr, None)

@@ -1,0 +1,159 @@
+"""``fm2gcs web`` as a user runs it next to ``fm2gcs serve`` (real mosquitto, the simulator, the service and the
+web server each in its own process), looked at in a real headless Chromium: the login, three vehicle markers
+that move with the simulator, a plan's trajectory, the hold button's answer, a flight's tracks and its abort
+button; a screenshot of each state in the test's folder. And every field a browser sends is checked."""
+
+import asyncio
+import json
+import time
+import urllib.error
+import urllib.request
+
+from selenium.webdriver.common.by import By
+
+from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
+from gcs.jobs.flights import plan_case
+from tests.gcs.conftest import sim_process
+from tests.gcs.service.conftest import free_tcp_port, free_udp_port, serve_process
+from tests.gcs.service.test_serve import _ask, _client
+from tests.processes import fm2gcs, stop_all
+from tests.sim.conftest import as_sim_args, fast_descent_args, offboard_loss_after_a_wall_second
+
+FLEET = "web"
+PASSWORD = "correct horse battery"
+SPEED = 10.0
+
+
+def _http(url: str, data: bytes | None = None, headers: dict | None = None) -> tuple[int, bytes, dict]:
+    req = urllib.request.Request(url, data=data, headers=headers or {})
+    try:
+        with urllib.request.urlopen(req, timeout=20) as r:
+            return r.status, r.read(), dict(r.headers)
+    except urllib.error.HTTPError as e:
+        return e.code, e.read(), dict(e.headers)
+
+
+def _stats(d) -> dict:
+    return d.execute_script("return window.fm2gcsStats") or {}
+
+
+def _until(d, predicate, timeout_s: float, what: str):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        s = _stats(d)
+        if predicate(s):
+            return s
+        time.sleep(0.2)
+    raise AssertionError(f"the page never showed {what}: {_stats(d)}")
+
+
+def _snapshot(d) -> dict:
+    return d.execute_script("return fetch('/api/snapshot').then(r => r.json())")
+
+
+def test_the_page_shows_the_fleet_moves_with_it_and_sends_its_commands(broker, browser, tmp_path):
+    home = homes_under_start(plan_case("case1", (48, 40, 26)), DEFAULT_ORIGIN)[0]
+    port, web_port = free_udp_port(), free_tcp_port()
+    sim = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
+                      "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
+                      *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
+                      "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(port),
+                      "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()))
+    svc = serve_process(broker.port, port, FLEET, "--speed", str(SPEED), "--rate", "60", "--runs-dir",
+                        str(tmp_path / "runs"), "--endurance-s", "1500")
+    (tmp_path / "web.pass").write_text(PASSWORD + "\n")
+    web = fm2gcs("web", "--fleet", FLEET, "--listen", f"127.0.0.1:{web_port}", "--password-file",
+                 str(tmp_path / "web.pass"), "--broker-port", str(broker.port))
+    base = f"http://127.0.0.1:{web_port}"
+    shots = tmp_path / "screenshots"
+    shots.mkdir()
+    try:
+        web.started("the page is at", 30, "fm2gcs web")
+        # without the login nothing but the page and the login form
+        assert _http(f"{base}/api/snapshot")[0] == 401 and _http(f"{base}/ws")[0] == 401
+        assert _http(f"{base}/api/command", b'{"fleet": "web", "action": "land", "vehicle": 1}',
+                     {"X-FM2GCS": "1"})[0] == 401
+        assert _http(f"{base}/login", b"password=guess")[0] == 401
+        browser.get(base + "/")
+        browser.save_screenshot(str(shots / "0-login.png"))
+        browser.find_element(By.ID, "password").send_keys(PASSWORD)
+        browser.find_element(By.CSS_SELECTOR, "#login-form button").click()
+        s = _until(browser, lambda s: s.get("vehicles") == 3 and s.get("ageS") is not None and s["ageS"] < 1.0, 60,
+                   "three vehicles with a fresh state")
+        assert s["frames"] > 0
+        browser.save_screenshot(str(shots / "1-vehicles.png"))
+        # a plan's trajectory, published by the service, drawn dashed
+        asyncio.run(_ask_plan(broker.port))
+        _until(browser, lambda s: s.get("trajectories", 0) >= 1, 60, "the plan's trajectory")
+        browser.save_screenshot(str(shots / "2-plan.png"))
+        # the hold button: a confirmation, then the service's answer on the page
+        browser.find_element(By.CSS_SELECTOR, "button[data-action='hold'][data-vehicle='2']").click()
+        browser.switch_to.alert.accept()
+        _until_text(browser, "answer", "hold vehicle 2: result", 30)
+        browser.save_screenshot(str(shots / "3-hold.png"))
+        # a flight: the markers move with the simulator, its tracks drawn; then the page's abort button
+        asyncio.run(_ask_fly(broker.port))
+        start = {v["sysid"]: (v["lat_deg"], v["lon_deg"]) for v in _snapshot(browser)["fleets"][FLEET]["vehicles"]}
+        _until_moved(browser, start, 20.0, 120)
+        browser.save_screenshot(str(shots / "4-flying.png"))
+        browser.find_element(By.XPATH, "//button[starts-with(text(), 'abort ')]").click()
+        browser.switch_to.alert.accept()
+        _until_text(browser, "answer", "abort flight f1: result", 30)
+        _until_text(browser, "progress", "f1 error", 180)  # the flight's result: aborted, everyone down
+        browser.save_screenshot(str(shots / "5-aborted.png"))
+        snap = _snapshot(browser)["fleets"][FLEET]
+        assert all(v["armed"] is False for v in snap["vehicles"]), snap["vehicles"]
+        assert all(len(trail) > 5 for trail in snap["trails"].values())
+        assert all(p.stat().st_size > 5000 for p in shots.iterdir())
+    finally:
+        stop_all(web, svc, sim)
+
+
+def _until_text(d, element_id: str, text: str, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if text in d.find_element(By.ID, element_id).text:
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"#{element_id} never said {text!r}: {d.find_element(By.ID, element_id).text!r}")
+
+
+def _until_moved(d, start: dict, metres: float, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        now = {v["sysid"]: (v["lat_deg"], v["lon_deg"]) for v in _snapshot(d)["fleets"][FLEET]["vehicles"]}
+        moved = [abs(now[k][0] - start[k][0]) * 110540 + abs(now[k][1] - start[k][1]) * 75000 for k in start]
+        if min(moved) > metres:
+            return
+        time.sleep(0.5)
+    raise AssertionError(f"the markers did not move {metres} m")
+
+
+async def _ask_plan(port: int) -> None:
+    async with _client(port, "planner") as c:
+        await _ask(c, {"id": "p1", "action": "plan", "scenario": "paper", "start": [30, 40, 25], "goal": [112, 40, 30]},
+                   b"p1", FLEET)
+
+
+async def _ask_fly(port: int) -> None:
+    async with _client(port, "pilot") as c:
+        await _ask(c, {"id": "f1", "action": "fly", "case": "case1", "goal": [48, 40, 26]}, b"f1", FLEET)
+
+
+def test_every_field_a_browser_sends_is_checked():
+    from gcs.web.server import check_command
+
+    fleets = ("web",)
+    assert check_command({"fleet": "web", "action": "land", "vehicle": 3}, fleets) == ("web", {"action": "land", "vehicle": 3})
+    assert check_command({"fleet": "web", "action": "abort", "flight": "f1"}, fleets)[1] == {"action": "abort", "flight": "f1"}
+    for bad in ([], "land", {"fleet": "other", "action": "land", "vehicle": 1}, {"fleet": "web", "action": "arm", "vehicle": 1},
+                {"fleet": "web", "action": "land", "vehicle": True}, {"fleet": "web", "action": "land", "vehicle": "1"},
+                {"fleet": "web", "action": "land", "vehicle": 0}, {"fleet": "web", "action": "land", "vehicle": 1.0},
+                {"fleet": "web", "action": "land", "vehicle": 1, "extra": 1}, {"fleet": "web", "action": "abort", "flight": "f#1 x"},
+                {"fleet": "web", "action": "abort", "flight": ""}, {"fleet": "web", "action": "hold", "vehicle": 1, "flight": "f"},
+                {"fleet": "we+b", "action": "land", "vehicle": 1}):
+        try:
+            check_command(bad, fleets)
+        except ValueError:
+            continue
+        raise AssertionError(f"accepted {bad!r}")
