@@ -260,6 +260,12 @@ def _bench_replan(args) -> dict:
     return bench_replan(args)
 
 
+def _bench_web(args) -> dict:
+    from gcs.cli.bench_web import bench_web
+
+    return bench_web(args)
+
+
 def _bench_transfer(args) -> dict:
     from gcs.cli.bench_transfer import bench_transfer
 
@@ -267,4 +273,4 @@ def _bench_transfer(args) -> dict:
 
 
 BENCHES = {"transfer": _bench_transfer, "serve": _bench_serve, "workers": _bench_workers, "mqtt": _bench_mqtt, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
-           "fuzz": _bench_fuzz, "replan": _bench_replan}
+           "fuzz": _bench_fuzz, "replan": _bench_replan, "web": _bench_web}

@@ -310,19 +310,45 @@ def _signing_option(p, what: str = "sign every packet and hear only packets sign
                         "never on the command line)")
 
 
+#: What each benchmark measures, in a line.
+BENCH_HELP = {
+    "transfer": "spread-out and landing times for 3, 10 and 30 vehicles at three layouts",
+    "serve": "setpoint jitter to 10 vehicles while the service plans",
+    "workers": "plans per minute with 1 and 2 planning workers on the bus",
+    "mqtt": "50 and 200 vehicles through the service and mosquitto: latency, rate, CPU",
+    "planner": "plan time and memory on the paper grid and a 9.6 M-cell DEM grid, engines side by side",
+    "sim": "the simulator with 1 to 100 vehicles: tick rate, CPU, packets",
+    "link": "setpoint jitter to 10 and 50 vehicles; verified uploads over a clean and a lossy link",
+    "formation": "per-cycle time of the formation with 2 to 32 followers, both engines",
+    "fuzz": "hostile frames into a flying link, then hostile bus messages to the service",
+    "replan": "time from a replanning event to the first new setpoint",
+    "web": "100 vehicles at 5 Hz on the page in a headless Chromium: the age of what it shows, its memory",
+}
+
+
 def _add_bench(sub) -> None:
     from gcs.cli import bench
 
     b = _sub(sub, "bench", "benchmarks that print ratios measured side by side", commands.cmd_bench,
-             "fm2gcs bench planner", "fm2gcs bench formation --json")
-    b.add_argument("what", choices=sorted(bench.BENCHES))
-    b.add_argument("--json", action="store_true", help="print one JSON object")
-    b.add_argument("--repeat", type=at.int_in(1, 100, "a number of runs"), default=3, help="runs per measure; the best is kept")
-    b.add_argument("--frames", type=at.count, default=100_000, help="fuzz: hostile frames into a link, and as many bus messages to the service (default 100000)")
-    b.add_argument("--seed", type=at.int_in(0, 2**31, "a seed"), default=0, help="fuzz: the frames' seed")
-    b.add_argument("--dem", default=None, type=at.in_file(8 * at.GIB, "elevation model"), metavar="FILE", help="planner: the DEM of the 9.6 M-cell grid "
-                   "(default tests/data/zurich_srtm_1arcsec.tif)")
-    b.add_argument("--uploads", type=at.int_in(1, 10000, "a number of uploads"), default=50, help="link: verified mission uploads per link (default 50)")
+             "fm2gcs bench planner", "fm2gcs bench formation --json", "fm2gcs bench fuzz --frames 20000 --seed 1")
+    benches = b.add_subparsers(dest="what", required=True, parser_class=_OneLineParser, metavar="BENCH")
+    own = {}  # each bench takes its own options only
+    for name in sorted(bench.BENCHES):
+        own[name] = benches.add_parser(name, help=BENCH_HELP[name], description=BENCH_HELP[name],
+                                       formatter_class=_HelpFormatter)
+        own[name].add_argument("--json", action="store_true", help="print one JSON object (logs go to stderr)")
+    own["planner"].add_argument("--repeat", type=at.int_in(1, 100, "a number of runs"), default=3,
+                                help="runs per measure; the best is kept")
+    own["planner"].add_argument("--dem", default=None, type=at.in_file(8 * at.GIB, "elevation model"), metavar="FILE",
+                                help="the DEM of the 9.6 M-cell grid (default tests/data/zurich_srtm_1arcsec.tif)")
+    own["fuzz"].add_argument("--frames", type=at.count, default=100_000,
+                             help="hostile frames into a link, and as many bus messages to the service")
+    for name in ("fuzz", "replan"):
+        own[name].add_argument("--seed", type=at.int_in(0, 2**31, "a seed"), default=0, help="the random inputs' seed")
+    own["web"].add_argument("--seconds", type=at.float_in(10, 3600, "a number of seconds"), default=300.0,
+                            help="how long the page is watched")
+    own["link"].add_argument("--uploads", type=at.int_in(1, 10000, "a number of uploads"), default=50,
+                             help="verified mission uploads per link")
 
 
 def _broker_login(p) -> None:

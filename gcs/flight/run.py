@@ -72,7 +72,8 @@ async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: 
     if limits != plan.params.limits:
         trajectories, slowdown = fit_to_limits(plan.trajectories, limits)
         if slowdown > 1.0 + 1e-6:
-            logger.info("the vehicles' limits (%s) slow the formation %.2fx", limits.describe(), slowdown)
+            logger.info("the vehicles' limits (%s) slow the formation %.2fx: %.0f s of flight, not %.0f s",
+                        limits.describe(), slowdown, trajectories[0].duration_s, plan.trajectories[0].duration_s)
         # the plan's limits become the vehicles': a replan in flight keeps them too
         plan = replace(plan, trajectories=trajectories, slowdown=plan.slowdown * slowdown,
                        params=replace(plan.params, limits=limits))

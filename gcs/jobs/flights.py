@@ -26,7 +26,7 @@ from gcs.flight.preflight import Placement, PreflightOptions
 from gcs.flight.stop import FlightStop
 from gcs.flight.run import hear_vehicles, prepare_flight
 from gcs.protocol.signing import SigningKey
-from gcs.jobs.run_log import run_log
+from gcs.jobs.run_log import HeldLog, held_log, run_log
 from gcs.protocol.geo import GeoPoint
 from gcs.report.flight_report import FlightSummary, report_flight, write_plan_files
 from gcs.vehicles.link import MavlinkSocket
@@ -63,8 +63,9 @@ def start_run_folder(out, plan: FormationPlan, place: Placement) -> FsPath:
 class _Run:
     """What one flight job has reached: filled in as it goes, read by the report whatever the ending."""
 
-    def __init__(self, plan: FormationPlan) -> None:
+    def __init__(self, plan: FormationPlan, held: HeldLog | None = None) -> None:
         self.plan = plan
+        self.held = held  # the job's records until its run folder exists
         self.log = FlightLog(plan.vehicle_names)
         self.out: FsPath | None = None
         self.stop = FlightStop()
@@ -104,9 +105,9 @@ async def _fly_job(run: _Run, socks_urls: list[str] | None, socks: list[MavlinkS
             # the preflight passed: from here on there is a run folder, and a report whatever happens
             run.out = start_run_folder(out, run.plan, place)
             tlog.attach(run.out / "flight.tlog")
-            with run_log(run.out, mode="w"):
-                logger.info("preflight passed: plan placed with %s; %s", place.how,
-                            f"slowed {run.plan.slowdown:.2f}x to the limits" if run.plan.slowdown > 1 else "no slow-down")
+            with run_log(run.out, mode="w", held=run.held):
+                logger.info("preflight passed: plan placed with %s; %.0f s of formation flight", place.how,
+                            run.plan.trajectories[0].duration_s)
                 await fly_formation(links, run.plan, place.frame, opts, progress, run.log, events, stop=run.stop)
     finally:
         for sig in installed:
@@ -140,23 +141,31 @@ def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, param
     key are heard; a ``fence`` (fence mission items) is uploaded to every vehicle and verified first;
     ``events`` (:class:`gcs.flight.events.FlightEvent`) replan the formation in flight."""
     say = progress or logger.info
-    say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
-    plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)  # a plan refused writes nothing
-    say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, in {plan.total_seconds:.1f} s")
-    opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
-    run = _Run(plan)
-    tlog = TlogWriter(None)
-    try:
-        return _run_job(run, lambda: _fly_job(run, urls, None, origin, anchor, opts, checks, FsPath(out), tlog, progress,
-                                              signing, fence, events), opts)
-    finally:
-        tlog.close()
+    with held_log() as held:
+        say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
+        plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)  # a plan refused writes nothing
+        say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, in {plan.total_seconds:.1f} s")
+        opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
+        run = _Run(plan, held)
+        tlog = TlogWriter(None)
+        try:
+            return _run_job(run, lambda: _fly_job(run, urls, None, origin, anchor, opts, checks, FsPath(out), tlog,
+                                                  progress, signing, fence, events), opts)
+        finally:
+            tlog.close()
 
 
 def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, progress=None,
              opts: FlightOptions | None = None, hold_level: bool = True) -> tuple[FlightSummary, list[str]]:
     """The main job: plan Case 2, fly it on three simulated vehicles standing under the starts (the
-    paper's terrain placed at :data:`DEFAULT_ORIGIN`), write the run folder."""
+    paper's terrain placed at :data:`DEFAULT_ORIGIN`), write the run folder (its ``run.log`` from the
+    planning on)."""
+    with held_log() as held:
+        return _demo(out, speed, goal_ijk, progress, opts, hold_level, held)
+
+
+def _demo(out: FsPath, speed: float, goal_ijk, progress, opts: FlightOptions | None, hold_level: bool,
+          held: HeldLog) -> tuple[FlightSummary, list[str]]:
     from sim.server import SimConfig, Simulator, VehiclePorts
 
     say = progress or logger.info
@@ -167,7 +176,7 @@ def run_demo(out: FsPath, speed: float = DEMO_SPEED, goal_ijk=PAPER_GOAL_IJK, pr
     homes = homes_under_start(plan, DEFAULT_ORIGIN)
     opts = opts or FlightOptions(time_scale=speed, rate_hz=60.0)
     opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
-    run = _Run(plan)
+    run = _Run(plan, held)
     tlog = TlogWriter(None)
 
     async def job() -> None:

@@ -25,7 +25,7 @@ MAX_PROGRESS_LINES = 30
 MAX_PAYLOAD_BYTES = 4 * 1024 * 1024
 
 _NUMBERS = {"lat_deg": 90.0, "lon_deg": 180.0, "alt_amsl_m": 20_000.0, "alt_rel_m": 20_000.0,
-            "battery_remaining": 1.0, "heartbeat_age_s": 1e9}
+            "battery_remaining": 1.0, "heartbeat_age_s": 1e9, "position_rx_unix_s": 1e11}
 
 
 def _finite(v, bound: float) -> float | None:

@@ -216,10 +216,12 @@ function onSnapshot(snap) {
   for (const fleet of Object.values(snap.fleets)) for (const v of fleet.vehicles) {
     n += 1;
     if (v.lat_deg !== null && state.ref === null) state.ref = [v.lat_deg, v.lon_deg];
-    if (newest === null || v.rx_unix_s > newest) newest = v.rx_unix_s;
+    const rx = v.position_rx_unix_s === null ? v.rx_unix_s : v.position_rx_unix_s;  // when the service heard it
+    if (newest === null || rx > newest) newest = rx;
   }
   window.fm2gcsStats.vehicles = n;
   window.fm2gcsStats.trajectories = snap.trajectories.length;
+  window.fm2gcsStats.newestRx = newest;
   window.fm2gcsStats.ageS = newest === null ? null : Date.now() / 1000 - newest;
   panel(snap);
 }

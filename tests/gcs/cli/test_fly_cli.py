@@ -58,6 +58,8 @@ def test_fly_flies_the_formation_and_lands(sim_three, tmp_path, mode):
     # the run folder holds the full log of the run, each record with its logger
     log = (out / "run.log").read_text()
     assert "INFO gcs." in log and "landing at the goal" in log
+    # from the planning on, though the run folder is made only once the preflight has passed
+    assert log.index("planned ") < log.index("streams (Hz of its time)") < log.index("preflight passed")
 
 
 def test_ctrl_c_holds_lands_and_reports(sim_three, tmp_path):

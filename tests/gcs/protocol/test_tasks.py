@@ -105,13 +105,17 @@ async def test_the_bus_sender_ends_when_its_cancel_met_a_publish():
 
 
 class _FrozenAfterOnline(_AckingPublisher):
-    """A broker that acknowledges the service's online as SIGTERM arrives, then freezes: the subscribe that
-    follows times out as aiomqtt says it (seen in CI: 'Operation timed out' 5 s later, and no offline)."""
+    """A broker that takes the subscriptions, then acknowledges the service's online as SIGTERM arrives (seen
+    in CI when the subscriptions still came after the online: the subscribe that followed timed out, 'Operation
+    timed out' 5 s later, and no offline was said)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.subscribed: list[str] = []
 
     async def subscribe(self, topic, qos=0):
-        await asyncio.sleep(0.05)
-        import aiomqtt
-        raise aiomqtt.MqttError("Operation timed out")
+        await asyncio.sleep(0.01)
+        self.subscribed.append(topic)
 
 
 async def test_a_session_whose_stop_met_the_online_acknowledgement_still_says_offline():
@@ -125,6 +129,7 @@ async def test_a_session_whose_stop_met_the_online_acknowledgement_still_says_of
     done, _ = await asyncio.wait([session], timeout=5.0)
     assert done and session.cancelled(), "the session did not end as cancelled"
     assert client.published == [bus.topics.service_status, bus.topics.service_status]  # online, then offline
+    assert client.subscribed == bus.subscriptions  # before the online: a request sent on seeing it is heard
 
 
 async def test_cancel_and_wait_keeps_the_callers_own_cancel():
