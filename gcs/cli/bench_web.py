@@ -34,9 +34,14 @@ def _browser(profile: Path):
     opts = webdriver.ChromeOptions()
     opts.binary_location = binary
     for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1200,800",
-                "--enable-precise-memory-info", f"--user-data-dir={profile}"):
+                "--enable-precise-memory-info", "--js-flags=--expose-gc", f"--user-data-dir={profile}"):
         opts.add_argument(arg)
     return webdriver.Chrome(service=Service(driver), options=opts)
+
+
+def _heap(d) -> float | None:
+    """The page's live JavaScript heap in bytes: collected first (garbage is not a leak)."""
+    return d.execute_script("if (window.gc) { gc(); } return performance.memory ? performance.memory.usedJSHeapSize : null")
 
 
 def _sample(d) -> dict:
@@ -72,7 +77,7 @@ def bench_web(args) -> dict:
                 if time.monotonic() > end:
                     raise GcsError(f"the page never showed {VEHICLES} vehicles: {_sample(d)}")
                 time.sleep(0.5)
-            first = _sample(d)
+            first, heap0 = _sample(d), _heap(d)
             ages, t0 = [], time.monotonic()
             while time.monotonic() - t0 < seconds:
                 time.sleep(2.0)
@@ -81,7 +86,7 @@ def bench_web(args) -> dict:
                 if not quiet and sys.stderr.isatty():
                     print(f"\r  {time.monotonic() - t0:.0f}/{seconds:.0f} s, newest state {ages[-1]:.2f} s old",
                           end="", file=sys.stderr, flush=True)
-            last = _sample(d)
+            last, heap1 = _sample(d), _heap(d)
         finally:
             if d is not None:
                 d.quit()
@@ -93,13 +98,13 @@ def bench_web(args) -> dict:
            "age_s_p50": round(float(np.median(a)), 3), "age_s_max": round(float(a.max()), 3),
            "frames_per_s": round((last["stats"]["frames"] - first["stats"]["frames"]) / wall, 1),
            "snapshots_per_s": round((last["stats"]["snapshots"] - first["stats"]["snapshots"]) / wall, 2),
-           "heap_mb_start": None if first["heap"] is None else round(first["heap"] / 2 ** 20, 1),
-           "heap_mb_end": None if last["heap"] is None else round(last["heap"] / 2 ** 20, 1)}
+           "heap_mb_start": None if heap0 is None else round(heap0 / 2 ** 20, 1),
+           "heap_mb_end": None if heap1 is None else round(heap1 / 2 ** 20, 1)}
     out["age_target_met"] = out["age_s_max"] < TARGET_AGE_S
     if not quiet:
         print(f"{VEHICLES} vehicles at {STATE_RATE_HZ} Hz for {seconds:.0f} s: the newest state the page showed was "
               f"{out['age_s_p50']:.2f} s old (median), {out['age_s_max']:.2f} s at worst (target < {TARGET_AGE_S:g} s: "
               f"{'met' if out['age_target_met'] else 'NOT met'}); {out['frames_per_s']:.0f} frames/s, "
-              f"{out['snapshots_per_s']:.1f} snapshots/s; JavaScript heap {out['heap_mb_start']} MB at the start, "
-              f"{out['heap_mb_end']} MB at the end")
+              f"{out['snapshots_per_s']:.1f} snapshots/s; JavaScript heap after a collection {out['heap_mb_start']} MB "
+              f"at the start, {out['heap_mb_end']} MB at the end")
     return out

@@ -23,6 +23,8 @@ MAX_TRAJECTORIES = 200
 MAX_TRAJECTORY_POINTS = 2000  # a longer trajectory is thinned to this many points
 MAX_PROGRESS_LINES = 30
 MAX_PAYLOAD_BYTES = 4 * 1024 * 1024
+#: A trail grows only when its vehicle has moved this far (one standing still adds nothing).
+TRAIL_STEP_M = 0.5
 
 _NUMBERS = {"lat_deg": 90.0, "lon_deg": 180.0, "alt_amsl_m": 20_000.0, "alt_rel_m": 20_000.0,
             "battery_remaining": 1.0, "heartbeat_age_s": 1e9, "position_rx_unix_s": 1e11}
@@ -64,6 +66,13 @@ def checked_state(doc) -> dict:
         vel = [_finite(x, 1000.0) for x in vel]
     out["velocity_ned_mps"] = vel
     return out
+
+
+def _moved_m(point: tuple[float, float, float], state: dict) -> float:
+    """Horizontal metres between a trail point ``(t, lat, lon)`` and a state (equirectangular: small steps)."""
+    _, lat, lon = point
+    return math.hypot((state["lat_deg"] - lat) * 110_540.0,
+                      (state["lon_deg"] - lon) * 111_320.0 * math.cos(math.radians(lat)))
 
 
 def _thinned(points: list, at_most: int) -> list:
@@ -151,7 +160,8 @@ class FleetView:
                 raise ValueError("too many vehicles")
             f.vehicles[state["sysid"]] = {**state, "rx_unix_s": now_s}
             trail = f.trails.setdefault(state["sysid"], deque(maxlen=TRAIL_POINTS))
-            if state["lat_deg"] is not None and (not trail or now_s - trail[-1][0] >= TRAIL_S / TRAIL_POINTS):
+            if state["lat_deg"] is not None and (not trail or (now_s - trail[-1][0] >= TRAIL_S / TRAIL_POINTS
+                                                               and _moved_m(trail[-1], state) >= TRAIL_STEP_M)):
                 trail.append((now_s, state["lat_deg"], state["lon_deg"]))
             while trail and trail[0][0] < now_s - TRAIL_S:
                 trail.popleft()

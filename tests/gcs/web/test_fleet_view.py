@@ -20,6 +20,9 @@ def test_a_vehicle_state_is_shown_and_its_trail_kept_for_its_last_minutes():
     assert snap["vehicles"][0]["mode"] == "OFFBOARD" and snap["vehicles"][0]["lat_deg"] == 47.4 + 999e-5
     trail = snap["trails"]["1"]
     assert len(trail) == TRAIL_S + 1 and trail[-1][0] == 47.4 + 999e-5
+    for k in range(100):  # standing still: the trail does not grow
+        v.on_message("fm2gcs/a/vehicles/2/state", _state(sysid=2), 2000.0 + k)
+    assert len(v.snapshot()["fleets"]["a"]["trails"]["2"]) == 1
 
 
 def test_hostile_states_are_dropped_and_counted():
