@@ -249,6 +249,7 @@ class FleetService:
             self._answer(target, req.id, AnswerStatus.RESULT, f"{len(vehicles)} vehicles", vehicles=vehicles,
                          other_fleets={f: sorted(v) for f, v in self.other_vehicles.items()},
                          other_trajectories=self.others.names(), counters=dict(self.counters),
+                         commands=self.cfg.obey_commands,
                          flight=self.flights.active.request_id if self.flights.active else None)
             return
         if isinstance(req, PlanRequest):

@@ -24,6 +24,10 @@ logger = logging.getLogger(__name__)
 ANSWER_TIMEOUT_S = 15.0
 #: Answers awaited at once (a page that clicks faster is told to wait).
 MAX_PENDING = 32
+#: How often each fleet's service is asked for its status, to know whether this login may command it (sooner
+#: again while one has not answered), and how long its answer may take (no answer: the broker did not let
+#: the request through, or no service is there).
+PROBE_S, PROBE_AGAIN_S, PROBE_TIMEOUT_S = 10.0, 2.0, 5.0
 
 
 def subscriptions(fleets: list[str]) -> list[str]:
@@ -58,8 +62,11 @@ class BusListener:
                     self.client, self.view.bus_online, delay = client, True, 0.5
                     self.view.version += 1
                     logger.info("web: connected to the broker %s:%d", self.broker.host, self.broker.port)
-                    async for m in client.messages:
-                        self._message(m)
+                    async with asyncio.TaskGroup() as tg:
+                        probe = tg.create_task(self._probe())
+                        async for m in client.messages:
+                            self._message(m)
+                        probe.cancel()
             except aiomqtt.MqttError as e:
                 logger.warning("web: broker %s:%d: %s; again in %.1f s", self.broker.host, self.broker.port, e, delay)
             finally:
@@ -86,7 +93,18 @@ class BusListener:
             return
         self.view.on_message(topic, bytes(payload), time.time())
 
-    async def request(self, fleet: str, body: dict) -> dict:
+    async def _probe(self) -> None:
+        """Ask each fleet's service for its status now and then: answered, and taking commands, the page's
+        buttons work; else they are disabled (a telemetry-only login, or service)."""
+        while True:
+            answered = True
+            for fleet in list(self.view.fleets):
+                answer = await self.request(fleet, {"action": "status"}, PROBE_TIMEOUT_S)
+                answered &= answer.get("status") == "result"
+                self.view.set_commands(fleet, answer.get("status") == "result" and answer.get("commands") is True)
+            await asyncio.sleep(PROBE_S if answered else PROBE_AGAIN_S)
+
+    async def request(self, fleet: str, body: dict, timeout_s: float = ANSWER_TIMEOUT_S) -> dict:
         """Send ``body`` (a checked request) to ``fleet``'s service with this server's login; its answer, or an
         error answer saying why there is none."""
         client = self.client
@@ -102,9 +120,9 @@ class BusListener:
         try:
             await client.publish(f"fm2gcs/{fleet}/requests", json.dumps({**body, "id": corr.decode()}), qos=1,
                                  properties=props)
-            return await asyncio.wait_for(fut, ANSWER_TIMEOUT_S)
+            return await asyncio.wait_for(fut, timeout_s)
         except TimeoutError:
-            return {"status": "error", "detail": f"no answer from the service within {ANSWER_TIMEOUT_S:g} s (is this "
+            return {"status": "error", "detail": f"no answer from the service within {timeout_s:g} s (is this "
                                                  "login allowed to send requests?)"}
         except aiomqtt.MqttError as e:
             return {"status": "error", "detail": f"not sent: {e}"}

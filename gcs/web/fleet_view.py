@@ -106,6 +106,7 @@ class _Fleet:
     progress: deque = field(default_factory=lambda: deque(maxlen=MAX_PROGRESS_LINES))
     results: dict[str, dict] = field(default_factory=dict)
     service_online: bool | None = None
+    commands: bool = False  # whether this login's requests reach a service that takes commands
 
 
 class FleetView:
@@ -138,6 +139,13 @@ class FleetView:
             self.counters["dropped"] += 1
             return
         self.version += 1
+
+    def set_commands(self, fleet: str, may: bool) -> None:
+        """Whether the page's buttons for ``fleet`` work (its service answered this login and takes commands)."""
+        f = self.fleets.get(fleet)
+        if f is not None and f.commands != may:
+            f.commands = may
+            self.version += 1
 
     def _trajectory(self, fleet: str, plan_id: str, payload: bytes) -> None:
         key = f"{fleet}/{plan_id}"
@@ -183,7 +191,7 @@ class FleetView:
         return {
             "version": self.version,
             "bus_online": self.bus_online,
-            "fleets": {name: {"service_online": f.service_online,
+            "fleets": {name: {"service_online": f.service_online, "commands": f.commands,
                               "vehicles": [f.vehicles[k] for k in sorted(f.vehicles)],
                               "trails": {str(k): [[lat, lon] for _, lat, lon in tr] for k, tr in f.trails.items()},
                               "progress": list(f.progress), "results": list(f.results.values())}

@@ -186,6 +186,10 @@ function panel(snap) {
         }
         row.append(td);
       });
+      for (const b of tr.querySelectorAll("button")) {
+        b.disabled = fleet.commands !== true;
+        b.title = b.disabled ? "this login's requests do not reach a service that takes commands" : "";
+      }
       const cells = [v.sysid, text(v.mode), v.armed ? "yes" : "no", v.alt_rel_m === null ? "?" : v.alt_rel_m.toFixed(1),
                      v.battery_remaining === null ? "?" : `${Math.round(v.battery_remaining * 100)}%`];
       cells.forEach((c, k) => { tr.children[k].textContent = c; });
@@ -200,6 +204,7 @@ function panel(snap) {
       el.append(button(`abort ${f}`, () => command(name, { action: "abort", flight: f }, `abort flight ${f}`)));
     });
     for (const el of [...aborts.children]) if (!flying.has(el.dataset.key.slice(6))) el.remove();
+    for (const b of aborts.querySelectorAll("button")) b.disabled = fleet.commands !== true;
     for (const l of fleet.results) lines.push(`${l.flight} ${l.status}: ${l.detail}`);
     for (const l of fleet.progress.slice(-12).reverse()) lines.push(`${l.flight}: ${l.detail}`);  // newest first
   }

@@ -15,6 +15,7 @@ from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
 from gcs.jobs.flights import plan_case
 from tests.gcs.conftest import sim_process
 from tests.gcs.service.conftest import free_tcp_port, free_udp_port, serve_process
+from tests.gcs.service.test_broker_security import USERS, secured  # noqa: F401 (a fixture)
 from tests.gcs.service.test_serve import _ask, _client
 from tests.processes import fm2gcs, stop_all
 from tests.sim.conftest import as_sim_args, fast_descent_args, offboard_loss_after_a_wall_second
@@ -86,8 +87,11 @@ def test_the_page_shows_the_fleet_moves_with_it_and_sends_its_commands(broker, b
         asyncio.run(_ask_plan(broker.port))
         _until(browser, lambda s: s.get("trajectories", 0) >= 1, 60, "the plan's trajectory")
         browser.save_screenshot(str(shots / "2-plan.png"))
-        # the hold button: a confirmation, then the service's answer on the page
-        browser.find_element(By.CSS_SELECTOR, "button[data-action='hold'][data-vehicle='2']").click()
+        # the hold button (enabled once the service answered this login): a confirmation, then its answer
+        hold = "button[data-action='hold'][data-vehicle='2']"
+        _until(browser, lambda s: browser.execute_script(f"return !document.querySelector(\"{hold}\").disabled"), 30,
+               "the hold button enabled")
+        browser.find_element(By.CSS_SELECTOR, hold).click()
         browser.switch_to.alert.accept()
         _until_text(browser, "answer", "hold vehicle 2: result", 30)
         browser.save_screenshot(str(shots / "3-hold.png"))
@@ -103,7 +107,8 @@ def test_the_page_shows_the_fleet_moves_with_it_and_sends_its_commands(broker, b
         browser.save_screenshot(str(shots / "5-aborted.png"))
         snap = _snapshot(browser)["fleets"][FLEET]
         assert all(v["armed"] is False for v in snap["vehicles"]), snap["vehicles"]
-        assert all(len(trail) > 5 for trail in snap["trails"].values())
+        spans = [max(abs(p[0] - t[0][0]) * 110540 + abs(p[1] - t[0][1]) * 75000 for p in t) for t in snap["trails"].values()]
+        assert len(spans) == 3 and min(spans) > 15.0, spans  # each trail holds the way it moved (20 m and more)
         assert all(p.stat().st_size > 5000 for p in shots.iterdir())
     finally:
         stop_all(web, svc, sim)
@@ -157,3 +162,32 @@ def test_every_field_a_browser_sends_is_checked():
         except ValueError:
             continue
         raise AssertionError(f"accepted {bad!r}")
+
+
+def test_a_telemetry_only_login_sees_the_fleet_with_its_buttons_disabled(secured, browser, tmp_path):
+    """Under the README's ACL the web server logged in as ``viewer`` reads the fleet, but its requests never
+    reach the service: the page shows the vehicles and disables every command button."""
+    b, folder = secured
+    port, web_port = free_udp_port(), free_tcp_port()
+    sim = sim_process("--vehicles", "2", "--speed", "4", "--preflight-s", "0.5", "--gcs-port-base", str(free_udp_port()),
+                      "--gcs-remote", str(port), "--api-port-base", str(free_udp_port()),
+                      "--api-remote-base", str(free_udp_port()))
+    svc = serve_process(b.port, port, "secure", "--broker-username", "gcs", "--broker-password-file",
+                        str(folder / "gcs.pass"))
+    (folder / "viewer.pass").write_text(USERS["viewer"])
+    (folder / "web.pass").write_text(PASSWORD)
+    web = fm2gcs("web", "--fleet", "secure", "--listen", f"127.0.0.1:{web_port}", "--password-file",
+                 str(folder / "web.pass"), "--broker-port", str(b.port), "--broker-username", "viewer",
+                 "--broker-password-file", str(folder / "viewer.pass"))
+    try:
+        web.started("the page is at", 30, "fm2gcs web")
+        browser.get(f"http://127.0.0.1:{web_port}/")
+        browser.find_element(By.ID, "password").send_keys(PASSWORD)
+        browser.find_element(By.CSS_SELECTOR, "#login-form button").click()
+        _until(browser, lambda s: s.get("vehicles") == 2, 60, "two vehicles")
+        time.sleep(7.0)  # longer than a status probe may take to be answered
+        buttons = browser.execute_script("return [...document.querySelectorAll('#fleets button')].map(b => b.disabled)")
+        assert len(buttons) == 6 and all(buttons), buttons
+        browser.save_screenshot(str(tmp_path / "viewer.png"))
+    finally:
+        stop_all(web, svc, sim)
