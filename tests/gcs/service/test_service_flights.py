@@ -165,7 +165,10 @@ async def test_a_flight_across_another_fleets_trajectory_is_refused_or_waits_bef
                 await asyncio.sleep(0.2)
         await _ask(c, {"id": "fy", "action": "fly", "case": "case1", "goal": SHORT_GOAL}, b"fy", FLEET)
         got = _json(await _until(c, lambda m: _answers(b"fy")(m) and "waiting" in _json(m)["detail"], 120))
-        assert "waiting 20 s before take-off to keep clear" in got["detail"], got
+        wait_s = float(got["detail"].split("waiting ")[1].split(" s before take-off to keep clear")[0])
+        # in 10 s steps, as long as the rest of the passing trajectory (how much is left depends on how long
+        # the formation took to plan: 20 s on a quiet machine, 10 s beside stress-ng)
+        assert wait_s in (10.0, 20.0) and time.time() + wait_s >= now + 12.0 - 0.5, (got, time.time() - now)
         res = await _result(broker.port, "fy", 240)
         assert res["status"] == "result" and res["summary"]["all_landed_disarmed"], res["detail"]
         await c.publish("fm2gcs/other/trajectories/passing", b"", qos=1, retain=True)
