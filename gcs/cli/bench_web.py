@@ -47,8 +47,7 @@ def _heap(d) -> float | None:
 def _sample(d) -> dict:
     # the age of the newest position shown, now: from the service hearing it to this moment on the page
     return d.execute_script("const s = window.fm2gcsStats; return {stats: s, age: s && s.newestRx ? "
-                            "Date.now() / 1000 - s.newestRx : null, heap: performance.memory ? "
-                            "performance.memory.usedJSHeapSize : null}")
+                            "Date.now() / 1000 - s.newestRx : null}")
 
 
 def bench_web(args) -> dict:
@@ -93,11 +92,10 @@ def bench_web(args) -> dict:
             web.terminate()
             web.wait(timeout=15)
     a = np.array([x for x in ages if x is not None])
-    wall = seconds
     out = {"benchmark": "web", "vehicles": VEHICLES, "state_rate_hz": STATE_RATE_HZ, "seconds": seconds,
            "age_s_p50": round(float(np.median(a)), 3), "age_s_max": round(float(a.max()), 3),
-           "frames_per_s": round((last["stats"]["frames"] - first["stats"]["frames"]) / wall, 1),
-           "snapshots_per_s": round((last["stats"]["snapshots"] - first["stats"]["snapshots"]) / wall, 2),
+           "frames_per_s": round((last["stats"]["frames"] - first["stats"]["frames"]) / seconds, 1),
+           "snapshots_per_s": round((last["stats"]["snapshots"] - first["stats"]["snapshots"]) / seconds, 2),
            "heap_mb_start": None if heap0 is None else round(heap0 / 2 ** 20, 1),
            "heap_mb_end": None if heap1 is None else round(heap1 / 2 ** 20, 1)}
     out["age_target_met"] = out["age_s_max"] < TARGET_AGE_S
