@@ -45,6 +45,14 @@ class SimVehicle:
         for name, link in self.links.items():
             await loop.create_datagram_endpoint(lambda link=link: link, local_addr=self.local[name])
 
+    def local_port(self, name: str) -> int | None:
+        """The UDP port link ``name`` ("gcs" or "api") is bound to (the OS's choice when asked for 0), None
+        for a link the vehicle does not have or has not opened."""
+        link = self.links.get(name)
+        if link is None or link.transport is None:
+            return None
+        return link.transport.get_extra_info("sockname")[1]
+
     def close(self) -> None:
         """Close the sockets."""
         for link in self.links.values():

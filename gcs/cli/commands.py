@@ -144,8 +144,8 @@ def cmd_sim(a: argparse.Namespace) -> int:
     ports = []
     for i in range(a.vehicles):
         p = sitl_ports(i)
-        ports.append(VehiclePorts(a.gcs_port_base + i if a.gcs_port_base else p.gcs_local, a.gcs_remote or p.gcs_remote,
-                                  a.api_port_base + i if a.api_port_base else p.api_local,
+        ports.append(VehiclePorts(_nth_port(a.gcs_port_base, i, p.gcs_local), a.gcs_remote or p.gcs_remote,
+                                  _nth_port(a.api_port_base, i, p.api_local),
                                   a.api_remote_base + i if a.api_remote_base else p.api_remote))
     from gcs.protocol.signing import key_from_options
 
@@ -172,8 +172,8 @@ def cmd_sim(a: argparse.Namespace) -> int:
                 except ValueError as e:
                     raise GcsError(f"bad --fault {spec!r}: {e}") from None
             for v, p in zip(sim.vehicles, cfg.ports):
-                print(f"vehicle {v.ap.system_id}: GCS link udp {p.gcs_local} -> {p.gcs_remote}, API link udp "
-                      f"{p.api_local} -> {p.api_remote}, home {v.ap.home.lat_deg:.6f},{v.ap.home.lon_deg:.6f},"
+                print(f"vehicle {v.ap.system_id}: GCS link udp {v.local_port('gcs')} -> {p.gcs_remote}, API link udp "
+                      f"{v.local_port('api')} -> {p.api_remote}, home {v.ap.home.lat_deg:.6f},{v.ap.home.lon_deg:.6f},"
                       f"{v.ap.home.alt_amsl_m:.1f}", flush=True)
             print(f"{len(sim.vehicles)} vehicles running at {a.speed:g}x; Ctrl-C stops", flush=True)
             await asyncio.Event().wait()
@@ -183,6 +183,14 @@ def cmd_sim(a: argparse.Namespace) -> int:
     except OSError as e:
         raise GcsError(f"cannot open the simulator's sockets: {e}") from None
     return 0
+
+
+def _nth_port(base: int | None, i: int, sitl_default: int) -> int:
+    """Vehicle ``i``'s listening port from a ``--*-port-base`` option: PX4 SITL's without one, counting up from
+    the base, 0 (the OS chooses a free one when binding) for a base of 0."""
+    if base is None:
+        return sitl_default
+    return base + i if base else 0
 
 
 #: How far around its homes the simulator's world has the DEM's ground (beyond: flat, at the first home).

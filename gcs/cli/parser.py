@@ -179,9 +179,12 @@ def _add_sim(sub) -> None:
     s.add_argument("--speed", type=at.float_in(0.1, 50.0, "a time scale"), default=1.0,
                    help="simulated seconds per wall second (0.1 to 50)")
     s.add_argument("--preflight-s", type=at.non_negative, default=3.0, help="seconds before pre-arm checks pass")
-    s.add_argument("--gcs-port-base", type=at.port, default=0, help="GCS link listen port of vehicle 0 (default 18570)")
+    s.add_argument("--gcs-port-base", type=at.port, default=None,
+                   help="GCS link listen port of vehicle 0, the next ones counting up (default 18570, PX4 SITL's; 0: "
+                        "each a free port the OS chooses, printed)")
     s.add_argument("--gcs-remote", type=at.port, default=0, help="GCS link destination port (default 14550)")
-    s.add_argument("--api-port-base", type=at.port, default=0, help="API link listen port of vehicle 0 (default 14580)")
+    s.add_argument("--api-port-base", type=at.port, default=None,
+                   help="API link listen port of vehicle 0 (default 14580; 0: free ports the OS chooses, printed)")
     s.add_argument("--api-remote-base", type=at.port, default=0, help="API link destination port of vehicle 0 (default 14540)")
     s.add_argument("--fault", action="append", metavar="I:LINK:k=v,...", help="inject faults, e.g. 0:gcs:loss=0.2,delay_s=0.1")
     _signing_option(s, "every vehicle holds this key from boot (as PX4 with a key on its SD card)")

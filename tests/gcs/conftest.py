@@ -1,5 +1,7 @@
 """A simulator whose vehicles all send their GCS link to one port the test's MavlinkSocket listens on."""
 
+import re
+
 import pytest
 
 from gcs.vehicles import commands
@@ -11,7 +13,7 @@ from tests.sim.conftest import free_udp_port
 
 def shared_port_config(n: int, gcs_port: int, speed: float = 4.0, preflight_s: float = 0.2) -> SimConfig:
     """``n`` vehicles 5 m apart, each GCS link sending to ``gcs_port`` (as PX4 SITL instances all send to 14550)."""
-    ports = tuple(VehiclePorts(free_udp_port(), gcs_port, None, None) for _ in range(n))
+    ports = tuple(VehiclePorts(0, gcs_port, None, None) for _ in range(n))
     return SimConfig(line_of_homes(n, DEFAULT_HOME, 5.0), ports, speed=speed, preflight_s=preflight_s)
 
 
@@ -31,3 +33,9 @@ def sim_process(*args: str) -> Started:
     proc = fm2gcs("sim", *args)
     proc.started("running", 60, "simulator")
     return proc
+
+
+def sim_listen_ports(proc: Started, link: str = "GCS") -> list[int]:
+    """The UDP ports the ``fm2gcs sim`` in ``proc`` listens on for ``link`` ("GCS" or "API"), vehicle by
+    vehicle, read from the lines it printed (the ports the OS chose when it was given a port base of 0)."""
+    return [int(m.group(1)) for m in re.finditer(rf"^vehicle \d+: .*?{link} link udp (\d+) ->", proc.stdout_text, re.M)]

@@ -38,8 +38,8 @@ def free_udp_port() -> int:
 
 
 def sim_config(n=1, speed=1.0, preflight_s=0.3, api=True):
-    ports = tuple(VehiclePorts(free_udp_port(), free_udp_port(), free_udp_port() if api else None,
-                               free_udp_port() if api else None) for _ in range(n))
+    ports = tuple(VehiclePorts(0, free_udp_port(), 0 if api else None, free_udp_port() if api else None)
+                  for _ in range(n))
     return SimConfig(line_of_homes(n, DEFAULT_HOME, 5.0), ports, speed=speed, preflight_s=preflight_s)
 
 

@@ -59,7 +59,7 @@ class Client:
 async def flying():
     cfg = sim_config(speed=4.0, preflight_s=0.2)
     async with Simulator(cfg) as sim:
-        c = Client(cfg.ports[0].gcs_local)
+        c = Client(sim.vehicles[0].local_port("gcs"))
         await c.hello()
         yield sim, c
         c.close()

@@ -15,7 +15,7 @@ from gcs.vehicles import commands
 from gcs.vehicles.errors import VehicleError
 from gcs.vehicles.link import MavlinkSocket
 from sim.server import Simulator
-from tests.gcs.conftest import sim_process
+from tests.gcs.conftest import sim_listen_ports, sim_process
 from tests.sim.conftest import free_udp_port, sim_config
 from tests.sim.test_pymavlink_client import Client
 
@@ -31,7 +31,7 @@ def _arm(mav, arm=1):
 async def signed():
     cfg = dataclasses.replace(sim_config(speed=4.0, preflight_s=0.2), signing_key=KEY)
     async with Simulator(cfg) as sim:
-        c = Client(cfg.ports[0].gcs_local)
+        c = Client(sim.vehicles[0].local_port("gcs"))
         c.mav = c.conn.mav = M.MAVLink(c.conn, 255, 190)  # MAVLink 2: signing needs it (mavutil speaks 1.0 here)
         c.mav.robust_parsing = True
         SigningState(KEY.for_vehicle(1), LinkCounters()).attach(c.mav)  # vehicle 1's own key
@@ -67,7 +67,7 @@ async def test_only_commands_signed_with_the_key_and_fresh_are_executed(signed):
 
 async def test_the_ground_station_flies_with_the_key_and_hears_nothing_unsigned(signed):
     sim, _ = signed
-    gcs_port = sim.config.ports[0].gcs_local
+    gcs_port = sim.vehicles[0].local_port("gcs")
     async with MavlinkSocket(f"udpout://127.0.0.1:{gcs_port}", signing=KEY) as sock:
         await asyncio.sleep(3.2)  # the pymavlink client falls silent: the ground station becomes the peer
         link = await sock.vehicle(1, 5.0)
@@ -88,9 +88,10 @@ async def test_the_ground_station_flies_with_the_key_and_hears_nothing_unsigned(
 
 
 def test_signing_setup_sets_and_the_key_is_then_required(tmp_path):
-    ports = [free_udp_port() for _ in range(4)]
-    proc = sim_process("--vehicles", "1", "--preflight-s", "0.3", "--gcs-port-base", str(ports[0]),
-                       "--gcs-remote", str(ports[1]), "--api-port-base", str(ports[2]), "--api-remote-base", str(ports[3]))
+    proc = sim_process("--vehicles", "1", "--preflight-s", "0.3", "--gcs-port-base", "0",
+                       "--gcs-remote", str(free_udp_port()), "--api-port-base", "0", "--api-remote-base",
+                       str(free_udp_port()))
+    ports = sim_listen_ports(proc)
     url = f"udpout://127.0.0.1:{ports[0]}"
     key = tmp_path / "fleet.key"
     key.write_text(KEY.secret.hex())
@@ -113,7 +114,7 @@ def test_signing_setup_sets_and_the_key_is_then_required(tmp_path):
 
 async def test_a_signing_ground_station_never_takes_an_unsigned_vehicle():
     cfg = sim_config(speed=4.0, preflight_s=0.2)  # a vehicle without a key, or someone pretending to be one
-    async with Simulator(cfg), MavlinkSocket(f"udpout://127.0.0.1:{cfg.ports[0].gcs_local}", signing=KEY) as sock:
+    async with Simulator(cfg) as sim, MavlinkSocket(f"udpout://127.0.0.1:{sim.vehicles[0].local_port('gcs')}", signing=KEY) as sock:
         with pytest.raises(Exception, match="no heartbeat"):
             await sock.vehicle(1, 3.0)
         assert sock.counters.unsigned > 0 and sock.vehicles == {}
@@ -129,7 +130,7 @@ async def test_a_command_signed_for_one_vehicle_is_refused_by_another_of_the_fle
 
     cfg = dataclasses.replace(sim_config(n=2, speed=4.0, preflight_s=0.2), signing_key=KEY)
     air = TlogWriter(None)  # what a listener on the radio hears the ground station send
-    async with Simulator(cfg) as sim, MavlinkSocket(f"udpout://127.0.0.1:{cfg.ports[0].gcs_local}", signing=KEY,
+    async with Simulator(cfg) as sim, MavlinkSocket(f"udpout://127.0.0.1:{sim.vehicles[0].local_port('gcs')}", signing=KEY,
                                                     tlog=air) as sock:
         link = await sock.vehicle(1, 5.0)
         await commands.wait_ready(link, 10.0)
@@ -144,7 +145,7 @@ async def test_a_command_signed_for_one_vehicle_is_refused_by_another_of_the_fle
         before = other.links["gcs"].counters.bad_signature
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as radio:
             for packet in arms:
-                radio.sendto(packet, ("127.0.0.1", cfg.ports[1].gcs_local))
+                radio.sendto(packet, ("127.0.0.1", other.local_port("gcs")))
         await asyncio.sleep(0.5)
         assert other.links["gcs"].counters.bad_signature >= before + len(arms) and not other.ap.armed
         assert KEY.for_vehicle(1).key_id != KEY.for_vehicle(2).key_id != KEY.key_id

@@ -26,8 +26,8 @@ def _sim(*faults: str, spacing: float = 5.0, home=None, params=()):
     extra = [x for f in faults for x in ("--fault", f)] + [x for p in params for x in ("--param", p)]
     proc = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
                        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", str(spacing),
-                       "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(gcs_port),
-                       "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()), *extra)
+                       "--gcs-port-base", "0", "--gcs-remote", str(gcs_port),
+                       "--api-port-base", "0", "--api-remote-base", str(free_udp_port()), *extra)
     return proc, f"udpin://127.0.0.1:{gcs_port}"
 
 

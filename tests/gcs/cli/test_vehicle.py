@@ -9,7 +9,7 @@ import pytest
 
 from gcs.files.qgc_plan import load_plan
 from tests.gcs.files.test_qgc_plan import QGC_PLAN
-from tests.gcs.conftest import sim_process
+from tests.gcs.conftest import sim_listen_ports, sim_process
 from tests.sim.conftest import free_udp_port
 
 
@@ -19,9 +19,10 @@ def _fm2gcs(*args, timeout=60):
 
 @pytest.fixture
 def sim_one():
-    ports = [free_udp_port() for _ in range(4)]
-    proc = sim_process("--vehicles", "1", "--preflight-s", "0.3", "--gcs-port-base", str(ports[0]),
-                       "--gcs-remote", str(ports[1]), "--api-port-base", str(ports[2]), "--api-remote-base", str(ports[3]))
+    proc = sim_process("--vehicles", "1", "--preflight-s", "0.3", "--gcs-port-base", "0",
+                       "--gcs-remote", str(free_udp_port()), "--api-port-base", "0", "--api-remote-base",
+                       str(free_udp_port()))
+    ports = sim_listen_ports(proc)
     yield f"udpout://127.0.0.1:{ports[0]}"
     proc.terminate()
     proc.wait(timeout=10)
@@ -78,3 +79,21 @@ def test_no_vehicle_is_a_one_line_timeout():
     port = free_udp_port()
     out = _fm2gcs("status", f"udpin://127.0.0.1:{port}", "--connect-timeout", "1")
     assert out.returncode == 2 and "no heartbeat from any vehicle" in out.stderr and out.stderr.count("\n") == 1
+
+
+def test_sim_given_port_base_0_listens_on_ports_the_os_chose_and_says_which():
+    """A test (or a user running several simulators) asks for port base 0: every link is bound to a free port
+    the OS chose when binding (no port picked beforehand that another process can take meanwhile), and the
+    simulator prints them; each answers a heartbeat there."""
+    proc = sim_process("--vehicles", "3", "--preflight-s", "0.3", "--gcs-port-base", "0",
+                       "--gcs-remote", str(free_udp_port()), "--api-port-base", "0", "--api-remote-base",
+                       str(free_udp_port()))
+    try:
+        gcs, api = sim_listen_ports(proc, "GCS"), sim_listen_ports(proc, "API")
+        assert len(gcs) == len(api) == 3 and len(set(gcs + api)) == 6 and 0 not in gcs + api, proc.tail()
+        for sysid, port in enumerate(gcs, start=1):
+            out = _fm2gcs("status", f"udpout://127.0.0.1:{port}", "--duration", "0.5")
+            assert out.returncode == 0 and f"vehicle {sysid} on udpout://127.0.0.1:{port}" in out.stdout, out.stderr
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)

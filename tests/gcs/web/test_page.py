@@ -58,8 +58,8 @@ def test_the_page_shows_the_fleet_moves_with_it_and_sends_its_commands(broker, b
     sim = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
                       "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
                       *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
-                      "--gcs-port-base", str(free_udp_port()), "--gcs-remote", str(port),
-                      "--api-port-base", str(free_udp_port()), "--api-remote-base", str(free_udp_port()))
+                      "--gcs-port-base", "0", "--gcs-remote", str(port),
+                      "--api-port-base", "0", "--api-remote-base", str(free_udp_port()))
     svc = serve_process(broker.port, port, FLEET, "--speed", str(SPEED), "--rate", "60", "--runs-dir",
                         str(tmp_path / "runs"), "--endurance-s", "1500")
     (tmp_path / "web.pass").write_text(PASSWORD + "\n")
@@ -169,8 +169,8 @@ def test_a_telemetry_only_login_sees_the_fleet_with_its_buttons_disabled(secured
     reach the service: the page shows the vehicles and disables every command button."""
     b, folder = secured
     port, web_port = free_udp_port(), free_tcp_port()
-    sim = sim_process("--vehicles", "2", "--speed", "4", "--preflight-s", "0.5", "--gcs-port-base", str(free_udp_port()),
-                      "--gcs-remote", str(port), "--api-port-base", str(free_udp_port()),
+    sim = sim_process("--vehicles", "2", "--speed", "4", "--preflight-s", "0.5", "--gcs-port-base", "0",
+                      "--gcs-remote", str(port), "--api-port-base", "0",
                       "--api-remote-base", str(free_udp_port()))
     svc = serve_process(b.port, port, "secure", "--broker-username", "gcs", "--broker-password-file",
                         str(folder / "gcs.pass"))
