@@ -52,6 +52,9 @@ class VehicleFaults:
     deny_arm: bool = False
     no_climb: bool = False
     climb_mps: float = 0.0  #: the most it climbs, whatever it is told and its parameters say (0: no such fault)
+    #: MISSION_CURRENT without its mission_state and mission_mode (0: unknown), as PX4 main of 2025-07 sends it
+    #: (measured on SITL, gcs/protocol/px4_behaviour.md): a ground station cannot see when a new mission is checked
+    silent_mission_state: bool = False
 
 
 class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
@@ -90,6 +93,7 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
         self.fence_breach: FenceZone | None = None  # the zone breached now (the action is taken once per breach)
         self.mission_seq = 0
         self.mission_finished = False
+        self.mission_landing = False  # descending on the mission's NAV_LAND (PX4 stays in Mission meanwhile)
         self.mission_valid = False  # PX4's feasibility check on the stored mission passed
         self.mission_check_due_s: float | None = None  # when a new mission's check runs (-1: at the next tick)
         self.mission_speed_mps: float | None = None  # set by DO_CHANGE_SPEED items; None: MPC_XY_CRUISE
@@ -158,6 +162,7 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
             self.mission_seq, self.mission_finished = 0, False
         if mode is not self.mode:
             self.mission_speed_mps = None  # a speed change lasts until the mode changes (MAVLink's DO_CHANGE_SPEED)
+            self.mission_landing = False
         self.mode = mode
         if user:
             self.user_mode = mode
@@ -416,10 +421,18 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
                     self._landed_at_s = now_s
                     self.landed_state = LandedState.ON_GROUND
                     self.say("Landing detected")
+                    if self.mission_landing:
+                        self.reached.append(self.mission_seq)
+                        self.mission_landing, self.mission_finished = False, True
+                        self._hold_ned = self.position_ned  # on the ground, where it stays until it disarms
+                        self.say("Mission finished, landed")
                 elif now_s - self._landed_at_s >= self.param("COM_DISARM_LAND"):
                     self._landed_at_s = None
                     self._disarm("landing")
-                    self._set_mode(FlightMode.OFFBOARD if self.user_mode is FlightMode.OFFBOARD else FlightMode.HOLD)
+                    if self.mode is FlightMode.MISSION:
+                        pass  # PX4 stays in Mission after its land item, the mission finished at it
+                    else:
+                        self._set_mode(FlightMode.OFFBOARD if self.user_mode is FlightMode.OFFBOARD else FlightMode.HOLD)
             return
         self._landed_at_s = None
         if not self._took_off and self.home_ned[2] - k.d_m > TAKEOFF_DETECT_M:
@@ -430,7 +443,8 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
             self.landed_state = LandedState.IN_AIR
             self._set_mode(FlightMode.HOLD)
             self._hold_ned = (k.n_m, k.e_m, self._takeoff_down_m)
-        elif self.mode is FlightMode.LAND or (self.mode is FlightMode.RETURN and self._rtl_phase == 2):
+        elif (self.mode is FlightMode.LAND or (self.mode is FlightMode.RETURN and self._rtl_phase == 2)
+              or (self.mode is FlightMode.MISSION and self.mission_landing)):
             self.landed_state = LandedState.LANDING
         elif self.landed_state is not LandedState.TAKEOFF or self.mode is not FlightMode.TAKEOFF:
             if self.landed_state is not LandedState.TAKEOFF or self.home_ned[2] - k.d_m > 2.0:

@@ -1,5 +1,6 @@
 """How a simulated PX4 vehicle flies its mission: items in order, DO_CHANGE_SPEED at once, a waypoint
-reached within its acceptance radius (at least NAV_ACC_RAD), take-off straight up, land at the item,
+reached within its acceptance radius (at least NAV_ACC_RAD), take-off straight up, land at the item
+(still in Mission mode),
 RTL, and "Mission finished, loitering" after the last (PX4's navigator, as measured on SITL)."""
 
 from __future__ import annotations
@@ -16,8 +17,11 @@ from sim.kinematics import MotionTarget
 
 #: How long after an upload PX4's navigator has checked a new mission (simulated seconds; its loop runs at
 #: tens of Hz, and the commander's mission flag follows at its own rate). On SITL B a one-item mission armed
-#: 1.0 s after its upload (check, MISSION_CURRENT, MISSION_START, arming); half of that is the check here, long
-#: enough that a ground station switching to Mission straight after its verify is refused, as on PX4.
+#: 1.0 s after its upload (check, MISSION_CURRENT, MISSION_START, arming); on PX4 main of 2025-07 (SIH,
+#: PX4_SIM_SPEED_FACTOR 4) MISSION_START sent every 20 ms from the upload's ACK on was DENIED twice and
+#: ACCEPTED 0.05 s after the ACK (about 0.2 s of the vehicle's time; at factor 1 the first one, 0.01 s after).
+#: Half a second here, longer than PX4's: a ground station switching to Mission straight after its verify is
+#: refused, as it may be on PX4.
 MISSION_CHECK_S = 0.5
 
 
@@ -95,11 +99,12 @@ class MissionNavigation:
             return self._rtl_target()
         if it.command == M.MAV_CMD_NAV_LAND:
             n, e, _ = self._item_ned(it)
-            if math.hypot(n - self.kin.n_m, e - self.kin.e_m) > 1.0:
+            if not self.mission_landing and math.hypot(n - self.kin.n_m, e - self.kin.e_m) > 1.0:
                 return MotionTarget(position_ned_m=(n, e, self.kin.d_m), max_h_speed_mps=cruise)
-            self._advance_mission()
-            self._set_mode(FlightMode.LAND)
-            return MotionTarget(velocity_ned_mps=(0.0, 0.0, self.param("MPC_LAND_SPEED")))
+            # PX4 (SITL, 2025-07 main) lands its mission's NAV_LAND in Mission mode: the item stays current,
+            # landed_state LANDING, and at touch-down it is reached ("Mission finished, landed")
+            self.mission_landing = True
+            return self._descent_target(n, e)
         target = self._item_ned(it)
         if it.command == M.MAV_CMD_NAV_TAKEOFF:
             target = (self.kin.n_m, self.kin.e_m, target[2]) if not self._took_off or self.kin.d_m > target[2] + 1 else target

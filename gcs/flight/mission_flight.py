@@ -5,6 +5,7 @@ together, each tracked against its own path; every sample recorded and watched."
 from __future__ import annotations
 
 import asyncio
+import logging
 import math
 import time
 
@@ -18,11 +19,14 @@ from gcs.flight.watch import check_sample, flown_enu
 from gcs.protocol.geo import EnuFrame, GeoPoint, deg_to_e7
 from gcs.protocol.mission_item import MissionItem
 from gcs.protocol.px4 import MAVLINK as M
-from gcs.protocol.px4 import FlightMode, LandedState, MissionState
+from gcs.protocol.px4 import CommandResult, FlightMode, LandedState, MissionState
 from gcs.vehicles import commands, mission
 from gcs.vehicles.clock import VehicleClock
+from gcs.vehicles.errors import CommandRefused
 from gcs.vehicles.link import VehicleLink
 from planner.trajectory import Trajectory
+
+logger = logging.getLogger(__name__)
 
 #: How long PX4 may take to check a new mission before it can be started (wall seconds).
 MISSION_CHECK_S = 5.0
@@ -72,6 +76,26 @@ async def wait_mission_checked(link: VehicleLink, n_items: int, what: str) -> No
                           and t.mission_total == n_items, MISSION_CHECK_S, f"{what} found valid (MISSION_CURRENT)")
 
 
+async def once_the_mission_is_checked(link: VehicleLink, attempt, what: str) -> None:
+    """``attempt()`` (MISSION_START, or the switch to Mission), tried again while the vehicle refuses it
+    and cannot say whether it has checked its new mission yet: a PX4 whose MISSION_CURRENT carries no
+    mission_state (main of 2025-07, measured on SITL: MISSION_START DENIED right after the upload's ACK,
+    ACCEPTED 0.05 s later at PX4_SIM_SPEED_FACTOR 4) is asked again every 0.25 s for MISSION_CHECK_S; one that says its state was
+    waited for before (:func:`wait_mission_checked`), and its refusal is final."""
+    end = time.monotonic() + MISSION_CHECK_S
+    while True:
+        try:
+            return await attempt()
+        except CommandRefused as e:
+            unknown = link.telemetry.mission_state in (None, MissionState.UNKNOWN)
+            if not unknown or e.result not in (CommandResult.DENIED, CommandResult.TEMPORARILY_REJECTED) \
+                    or time.monotonic() + 0.25 > end:
+                raise
+            logger.info("vehicle %d: %s refused (%s) while its mission may still be checked: asked again",
+                     link.system_id, what, CommandResult.name_of(e.result))
+        await asyncio.sleep(0.25)
+
+
 async def takeoff_by_mission(link: VehicleLink, alt_rel_m: float) -> None:
     """Take off as a PX4 mission does: a one-item mission (NAV_TAKEOFF over home, ``alt_rel_m`` above it)
     uploaded and verified, then MISSION_START, on which PX4 arms itself ("Armed by mission start")."""
@@ -80,7 +104,7 @@ async def takeoff_by_mission(link: VehicleLink, alt_rel_m: float) -> None:
                        deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg), float(alt_rel_m))
     await mission.upload_verified(link, [item])
     await wait_mission_checked(link, 1, "its take-off mission")
-    await commands.start_mission(link)
+    await once_the_mission_is_checked(link, lambda: commands.start_mission(link), "MISSION_START")
     await link.wait_until(lambda t: t.armed, commands.MODE_CONFIRM_S, "armed by mission start")
 
 
@@ -156,6 +180,13 @@ async def _transfer(links, frames, plan, grid_frame, opts, log) -> None:
                               f"going down to its start", **watch)
 
 
+def _landing(link: VehicleLink, n_items: int) -> bool:
+    """Whether the vehicle flies its mission's last item, the NAV_LAND at the goal (PX4 lands it in Mission
+    mode: the formation's tracking ends there, the descent is not in the plan)."""
+    t = link.telemetry
+    return (t.mission_seq is not None and t.mission_seq >= n_items - 1) or t.landed_state is LandedState.LANDING
+
+
 async def fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
     """Transfer, then each vehicle's waypoints uploaded at its start and all started together; each
     vehicle tracked against its own path until every one has landed."""
@@ -180,7 +211,8 @@ async def fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
     try:
         async with asyncio.TaskGroup() as tg:  # one refusing cancels the others' waits (the safe end follows)
             for l in links:
-                tg.create_task(commands.set_mode(l, FlightMode.MISSION))
+                tg.create_task(once_the_mission_is_checked(l, lambda l=l: commands.set_mode(l, FlightMode.MISSION),
+                                                           "the switch to Mission"))
     except* GcsError as eg:
         raise eg.exceptions[0] from None
     paths = [tr.position_enu_m for tr in plan.trajectories]
@@ -188,5 +220,6 @@ async def fly_missions(links, frames, plan, grid_frame, opts, log, say) -> None:
     await _watch_until(links, frames, grid_frame, opts, log,
                        lambda: all(l.telemetry.landed_state is LandedState.ON_GROUND for l in links), budget,
                        "the missions", planned=lambda flown: np.array([nearest_on_path(p, f) for p, f in zip(paths, flown)]),
-                       in_formation=lambda: all(l.telemetry.mode is FlightMode.MISSION for l in links),
+                       in_formation=lambda: all(l.telemetry.mode is FlightMode.MISSION and not _landing(l, n)
+                                                for l, n in zip(links, lengths)),
                        bound_m=opts.tracking_bound_m(plan.grid.cell_m))

@@ -118,3 +118,44 @@ def test_a_take_off_below_where_the_vehicle_flies_keeps_its_height(alt_amsl_m):
         ap.tick(now, DT)
         assert -ap.kin.d_m > 17.0
     assert any("Already higher than takeoff altitude" in t for t in ap.texts)
+
+
+def test_a_missions_land_item_is_flown_in_mission_mode_to_the_ground_and_the_vehicle_stays_in_mission():
+    """As PX4 (main of 2025-07, SIH, measured): take-off, waypoint, NAV_LAND: during the descent the mode stays
+    Mission, the land item stays current and landed_state is LANDING; at touch-down the item is reached
+    ("Mission finished, landed"), the vehicle disarms and keeps Mission as its mode."""
+    from gcs.protocol.px4 import LandedState
+    from sim.messages import build_mission_current
+
+    ap, now = _airborne(10.0)
+    frame = NedFrame(HOME)
+    pts = [GeoPoint(*frame.to_geodetic((n, 0.0, -10.0))) for n in (0.0, 20.0)]
+    items = waypoint_mission(pts, land=True)
+    ap.store_mission(M.MAV_MISSION_TYPE_MISSION, items)
+    while not ap.mission_valid:
+        now += DT
+        ap.tick(now, DT)
+    ap.command(M.MAV_CMD_MISSION_START, (0, 0, 0, 0, 0, 0, 0), now)
+    descending = []
+    while ap.armed:
+        now += DT
+        ap.tick(now, DT)
+        if ap.kin.vd_mps > 0.3:
+            descending.append((ap.mode, ap.landed_state, build_mission_current(ap, now).seq))
+        assert now < 600
+    assert descending and all(d == (FlightMode.MISSION, LandedState.LANDING, len(items) - 1) for d in descending), \
+        set(descending)
+    assert ap.mode is FlightMode.MISSION and ap.mission_finished and len(items) - 1 in ap.reached
+    assert any("Mission finished, landed" in t for _, t in ap.texts)
+    assert abs(ap.kin.n_m - 20.0) < 1.5  # it landed at the item
+
+
+def test_a_px4_that_keeps_its_mission_state_silent_is_simulated_too():
+    from sim.messages import build_mission_current
+
+    ap = Autopilot(1, HOME, 0.0, preflight_s=0.0)
+    ap.faults.silent_mission_state = True
+    ap.store_mission(M.MAV_MISSION_TYPE_MISSION, waypoint_mission([HOME], land=False))
+    mc = build_mission_current(ap, 0.0)
+    assert (mc.total, mc.mission_state, mc.mission_mode) == (len(ap.missions[M.MAV_MISSION_TYPE_MISSION]), 0, 0)
+    assert ap.command(M.MAV_CMD_MISSION_START, (0, 0, 0, 0, 0, 0, 0), 0.1) == [M.MAV_RESULT_DENIED]  # not checked yet

@@ -19,17 +19,25 @@ SHORT_GOAL = (48, 40, 26)
 SPEED = 10.0
 
 
-@pytest.fixture
-def sim_three():
-    """Three simulated vehicles on the ground under the Case 2 start, all sending to one GCS port."""
+def _start_sim_three(*extra: str):
+    """Three simulated vehicles on the ground under the Case 2 start, all sending to one GCS port: (process,
+    the ground station's URL)."""
     home = homes_under_start(plan_case("case2", SHORT_GOAL), DEFAULT_ORIGIN)[0]
     gcs_port = free_udp_port()
     proc = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
                        *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
                        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
                        "--gcs-port-base", "0", "--gcs-remote", str(gcs_port),
-                       "--api-port-base", "0", "--api-remote-base", str(free_udp_port()))
-    yield f"udpin://127.0.0.1:{gcs_port}"
+                       "--api-port-base", "0", "--api-remote-base", str(free_udp_port()), *extra)
+    return proc, f"udpin://127.0.0.1:{gcs_port}"
+
+
+@pytest.fixture
+def sim_three(request):
+    """:func:`_start_sim_three` with the test's ``sim_args`` mark's options, stopped after the test."""
+    mark = request.node.get_closest_marker("sim_args")
+    proc, url = _start_sim_three(*(mark.args if mark else ()))
+    yield url
     proc.terminate()
     proc.wait(timeout=10)
 
@@ -55,6 +63,8 @@ def test_fly_flies_the_formation_and_lands(sim_three, tmp_path, mode):
         assert (out / name).stat().st_size > 0, name
     if mode == "mission":
         assert "starting the missions together" in run.stdout
+        # each mission ends in its NAV_LAND, which PX4 flies in Mission mode: the descent is not the plan's
+        assert s["end_states"] == ["landed and disarmed"] * 3
     # the run folder holds the full log of the run, each record with its logger
     log = (out / "run.log").read_text()
     assert "INFO gcs." in log and "landing at the goal" in log
@@ -102,3 +112,15 @@ def test_fly_to_a_place_from_where_the_vehicles_stand_all_at_one_home(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["aborted"] is None and s["all_landed_disarmed"] and s["min_separation_m"] >= 30.0
     assert s["max_tracking_error_cells"] <= 1.0
+
+
+@pytest.mark.sim_args(*(a for i in range(3) for a in ("--fault", f"{i}:vehicle:silent_mission_state=1")))
+def test_mission_mode_flies_on_a_px4_that_does_not_say_when_its_mission_is_checked(sim_three, tmp_path):
+    """PX4 main of 2025-07 sends MISSION_CURRENT without mission_state and denies MISSION_START (and refuses
+    the switch to Mission) until its navigator has checked the new mission: the ground station asks again
+    while it cannot tell, and the flight goes on."""
+    out = tmp_path / "run"
+    run = subprocess.run(_fly_args(sim_three, out, "--mode", "mission"), capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["aborted"] is None and s["all_landed_disarmed"] and s["max_tracking_error_cells"] <= 1.0, s
