@@ -15,7 +15,7 @@ from gcs.vehicles import commands
 from gcs.vehicles.errors import VehicleError
 from gcs.vehicles.link import MavlinkSocket
 from sim.server import Simulator
-from tests.gcs.conftest import sim_listen_ports, sim_process
+from tests.gcs.conftest import shared_port_config, sim_listen_ports, sim_process
 from tests.sim.conftest import free_udp_port, sim_config
 from tests.sim.test_pymavlink_client import Client
 
@@ -149,3 +149,55 @@ async def test_a_command_signed_for_one_vehicle_is_refused_by_another_of_the_fle
         await asyncio.sleep(0.5)
         assert other.links["gcs"].counters.bad_signature >= before + len(arms) and not other.ap.armed
         assert KEY.for_vehicle(1).key_id != KEY.for_vehicle(2).key_id != KEY.key_id
+
+
+def _captured_arms(air) -> list[bytes]:
+    """The signed ARM packets a listener on the radio heard the ground station send (its tlog's records)."""
+    parser = M.MAVLink(None)
+    parser.robust_parsing = True
+    return [rec[8:] for rec in air._held if (m := parser.parse_char(rec[8:])) is not None
+            and m.get_type() == "COMMAND_LONG" and m.command == M.MAV_CMD_COMPONENT_ARM_DISARM and m.param1 == 1]
+
+
+@pytest.mark.parametrize("station_on", [True, False], ids=["station-connected", "station-gone"])
+async def test_after_a_reboot_a_captured_command_is_refused_once_the_ground_station_has_spoken(station_on):
+    """PX4 (source: mavlink_signing_storage.cpp and MAVLink's check) forgets its incoming streams at a reboot
+    and takes a packet of an unseen stream up to a minute older than its own timestamp, and so does the
+    simulator. The ground station's signed heartbeat (1 Hz, to each vehicle) makes its stream seen again:
+    from then on its captured ARM is an old packet of a known stream, refused. With no ground station
+    speaking after the reboot the window is PX4's own: the capture arms the vehicle it was signed for."""
+    import socket
+
+    from gcs.vehicles.tlog import TlogWriter
+
+    port, gcs_port = free_udp_port(), free_udp_port()
+    cfg = dataclasses.replace(shared_port_config(1, gcs_port, speed=4.0), signing_key=KEY)
+    cfg = dataclasses.replace(cfg, ports=(dataclasses.replace(cfg.ports[0], gcs_local=port),))  # PX4's port stays
+    air = TlogWriter(None)
+    sock = MavlinkSocket(f"udpin://127.0.0.1:{gcs_port}", signing=KEY, tlog=air)
+    await sock.__aenter__()
+    try:
+        async with Simulator(cfg):
+            link = await sock.vehicle(1, 5.0)
+            await commands.wait_ready(link, 10.0)
+            await commands.arm(link)
+            await commands.disarm(link)
+        arms = _captured_arms(air)
+        assert arms, "the ground station's ARM was not in its log"
+        if not station_on:
+            await sock.__aexit__(None, None, None)
+        await asyncio.sleep(0.2)  # the old sockets close on the event loop's next turns
+        async with Simulator(cfg) as rebooted:  # the same vehicle, booted again on its port
+            vehicle = rebooted.vehicles[0]
+            await asyncio.sleep(2.5)  # its checks pass; the station's heartbeats, if it is there, reach it
+            assert (vehicle.links["gcs"].counters.rx_packets > 0) is station_on
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as radio:
+                for packet in arms:
+                    radio.sendto(packet, ("127.0.0.1", port))
+            await asyncio.sleep(0.5)
+            assert vehicle.ap.armed is (not station_on)
+            if station_on:
+                assert vehicle.links["gcs"].counters.replayed >= len(arms)
+    finally:
+        if station_on:
+            await sock.__aexit__(None, None, None)
