@@ -22,7 +22,9 @@ STATE_RATE_HZ = 5
 TARGET_AGE_S = 1.0
 
 
-def _browser(profile: Path):
+def headless_chromium(profile: Path):
+    """Headless Chromium driven by selenium (Debian's ``chromium`` and ``chromium-driver``), 1200 x 800, with
+    its profile in ``profile``; GcsError naming what to install when something is missing."""
     try:
         from selenium import webdriver
         from selenium.webdriver.chrome.service import Service
@@ -67,7 +69,7 @@ def bench_web(args) -> dict:
         d = None
         try:
             time.sleep(2.0)
-            d = _browser(Path(tmp) / "profile")
+            d = headless_chromium(Path(tmp) / "profile")
             d.get(f"http://127.0.0.1:{web_port}/")
             d.find_element(By.ID, "password").send_keys(password)
             d.find_element(By.CSS_SELECTOR, "#login-form button").click()

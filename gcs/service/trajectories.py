@@ -118,10 +118,6 @@ class OwnRetainedTrajectories:
         """``topic`` now holds a trajectory whose last moment is ``end_unix_s``."""
         self._ends[topic] = end_unix_s
 
-    def cleared(self, topic: str) -> None:
-        """``topic`` was cleared by someone else (a flight's end)."""
-        self._ends.pop(topic, None)
-
     def due(self) -> list[str]:
         """The topics whose trajectory is over (``EXPIRED_AFTER_S`` ago): to clear now, forgotten here."""
         now = self.clock()

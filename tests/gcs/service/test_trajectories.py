@@ -63,8 +63,6 @@ def test_own_trajectories_are_due_for_clearing_once_over_and_only_once():
     own = OwnRetainedTrajectories(lambda: clock[0])
     own.published("fm2gcs/f/trajectories/a", NOW + 100)
     own.published("fm2gcs/f/trajectories/b", NOW + 1000)
-    own.published("fm2gcs/f/trajectories/c", NOW + 50)
-    own.cleared("fm2gcs/f/trajectories/c")
     assert own.due() == []
     clock[0] = NOW + 100 + EXPIRED_AFTER_S + 1
     assert own.due() == ["fm2gcs/f/trajectories/a"] and own.due() == []
