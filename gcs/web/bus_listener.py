@@ -48,6 +48,7 @@ class BusListener:
         self.client: aiomqtt.Client | None = None
         self.client_id = f"fm2gcs-web-{secrets.token_hex(4)}"
         self._pending: dict[bytes, asyncio.Future] = {}
+        self._accepted: dict[bytes, dict] = {}  # a pending request's "accepted" answer, while its result is awaited
 
     async def run(self) -> None:
         """Connect, subscribe and read until cancelled; after a broken connection, again with back-off."""
@@ -88,7 +89,9 @@ class BusListener:
                     answer = json.loads(payload)
                 except ValueError:
                     return
-                if isinstance(answer, dict) and answer.get("status") != "accepted":
+                if isinstance(answer, dict) and answer.get("status") == "accepted":
+                    self._accepted[corr] = answer
+                elif isinstance(answer, dict):
                     fut.set_result(answer)
             return
         self.view.on_message(topic, bytes(payload), time.time())
@@ -105,8 +108,9 @@ class BusListener:
             await asyncio.sleep(PROBE_S if answered else PROBE_AGAIN_S)
 
     async def request(self, fleet: str, body: dict, timeout_s: float = ANSWER_TIMEOUT_S) -> dict:
-        """Send ``body`` (a checked request) to ``fleet``'s service with this server's login; its answer, or an
-        error answer saying why there is none."""
+        """Send ``body`` (a checked request) to ``fleet``'s service with this server's login; its final answer,
+        or its "accepted" one when the result takes longer than ``timeout_s`` (an abort's comes once every
+        vehicle is down), or an error answer saying why there is none."""
         client = self.client
         if client is None:
             return {"status": "error", "detail": "the bus is offline"}
@@ -122,9 +126,13 @@ class BusListener:
                                  properties=props)
             return await asyncio.wait_for(fut, timeout_s)
         except TimeoutError:
+            taken = self._accepted.get(corr)
+            if taken is not None:  # an abort's result comes once every vehicle is down: minutes from height
+                return {**taken, "detail": f"{taken.get('detail', '')} (its result not in yet after {timeout_s:g} s)"}
             return {"status": "error", "detail": f"no answer from the service within {timeout_s:g} s (is this "
                                                  "login allowed to send requests?)"}
         except aiomqtt.MqttError as e:
             return {"status": "error", "detail": f"not sent: {e}"}
         finally:
             self._pending.pop(corr, None)
+            self._accepted.pop(corr, None)

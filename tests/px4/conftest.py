@@ -42,3 +42,6 @@ def px4_instances(tmp_path, request):
         yield insts
     finally:
         stop_instances(insts)
+
+
+from tests.gcs.service.conftest import broker  # noqa: E402,F401 (a fixture: the serve test's mosquitto)

@@ -172,3 +172,27 @@ def test_a_vehicle_that_vanishes_mid_flight_is_named_and_the_others_land(px4_ins
     assert s["end_states"][:2] == ["landed and disarmed"] * 2 and "landed" not in s["end_states"][2], s
     assert "vehicle 3" in (s["aborted"] or ""), s
     _all_down((1, 2))
+
+
+@pytest.mark.parametrize("px4_instances", [layout(0.0)], ids=["one-home"], indirect=True)
+async def test_a_serve_flight_request_flies_and_lands(px4_instances, broker, tmp_path):
+    """``fm2gcs serve`` on PX4's GCS port, a real mosquitto, a fly request over the bus (Case 1 over the paper's
+    terrain: with every instance at one home the terrain's ground under them all is the leader's home, where
+    the plan is anchored); the retained result says everyone landed, and so do the vehicles afterwards."""
+    from tests.gcs.service.test_service_flights import FLEET, SHORT_GOAL, _all_heard, _result
+    from tests.gcs.service.test_serve import _ask, _client
+    from tests.gcs.service.conftest import serve_process
+    from tests.processes import stop_all
+
+    svc = serve_process(broker.port, 14550, FLEET, "--speed", f"{SPEED:g}", "--runs-dir", str(tmp_path / "runs"))
+    try:
+        async with _client(broker.port, "pilot") as c:
+            await _all_heard(c)
+            await _ask(c, {"id": "f1", "action": "fly", "case": "case1", "goal": SHORT_GOAL}, b"f1", FLEET)
+        res = await _result(broker.port, "f1", timeout_s=1200)
+        assert res["status"] == "result" and res["summary"]["aborted"] is None, res.get("detail")
+        assert res["summary"]["end_states"] == ["landed and disarmed"] * 3, res["summary"]
+    finally:
+        print("service", svc.tail(), sep="\n")
+        stop_all(svc)
+    _all_down()

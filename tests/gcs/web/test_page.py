@@ -102,7 +102,8 @@ def test_the_page_shows_the_fleet_moves_with_it_and_sends_its_commands(broker, b
         browser.save_screenshot(str(shots / "4-flying.png"))
         browser.find_element(By.XPATH, "//button[starts-with(text(), 'abort ')]").click()
         browser.switch_to.alert.accept()
-        _until_text(browser, "answer", "abort flight f1: result", 30)
+        # taken at once; its result comes once everyone is down, which may be after the page's 15 s
+        _until_text(browser, "answer", ("abort flight f1: result", "abort flight f1: accepted"), 30)
         _until_text(browser, "progress", "f1 error", 180)  # the flight's result: aborted, everyone down
         browser.save_screenshot(str(shots / "5-aborted.png"))
         snap = _snapshot(browser)["fleets"][FLEET]
@@ -114,10 +115,11 @@ def test_the_page_shows_the_fleet_moves_with_it_and_sends_its_commands(broker, b
         stop_all(web, svc, sim)
 
 
-def _until_text(d, element_id: str, text: str, timeout_s: float) -> None:
+def _until_text(d, element_id: str, text: str | tuple[str, ...], timeout_s: float) -> None:
+    """Until the element's text holds ``text`` (or one of them)."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
-        if text in d.find_element(By.ID, element_id).text:
+        if any(t in d.find_element(By.ID, element_id).text for t in ((text,) if isinstance(text, str) else text)):
             return
         time.sleep(0.2)
     raise AssertionError(f"#{element_id} never said {text!r}: {d.find_element(By.ID, element_id).text!r}")

@@ -1,0 +1,53 @@
+"""The web server's requests over a real mosquitto, answered by a stand-in service (an aiomqtt client)."""
+
+import asyncio
+import json
+
+from paho.mqtt.packettypes import PacketTypes
+from paho.mqtt.properties import Properties
+
+from gcs.service.config import BrokerConfig
+from gcs.web.bus_listener import BusListener
+from gcs.web.fleet_view import FleetView
+from tests.gcs.service.test_serve import _client, _until
+
+
+async def _service(port: int, statuses: list[str], ready: asyncio.Event) -> None:
+    """Answer the first abort request on fleet "air" with ``statuses`` in turn (as the service answers one; the
+    web server's status probes go unanswered)."""
+    async with _client(port, "stand-in-service") as c:
+        await c.subscribe("fm2gcs/air/requests", qos=1)
+        ready.set()
+        m = await _until(c, lambda m: json.loads(m.payload).get("action") == "abort", 20)
+        req = json.loads(m.payload)
+        for status in statuses:
+            props = Properties(PacketTypes.PUBLISH)
+            props.CorrelationData = m.properties.CorrelationData
+            await c.publish(m.properties.ResponseTopic, json.dumps({"id": req["id"], "status": status,
+                                                                    "detail": f"abort flight f1: {status}"}),
+                            qos=1, properties=props)
+
+
+async def _ask_once(port: int, statuses: list[str], timeout_s: float) -> dict:
+    listener = BusListener(BrokerConfig(port=port), FleetView(["air"]))
+    ready = asyncio.Event()
+    async with asyncio.TaskGroup() as tg:
+        run = tg.create_task(listener.run())
+        service = tg.create_task(_service(port, statuses, ready))
+        await asyncio.wait_for(ready.wait(), 20)
+        while listener.client is None:
+            await asyncio.sleep(0.05)
+        await asyncio.sleep(0.5)  # its subscriptions are in
+        answer = await listener.request("air", {"action": "abort", "flight": "f1"}, timeout_s)
+        run.cancel()
+        await service
+    return answer
+
+
+async def test_an_answer_that_is_only_accepted_in_time_is_shown_as_taken_not_as_silence(broker):
+    """An abort's result comes once every vehicle is down (minutes from height): within the page's wait only
+    "accepted" may come, which is shown as such, not as "no answer"."""
+    answer = await _ask_once(broker.port, ["accepted"], 1.0)
+    assert answer["status"] == "accepted" and "result not in yet after 1 s" in answer["detail"], answer
+    answer = await _ask_once(broker.port, ["accepted", "result"], 5.0)
+    assert answer["status"] == "result", answer
