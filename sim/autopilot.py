@@ -429,9 +429,7 @@ class Autopilot(MissionNavigation, OffboardControl, GeofenceGuard):
                 elif now_s - self._landed_at_s >= self.param("COM_DISARM_LAND"):
                     self._landed_at_s = None
                     self._disarm("landing")
-                    if self.mode is FlightMode.MISSION:
-                        pass  # PX4 stays in Mission after its land item, the mission finished at it
-                    else:
+                    if self.mode is not FlightMode.MISSION:  # PX4 stays in Mission after its mission's land item
                         self._set_mode(FlightMode.OFFBOARD if self.user_mode is FlightMode.OFFBOARD else FlightMode.HOLD)
             return
         self._landed_at_s = None

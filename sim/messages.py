@@ -91,16 +91,15 @@ def build_battery_status(ap: Autopilot, now_s: float):
 def build_mission_current(ap: Autopilot, now_s: float):
     """MISSION_CURRENT with PX4's mission_state and mission_mode (gcs/protocol/px4_behaviour.md)."""
     items = ap.missions[M.MAV_MISSION_TYPE_MISSION]
+    seq = min(ap.mission_seq, len(items) - 1) if items else 0
     if ap.faults.silent_mission_state:
-        return M.MAVLink_mission_current_message(min(ap.mission_seq, len(items) - 1) if items else 0,
-                                                 len(items) or 65535, 0, 0)
+        return M.MAVLink_mission_current_message(seq, len(items) or 65535, 0, 0)
     if not items:
         return M.MAVLink_mission_current_message(0, 65535, 1, 2)
     if not ap.mission_valid:  # PX4: NO_MISSION until the navigator has found it feasible
         return M.MAVLink_mission_current_message(0, len(items), 1, 2)
     running = ap.mode is FlightMode.MISSION
     state = 5 if ap.mission_finished else (3 if running else 2)
-    seq = min(ap.mission_seq, len(items) - 1)
     return M.MAVLink_mission_current_message(seq, len(items), state, 1 if running else 2)
 
 

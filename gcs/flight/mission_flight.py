@@ -92,7 +92,7 @@ async def once_the_mission_is_checked(link: VehicleLink, attempt, what: str) -> 
                     or time.monotonic() + 0.25 > end:
                 raise
             logger.info("vehicle %d: %s refused (%s) while its mission may still be checked: asked again",
-                     link.system_id, what, CommandResult.name_of(e.result))
+                        link.system_id, what, CommandResult.name_of(e.result))
         await asyncio.sleep(0.25)
 
 
