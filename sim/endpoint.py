@@ -11,6 +11,7 @@ import math
 from gcs.protocol.px4 import PX4_PARAM_RANGES, CommandResult, param_float_to_value, param_value_to_float
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.signing import SigningKey, SigningState
+from gcs.protocol.udp import open_datagram_endpoint
 from sim.autopilot import ACCEPTED, DENIED, FAILED, Autopilot, _int
 from sim.messages import API_STREAMS_HZ, BUILDERS, GCS_STREAMS_HZ, REQUESTABLE, build_statustext_chunks
 from sim.mission_server import MissionServer
@@ -41,9 +42,8 @@ class SimVehicle:
 
     async def open(self) -> None:
         """Bind the links' sockets."""
-        loop = asyncio.get_running_loop()
         for name, link in self.links.items():
-            await loop.create_datagram_endpoint(lambda link=link: link, local_addr=self.local[name])
+            await open_datagram_endpoint(lambda link=link: link, self.local[name])
 
     def local_port(self, name: str) -> int | None:
         """The UDP port link ``name`` ("gcs" or "api") is bound to (the OS's choice when asked for 0), None

@@ -20,6 +20,7 @@ from gcs.vehicles.errors import LinkTimeout, VehicleError
 from gcs.protocol.px4 import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.signing import SigningKey, SigningState
+from gcs.protocol.udp import open_datagram_endpoint
 from gcs.vehicles import streams
 from gcs.vehicles.telemetry import VehicleTelemetry, is_vehicle_heartbeat
 from gcs.vehicles.tlog import TlogWriter
@@ -324,14 +325,9 @@ class MavlinkSocket:
         return self._transport.get_extra_info("sockname")[1]
 
     async def __aenter__(self) -> "MavlinkSocket":
-        loop = asyncio.get_running_loop()
+        local = (self.spec.host, self.spec.port) if self.spec.mode is LinkMode.LISTEN else ("0.0.0.0", 0)
         try:
-            if self.spec.mode is LinkMode.LISTEN:
-                self._transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _Protocol(self), local_addr=(self.spec.host, self.spec.port))
-            else:
-                self._transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _Protocol(self), local_addr=("0.0.0.0", 0))
+            self._transport, _ = await open_datagram_endpoint(lambda: _Protocol(self), local)
         except OSError as e:
             raise VehicleError(f"cannot open {self.spec}: {e.strerror or e}") from None
         self._tasks = [asyncio.create_task(self._heartbeat_loop(), name="gcs-heartbeat"),

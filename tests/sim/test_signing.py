@@ -186,7 +186,6 @@ async def test_after_a_reboot_a_captured_command_is_refused_once_the_ground_stat
         assert arms, "the ground station's ARM was not in its log"
         if not station_on:
             await sock.__aexit__(None, None, None)
-        await asyncio.sleep(0.2)  # the old sockets close on the event loop's next turns
         async with Simulator(cfg) as rebooted:  # the same vehicle, booted again on its port
             vehicle = rebooted.vehicles[0]
             await asyncio.sleep(2.5)  # its checks pass; the station's heartbeats, if it is there, reach it

@@ -1,12 +1,15 @@
 """The GCS link against the simulator over real UDP: connection strings, demux, heartbeat, link loss, tlog."""
 
 import asyncio
+import socket
 import subprocess
 import sys
 
 import pytest
 
 from gcs.errors import GcsError
+from gcs.protocol.framing import encode, new_parser
+from gcs.protocol.px4 import MAVLINK as M
 from gcs.vehicles.link import LinkMode, MavlinkSocket, parse_connection
 from gcs.vehicles.tlog import TlogWriter, read_tlog
 from sim.server import Simulator
@@ -125,3 +128,17 @@ async def test_a_second_source_claiming_a_vehicles_id_is_dropped_and_counted(gcs
     assert link.remote == real and sock.counters.impostors == 20
     assert not link.telemetry.armed and abs(link.telemetry.position.lat_deg - sim.vehicles[0].ap.home.lat_deg) < 1e-3
     assert sorted(sock.vehicles) == [1]
+
+
+async def test_a_burst_that_queued_while_the_loop_was_busy_is_read_in_one_pass():
+    # asyncio's datagram transport reads one datagram a pass of the event loop: a busy ground station with many
+    # vehicles on one socket read ever older packets. Here 150 wait in the socket; a pass or two reads them all.
+    async with MavlinkSocket("udpin://127.0.0.1:0") as sock:
+        mav = new_parser(1, 1)
+        heartbeat = mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, M.MAV_STATE_STANDBY)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for _ in range(150):
+                s.sendto(encode(mav, heartbeat), ("127.0.0.1", sock.local_port))
+        for _ in range(3):
+            await asyncio.sleep(0)
+        assert sock.counters.rx_packets == 150
