@@ -2,6 +2,7 @@
 in another, real UDP between them; offboard and mission modes, and Ctrl-C in the middle of a flight."""
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -42,12 +43,23 @@ def sim_three(request):
     proc.wait(timeout=10)
 
 
+def log_text(out) -> str:
+    """The run folder's log."""
+    return (out / "run.log").read_text()
+
+
 def _fly_args(url, out, *extra):
     return [sys.executable, "-m", "gcs.cli.main", "fly", "--connect", url, "--goal", ",".join(map(str, SHORT_GOAL)),
             "--speed", str(SPEED), "--rate", "60", "--out", str(out), *extra]
 
 
-@pytest.mark.parametrize("mode", ["offboard", "mission"])
+#: PX4 main of 2025-07 sends MISSION_CURRENT without mission_state and denies MISSION_START (and refuses the
+#: switch to Mission) until its navigator has checked the new mission: the mission flight has one such vehicle,
+#: which the ground station asks again while it cannot tell (the others say NOT_STARTED).
+SILENT_MISSION_STATE = pytest.mark.sim_args("--fault", "2:vehicle:silent_mission_state=1")
+
+
+@pytest.mark.parametrize("mode", ["offboard", pytest.param("mission", marks=SILENT_MISSION_STATE)])
 def test_fly_flies_the_formation_and_lands(sim_three, tmp_path, mode):
     out = tmp_path / mode
     run = subprocess.run(_fly_args(sim_three, out, "--mode", mode), capture_output=True, text=True, timeout=300)
@@ -65,8 +77,9 @@ def test_fly_flies_the_formation_and_lands(sim_three, tmp_path, mode):
         assert "starting the missions together" in run.stdout
         # each mission ends in its NAV_LAND, which PX4 flies in Mission mode: the descent is not the plan's
         assert s["end_states"] == ["landed and disarmed"] * 3
+        assert re.search(r"vehicle 3: .* while its mission may still be checked: asked again", log_text(out))
     # the run folder holds the full log of the run, each record with its logger
-    log = (out / "run.log").read_text()
+    log = log_text(out)
     assert "INFO gcs." in log and "landing at the goal" in log
     # from the planning on, though the run folder is made only once the preflight has passed
     assert log.index("planned ") < log.index("streams (Hz of its time)") < log.index("preflight passed")
@@ -112,15 +125,3 @@ def test_fly_to_a_place_from_where_the_vehicles_stand_all_at_one_home(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["aborted"] is None and s["all_landed_disarmed"] and s["min_separation_m"] >= 30.0
     assert s["max_tracking_error_cells"] <= 1.0
-
-
-@pytest.mark.sim_args(*(a for i in range(3) for a in ("--fault", f"{i}:vehicle:silent_mission_state=1")))
-def test_mission_mode_flies_on_a_px4_that_does_not_say_when_its_mission_is_checked(sim_three, tmp_path):
-    """PX4 main of 2025-07 sends MISSION_CURRENT without mission_state and denies MISSION_START (and refuses
-    the switch to Mission) until its navigator has checked the new mission: the ground station asks again
-    while it cannot tell, and the flight goes on."""
-    out = tmp_path / "run"
-    run = subprocess.run(_fly_args(sim_three, out, "--mode", "mission"), capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
-    s = json.loads((out / "summary.json").read_text())
-    assert s["aborted"] is None and s["all_landed_disarmed"] and s["max_tracking_error_cells"] <= 1.0, s
