@@ -150,14 +150,18 @@ BUILDERS = {
 REQUESTABLE = {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, M.MAVLINK_MSG_ID_HOME_POSITION, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
                M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_BATTERY_STATUS}
 
-#: Stream rates in Hz. PX4 streams position and attitude at ~50 Hz on the GCS link; 10 Hz here
-#: keeps a hundred vehicles in real time (SET_MESSAGE_INTERVAL raises it).
+#: The GCS link's streams at boot, Hz of the vehicle's time: PX4's "normal" MAVLink mode, which SITL's GCS link
+#: (UDP 18570+i) runs (mavlink_main.cpp, configure_streams_to_default, PX4 main of 2025-07): LOCAL_POSITION_NED
+#: at 1 Hz, GLOBAL_POSITION_INT 5, ATTITUDE 15, until a ground station asks otherwise (SET_MESSAGE_INTERVAL,
+#: which the simulator honours as PX4 does). A ground station that reads positions must ask for them.
 GCS_STREAMS_HZ = {
     M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 1.0, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
-    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0, M.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
-    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0, M.MAVLINK_MSG_ID_ATTITUDE: 10.0, M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0, M.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0, M.MAVLINK_MSG_ID_ATTITUDE: 15.0, M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5, M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
 }
+#: The API link's (PX4's "onboard" mode: positions at 30-50 Hz, attitude at 100), at most 20 Hz here: the
+#: physics ticks at 25 Hz of simulated time, and a hundred vehicles stay in real time.
 API_STREAMS_HZ = {**GCS_STREAMS_HZ, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 20.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0,
                   M.MAVLINK_MSG_ID_ATTITUDE: 20.0, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0, M.MAVLINK_MSG_ID_SYS_STATUS: 5.0}
 

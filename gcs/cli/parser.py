@@ -6,7 +6,7 @@ import argparse
 import math
 
 from gcs.cli import arg_types as at
-from gcs.cli import commands
+from gcs.cli import commands, sim_command
 
 EXIT_BAD_INPUT = 2
 
@@ -167,7 +167,7 @@ def _add_plan(sub) -> None:
 
 
 def _add_sim(sub) -> None:
-    s = _sub(sub, "sim", "run PX4-like simulated vehicles on PX4 SITL's UDP ports", commands.cmd_sim,
+    s = _sub(sub, "sim", "run PX4-like simulated vehicles on PX4 SITL's UDP ports", sim_command.cmd_sim,
              "fm2gcs sim --vehicles 3 --speed 4",
              "fm2gcs sim --vehicles 2 --home 47.397742,8.545594,488 --spacing 20 --fault 1:gcs:loss=0.2",
              "fm2gcs sim --vehicles 3 --home 47.397742,8.545594,0 --spacing 20 --dem zurich.tif")

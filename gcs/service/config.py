@@ -140,7 +140,7 @@ class ServiceConfig(BaseModel):
     @field_validator("connections")
     @classmethod
     def _urls(cls, v):
-        from gcs.vehicles.link import parse_connection
+        from gcs.vehicles.connection import parse_connection
 
         for url in v:
             parse_connection(url)

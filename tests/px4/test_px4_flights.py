@@ -71,18 +71,20 @@ def test_fly_to_a_place_from_any_layout(px4_instances, tmp_path):
     _all_down()
 
 
-def test_sigterm_mid_flight_holds_and_lands_everyone(px4_instances, tmp_path):
+@pytest.mark.parametrize("sig, status, cause", [(signal.SIGTERM, 143, "SIGTERM"), (signal.SIGINT, 130, "Ctrl-C")],
+                         ids=["sigterm", "ctrl-c"])
+def test_a_second_signal_mid_flight_leaves_the_safe_end_to_land_everyone(px4_instances, tmp_path, sig, status, cause):
     out = tmp_path / "run"
     proc = Started(_fm2gcs("fly", "--connect", URL, "--goal", README_GOAL, "--speed", f"{SPEED:g}", "--out", str(out)))
     proc.started("spreading out to the starts", 120, "the flight")
     time.sleep(5.0)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(sig)
     assert proc.wait_for_line("ABORT", 30) is not None, proc.tail()
     time.sleep(1.0)
-    proc.send_signal(signal.SIGTERM)  # a second one: the safe end goes on
-    assert proc.finish(900) == 143, proc.tail()
+    proc.send_signal(sig)  # a second one: the safe end goes on, and says what it waits for
+    assert proc.finish(900) == status, proc.tail()
     s = json.loads((out / "summary.json").read_text())
-    assert s["aborted"] == "cancelled (SIGTERM)" and s["end_states"] == ["landed and disarmed"] * 3, s
+    assert s["aborted"] == f"cancelled ({cause})" and s["end_states"] == ["landed and disarmed"] * 3, s
     _all_down()
 
 

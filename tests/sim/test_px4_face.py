@@ -53,6 +53,29 @@ async def test_do_reposition_flies_there_in_hold(airborne):
     assert ack.result == M.MAV_RESULT_DENIED
 
 
+def _rates_hz_of_its_time(msgs) -> dict[str, float]:
+    """Messages per second of the vehicle's own clock (time_boot_ms) over what was collected."""
+    boots = [m.time_boot_ms for m in msgs]
+    span_s = (max(boots) - min(boots)) / 1000.0
+    kinds = {m.get_type() for m in msgs}
+    return {k: (sum(m.get_type() == k for m in msgs) - 1) / span_s for k in kinds}
+
+
+async def test_the_gcs_link_streams_px4s_normal_mode_rates_until_a_ground_station_asks(flying):
+    # PX4 SITL's GCS link runs MAVLink's "normal" mode (mavlink_main.cpp): LOCAL_POSITION_NED at 1 Hz,
+    # GLOBAL_POSITION_INT 5, ATTITUDE 15; what a ground station reads faster, it must ask for
+    sim, c = flying
+    kinds = ["LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE"]
+    rates = _rates_hz_of_its_time(await c.collect(kinds, 3.0))  # 12 s of its time at 4x
+    assert 0.7 <= rates["LOCAL_POSITION_NED"] <= 1.3, rates
+    assert 4.0 <= rates["GLOBAL_POSITION_INT"] <= 6.0 and 13.0 <= rates["ATTITUDE"] <= 17.0, rates
+    c.cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 100000)
+    assert (await c.wait("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_SET_MESSAGE_INTERVAL)).result == 0
+    await c.collect(kinds, 0.3)
+    rates = _rates_hz_of_its_time(await c.collect(kinds, 2.0))
+    assert 8.5 <= rates["LOCAL_POSITION_NED"] <= 11.5, rates
+
+
 async def test_set_message_interval_sets_the_rate(airborne):
     sim, c = airborne
     c.cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 200000)

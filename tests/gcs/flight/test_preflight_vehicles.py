@@ -40,18 +40,16 @@ async def test_an_armed_or_airborne_vehicle_is_refused_by_name_and_skipped_by_th
 
 
 async def test_the_preflight_asks_for_the_rates_it_needs_and_refuses_a_link_that_cannot_give_them():
-    """PX4's GCS link over a radio streams LOCAL_POSITION_NED at about 1 Hz: the preflight asks for 10 Hz
+    """PX4's GCS link in its normal mode streams LOCAL_POSITION_NED at 1 Hz (and the simulator's, as PX4's):
+    the preflight asks for 10 Hz
     (SET_MESSAGE_INTERVAL), counts what comes over its vehicle's clock, and flies; a link whose data rate
     holds every stream to 1 Hz whatever is asked is refused by name, nothing armed."""
-    from gcs.protocol.px4 import MAVLINK as M
     from gcs.vehicles.rates import count_rates
 
     port = free_udp_port()
     cfg = shared_port_config(2, port)
     async with Simulator(cfg) as sim, MavlinkSocket(f"udpin://127.0.0.1:{port}") as sock:
         links = await sock.wait_vehicles(2, timeout_s=10)
-        for v in sim.vehicles:  # as PX4's normal mode over a radio
-            v.links["gcs"].intervals_s[M.MAVLINK_MSG_ID_LOCAL_POSITION_NED] = 1.0
         before = await count_rates(links[0], ["LOCAL_POSITION_NED"], 3.0)
         assert before["LOCAL_POSITION_NED"] < 1.5
         await vehicles_ready(links, PreflightOptions())

@@ -10,7 +10,8 @@ import pytest
 from gcs.errors import GcsError
 from gcs.protocol.framing import encode, new_parser
 from gcs.protocol.px4 import MAVLINK as M
-from gcs.vehicles.link import LinkMode, MavlinkSocket, parse_connection
+from gcs.vehicles.connection import LinkMode, parse_connection
+from gcs.vehicles.link import MavlinkSocket
 from gcs.vehicles.tlog import TlogWriter, read_tlog
 from sim.server import Simulator
 from tests.gcs.conftest import shared_port_config
