@@ -20,7 +20,7 @@ import numpy as np
 
 from gcs.errors import GcsError
 from gcs.flight.errors import PreflightRefused
-from gcs.flight.events import EventInbox, LostPolicy
+from gcs.flight.events import EventInbox, EventKind, LostPolicy
 from gcs.flight.fly import fly_formation
 from gcs.flight.log import FlightLog
 from gcs.flight.options import AbortAction, FlightOptions
@@ -32,10 +32,12 @@ from gcs.jobs.run_log import run_log
 from gcs.report.flight_report import report_flight
 from gcs.service.bus import Bus, Outgoing
 from gcs.service.deconflict import TrajectoryMessage, least_delay
+from gcs.service.map_message import map_message, zone_on_map
 from gcs.service.planning import formation_job
 from gcs.files.errors import FileFormatError
 from gcs.jobs.events_file import check_events, events_of
 from gcs.service.schema import AnswerStatus, FlyRequest, ReplanRequest
+from gcs.protocol.geo import EnuFrame
 from gcs.vehicles.link import MavlinkSocket, VehicleLink
 from gcs.vehicles.tlog import TlogWriter
 
@@ -59,6 +61,8 @@ class ActiveFlight:
     tracks: list[str] = field(default_factory=list)  # topics of its published trajectories, cleared at its end
     stop: FlightStop = field(default_factory=FlightStop)
     plan: object | None = None  # the placed FormationPlan, once the preflight has passed
+    frame: EnuFrame | None = None  # where the plan's grid lies on the Earth, from then on
+    zones_on_map: list[dict] = field(default_factory=list)  # its replans' no-fly zones, as the map shows them
 
 
 def pick_vehicles(req: FlyRequest, links: dict[int, VehicleLink]) -> list[VehicleLink] | str:
@@ -144,7 +148,16 @@ class FlightDesk:
             return str(e)
         for ev in evs:
             a.inbox.put(ev)
+            if ev.kind is EventKind.ZONE and a.frame is not None:
+                a.zones_on_map.append(zone_on_map(ev, a.plan.grid, a.frame))
+        if any(ev.kind is EventKind.ZONE for ev in evs):
+            self._publish_map(a)
         return None
+
+    def _publish_map(self, a: ActiveFlight) -> None:
+        """The flight's ground and zones, retained for the web page (:mod:`gcs.service.map_message`)."""
+        body = json.dumps(map_message(a.request_id, a.plan.grid, a.frame, a.zones_on_map)).encode()
+        self.bus.send(Outgoing(self.bus.topics.map, body, 1, True))
 
     async def end_all(self) -> None:
         """Stop the flight in progress and wait for its safe end, which follows the vehicles down; a signal
@@ -193,7 +206,8 @@ class FlightDesk:
                 await asyncio.sleep(wait_s)
             out = start_run_folder(self._run_folder(req.id), plan, place)
             tlog.attach(out / "flight.tlog")
-            flight.log, flight.out, flight.plan = FlightLog(plan.vehicle_names), out, plan
+            flight.log, flight.out, flight.plan, flight.frame = FlightLog(plan.vehicle_names), out, plan, place.frame
+            self._publish_map(flight)
             with run_log(out, mode="w"):
                 logger.info("flight %s: preflight passed on vehicles %s, plan placed with %s", req.id, sysids, place.how)
                 await self._fly_formation(target, req, links, plan, place, opts, flight.log)

@@ -53,6 +53,12 @@ class Topics:
         return f"{self.base}/vehicles/{sysid}/events"
 
     @property
+    def map(self) -> str:
+        """The ground the flight in progress (or the last one) flies over and its no-fly zones (retained, QoS 1),
+        for the web page: :mod:`gcs.service.map_message`."""
+        return f"{self.base}/map"
+
+    @property
     def requests(self) -> str:
         """Where requests come in (the service subscribes at QoS 1)."""
         return f"{self.base}/requests"
@@ -101,6 +107,8 @@ TABLE = (
                                                          "seconds), which other fleets' services keep clear of"),
     ("fm2gcs/<fleet>/flights/<request id>/progress", 1, False, "a flight's progress lines and alerts (ABORT: why)"),
     ("fm2gcs/<fleet>/flights/<request id>/result", 1, True, "how a flight ended: its summary, each vehicle's end state"),
+    ("fm2gcs/<fleet>/map", 1, True, "the ground of the flight in progress or the last one (heights thinned to at most "
+                                     "160 a side, where it lies on the Earth) and its no-fly zones, for the web page"),
     ("fm2gcs/<fleet>/requests", 1, False, "requests in (JSON, the schema in gcs/service/schema.py)"),
     ("fm2gcs/<fleet>/responses", 1, False, "answers: accepted, result or error, with the request's id and MQTT 5 "
                                            "correlation data"),

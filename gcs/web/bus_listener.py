@@ -35,7 +35,7 @@ def subscriptions(fleets: list[str]) -> list[str]:
     out = ["fm2gcs/+/trajectories/+"]
     for f in fleets:
         out += [f"fm2gcs/{f}/service/status", f"fm2gcs/{f}/vehicles/+/state", f"fm2gcs/{f}/flights/+/progress",
-                f"fm2gcs/{f}/flights/+/result", f"fm2gcs/{f}/replies/web/#"]
+                f"fm2gcs/{f}/flights/+/result", f"fm2gcs/{f}/map", f"fm2gcs/{f}/replies/web/#"]
     return out
 
 
@@ -68,8 +68,9 @@ class BusListener:
                         async for m in client.messages:
                             self._message(m)
                         probe.cancel()
-            except aiomqtt.MqttError as e:
-                logger.warning("web: broker %s:%d: %s; again in %.1f s", self.broker.host, self.broker.port, e, delay)
+            except* aiomqtt.MqttError as eg:  # the connect's own, or the reading's as the probe's TaskGroup reports it
+                logger.warning("web: broker %s:%d: %s; again in %.1f s", self.broker.host, self.broker.port,
+                               eg.exceptions[0], delay)
             finally:
                 self.client = None
                 if self.view.bus_online:

@@ -1,6 +1,7 @@
 """What the web page shows, kept from the bus: each fleet's vehicles (their latest state and a trail of
 their last minutes), each fleet's trajectories (planned and flown), the flights' progress lines and
-results, and whether the service and the bus are up. Pure: messages in (:meth:`FleetView.on_message`),
+results, the ground and no-fly zones of its flight (:mod:`gcs.web.map_layer`), and whether the service and
+the bus are up. Pure: messages in (:meth:`FleetView.on_message`),
 a JSON-ready snapshot out (:meth:`FleetView.snapshot`), no sockets.
 
 Every message is hostile until checked: a state with a field of the wrong type or a number that is not
@@ -14,6 +15,8 @@ import json
 import math
 from collections import Counter, deque
 from dataclasses import dataclass, field
+
+from gcs.web.map_layer import checked_map
 
 #: Bounds on what is kept (a page draws all of it at every frame).
 MAX_VEHICLES = 255
@@ -107,6 +110,8 @@ class _Fleet:
     results: dict[str, dict] = field(default_factory=dict)
     service_online: bool | None = None
     commands: bool = False  # whether this login's requests reach a service that takes commands
+    map: dict | None = None  # the flight's ground and zones (gcs.web.map_layer.checked_map)
+    map_version: int = 0     # grows with each map: the page fetches the hillshade again
 
 
 class FleetView:
@@ -160,6 +165,9 @@ class FleetView:
     def _own(self, f: _Fleet, path: list[str], payload: bytes, now_s: float) -> None:
         if path == ["service", "status"]:
             f.service_online = json.loads(payload).get("status") == "online"
+        elif path == ["map"]:
+            f.map = checked_map(json.loads(payload)) if payload else None
+            f.map_version += 1
         elif len(path) == 3 and path[0] == "vehicles" and path[2] == "state":
             state = checked_state(json.loads(payload))
             if str(state["sysid"]) != path[1]:
@@ -194,7 +202,10 @@ class FleetView:
             "fleets": {name: {"service_online": f.service_online, "commands": f.commands,
                               "vehicles": [f.vehicles[k] for k in sorted(f.vehicles)],
                               "trails": {str(k): [[lat, lon] for _, lat, lon in tr] for k, tr in f.trails.items()},
-                              "progress": list(f.progress), "results": list(f.results.values())}
+                              "progress": list(f.progress), "results": list(f.results.values()),
+                              "map": None if f.map is None else {
+                                  "version": f.map_version, "flight": f.map["flight"],
+                                  "bounds_deg": f.map["bounds_deg"], "zones": f.map["zones"]}}
                        for name, f in self.fleets.items()},
             "trajectories": list(self.trajectories.values()),
             "counters": dict(self.counters),

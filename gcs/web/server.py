@@ -5,7 +5,8 @@ Routes: ``/`` the page (its own HTML, CSS and JavaScript from ``static/``, nothi
 ``POST /login`` (the web server's password, from its file) sets a session cookie; with it, ``/ws`` pushes
 the latest snapshot of :class:`gcs.web.fleet_view.FleetView` at ``rate_hz`` whenever it changed (the page
 draws the latest, nothing queues), and ``POST /api/command`` sends hold, land or return for a vehicle, or
-abort for a flight, as the service's own request over the bus (the broker's ACL and the service decide).
+abort for a flight, as the service's own request over the bus (the broker's ACL and the service decide);
+``/map/<fleet>.png`` is the hillshade of the ground that fleet's flight flies over (:mod:`gcs.web.map_layer`).
 Without the cookie, every route but the page and the login answers 401. Nothing here speaks MAVLink.
 """
 
@@ -26,6 +27,7 @@ from aiohttp import WSMsgType, web
 from gcs.service.config import BrokerConfig
 from gcs.web.bus_listener import BusListener
 from gcs.web.fleet_view import FleetView
+from gcs.web.map_layer import map_png
 
 logger = logging.getLogger(__name__)
 
@@ -83,7 +85,9 @@ class WebServer:
         self.app = web.Application(client_max_size=MAX_BODY_BYTES)
         self.app.add_routes([web.get("/", self._page), web.get("/static/{name}", self._static),
                              web.post("/login", self._login), web.get("/ws", self._ws),
-                             web.get("/api/snapshot", self._snapshot), web.post("/api/command", self._command)])
+                             web.get("/api/snapshot", self._snapshot), web.post("/api/command", self._command),
+                             web.get("/map/{fleet}.png", self._map_png)])
+        self._png_cache: dict[str, tuple[int, bytes]] = {}  # fleet -> (map version, its hillshade)
 
     def _logged_in(self, request: web.Request) -> bool:
         token = request.cookies.get(COOKIE, "")
@@ -120,6 +124,19 @@ class WebServer:
         if not self._logged_in(request):
             raise web.HTTPUnauthorized(text="log in first")
         return web.json_response(self.view.snapshot())
+
+    async def _map_png(self, request: web.Request) -> web.Response:
+        """The hillshade of a watched fleet's map (rendered once per map, off the event loop)."""
+        if not self._logged_in(request):
+            raise web.HTTPUnauthorized(text="log in first")
+        fleet = self.view.fleets.get(request.match_info["fleet"])
+        if fleet is None or fleet.map is None:
+            raise web.HTTPNotFound(text="no map")
+        name, version = request.match_info["fleet"], fleet.map_version
+        cached = self._png_cache.get(name)
+        if cached is None or cached[0] != version:
+            cached = self._png_cache[name] = (version, await asyncio.to_thread(map_png, fleet.map))
+        return web.Response(body=cached[1], content_type="image/png", headers={"Cache-Control": "no-store"})
 
     async def _ws(self, request: web.Request) -> web.StreamResponse:
         if not self._logged_in(request):

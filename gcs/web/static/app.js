@@ -4,9 +4,10 @@
 
 const OWN = ["#1f5fbf", "#2a8f3a", "#7b3fb0", "#b05f1f"];
 const OTHER = "#d9822b";
+const ZONE = "#c0392b";
 const state = { snap: null, ref: null, scale: 0.5, cx: 0, cy: 0, drag: null, pinch: null, frames: 0, moved: false,
-                labels: [] };
-window.fm2gcsStats = { ageS: null, frames: 0, vehicles: 0, snapshots: 0, trajectories: 0 };
+                labels: [], grounds: {} };  // grounds: fleet -> {version, image, ready}: its map's hillshade
+window.fm2gcsStats = { ageS: null, frames: 0, vehicles: 0, snapshots: 0, trajectories: 0, groundsShown: 0, zones: 0 };
 
 function metres(lat, lon) {  // equirectangular about the reference: a few km, centimetres of error
   const [lat0, lon0] = state.ref;
@@ -36,6 +37,7 @@ function draw() {
   state.labels = [];
   if (snap && state.ref) {
     if (!state.moved) fit(snap, canvas);
+    drawGrounds(ctx, canvas, snap);
     drawTrajectories(ctx, canvas, snap);
     let c = 0;
     for (const [name, fleet] of Object.entries(snap.fleets)) drawFleet(ctx, canvas, fleet, OWN[c++ % OWN.length]);
@@ -54,6 +56,49 @@ function polyline(ctx, canvas, pts) {
     if (k === 0) ctx.moveTo(x, y); else ctx.lineTo(x, y);
   });
   ctx.stroke();
+}
+
+function ground(name, map) {  // the hillshade of a fleet's map, fetched once per map version
+  let g = state.grounds[name];
+  if (!g || g.version !== map.version) {
+    g = state.grounds[name] = { version: map.version, image: new Image(), ready: false };
+    g.image.onload = () => { g.ready = true; };
+    g.image.src = `/map/${encodeURIComponent(name)}.png?v=${map.version}`;
+  }
+  return g;
+}
+
+function drawGrounds(ctx, canvas, snap) {  // under everything: the ground's hillshade, then the no-fly zones
+  let shown = 0, zones = 0;
+  for (const [name, fleet] of Object.entries(snap.fleets)) {
+    if (!fleet.map) continue;
+    const [s, w, n, e] = fleet.map.bounds_deg;
+    const g = ground(name, fleet.map);
+    if (g.ready) {
+      const [x0, y0] = toScreen(...metres(n, w), canvas), [x1, y1] = toScreen(...metres(s, e), canvas);
+      ctx.save(); ctx.globalAlpha = 0.55; ctx.imageSmoothingEnabled = true;
+      ctx.drawImage(g.image, x0, y0, x1 - x0, y1 - y0);
+      ctx.restore();
+      shown += 1;
+    }
+    for (const z of fleet.map.zones) {
+      ctx.save();
+      ctx.beginPath();
+      z.outline.forEach(([lat, lon], k) => {
+        const [x, y] = toScreen(...metres(lat, lon), canvas);
+        if (k === 0) ctx.moveTo(x, y); else ctx.lineTo(x, y);
+      });
+      ctx.closePath();
+      ctx.fillStyle = ZONE; ctx.globalAlpha = 0.2; ctx.fill();
+      ctx.globalAlpha = 0.9; ctx.strokeStyle = ZONE; ctx.lineWidth = 2; ctx.stroke();
+      const [lx, ly] = toScreen(...metres(...z.outline[0]), canvas);
+      ctx.fillStyle = ZONE; ctx.font = "12px system-ui"; ctx.fillText(`no-fly: ${z.name}`, lx + 4, ly - 4);
+      ctx.restore();
+      zones += 1;
+    }
+  }
+  window.fm2gcsStats.groundsShown = shown;
+  window.fm2gcsStats.zones = zones;
 }
 
 function drawTrajectories(ctx, canvas, snap) {

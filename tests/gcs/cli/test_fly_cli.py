@@ -2,7 +2,6 @@
 in another, real UDP between them; offboard and mission modes, and Ctrl-C in the middle of a flight."""
 
 import json
-import re
 import signal
 import subprocess
 import sys
@@ -55,7 +54,9 @@ def _fly_args(url, out, *extra):
 
 #: PX4 main of 2025-07 sends MISSION_CURRENT without mission_state and denies MISSION_START (and refuses the
 #: switch to Mission) until its navigator has checked the new mission: the mission flight has one such vehicle,
-#: which the ground station asks again while it cannot tell (the others say NOT_STARTED).
+#: which the ground station cannot wait for (it says no state) and asks again while it refuses (the others
+#: say NOT_STARTED). Whether it refuses at all depends on how soon the start follows the upload (the simulator
+#: checks in 0.5 s of its time): the retry itself is tests/gcs/flight/test_mission_start.py's.
 SILENT_MISSION_STATE = pytest.mark.sim_args("--fault", "2:vehicle:silent_mission_state=1")
 
 
@@ -77,7 +78,6 @@ def test_fly_flies_the_formation_and_lands(sim_three, tmp_path, mode):
         assert "starting the missions together" in run.stdout
         # each mission ends in its NAV_LAND, which PX4 flies in Mission mode: the descent is not the plan's
         assert s["end_states"] == ["landed and disarmed"] * 3
-        assert re.search(r"vehicle 3: .* while its mission may still be checked: asked again", log_text(out))
     # the run folder holds the full log of the run, each record with its logger
     log = log_text(out)
     assert "INFO gcs." in log and "landing at the goal" in log

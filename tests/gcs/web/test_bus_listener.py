@@ -51,3 +51,26 @@ async def test_an_answer_that_is_only_accepted_in_time_is_shown_as_taken_not_as_
     assert answer["status"] == "accepted" and "result not in yet after 1 s" in answer["detail"], answer
     answer = await _ask_once(broker.port, ["accepted", "result"], 5.0)
     assert answer["status"] == "result", answer
+
+
+async def test_the_view_says_bus_offline_while_the_broker_is_gone_and_catches_up_when_it_is_back(broker):
+    """The web server outlives its broker: offline while it is gone, then connected again, subscribed again, and
+    the retained state published meanwhile is on the page."""
+    view = FleetView(["air"])
+    listener = BusListener(BrokerConfig(port=broker.port), view)
+
+    async def until(predicate, what: str, timeout_s: float = 20.0) -> None:
+        async with asyncio.timeout(timeout_s):
+            while not predicate():
+                await asyncio.sleep(0.05)
+
+    async with asyncio.TaskGroup() as tg:
+        run = tg.create_task(listener.run())
+        await until(lambda: view.bus_online, "online")
+        broker.stop()
+        await until(lambda: not view.bus_online, "offline")
+        broker.start()
+        async with _client(broker.port, "service") as c:  # what the service says while the page reconnects
+            await c.publish("fm2gcs/air/service/status", json.dumps({"status": "online"}), qos=1, retain=True)
+        await until(lambda: view.bus_online and view.fleets["air"].service_online is True, "back, caught up", 30.0)
+        run.cancel()

@@ -1,7 +1,7 @@
 """``fm2gcs web`` as a user runs it next to ``fm2gcs serve`` (real mosquitto, the simulator, the service and the
 web server each in its own process), looked at in a real headless Chromium: the login, three vehicle markers
-that move with the simulator, a plan's trajectory, the hold button's answer, a flight's tracks and its abort
-button; a screenshot of each state in the test's folder. And every field a browser sends is checked."""
+that move with the simulator, a plan's trajectory, the hold button's answer, a flight's tracks over the
+hillshade of its ground, a no-fly zone a replan brings, and its abort button; a screenshot of each state in the test's folder. And every field a browser sends is checked."""
 
 import asyncio
 import json
@@ -99,6 +99,11 @@ def test_the_page_shows_the_fleet_moves_with_it_and_sends_its_commands(broker, b
         asyncio.run(_ask_fly(broker.port))
         start = {v["sysid"]: (v["lat_deg"], v["lon_deg"]) for v in _snapshot(browser)["fleets"][FLEET]["vehicles"]}
         _until_moved(browser, start, 20.0, 120)
+        # under the tracks, the ground the flight flies over (its hillshade) and a no-fly zone a replan brings
+        _until(browser, lambda s: s.get("groundsShown") == 1, 30, "the flight's ground")
+        south, west, north, east = _snapshot(browser)["fleets"][FLEET]["map"]["bounds_deg"]
+        asyncio.run(_ask_zone(broker.port, south + 0.8 * (north - south), west + 0.8 * (east - west)))
+        _until(browser, lambda s: s.get("zones") == 1, 30, "the no-fly zone")
         browser.save_screenshot(str(shots / "4-flying.png"))
         browser.find_element(By.XPATH, "//button[starts-with(text(), 'abort ')]").click()
         browser.switch_to.alert.accept()
@@ -140,6 +145,13 @@ async def _ask_plan(port: int) -> None:
     async with _client(port, "planner") as c:
         await _ask(c, {"id": "p1", "action": "plan", "scenario": "paper", "start": [30, 40, 25], "goal": [112, 40, 30]},
                    b"p1", FLEET)
+
+
+async def _ask_zone(port: int, lat: float, lon: float) -> None:
+    zone = {"type": "Feature", "properties": {"name": "pond", "radius_m": 40.0},
+            "geometry": {"type": "Point", "coordinates": [lon, lat]}}
+    async with _client(port, "pilot") as c:
+        await _ask(c, {"id": "z1", "action": "replan", "flight": "f1", "zone": zone}, b"z1", FLEET)
 
 
 async def _ask_fly(port: int) -> None:

@@ -1,0 +1,66 @@
+"""The map a flight flies over, as the service publishes it for the web page (retained on ``fm2gcs/<fleet>/map``):
+the plan's ground heights, thinned to at most MAX_SIDE columns a side, where that ground lies on the Earth, and
+the no-fly zones the flight keeps out of (those its replans were given). Pure: a grid, a frame and zones in, a
+JSON-ready dict out.
+
+The message (every number in metres or degrees):
+    ``flight``: the flight's request id; ``bounds_deg``: ``[south, west, north, east]`` of the ground's box;
+    ``cell_m``: the edge of one height sample; ``heights_amsl_m``: rows from south to north, each from west to
+    east (``ny`` rows of ``nx``); ``zones``: ``{"name", "kind", "outline": [[lat, lon], ...]}`` (a cylinder as
+    the polygon the planner keeps out of).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gcs.protocol.geo import EnuFrame
+
+#: Height samples a side, at most (160 x 160 x ~7 bytes of JSON: under 200 kB).
+MAX_SIDE = 160
+#: Zones kept in the message, at most (the newest).
+MAX_ZONES = 50
+#: Vertices of one zone's outline, at most (a longer one is thinned).
+MAX_VERTICES = 500
+
+
+def ground_heights(grid, frame: EnuFrame, max_side: int = MAX_SIDE) -> tuple[np.ndarray, float]:
+    """The grid's ground (AMSL m) as an array shape ``(ny, nx)`` (rows south to north, columns west to east),
+    every ``step``-th column kept so that neither side exceeds ``max_side``; and one sample's edge in metres."""
+    nx, ny, _ = grid.shape
+    step = max(1, math.ceil(max(nx, ny) / max_side))
+    top_enu_z = grid.origin_enu_m[2] + (grid.surface[::step, ::step].astype(float) + 1.0) * grid.cell_m
+    return (top_enu_z + frame.origin.alt_amsl_m).T, grid.cell_m * step
+
+
+def bounds_deg(grid, frame: EnuFrame) -> list[float]:
+    """``[south, west, north, east]`` of the box holding the grid's four corners (degrees)."""
+    nx, ny, _ = grid.shape
+    x0, y0, _ = grid.origin_enu_m
+    x1, y1 = x0 + nx * grid.cell_m, y0 + ny * grid.cell_m
+    corners = frame.to_geodetic(np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x0, y1, 0.0], [x1, y1, 0.0]]))
+    return [float(corners[:, 0].min()), float(corners[:, 1].min()), float(corners[:, 0].max()),
+            float(corners[:, 1].max())]
+
+
+def zone_on_map(event, grid, frame: EnuFrame) -> dict:
+    """A no-fly zone event (:class:`gcs.flight.events.FlightEvent` of kind ZONE) as the page draws it: its
+    outline in (lat, lon), thinned to MAX_VERTICES."""
+    enu = np.asarray(event.zone_outline(grid, frame), dtype=float)
+    step = max(1, math.ceil(len(enu) / MAX_VERTICES))
+    pts = enu[::step]
+    lla = frame.to_geodetic(np.column_stack([pts[:, 0], pts[:, 1], np.zeros(len(pts))]))
+    name = "".join(c for c in str(event.name) if c.isprintable())[:80]  # a request's text: the page takes no other
+    return {"name": name, "kind": "exclusion",
+            "outline": [[round(float(lat), 7), round(float(lon), 7)] for lat, lon, _ in lla]}
+
+
+def map_message(flight_id: str, grid, frame: EnuFrame, zones=()) -> dict:
+    """The map of one flight: its plan's ``grid`` placed by ``frame``, and ``zones`` (outlines from
+    :func:`zone_on_map`; the newest MAX_ZONES)."""
+    heights, sample_m = ground_heights(grid, frame)
+    return {"flight": flight_id, "bounds_deg": [round(v, 7) for v in bounds_deg(grid, frame)],
+            "cell_m": sample_m, "heights_amsl_m": np.round(heights, 1).tolist(),
+            "zones": list(zones)[-MAX_ZONES:]}
