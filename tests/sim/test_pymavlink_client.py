@@ -218,12 +218,14 @@ async def test_faults_cut_and_restore(flying):
 
 async def test_faults_loss_duplication_delay(flying):
     sim, c = flying
-    base = len(await c.collect("GLOBAL_POSITION_INT", 1.0))
+    # ATTITUDE: PX4's normal mode streams it at 15 Hz (60 a wall second at 4x), enough for a count whose
+    # chance spread stays well inside the bounds (GLOBAL_POSITION_INT's 5 Hz gave 20: 4 of them seen once)
+    base = len(await c.collect("ATTITUDE", 1.5))
     sim.set_faults(0, "gcs", loss=0.5)
-    lossy = len(await c.collect("GLOBAL_POSITION_INT", 1.0))
+    lossy = len(await c.collect("ATTITUDE", 1.5))
     assert 0.2 * base < lossy < 0.8 * base
     sim.set_faults(0, "gcs", loss=0.0, duplicate=1.0)
-    dup = await c.collect("GLOBAL_POSITION_INT", 1.0)
+    dup = await c.collect("ATTITUDE", 1.5)
     seqs = [m.get_seq() for m in dup]
     assert len(seqs) > 1.6 * base and len(set(seqs)) < 0.6 * len(seqs)
     sim.set_faults(0, "gcs", duplicate=0.0, delay_s=0.4)
