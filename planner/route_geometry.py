@@ -55,3 +55,25 @@ def turn_towards(current: np.ndarray, target: np.ndarray | None, max_turn_rad: f
     delta = (np.arctan2(target[1], target[0]) - a + np.pi) % (2 * np.pi) - np.pi
     a += float(np.clip(delta, -max_turn_rad, max_turn_rad))
     return np.array([np.cos(a), np.sin(a)])
+
+
+def point_segment_distance_2d(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance from point ``p`` to the segment ``a``-``b`` (x-y, ``(2,)`` each)."""
+    ab = b - a
+    w = float(np.clip(np.dot(p - a, ab) / max(float(np.dot(ab, ab)), 1e-18), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + w * ab)))
+
+
+def segment_distance_2d(a1: np.ndarray, a2: np.ndarray, b1: np.ndarray, b2: np.ndarray) -> float:
+    """Least distance between the segments ``a1``-``a2`` and ``b1``-``b2`` (x-y, ``(2,)`` each; a segment
+    may be a point): 0 where they cross."""
+    a1, a2, b1, b2 = (np.asarray(v, float)[:2] for v in (a1, a2, b1, b2))
+
+    def side(p, q, r):  # the sign of the turn p -> q -> r
+        return np.sign((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+
+    d1, d2, d3, d4 = side(b1, b2, a1), side(b1, b2, a2), side(a1, a2, b1), side(a1, a2, b2)
+    if d1 * d2 < 0 and d3 * d4 < 0:
+        return 0.0
+    return min(point_segment_distance_2d(a1, b1, b2), point_segment_distance_2d(a2, b1, b2),
+               point_segment_distance_2d(b1, a1, a2), point_segment_distance_2d(b2, a1, a2))

@@ -47,7 +47,7 @@ def landing_s(height_m: float, params: dict) -> float:
 
 def one_layout(n: int, spacing_m: float) -> dict:
     """The spread-out of ``n`` vehicles from homes ``spacing_m`` apart in a line (0: one spot)."""
-    from gcs.flight.spread import (NEAR_GROUND_M, SAFE_MARGIN_M, alone_transfer_s, least_separation_above_ground,
+    from gcs.flight.spread import (NEAR_GROUND_M, SAFE_MARGIN_M, alone_transfer_s, highest_z_m, least_separation_above_ground,
                                    plan_spread_out, spread_trajectories)
     from gcs.flight.transfer import TransferLimits
 
@@ -56,13 +56,13 @@ def one_layout(n: int, spacing_m: float) -> dict:
     floors = np.maximum(np.maximum(starts[:, 2], ups[:, 2]), 2 * CELL_M)
     limits = TransferLimits()
     t0 = time.perf_counter()
-    legs = plan_spread_out(ups, starts, floors, SAFE_M + SAFE_MARGIN_M, limits)
+    legs = plan_spread_out(ups, starts, floors, SAFE_M + SAFE_MARGIN_M, limits, low_allowed=np.ones(n, bool))
     plan_s = time.perf_counter() - t0
     trajs = spread_trajectories(legs)
     spread_s = float(trajs[0].t_s[-1])
     alone_s = max(alone_transfer_s(f, u, s, limits) for f, u, s in zip(floors, ups, starts))
     sep = least_separation_above_ground(trajs, np.zeros(n))
-    tops = np.array([l[0].b[2] for l in legs])
+    tops = np.array([highest_z_m(l) for l in legs])
     return {"vehicles": n, "layout_spacing_m": spacing_m, "spread_out_s": round(spread_s, 1),
             "alone_s": round(alone_s, 1), "spread_over_alone": round(spread_s / alone_s, 2),
             "highest_crossing_m": round(float(tops.max()), 1), "staggered": any(l[0].t0_s > 0 for l in legs),

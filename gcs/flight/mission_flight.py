@@ -13,8 +13,8 @@ import numpy as np
 
 from gcs.flight.errors import FlightAborted
 from gcs.errors import GcsError
-from gcs.flight.offboard_flight import transfers_from_here
-from gcs.flight.spread import NEAR_GROUND_M, SAFE_MARGIN_M, starts_apart
+from gcs.flight.offboard_flight import hover_points
+from gcs.flight.spread import NEAR_GROUND_M, SAFE_MARGIN_M, plan_transfers, starts_apart
 from gcs.flight.watch import check_sample, flown_enu
 from gcs.protocol.geo import EnuFrame, GeoPoint, deg_to_e7
 from gcs.protocol.mission_item import MissionItem
@@ -154,7 +154,7 @@ async def _transfer(links, frames, plan, grid_frame, opts, log) -> None:
     """The spread transfer (:mod:`gcs.flight.spread`) flown with DO_REPOSITION: climbs one after another
     (each next one once the last is high enough above it), crossings at staggered heights, then down."""
     ups = flown_enu(links, frames, grid_frame)
-    legs = transfers_from_here(links, frames, plan, grid_frame, timed=False)
+    legs = plan_transfers(plan, hover_points(links, frames, grid_frame), timed=False)
     starts = np.array([x[-1].b for x in legs])
     watch = dict(opts=opts, log=log)
     everyone = list(range(len(links)))

@@ -23,13 +23,12 @@ from gcs.vehicles.offboard import Follow, OffboardStreamer, start_offboard
 from planner.metrics import pairwise_distances
 
 
-def transfers_from_here(links, frames, plan, grid_frame, timed: bool = True):
-    """Each vehicle's spread transfer (grid ENU, one clock) from where it hovers now to its start
-    (``timed``: to be streamed on one clock; else flown phase by phase, as a mission flight does)."""
+def hover_points(links, frames, grid_frame) -> np.ndarray:
+    """``(n, 3)`` where each vehicle hovers now (grid ENU), where its transfer begins."""
     ups = flown_enu(links, frames, grid_frame)
     if ups is None:
         raise FlightAborted("a vehicle reports no local position")
-    return plan_transfers(plan, ups, timed)
+    return ups
 
 
 async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(), inbox=None, on_tracks=None,
@@ -39,9 +38,13 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
     in flight (:mod:`gcs.flight.replanner`). ``on_tracks(tracks_enu_m (n, T, 3), t0_monotonic_s, step_wall_s)``
     is told the formation's tracks (grid ENU) when its phase begins and after every replan. Replans run in
     ``pool`` (a process pool of the caller's), or in a worker process of the flight's own when needed."""
-    legs = transfers_from_here(links, frames, plan, grid_frame)
+    # the timed search takes seconds for tens of vehicles: off the event loop, which keeps the links
+    legs = await asyncio.to_thread(plan_transfers, plan, hover_points(links, frames, grid_frame))
     transfers = spread_trajectories(legs)
     how = "one after another as their ways clear" if any(l[0].t0_s > 0 for l in legs) else "all together"
+    low = sum(l[0].low for l in legs)
+    if low:
+        how += f", {low} of {len(legs)} crossing low to under their starts"
     full = [chain_trajectories(trajectory_to_vehicle_ned(a, grid_frame, f), trajectory_to_vehicle_ned(b, grid_frame, f))
             for a, b, f in zip(transfers, plan.trajectories, frames)]
     transfer_s = transfers[0].duration_s

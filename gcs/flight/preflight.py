@@ -18,7 +18,7 @@ from gcs.flight.errors import PreflightRefused
 from gcs.flight.limits import VehicleParams, read_vehicle_params
 from gcs.vehicles.rates import check_rates
 from gcs.flight.placement import anchored_origin, ground_amsl_m
-from gcs.flight.spread import (NEAR_GROUND_M, least_separation_above_ground, plan_transfers, segment_points,
+from gcs.flight.spread import (NEAR_GROUND_M, crossings, least_separation_above_ground, plan_transfers, segment_points,
                                spread_trajectories)
 from gcs.protocol.geo import EnuFrame, GeoPoint
 from gcs.protocol.px4 import LandedState
@@ -182,10 +182,12 @@ def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, 
     ups_a = np.array(ups)
     spread = plan_transfers(plan, ups_a, timed)
     for k, legs in enumerate(spread):
-        crossing = legs[1]
-        pts = segment_points(crossing.a, crossing.b, g.cell_m / 2)
-        _check_over_ground(g, pts, clearance_m, f"vehicle {links[k].system_id} ({plan.vehicle_names[k]}): "
-                                                       f"its transfer")
+        for crossing in crossings(legs):
+            if crossing.low:  # at its hover height, over ground no higher than its home's (low_ways_allowed)
+                continue
+            pts = segment_points(crossing.a, crossing.b, g.cell_m / 2)
+            _check_over_ground(g, pts, clearance_m, f"vehicle {links[k].system_id} ({plan.vehicle_names[k]}): "
+                                                    f"its transfer")
     sep = least_separation_above_ground(spread_trajectories(spread), ups_a[:, 2] - takeoff_m)
     safe_m = plan.params.safe_distance_cells * g.cell_m
     if sep < safe_m:  # the spread keeps them apart by construction: this would be our own fault

@@ -77,7 +77,9 @@ async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: 
         # the plan's limits become the vehicles': a replan in flight keeps them too
         plan = replace(plan, trajectories=trajectories, slowdown=plan.slowdown * slowdown,
                        params=replace(plan.params, limits=limits))
-    transfer_s = check_plan(plan, links, place, TAKEOFF_ALT_M, checks, timed=opts.mode is FlyMode.OFFBOARD)
+    # a timed spread-out of many vehicles takes seconds to search: off the event loop, which keeps the links
+    transfer_s = await asyncio.to_thread(check_plan, plan, links, place, TAKEOFF_ALT_M, checks,
+                                         opts.mode is FlyMode.OFFBOARD)
     for link in links:
         check_vehicle(link, transfer_s + plan.trajectories[0].duration_s, checks)
     if opts.mode is FlyMode.OFFBOARD:

@@ -12,6 +12,9 @@ second started. So the first to climb goes highest (the one that must cross high
 once the first is ``NEAR_GROUND_M + safe`` higher, and stops at least a safe distance below it; crossing at distinct heights
 keeps them apart whatever their paths; the descents over the starts are apart horizontally (or
 made one after another when the starts are not).
+
+A flight that streams the legs on one clock may also cross low, at the hover height, and climb under
+the starts (:mod:`gcs.flight.spread_timed`), where the ground lets it (:func:`low_ways_allowed`).
 """
 
 from __future__ import annotations
@@ -41,6 +44,9 @@ class Leg:
     t0_s: float
     duration_s: float
     accel_mps2: float
+    #: A crossing at the vehicle's hover height, under the plan's clearance, over ground no higher than
+    #: its home's (:func:`low_way_allowed`): below NEAR_GROUND_M, where separation is not asked of it.
+    low: bool = False
 
     @property
     def end_s(self) -> float:
@@ -48,9 +54,19 @@ class Leg:
         return self.t0_s + self.duration_s
 
 
-def _leg(a, b, t0_s: float, profile: tuple[float, float]) -> Leg:
+def _leg(a, b, t0_s: float, profile: tuple[float, float], low: bool = False) -> Leg:
     a, b = np.asarray(a, float), np.asarray(b, float)
-    return Leg(a, b, t0_s, trapezoid_min_s(float(np.linalg.norm(b - a)), *profile), profile[1])
+    return Leg(a, b, t0_s, trapezoid_min_s(float(np.linalg.norm(b - a)), *profile), profile[1], low)
+
+
+def crossings(legs: list[Leg]) -> list[Leg]:
+    """The legs of one vehicle's transfer that move it across (not straight up or down)."""
+    return [leg for leg in legs if np.linalg.norm((leg.b - leg.a)[:2]) > 1e-9]
+
+
+def highest_z_m(legs: list[Leg]) -> float:
+    """The highest point (grid ENU z) of one vehicle's transfer."""
+    return max(max(leg.a[2], leg.b[2]) for leg in legs)
 
 
 def vertical_profile(from_z_m: float, to_z_m: float, limits: TransferLimits) -> tuple[float, float]:
@@ -186,6 +202,22 @@ def crossing_floors_z(grid: Grid, ups_enu: np.ndarray, starts_enu: np.ndarray, c
     return out
 
 
+def low_ways_allowed(grid: Grid, ups_enu: np.ndarray, starts_enu: np.ndarray) -> np.ndarray:
+    """``(n,)`` whether each vehicle may cross to under its start at its hover height (``ups_enu (n, 3)``):
+    where the ground all along its way, and under its start, is no higher than under its home by the
+    plan's grid (the way is then as high above the ground as the vehicle hovers after take-off); on
+    PX4 SITL's flat ground, always."""
+    out = np.zeros(len(ups_enu), dtype=bool)
+    top = np.array(grid.shape) - 1
+    for k, (a, b) in enumerate(zip(ups_enu, starts_enu)):
+        pts = segment_points(a, np.array([b[0], b[1], a[2]]), grid.cell_m / 2)
+        cells = grid.enu_to_cell(pts)
+        inside = np.all((cells[:, :2] >= 0) & (cells[:, :2] < np.array(grid.shape[:2])), axis=1)
+        ground = grid.ground_top_m(np.clip(cells, 0, top))
+        out[k] = bool(inside.all() and ground.max() <= ground[0] + 1e-6)
+    return out
+
+
 #: Metres added to the plan's safe distance between staggered heights (the watch's bound stays the plan's):
 #: what a vehicle below may still close in while the spread-out holds for it (gcs.flight.plan_clock).
 SAFE_MARGIN_M = 4.0
@@ -199,18 +231,20 @@ def plan_transfers(plan: FormationPlan, ups_enu: np.ndarray, timed: bool = True)
     starts = np.array([tr.position_enu_m[0] for tr in plan.trajectories])
     floors = crossing_floors_z(g, ups_enu, starts, p.min_clearance_cells * g.cell_m)
     return plan_spread_out(ups_enu, starts, floors, p.safe_distance_cells * g.cell_m + SAFE_MARGIN_M,
-                           TransferLimits.within(p.limits), timed)
+                           TransferLimits.within(p.limits), timed, low_ways_allowed(g, ups_enu, starts))
 
 
 def plan_spread_out(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndarray, safe_m: float,
-                    limits: TransferLimits = TransferLimits(), timed: bool = True) -> list[list[Leg]]:
+                    limits: TransferLimits = TransferLimits(), timed: bool = True,
+                    low_allowed: np.ndarray | None = None) -> list[list[Leg]]:
     """:func:`plan_spread`'s legs, or with ``timed`` (legs flown on one clock: offboard) those of
     :func:`gcs.flight.spread_timed.plan_spread_timed`, apart in time as well as height, when their ways
-    cross and that plan is checked (every 0.1 s) to keep them ``safe_m`` apart once they climb."""
+    cross and that plan is checked (every 0.1 s) to keep them ``safe_m`` apart once they climb.
+    ``low_allowed (n,)``: which vehicles' ground lets them cross low (:func:`low_ways_allowed`; default none)."""
     from gcs.flight.spread_timed import plan_spread_timed
 
     if timed and not paths_apart(ups_enu, starts_enu, safe_m):
-        legs = plan_spread_timed(ups_enu, starts_enu, floors_z_m, safe_m, limits)
+        legs = plan_spread_timed(ups_enu, starts_enu, floors_z_m, safe_m, limits, low_allowed)
         hover_z = np.asarray(ups_enu, float)[:, 2] + 0.5 - NEAR_GROUND_M  # "near the ground" = not yet climbing
         if legs is not None and least_separation_above_ground(spread_trajectories(legs), hover_z) >= safe_m:
             return legs

@@ -5,6 +5,13 @@ for what happens between samples). Vehicles that need the same height fly at it,
 the ones before clear the way, instead of being stacked a safe distance above each other (a stack of 30
 reaches a kilometre).
 
+Where the ground lets it (:func:`gcs.flight.spread.low_ways_allowed`), a vehicle may instead cross
+first, at its hover height (below NEAR_GROUND_M, where separation is not asked), to under its start,
+then climb there: vehicles at one spot fan out low and climb at once in their own columns, as far apart
+as the formation's starts. A low way keeps LOW_SEPARATION_M (or the homes' own distance, when they stand
+closer) from every other vehicle's low way and home, by geometry rather than timing
+(:func:`low_ways`): two vehicles low are never planned into each other.
+
 Only for a flight that streams the legs on one clock (offboard): a mission flight moves phase by phase
 and keeps the stacked plan of :func:`gcs.flight.spread.plan_spread`, whose safety needs no timing.
 """
@@ -17,6 +24,7 @@ import numpy as np
 
 from gcs.flight.spread import Leg, _leg, leg_states, vertical_profile
 from gcs.flight.transfer import TransferLimits
+from planner.route_geometry import segment_distance_2d
 
 STEP_S = 0.5
 #: Metres added to the safe distance at the samples: two vehicles closing at the transfer's top speeds
@@ -25,7 +33,9 @@ BETWEEN_SAMPLES_M = 2.8
 #: Crossing heights tried for each vehicle: its floor and this many safe distances above it.
 EXTRA_HEIGHTS = 3
 #: More vehicles than this are stacked (the search grows with the square of their number).
-MAX_VEHICLES = 12
+MAX_VEHICLES = 30
+#: Metres every low way keeps from the other vehicles' low ways and homes (less where two homes are closer).
+LOW_SEPARATION_M = 5.0
 
 
 def _vehicle_legs(up: np.ndarray, start: np.ndarray, height_z_m: float, t0_s: float, limits: TransferLimits) -> list[Leg]:
@@ -36,41 +46,101 @@ def _vehicle_legs(up: np.ndarray, start: np.ndarray, height_z_m: float, t0_s: fl
     return [climb, cross, _leg(over, start, cross.end_s, vertical_profile(over[2], start[2], limits))]
 
 
+def _low_vehicle_legs(up: np.ndarray, start: np.ndarray, t0_s: float, limits: TransferLimits) -> list[Leg]:
+    under = np.array([start[0], start[1], up[2]])
+    cross = _leg(up, under, t0_s, limits.across, low=True)
+    return [cross, _leg(under, start, cross.end_s, vertical_profile(under[2], start[2], limits))]
+
+
+def low_need_m(ups_enu: np.ndarray) -> np.ndarray:
+    """``(n, n)`` the distance two vehicles keep while either is low: LOW_SEPARATION_M, or their hover
+    points' distance less 0.5 m where they stand closer (0 at one spot: they stand together already)."""
+    d = np.linalg.norm(ups_enu[:, None, :] - ups_enu[None, :, :], axis=2)
+    return np.clip(np.minimum(LOW_SEPARATION_M, d - 0.5), 0.0, None)
+
+
+def _low_way_blocks(ups: np.ndarray, starts: np.ndarray, need: np.ndarray, k: int, j: int) -> bool:
+    """Whether ``k``'s low way passes within the low distance of ``j``'s home."""
+    return need[j, k] > 0 and segment_distance_2d(ups[k], starts[k], ups[j], ups[j]) < need[j, k]
+
+
+def low_order(ups_enu: np.ndarray, starts_enu: np.ndarray, need: np.ndarray, order: list[int]) -> tuple[list[int], set[int]]:
+    """``order``, with each vehicle placed after those near whose homes its low way passes (they leave
+    before it comes by); where some wait for each other, the first of them in ``order`` goes first (and
+    is returned among the second item: those placed before a vehicle whose home they pass)."""
+    n = len(order)
+    after = [{j for j in range(n) if j != k and _low_way_blocks(ups_enu, starts_enu, need, k, j)} for k in range(n)]
+    out: list[int] = []
+    first_of_cycles: set[int] = set()
+    left = list(order)
+    while left:
+        k = next((k for k in left if not after[k] - set(out)), None)
+        if k is None:
+            k = left[0]
+            first_of_cycles.add(k)
+        out.append(k)
+        left.remove(k)
+    return out, first_of_cycles
+
+
 def _samples(legs: list[Leg], n_steps: int) -> np.ndarray:
     """``(n_steps, 3)`` positions at ``k * STEP_S``."""
     return leg_states(legs, np.arange(n_steps) * STEP_S)[0]
 
 
 def plan_spread_timed(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndarray, safe_m: float,
-                      limits: TransferLimits = TransferLimits()) -> list[list[Leg]] | None:
+                      limits: TransferLimits = TransferLimits(),
+                      low_allowed: np.ndarray | None = None) -> list[list[Leg]] | None:
     """Each vehicle's legs (climb, cross, down) from ``ups_enu (n, 3)`` to ``starts_enu (n, 3)``, placed
     one by one: of its floor and ``EXTRA_HEIGHTS`` heights a safe
     distance apart above it, the one and the earliest start (a multiple of STEP_S) that end soonest with
     the vehicle never within ``safe_m`` (+ BETWEEN_SAMPLES_M) of a placed one while both are above their
-    hover heights. None when some vehicle finds no start (one is blocked for good when it is blocked after
+    hover heights; a vehicle of :func:`low_ways` (of ``low_allowed (n,)``, default none) tries its low way
+    first. None when some vehicle finds no start (one is blocked for good when it is blocked after
     every placed vehicle has come to rest), or for more than MAX_VEHICLES.
     The order: the one that must cross highest first, then the one whose start is farthest from the homes
     (it clears the way soonest and rests where it blocks no one's climb)."""
     n = len(ups_enu)
     if n > MAX_VEHICLES:
         return None
+    allowed = np.zeros(n, bool) if low_allowed is None else np.asarray(low_allowed, bool)
+    legs = _place(ups_enu, starts_enu, floors_z_m, safe_m, limits, allowed, True)
+    # a vehicle that went low past the home of one placed after it may leave that one no start: without
+    return legs if legs is not None or not allowed.any() else _place(ups_enu, starts_enu, floors_z_m, safe_m,
+                                                                      limits, allowed, False)
+
+
+def _place(ups_enu, starts_enu, floors_z_m, safe_m: float, limits: TransferLimits, allowed: np.ndarray,
+           past_homes: bool) -> list[list[Leg]] | None:
+    """:func:`plan_spread_timed`'s placement; ``past_homes``: the first of vehicles waiting for each other
+    (:func:`low_order`) may go low past the homes of those placed after it (they must leave in time)."""
+    n = len(ups_enu)
     ups, starts = np.asarray(ups_enu, float), np.asarray(starts_enu, float)
     floors = np.asarray(floors_z_m, float)
     need = safe_m + BETWEEN_SAMPLES_M
     placed: list[int] = []
     legs: list[list[Leg] | None] = [None] * n
     far = np.linalg.norm(starts[:, :2] - ups[:, :2].mean(axis=0), axis=1)
-    for k in sorted(range(n), key=lambda k: (-floors[k], -far[k], k)):  # the farthest first: it clears the way
+    order = sorted(range(n), key=lambda k: (-floors[k], -far[k], k))  # the farthest first: it clears the way
+    low_m = low_need_m(ups)
+    cycles: set[int] = set()
+    if allowed.any():
+        order, cycles = low_order(ups, starts, low_m, order)
+    for k in order:
         placed_end = max((legs[j][-1].end_s for j in placed), default=0.0)
         longest = _vehicle_legs(ups[k], starts[k], floors[k] + EXTRA_HEIGHTS * safe_m, 0.0, limits)[-1].end_s
         horizon = int(np.ceil((2 * placed_end + longest) / STEP_S)) + 3
         others = None
-        if placed:  # theirs at every step (H, m, 3), and whether each has left its hover height (H, m)
+        if placed:  # theirs at every step (H, m, 3), whether each has left its hover height (H, m), low distances (m,)
             positions = np.stack([_samples(legs[j], horizon) for j in placed], axis=1)
-            others = (positions, positions[:, :, 2] > ups[placed][:, 2][None, :] + 0.5)
+            others = (positions, positions[:, :, 2] > ups[placed][:, 2][None, :] + 0.5, low_m[k, placed])
+        shapes = [_vehicle_legs(ups[k], starts[k], floors[k] + m * safe_m, 0.0, limits) for m in range(EXTRA_HEIGHTS + 1)]
+        unplaced = [j for j in range(n) if legs[j] is None and j != k]
+        if allowed[k] and ((past_homes and k in cycles) or not any(_low_way_blocks(ups, starts, low_m, k, j)
+                                                                   for j in unplaced)):
+            shapes.insert(0, _low_vehicle_legs(ups[k], starts[k], 0.0, limits))  # tried first: ties go low
         best: list[Leg] | None = None
-        for m in range(EXTRA_HEIGHTS + 1):
-            shape = _vehicle_legs(ups[k], starts[k], floors[k] + m * safe_m, 0.0, limits)
+        for shape in shapes:
             dur = shape[-1].end_s
             if best is not None and dur >= best[-1].end_s:
                 continue
@@ -84,27 +154,51 @@ def plan_spread_timed(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: n
     return legs
 
 
+def _closest_in_steps(rel_enu: np.ndarray) -> np.ndarray:
+    """``(S - 1, m)`` the least distance within each step, of relative positions ``(S, m, 3)`` at its
+    ends, both vehicles moving straight between samples."""
+    r0, dr = rel_enu[:-1], np.diff(rel_enu, axis=0)
+    w = np.clip(-np.sum(r0 * dr, axis=2) / np.maximum(np.sum(dr * dr, axis=2), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(r0 + w[..., None] * dr, axis=2)
+
+
 def _earliest_start(k: int, shape: list[Leg], ups: np.ndarray, placed: list[int],
-                    others: tuple[np.ndarray, np.ndarray] | None, placed_end: float, need_m: float) -> float | None:
+                    others: tuple[np.ndarray, np.ndarray, np.ndarray] | None, placed_end: float,
+                    need_m: float) -> float | None:
     """The first start (a multiple of STEP_S) at which vehicle ``k`` flying ``shape`` (timed from 0) keeps
-    ``need_m`` from every placed vehicle (``others``: their positions ``(H, m, 3)`` at every step and whether
-    each has left its hover height ``(H, m)``), or None: past ``placed_end`` the others are at rest, and a
-    start that meets them then meets them at any later start."""
+    ``need_m`` from every placed vehicle while both are above their hover heights, and their low distances
+    while either is not, within each step (``others``: their positions ``(H, m, 3)`` at every step, whether
+    each has left its hover height ``(H, m)``, their low distances from ``k`` ``(m,)``), or None: past
+    ``placed_end`` the others are at rest, and a start that meets them then meets them at any later start,
+    as does any start after a moment at which waiting at its hover point meets one."""
     if not placed:
         return 0.0
-    positions, high_others = others
+    positions, high_others, low_m = others
     own = _samples(shape, int(np.ceil(shape[-1].end_s / STEP_S)) + 1)  # (S, 3)
     horizon = len(positions)
     high_own = own[:, 2] > ups[k][2] + 0.5
-    first_high = int(np.argmax(high_own)) if high_own.any() else len(own)
+    checks_low = bool(np.any(low_m > 0))
+    # waiting at its hover point (low) until step j0: clear when no step before j0 meets a placed one
+    rest_rel = positions - own[:1][:, None, :]
+    rest_hits = np.any(_closest_in_steps(rest_rel) < low_m[None, :], axis=1) if checks_low else np.zeros(horizon - 1, bool)
+    rest_clear_to = int(np.argmax(rest_hits)) if rest_hits.any() else horizon  # the steps before it are clear
     for j0 in range(0, int(np.ceil(placed_end / STEP_S)) + 2):
-        # positions from the moment it leaves its hover height to the end of everyone's transfer
-        lo = j0 + first_high
+        if j0 > rest_clear_to:
+            return None  # it would meet one while it waits: a later start only waits longer
+        # its positions from its start to the end of everyone's transfer
         hi = max(j0 + len(own), int(np.ceil(placed_end / STEP_S)) + 1)
         if hi > horizon:
             return None
-        mine = np.concatenate([own[first_high:], np.repeat(own[-1:], max(0, hi - j0 - len(own)), axis=0)])[: hi - lo]
-        d = np.linalg.norm(positions[lo:hi] - mine[:, None, :], axis=2)
-        if not np.any(high_others[lo:hi] & (d < need_m)):
-            return j0 * STEP_S
+        rest = max(0, hi - j0 - len(own))
+        mine = np.concatenate([own, np.repeat(own[-1:], rest, axis=0)])[: hi - j0]
+        mine_high = np.concatenate([high_own, np.repeat(high_own[-1:], rest)])[: hi - j0]
+        both_high = high_others[j0:hi] & mine_high[:, None]
+        rel = positions[j0:hi] - mine[:, None, :]
+        if np.any(both_high & (np.linalg.norm(rel, axis=2) < need_m)):
+            continue
+        if checks_low:
+            low = ~(both_high[:-1] & both_high[1:])
+            if np.any(low & (_closest_in_steps(rel) < low_m[None, :])):
+                continue
+        return j0 * STEP_S
     return None

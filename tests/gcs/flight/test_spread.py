@@ -149,3 +149,95 @@ def test_a_timed_spread_out_from_one_spot_flies_level_and_beats_the_stack():
     assert max(l[0].b[2] for l in timed) == 60.0 and max(l[0].b[2] for l in stacked) > 120.0
     assert spread_trajectories(timed)[0].t_s[-1] < 0.6 * spread_trajectories(stacked)[0].t_s[-1]
     assert sorted(l[0].t0_s for l in timed)[1] > 0  # not two climbing at once from one spot
+
+
+def _low_distances_kept(trajs, ups, dt_s: float = 0.1) -> float:
+    """The worst shortfall (m, <= 0 when kept) of the low distance between two vehicles either of which is
+    at or below its hover height (+ 0.5 m), at every ``dt_s``."""
+    from gcs.flight.spread_timed import low_need_m
+
+    end = trajs[0].t_s[-1]
+    t = np.arange(0.0, end, dt_s)
+    p = np.stack([np.column_stack([np.interp(t, tr.t_s, tr.position_enu_m[:, i]) for i in range(3)]) for tr in trajs], axis=1)
+    high = p[..., 2] > ups[None, :, 2] + 0.5
+    d = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=3)
+    need = low_need_m(ups)[None]
+    either_low = ~(high[:, :, None] & high[:, None, :])
+    short = np.where(either_low, need - d, -np.inf)
+    n = len(trajs)
+    short[:, np.arange(n), np.arange(n)] = -np.inf
+    return float(short.max())
+
+
+def test_vehicles_at_one_spot_fan_out_low_and_climb_at_once():
+    """Ten vehicles at one spot to a block formation at 60 m over flat ground (PX4 SITL's): each crosses
+    at its hover height to under its start and climbs there, all at once (the columns are the starts'
+    distance apart): the spread-out takes the slowest vehicle's own transfer; from one column it took 3.8x."""
+    from gcs.cli.bench_transfer import formation_starts_enu
+    from gcs.flight.spread import alone_transfer_s, highest_z_m, plan_spread_out
+
+    starts = formation_starts_enu(10)
+    ups = np.array([[0.0, 0.0, 10.0]] * 10)
+    floors = np.maximum(starts[:, 2], 30.0)
+    legs = plan_spread_out(ups, starts, floors, SAFE_M + 4.0, low_allowed=np.ones(10, bool))
+    trajs = spread_trajectories(legs)
+    alone = max(alone_transfer_s(f, u, s) for f, u, s in zip(floors, ups, starts))
+    assert trajs[0].t_s[-1] <= 1.3 * alone
+    assert all(l[0].low and l[0].t0_s == 0.0 for l in legs)  # all leave at once, low
+    assert max(highest_z_m(l) for l in legs) == 60.0
+    assert least_separation_above_ground(trajs, ups[:, 2] + 0.5 - NEAR_GROUND_M) >= SAFE_M + 4.0
+    without = spread_trajectories(plan_spread_out(ups, starts, floors, SAFE_M + 4.0))  # low ways not allowed
+    assert without[0].t_s[-1] > 2.0 * trajs[0].t_s[-1]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(2, 6), st.sampled_from([0.0, 3.0, 5.0, 8.0, 20.0]), st.data())
+def test_low_ways_keep_the_vehicles_apart_at_every_tenth_of_a_second(n, spacing_m, data):
+    """Homes in a line (or at one spot), starts anywhere around, low ways allowed: above their hover
+    heights no two come within the safe distance; while either is low, they keep LOW_SEPARATION_M (or
+    their homes' distance, closer) at every 0.1 s; everyone at its start at the end."""
+    from gcs.flight.spread import plan_spread_out
+
+    homes = np.column_stack([np.arange(n) * spacing_m, np.zeros(n)])
+    xy = data.draw(st.lists(st.tuples(st.floats(-5, 5), st.floats(-150, 150)), min_size=n, max_size=n))
+    zs = data.draw(st.lists(st.floats(30.0, 90.0), min_size=n, max_size=n))
+    x0 = data.draw(st.floats(-150, 100))
+    starts = np.array([[x0 + 45.0 * k + x, y, z] for k, ((x, y), z) in enumerate(zip(xy, zs))])  # 35 m apart at least
+    starts = starts[data.draw(st.permutations(range(n)))]  # their low ways cross
+    ups = np.column_stack([homes, np.full(n, 10.0)])
+    legs = plan_spread_out(ups, starts, np.maximum(starts[:, 2], 30.0), SAFE_M + 2.0, low_allowed=np.ones(n, bool))
+    trajs = spread_trajectories(legs)
+    assert least_separation_above_ground(trajs, np.full(n, 10.5 - NEAR_GROUND_M)) >= SAFE_M
+    assert _low_distances_kept(trajs, ups) <= 0.3  # straight between the search's 0.5 s samples, nearly
+    for tr, s in zip(trajs, starts):
+        assert np.allclose(tr.position_enu_m[-1], s, atol=1e-6)
+
+
+def test_two_low_ways_that_cross_are_flown_one_after_the_other():
+    """Homes 20 m apart, starts across each other's way, ways of one length: crossing low together they
+    would meet where the ways cross; one waits or climbs first, and they keep LOW_SEPARATION_M there,
+    in no more than the slower one's own transfer."""
+    from gcs.flight.spread import alone_transfer_s, plan_spread_out
+
+    ups = np.array([[0.0, 0.0, 10.0], [20.0, 0.0, 10.0]])
+    starts = np.array([[100.0, 80.0, 60.0], [-80.0, 80.0, 60.0]])
+    legs = plan_spread_out(ups, starts, np.full(2, 60.0), SAFE_M + 4.0, low_allowed=np.ones(2, bool))
+    assert not (all(l[0].low for l in legs) and all(l[0].t0_s == 0 for l in legs))
+    trajs = spread_trajectories(legs)
+    assert _low_distances_kept(trajs, ups) <= 0.3
+    assert trajs[0].t_s[-1] <= max(alone_transfer_s(60.0, u, s) for u, s in zip(ups, starts)) + 1e-6
+
+
+def test_a_low_way_only_over_ground_no_higher_than_the_home():
+    """A hill between a home and its start: that vehicle climbs first; over flat ground the other goes low."""
+    from gcs.flight.spread import low_ways_allowed
+    from planner.grid import grid_from_heightmap
+
+    ground_m = np.full((40, 40), 5.0)
+    ground_m[:20, 10:14] = 25.0  # a ridge across the western half, 100-140 m north
+    g = grid_from_heightmap(ground_m, cell_m=10.0, nz=12)
+    ground = float(g.ground_top_m(np.array([[0, 0, 0]]))[0])
+    ups = np.array([[55.0, 5.0, ground + 10.0], [255.0, 5.0, ground + 10.0]])
+    starts = np.array([[55.0, 300.0, 60.0], [255.0, 300.0, 60.0]])
+    assert low_ways_allowed(g, ups, starts).tolist() == [False, True]
+    assert low_ways_allowed(g, ups, np.array([[55.0, 500.0, 60.0], [255.0, 300.0, 60.0]])).tolist() == [False, True]
