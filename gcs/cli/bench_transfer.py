@@ -21,6 +21,7 @@ LAYOUTS = (("line 20 m apart", 20.0), ("line 5 m apart", 5.0), ("all at one spot
 VEHICLES = (3, 10, 30)
 CELL_M = 15.0  # the paper's grid
 SAFE_M = 30.0  # the paper's safe distance (2 cells), as the flights plan it
+CLEARANCE_M = CELL_M  # the plan's clearance over the ground (1 cell)
 TAKEOFF_M = 10.0
 LEADER_START_ENU = (0.0, 60.0, 60.0)
 
@@ -53,10 +54,12 @@ def one_layout(n: int, spacing_m: float) -> dict:
 
     starts = formation_starts_enu(n)
     ups = np.column_stack([np.arange(n) * spacing_m, np.zeros(n), np.full(n, TAKEOFF_M)])
-    floors = np.maximum(np.maximum(starts[:, 2], ups[:, 2]), 2 * CELL_M)
+    under = np.maximum(ups[:, 2], CLEARANCE_M)  # the plan's clearance over flat ground
+    floors = np.maximum(starts[:, 2], under)
     limits = TransferLimits()
     t0 = time.perf_counter()
-    legs = plan_spread_out(ups, starts, floors, SAFE_M + SAFE_MARGIN_M, limits, low_allowed=np.ones(n, bool))
+    legs = plan_spread_out(ups, starts, floors, SAFE_M + SAFE_MARGIN_M, limits, low_allowed=np.ones(n, bool),
+                           under_floors_z_m=under)
     plan_s = time.perf_counter() - t0
     trajs = spread_trajectories(legs)
     spread_s = float(trajs[0].t_s[-1])

@@ -323,14 +323,33 @@ def cmd_serve(a: argparse.Namespace) -> int:
                                  "obey_commands": False if a.telemetry_only else None,
                                  "plan_processes": a.plan_processes, "plan_retry_s": a.plan_retry_s,
                                  "runs_dir": a.runs_dir, "time_scale": a.speed, "setpoint_rate_hz": a.rate,
-                                 "endurance_s": a.endurance_s})
+                                 "endurance_s": a.endurance_s, "dem": a.dem, "zones": a.zones, "map_cell_m": a.cell_m})
     try:  # checked at start (the configuration file's too), not at the first flight
         at.out_dir(cfg.runs_dir)
     except argparse.ArgumentTypeError as e:
         raise GcsError(f"runs_dir: {e}") from None
+    check_service_ground(cfg)
 
     _until_signal(serve(cfg), "service")
     return 0
+
+
+def check_service_ground(cfg) -> None:
+    """The service's ``dem`` and ``zones`` (from the options or its configuration file) readable, the zones
+    valid: at start, not at the first flight to a place (GcsError, one line)."""
+    from gcs.maps.dem import check_dem
+    from gcs.maps.zones import load_zones
+
+    for what, path, size in [("dem", cfg.dem, 8 * at.GIB)] * (cfg.dem is not None) + [("zones", z, 64 * at.MIB)
+                                                                                      for z in cfg.zones]:
+        try:
+            at.in_file(size, what)(path)
+        except argparse.ArgumentTypeError as e:
+            raise GcsError(f"{what}: {e}") from None
+    if cfg.dem is not None:
+        check_dem(cfg.dem)
+    for z in cfg.zones:
+        load_zones(z)
 
 
 def _broker_overrides(a: argparse.Namespace) -> dict:

@@ -383,6 +383,11 @@ def _add_serve(sub) -> None:
     sv.add_argument("--endurance-s", type=at.positive, default=None, metavar="S",
                     help="the vehicles' flight time on a full battery (default 1200)")
     sv.add_argument("--rate", type=at.positive, default=None, metavar="HZ", help="a flight's setpoints per second (default 20)")
+    sv.add_argument("--dem", default=None, type=at.in_file(8 * at.GIB, "elevation model"), metavar="FILE",
+                    help="the ground of flights to a place (goal_geo; default: flat at the leader's home)")
+    sv.add_argument("--zones", action="append", default=None, type=at.in_file(64 * at.MIB, "zones file"), metavar="FILE",
+                    help="no-fly zones and fences of flights to a place, uploaded as the vehicles' fence (repeatable)")
+    sv.add_argument("--cell-m", type=at.positive, default=None, metavar="M", help="their grid's cell (default 15)")
     wk = _sub(sub, "worker", "a planning worker: takes plan jobs from a shared MQTT subscription",
               commands.cmd_worker, "fm2gcs worker --fleet alpha --broker-host 10.0.0.5   # on any machine",
               "fm2gcs worker --fleet alpha --group planners --processes 2")

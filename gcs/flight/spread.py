@@ -190,10 +190,12 @@ def segment_points(a: np.ndarray, b: np.ndarray, step_m: float) -> np.ndarray:
     return a[None, :] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None, :]
 
 
-def crossing_floors_z(grid: Grid, ups_enu: np.ndarray, starts_enu: np.ndarray, clearance_m: float) -> np.ndarray:
+def crossing_floors_z(grid: Grid, ups_enu: np.ndarray, starts_enu: np.ndarray, clearance_m: float,
+                      above_start: bool = True) -> np.ndarray:
     """``(n,)`` the least height (grid ENU z) at which each vehicle may cross from above its home to above
-    its start: not below either end, and ``clearance_m`` over the ground all along its way."""
-    out = np.maximum(starts_enu[:, 2], ups_enu[:, 2]).astype(float)
+    its start: not below either end (``above_start`` False: not below its hover height, then climbing to
+    its start over it), and ``clearance_m`` over the ground all along its way."""
+    out = (np.maximum(starts_enu[:, 2], ups_enu[:, 2]) if above_start else ups_enu[:, 2]).astype(float)
     for k, (a, b) in enumerate(zip(ups_enu, starts_enu)):
         flat_b = np.array([b[0], b[1], a[2]])  # sampled by horizontal distance
         pts = segment_points(a, flat_b, grid.cell_m / 2)
@@ -229,22 +231,26 @@ def plan_transfers(plan: FormationPlan, ups_enu: np.ndarray, timed: bool = True)
     its safe distance, within the plan's limits (the vehicles' own once the preflight has read them)."""
     g, p = plan.grid, plan.params
     starts = np.array([tr.position_enu_m[0] for tr in plan.trajectories])
-    floors = crossing_floors_z(g, ups_enu, starts, p.min_clearance_cells * g.cell_m)
+    clearance_m = p.min_clearance_cells * g.cell_m
+    floors = crossing_floors_z(g, ups_enu, starts, clearance_m)
     return plan_spread_out(ups_enu, starts, floors, p.safe_distance_cells * g.cell_m + SAFE_MARGIN_M,
-                           TransferLimits.within(p.limits), timed, low_ways_allowed(g, ups_enu, starts))
+                           TransferLimits.within(p.limits), timed, low_ways_allowed(g, ups_enu, starts),
+                           crossing_floors_z(g, ups_enu, starts, clearance_m, above_start=False))
 
 
 def plan_spread_out(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndarray, safe_m: float,
                     limits: TransferLimits = TransferLimits(), timed: bool = True,
-                    low_allowed: np.ndarray | None = None) -> list[list[Leg]]:
+                    low_allowed: np.ndarray | None = None, under_floors_z_m: np.ndarray | None = None) -> list[list[Leg]]:
     """:func:`plan_spread`'s legs, or with ``timed`` (legs flown on one clock: offboard) those of
     :func:`gcs.flight.spread_timed.plan_spread_timed`, apart in time as well as height, when their ways
     cross and that plan is checked (every 0.1 s) to keep them ``safe_m`` apart once they climb.
-    ``low_allowed (n,)``: which vehicles' ground lets them cross low (:func:`low_ways_allowed`; default none)."""
+    ``low_allowed (n,)``: which vehicles' ground lets them cross low (:func:`low_ways_allowed`; default none);
+    ``under_floors_z_m (n,)``: the least crossing heights below the starts (``crossing_floors_z`` with
+    ``above_start`` False), tried by the timed plan too (cross under the others' starts, climb to one's own)."""
     from gcs.flight.spread_timed import plan_spread_timed
 
     if timed and not paths_apart(ups_enu, starts_enu, safe_m):
-        legs = plan_spread_timed(ups_enu, starts_enu, floors_z_m, safe_m, limits, low_allowed)
+        legs = plan_spread_timed(ups_enu, starts_enu, floors_z_m, safe_m, limits, low_allowed, under_floors_z_m)
         hover_z = np.asarray(ups_enu, float)[:, 2] + 0.5 - NEAR_GROUND_M  # "near the ground" = not yet climbing
         if legs is not None and least_separation_above_ground(spread_trajectories(legs), hover_z) >= safe_m:
             return legs

@@ -89,8 +89,8 @@ def _samples(legs: list[Leg], n_steps: int) -> np.ndarray:
 
 
 def plan_spread_timed(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndarray, safe_m: float,
-                      limits: TransferLimits = TransferLimits(),
-                      low_allowed: np.ndarray | None = None) -> list[list[Leg]] | None:
+                      limits: TransferLimits = TransferLimits(), low_allowed: np.ndarray | None = None,
+                      under_floors_z_m: np.ndarray | None = None) -> list[list[Leg]] | None:
     """Each vehicle's legs (climb, cross, down) from ``ups_enu (n, 3)`` to ``starts_enu (n, 3)``, placed
     one by one: of its floor and ``EXTRA_HEIGHTS`` heights a safe
     distance apart above it, the one and the earliest start (a multiple of STEP_S) that end soonest with
@@ -104,14 +104,15 @@ def plan_spread_timed(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: n
     if n > MAX_VEHICLES:
         return None
     allowed = np.zeros(n, bool) if low_allowed is None else np.asarray(low_allowed, bool)
-    legs = _place(ups_enu, starts_enu, floors_z_m, safe_m, limits, allowed, True)
+    under = floors_z_m if under_floors_z_m is None else under_floors_z_m
+    legs = _place(ups_enu, starts_enu, floors_z_m, under, safe_m, limits, allowed, True)
     # a vehicle that went low past the home of one placed after it may leave that one no start: without
-    return legs if legs is not None or not allowed.any() else _place(ups_enu, starts_enu, floors_z_m, safe_m,
+    return legs if legs is not None or not allowed.any() else _place(ups_enu, starts_enu, floors_z_m, under, safe_m,
                                                                       limits, allowed, False)
 
 
-def _place(ups_enu, starts_enu, floors_z_m, safe_m: float, limits: TransferLimits, allowed: np.ndarray,
-           past_homes: bool) -> list[list[Leg]] | None:
+def _place(ups_enu, starts_enu, floors_z_m, under_floors_z_m, safe_m: float, limits: TransferLimits,
+           allowed: np.ndarray, past_homes: bool) -> list[list[Leg]] | None:
     """:func:`plan_spread_timed`'s placement; ``past_homes``: the first of vehicles waiting for each other
     (:func:`low_order`) may go low past the homes of those placed after it (they must leave in time)."""
     n = len(ups_enu)
@@ -135,6 +136,8 @@ def _place(ups_enu, starts_enu, floors_z_m, safe_m: float, limits: TransferLimit
             positions = np.stack([_samples(legs[j], horizon) for j in placed], axis=1)
             others = (positions, positions[:, :, 2] > ups[placed][:, 2][None, :] + 0.5, low_m[k, placed])
         shapes = [_vehicle_legs(ups[k], starts[k], floors[k] + m * safe_m, 0.0, limits) for m in range(EXTRA_HEIGHTS + 1)]
+        if under_floors_z_m[k] < floors[k] - 1.0:  # under the others' starts, then up to its own
+            shapes.append(_vehicle_legs(ups[k], starts[k], float(under_floors_z_m[k]), 0.0, limits))
         unplaced = [j for j in range(n) if legs[j] is None and j != k]
         if allowed[k] and ((past_homes and k in cycles) or not any(_low_way_blocks(ups, starts, low_m, k, j)
                                                                    for j in unplaced)):

@@ -188,6 +188,21 @@ def read_dem(path: Path | str, bounds_lonlat: tuple[float, float, float, float],
     return Dem(str(path), h, transform, crs.to_wkt(), datum, filled)
 
 
+def check_dem(path: Path | str) -> None:
+    """``path`` opens as a raster with a coordinate reference system (its heights are read, for an area,
+    only when a plan needs them): FileFormatError naming the file otherwise."""
+    import rasterio
+    from rasterio.errors import RasterioError
+
+    path = Path(path)
+    try:
+        with rasterio.open(_open_target(path)) as src:
+            if src.crs is None:
+                raise FileFormatError(f"{path}: the DEM has no coordinate reference system")
+    except (RasterioError, OSError, ValueError) as e:
+        raise FileFormatError(f"{path}: cannot read as a DEM ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+
+
 def flat_dem(bounds_lonlat: tuple[float, float, float, float], alt_amsl_m: float, source: str) -> Dem:
     """Flat ground at ``alt_amsl_m`` over the WGS84 box ``(west, south, east, north)``: the ground a PX4
     SITL vehicle has (flat at its home's altitude), as a DEM, so that a plan over it is a plan over a map."""

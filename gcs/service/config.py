@@ -16,6 +16,8 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
+from typing import Annotated
+
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from gcs.errors import GcsError
@@ -101,6 +103,9 @@ class ServiceConfig(BaseModel):
             fleet's responses topic.
         client_id: the service's MQTT client id (default ``fm2gcs-serve-<fleet>-<random>``, new each start:
             a client that connects with it would throw the service off the broker).
+        dem: the elevation model a flight to a place (``goal_geo``) flies over (None: flat ground at the
+            leader's home); zones: GeoJSON or ``.plan`` files of no-fly zones and fences those flights keep
+            to (and upload as the vehicles' fence); map_cell_m: the cell of those flights' grids.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -127,6 +132,9 @@ class ServiceConfig(BaseModel):
     zone_clearance_m: float = Field(15.0, ge=0, le=1000)
     replies_topic: str | None = Field(None, pattern=r"^[A-Za-z0-9_.:@-]{1,64}(/[A-Za-z0-9_.:@-]{1,64}){0,7}$")
     client_id: str | None = Field(None, pattern=r"^[A-Za-z0-9_.:@-]{1,64}$")
+    dem: str | None = Field(None, min_length=1, max_length=4096)
+    zones: tuple[Annotated[str, Field(min_length=1, max_length=4096)], ...] = Field((), max_length=16)
+    map_cell_m: float = Field(15.0, ge=2, le=200)
 
     @field_validator("grid_origin")
     @classmethod

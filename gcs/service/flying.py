@@ -32,8 +32,8 @@ from gcs.jobs.run_log import run_log
 from gcs.report.flight_report import report_flight
 from gcs.service.bus import Bus, Outgoing
 from gcs.service.deconflict import TrajectoryMessage, least_delay
-from gcs.service.map_message import map_message, zone_on_map
-from gcs.service.planning import formation_job
+from gcs.service.map_message import map_message, zone_dict, zone_on_map
+from gcs.service.planning import PlacedPlan, formation_job
 from gcs.files.errors import FileFormatError
 from gcs.jobs.events_file import check_events, events_of
 from gcs.service.schema import AnswerStatus, FlyRequest, ReplanRequest
@@ -62,7 +62,8 @@ class ActiveFlight:
     stop: FlightStop = field(default_factory=FlightStop)
     plan: object | None = None  # the placed FormationPlan, once the preflight has passed
     frame: EnuFrame | None = None  # where the plan's grid lies on the Earth, from then on
-    zones_on_map: list[dict] = field(default_factory=list)  # its replans' no-fly zones, as the map shows them
+    zones_on_map: list[dict] = field(default_factory=list)  # its zones, as the map shows them
+    ground_amsl_m: object = None  # its ground finer than its grid's layers (a DEM's), for the map
 
 
 def pick_vehicles(req: FlyRequest, links: dict[int, VehicleLink]) -> list[VehicleLink] | str:
@@ -101,6 +102,7 @@ class FlightDesk:
         self.pool = pool              # () -> the process pool the formation is planned in
         self.others = others          # () -> the other fleets' trajectories heard (HeardTrajectory)
         self.active: ActiveFlight | None = None
+        self.uploaded_fences: dict[int, list] = {}  # sysid -> the zones of the fence last uploaded to it, for the map
 
     def busy_with(self, sysid: int) -> str | None:
         """The id of the flight that holds vehicle ``sysid``, if one does."""
@@ -156,7 +158,7 @@ class FlightDesk:
 
     def _publish_map(self, a: ActiveFlight) -> None:
         """The flight's ground and zones, retained for the web page (:mod:`gcs.service.map_message`)."""
-        body = json.dumps(map_message(a.request_id, a.plan.grid, a.frame, a.zones_on_map)).encode()
+        body = json.dumps(map_message(a.request_id, a.plan.grid, a.frame, a.zones_on_map, a.ground_amsl_m)).encode()
         self.bus.send(Outgoing(self.bus.topics.map, body, 1, True))
 
     async def end_all(self) -> None:
@@ -188,17 +190,27 @@ class FlightDesk:
         sysids = [l.system_id for l in links]
         tlog = TlogWriter(None)
         try:
-            self._publish(target, req, AnswerStatus.ACCEPTED, f"fly {req.case} from {req.start} to {req.goal} on "
-                          f"vehicles {sysids}: planning")
-            plan = await asyncio.get_running_loop().run_in_executor(self.pool(), formation_job, req.model_dump())
+            ground = self._ground_of(req, links)
+            self._publish(target, req, AnswerStatus.ACCEPTED, f"fly {self._where_to(req)} on vehicles {sysids}: planning")
+            plan = await asyncio.get_running_loop().run_in_executor(self.pool(), formation_job, req.model_dump(), ground)
             if isinstance(plan, dict):
                 raise GcsError(f"plan: {plan['error']}")
+            origin, fence, zones = None, [], ()
+            if isinstance(plan, PlacedPlan):  # a flight to a place: its grid lies where the map says
+                flight.ground_amsl_m = plan.ground_amsl_m
+                plan, origin, fence, zones = plan.plan, plan.origin, plan.fence, plan.zones
             for s in self.sockets:
                 s.tlog = tlog
             opts = FlightOptions(rate_hz=self.cfg.setpoint_rate_hz, time_scale=self.cfg.time_scale,
                                  abort_action=AbortAction(req.abort_action), on_lost=LostPolicy(req.on_lost),
                                  safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
-            plan, place = await prepare_flight(links, plan, None, None, opts, PreflightOptions(endurance_s=self.cfg.endurance_s))
+            plan, place = await prepare_flight(links, plan, origin, None, opts,
+                                               PreflightOptions(endurance_s=self.cfg.endurance_s), fence=fence)
+            if fence:  # the preflight gave the vehicles this fence in place of any uploaded before
+                for sid in sysids:
+                    self.uploaded_fences.pop(sid, None)
+            flight.zones_on_map = [zone_dict(z) for z in zones] + [
+                zone_dict(z, f"vehicle {sid}'s fence") for sid in sysids for z in self.uploaded_fences.get(sid, ())]
             wait_s = await asyncio.to_thread(self._wait_to_keep_clear, plan, place, self.others())
             if wait_s > 0:
                 self._publish(target, req, AnswerStatus.PROGRESS, f"waiting {wait_s:.0f} s before take-off to keep "
@@ -235,6 +247,22 @@ class FlightDesk:
             for topic in flight.tracks:  # the flight is over: its trajectories are no one's to keep clear of
                 self.bus.send(Outgoing(topic, b"", 1, True))
             self.active = None
+
+    def _where_to(self, req: FlyRequest) -> str:
+        if req.goal_geo is None:
+            return f"{req.case} from {req.start} to {req.goal}"
+        over = Path(self.cfg.dem).name if self.cfg.dem else "flat ground at the leader's home"
+        return f"to {req.goal_geo[0]:.6f}, {req.goal_geo[1]:.6f}, {req.goal_geo[2]:g} m above the ground, over {over}"
+
+    def _ground_of(self, req: FlyRequest, links: list[VehicleLink]) -> dict | None:
+        """What a flight to a place plans over (:func:`gcs.service.planning.formation_job`); None for the paper's."""
+        if req.goal_geo is None:
+            return None
+        home = links[0].telemetry.home
+        if home is None:
+            raise GcsError(f"vehicle {links[0].system_id} (the leader) has not said where its home is")
+        return {"dem": self.cfg.dem, "zones": list(self.cfg.zones), "cell_m": self.cfg.map_cell_m,
+                "clearance_m": self.cfg.zone_clearance_m, "home": (home.lat_deg, home.lon_deg, home.alt_amsl_m)}
 
     @staticmethod
     def _armed_or_not(flight: ActiveFlight) -> str:

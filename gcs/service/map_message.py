@@ -1,6 +1,7 @@
 """The map a flight flies over, as the service publishes it for the web page (retained on ``fm2gcs/<fleet>/map``):
 the plan's ground heights, thinned to at most MAX_SIDE columns a side, where that ground lies on the Earth, and
-the no-fly zones the flight keeps out of (those its replans were given). Pure: a grid, a frame and zones in, a
+the zones the flight keeps to (of the service's zone files, of the fences uploaded to its vehicles, and those its
+replans were given). Pure: a grid, a frame and zones in, a
 JSON-ready dict out.
 
 The message (every number in metres or degrees):
@@ -26,11 +27,16 @@ MAX_ZONES = 50
 MAX_VERTICES = 500
 
 
-def ground_heights(grid, frame: EnuFrame, max_side: int = MAX_SIDE) -> tuple[np.ndarray, float]:
+def ground_heights(grid, frame: EnuFrame, max_side: int = MAX_SIDE,
+                   ground_amsl_m: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """The grid's ground (AMSL m) as an array shape ``(ny, nx)`` (rows south to north, columns west to east),
-    every ``step``-th column kept so that neither side exceeds ``max_side``; and one sample's edge in metres."""
+    every ``step``-th column kept so that neither side exceeds ``max_side``; and one sample's edge in metres.
+    ``ground_amsl_m (nx, ny)``: the ground at each column's centre, where it is known finer than the grid's
+    layers (a DEM's: :class:`gcs.maps.area.MapArea`); else the top of each column's terrain cells."""
     nx, ny, _ = grid.shape
     step = max(1, math.ceil(max(nx, ny) / max_side))
+    if ground_amsl_m is not None and np.shape(ground_amsl_m) == (nx, ny):
+        return np.asarray(ground_amsl_m, dtype=float)[::step, ::step].T, grid.cell_m * step
     top_enu_z = grid.origin_enu_m[2] + (grid.surface[::step, ::step].astype(float) + 1.0) * grid.cell_m
     return (top_enu_z + frame.origin.alt_amsl_m).T, grid.cell_m * step
 
@@ -45,6 +51,10 @@ def bounds_deg(grid, frame: EnuFrame) -> list[float]:
             float(corners[:, 1].max())]
 
 
+def _printable(text: str) -> str:
+    return "".join(c for c in str(text) if c.isprintable())[:80]  # a request's or a file's text: the page takes no other
+
+
 def zone_on_map(event, grid, frame: EnuFrame) -> dict:
     """A no-fly zone event (:class:`gcs.flight.events.FlightEvent` of kind ZONE) as the page draws it: its
     outline in (lat, lon), thinned to MAX_VERTICES."""
@@ -52,15 +62,36 @@ def zone_on_map(event, grid, frame: EnuFrame) -> dict:
     step = max(1, math.ceil(len(enu) / MAX_VERTICES))
     pts = enu[::step]
     lla = frame.to_geodetic(np.column_stack([pts[:, 0], pts[:, 1], np.zeros(len(pts))]))
-    name = "".join(c for c in str(event.name) if c.isprintable())[:80]  # a request's text: the page takes no other
-    return {"name": name, "kind": "exclusion",
+    return {"name": _printable(event.name), "kind": "exclusion",
             "outline": [[round(float(lat), 7), round(float(lon), 7)] for lat, lon, _ in lla]}
 
 
-def map_message(flight_id: str, grid, frame: EnuFrame, zones=()) -> dict:
-    """The map of one flight: its plan's ``grid`` placed by ``frame``, and ``zones`` (outlines from
-    :func:`zone_on_map`; the newest MAX_ZONES)."""
-    heights, sample_m = ground_heights(grid, frame)
+#: Vertices of a cylinder's outline on the map.
+CIRCLE_VERTICES = 48
+
+
+def zone_dict(zone, name: str | None = None) -> dict:
+    """A zone (:class:`gcs.maps.zones.Zone`: of the service's zone files, or of a fence uploaded to a vehicle) as
+    the page draws it: its kind (``exclusion``: no-fly, ``inclusion``: a fence to stay in) and its outline in
+    (lat, lon), a cylinder as a CIRCLE_VERTICES-gon, thinned to MAX_VERTICES; ``name`` before its own."""
+    if zone.is_cylinder:
+        lat0, lon0 = zone.centre
+        a = np.linspace(0.0, 2 * np.pi, CIRCLE_VERTICES, endpoint=False)
+        north_deg = zone.radius_m / 111_320.0  # degrees of latitude per metre, near enough for a drawing
+        east_deg = north_deg / max(np.cos(np.radians(lat0)), 1e-6)
+        outline = np.column_stack([lat0 + north_deg * np.cos(a), lon0 + east_deg * np.sin(a)])
+    else:
+        outline = np.asarray(zone.outline, dtype=float)
+    outline = outline[::max(1, math.ceil(len(outline) / MAX_VERTICES))]
+    return {"name": _printable(f"{name}: {zone.name}" if name else zone.name), "kind": zone.kind.value,
+            "outline": [[round(float(lat), 7), round(float(lon), 7)] for lat, lon in outline]}
+
+
+def map_message(flight_id: str, grid, frame: EnuFrame, zones=(), ground_amsl_m: np.ndarray | None = None) -> dict:
+    """The map of one flight: its plan's ``grid`` placed by ``frame`` (its ground ``ground_amsl_m`` when
+    known finer: :func:`ground_heights`), and ``zones`` (outlines from :func:`zone_on_map` and :func:`zone_dict`;
+    the newest MAX_ZONES)."""
+    heights, sample_m = ground_heights(grid, frame, ground_amsl_m=ground_amsl_m)
     return {"flight": flight_id, "bounds_deg": [round(v, 7) for v in bounds_deg(grid, frame)],
             "cell_m": sample_m, "heights_amsl_m": np.round(heights, 1).tolist(),
             "zones": list(zones)[-MAX_ZONES:]}

@@ -4,6 +4,7 @@ process pool, or ``fm2gcs worker`` on the bus) and returns a JSON-ready dict."""
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 from planner.errors import PlanningError
 
@@ -28,15 +29,64 @@ def plan_job(request: dict) -> dict:
             "plan_s": round(time.perf_counter() - t0, 3)}
 
 
-def formation_job(request: dict):
-    """The formation of a :class:`gcs.service.schema.FlyRequest` (as a dict) over the paper's terrain: a
-    :class:`planner.formation.FormationPlan`, or ``{"error": ...}`` when it cannot be made."""
+@dataclass(frozen=True)
+class PlacedPlan:
+    """A flight to a place, planned over its ground: the formation, where the grid's corner lies on the
+    Earth, the fence items its zones give the vehicles, the zones (:class:`gcs.maps.zones.Zone`), and the
+    ground at each grid column's centre (AMSL m, ``(nx, ny)``, for the map)."""
+
+    plan: object
+    origin: object
+    fence: list
+    zones: tuple
+    ground_amsl_m: object = None
+
+
+def formation_job(request: dict, ground: dict | None = None):
+    """The formation of a :class:`gcs.service.schema.FlyRequest` (as a dict): over the paper's terrain, a
+    :class:`planner.formation.FormationPlan`; to a place (``goal_geo``), over ``ground`` (``dem``: a file or
+    None for flat ground at ``home``'s altitude; ``zones``: files; ``cell_m``; ``clearance_m``; ``home``:
+    the leader's ``(lat, lon, alt AMSL)``), a :class:`PlacedPlan` from over the leader's home; or ``{"error":
+    ...}`` when it cannot be made."""
+    from gcs.errors import GcsError
     from planner.formation import plan_formation
     from planner.scenarios import case_params, paper_scenario
 
     try:
-        sc = paper_scenario()
-        params = case_params(request["case"], followers=request["followers"])
-        return plan_formation(sc.grid, tuple(request["start"]), tuple(request["goal"]), params)
-    except (PlanningError, ValueError) as e:
+        if request.get("goal_geo") is None:
+            sc = paper_scenario()
+            params = case_params(request["case"], followers=request["followers"])
+            return plan_formation(sc.grid, tuple(request["start"]), tuple(request["goal"]), params)
+        return _to_a_place(request, ground)
+    except (PlanningError, ValueError, GcsError) as e:
         return {"error": str(e)}
+
+
+def _to_a_place(request: dict, ground: dict) -> PlacedPlan:
+    """The cases' shape for the followers, at a flight level of the goal's height above the ground (in
+    cells, at least 2), at the paper's constant speed (Case 2's slow-down to hold the level took the
+    Zurich flight from 513 s to 2084 s): FM² alone keeps as far from the ground as the grid lets it, a
+    median 188 m up where the goal asked for 40 (``fm2gcs fly --goal`` does so unless given
+    ``--flight-level``)."""
+    from gcs.maps.scenario import GeoEndpoint, MapOptions, explain_plan_failure, map_scenario
+    from gcs.maps.zone_grid import fence_items
+    from planner.fm2 import FlightLevel, FM2Params
+    from planner.formation import FormationParams, plan_formation
+    from planner.scenarios import shape_for
+
+    lat, lon, agl = request["goal_geo"]
+    home_lat, home_lon, home_alt = ground["home"]
+    cell_m = ground["cell_m"]
+    opts = MapOptions(cell_m=cell_m, headroom_m=max(MapOptions.headroom_m, agl + 3 * cell_m),
+                      clearance_m=ground["clearance_m"])
+    ms = map_scenario(ground["dem"], GeoEndpoint(home_lat, home_lon, agl), GeoEndpoint(lat, lon, agl), opts,
+                      list(ground["zones"]), flat_ground_amsl_m=None if ground["dem"] else home_alt)
+    level = FlightLevel(max(2, int(round(agl / cell_m))))
+    params = FormationParams(shape_for(request["followers"]), fm2=FM2Params(flight_level=level),
+                             level_slowdown_gain=0.0)
+    try:
+        plan = plan_formation(ms.zoned.grid, ms.start_ijk, ms.goal_ijk, params)
+    except PlanningError as e:
+        raise explain_plan_failure(ms, e) from None
+    fence, _ = fence_items(list(ms.zones))
+    return PlacedPlan(plan, ms.area.origin, fence, tuple(ms.zones), ms.area.ground_amsl_m)

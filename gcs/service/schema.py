@@ -13,7 +13,7 @@ import json
 from enum import Enum
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
 
 from gcs.service.topics import LEVEL
 from planner.scenarios import PAPER_START_IJK
@@ -65,21 +65,39 @@ class PlanRequest(_Request):
     start_at_unix_s: float | None = Field(None, gt=1.6e9, lt=4.1e9, allow_inf_nan=False)
 
 
+#: A place to fly to: latitude, longitude (degrees) and height above the ground (metres).
+GeoGoal = tuple[Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)],
+                Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)],
+                Annotated[float, Field(ge=5, le=500, allow_inf_nan=False)]]
+
+
 class FlyRequest(_Request):
-    """Fly a formation over the paper's terrain, placed where the vehicles stand: Case 1 or 2 (flight level
-    7), ``followers`` behind the leader, from ``start`` to ``goal`` (cells), on the vehicles ``vehicles``
-    (system ids; default the lowest ones heard). The answers: accepted, progress lines, then the result
-    (the flight's summary) or an error; one flight at a time."""
+    """Fly a formation, placed where the vehicles stand, on the vehicles ``vehicles`` (system ids; default
+    the lowest ones heard), ``followers`` behind the leader: over the paper's terrain (Case 1 or 2, flight
+    level 7) from ``start`` to ``goal`` (cells); or, with ``goal_geo`` instead, to a place on the Earth
+    (as ``fm2gcs fly --goal LAT,LON,AGL``, at a flight level of the goal's height above the ground): from
+    over the leader's home, over the service's ``--dem`` (else flat ground at the leader's home, as PX4 SITL's), around its
+    ``--zones``, which the vehicles are given as their fence. The answers: accepted, progress lines, then
+    the result (the flight's summary) or an error; one flight at a time."""
 
     action: Literal["fly"]
     id: str = Field(pattern=FLIGHT_ID)  # it names the flight's topics and run folder
     case: Literal["case1", "case2"] = "case2"
     followers: int = Field(2, ge=1, le=8)
     start: Cell = PAPER_START_IJK
-    goal: Cell
+    goal: Cell | None = None
+    goal_geo: GeoGoal | None = None
     vehicles: tuple[Annotated[int, Field(ge=1, le=255)], ...] | None = Field(None, min_length=2, max_length=9)
     abort_action: Literal["land", "return"] = "land"
     on_lost: Literal["abort", "reform"] = "abort"
+
+    @model_validator(mode="after")
+    def _one_goal(self):
+        if (self.goal is None) == (self.goal_geo is None):
+            raise ValueError("give goal (cells of the paper's terrain) or goal_geo ([lat, lon, height AGL m]), one of them")
+        if self.goal_geo is not None and self.model_fields_set & {"case", "start"}:
+            raise ValueError("goal_geo flies from over the leader's home, at the goal's height: no case or start with it")
+        return self
 
 
 class ReplanRequest(_Request):
@@ -167,7 +185,7 @@ def parse_request(payload: bytes, max_bytes: int):
     except ValidationError as e:
         err = e.errors()[0]
         where = ".".join(str(p) for p in err["loc"]) or "request"
-        raise RequestRefused(f"{where}: {err['msg']}", rid, reply) from None
+        raise RequestRefused(f"{where}: {err['msg'].removeprefix('Value error, ')}", rid, reply) from None
 
 
 def answer(request_id: str | None, status: AnswerStatus, detail: str, **extra) -> bytes:

@@ -29,6 +29,7 @@ from gcs.service.topics import valid_topic
 from gcs.service.trajectories import MAX_TRAJECTORY_BYTES, OtherFleetsTrajectories, OwnRetainedTrajectories
 from gcs.service.workers import jobs_topic, results_topic
 from gcs.files.qgc_plan import parse_plan
+from gcs.maps.zones import zones_from_fence
 from gcs.flight.planning_pool import planning_pool
 from gcs.service.flying import FlightDesk, pick_vehicles
 from gcs.service.schema import (REPLY_TOPIC, AbortRequest, AnswerStatus, FlyRequest, PlanRequest, ReplanRequest,
@@ -385,6 +386,7 @@ class FleetService:
                 plan = parse_plan(json.dumps(req.plan), "upload: plan")
                 lines = await within(mission.upload_lists(link, plan.mission, plan.fence, plan.rally),
                                      UPLOAD_TIMEOUT_S)
+                self.flights.uploaded_fences[req.vehicle] = zones_from_fence(plan.fence, "upload: plan")  # for the map
             else:
                 await within(_COMMANDS[req.action](link), COMMAND_TIMEOUT_S)
         except (GcsError, TimeoutError) as e:

@@ -16,7 +16,7 @@ import math
 from collections import Counter, deque
 from dataclasses import dataclass, field
 
-from gcs.web.map_layer import checked_map
+from gcs.web.map_layer import checked_map, ground_under
 
 #: Bounds on what is kept (a page draws all of it at every frame).
 MAX_VEHICLES = 255
@@ -69,6 +69,16 @@ def checked_state(doc) -> dict:
         vel = [_finite(x, 1000.0) for x in vel]
     out["velocity_ned_mps"] = vel
     return out
+
+
+def _with_agl(state: dict, checked: dict | None) -> dict:
+    """The state with ``agl_m``: its height above the flight's ground where the map holds it (else None:
+    the page shows the height above its home)."""
+    agl = None
+    if checked is not None and None not in (state.get("lat_deg"), state.get("lon_deg"), state.get("alt_amsl_m")):
+        ground = ground_under(checked, state["lat_deg"], state["lon_deg"])
+        agl = None if ground is None else round(state["alt_amsl_m"] - ground, 1)
+    return {**state, "agl_m": agl}
 
 
 def _moved_m(point: tuple[float, float, float], state: dict) -> float:
@@ -200,7 +210,7 @@ class FleetView:
             "version": self.version,
             "bus_online": self.bus_online,
             "fleets": {name: {"service_online": f.service_online, "commands": f.commands,
-                              "vehicles": [f.vehicles[k] for k in sorted(f.vehicles)],
+                              "vehicles": [_with_agl(f.vehicles[k], f.map) for k in sorted(f.vehicles)],
                               "trails": {str(k): [[lat, lon] for _, lat, lon in tr] for k, tr in f.trails.items()},
                               "progress": list(f.progress), "results": list(f.results.values()),
                               "map": None if f.map is None else {

@@ -73,10 +73,31 @@ def checked_map(doc) -> dict:
             "cell_m": _number(doc.get("cell_m"), 0.01, 10_000.0), "heights": heights, "zones": out_zones}
 
 
+def ground_under(checked: dict, lat_deg: float, lon_deg: float) -> float | None:
+    """The map's ground (AMSL m) at the sample nearest a point, or None outside its box (``checked``: a
+    :func:`checked_map` result)."""
+    south, west, north, east = checked["bounds_deg"]
+    if not (south <= lat_deg <= north and west <= lon_deg <= east):
+        return None
+    h = checked["heights"]
+    r = min(int((lat_deg - south) / (north - south) * h.shape[0]), h.shape[0] - 1)
+    c = min(int((lon_deg - west) / (east - west) * h.shape[1]), h.shape[1] - 1)
+    return float(h[r, c])
+
+
+#: Ground whose 95th-percentile slope is under this is drawn with its slopes raised to it, at most MAX_EXAGGERATION
+#: times (Zurich's SRTM at 15 m: about 0.15; the paper's hills: over 0.5, drawn as they are).
+GENTLE_SLOPE, MAX_EXAGGERATION = 0.5, 4.0
+
+
 def hillshade(heights: np.ndarray, cell_m: float) -> np.ndarray:
     """Grey levels 0..255, uint8 shape ``(ny, nx)`` as ``heights`` (rows south to north): how much of the sun
-    (SUN_AZIMUTH_DEG, SUN_ALTITUDE_DEG) each sample's slope faces."""
+    (SUN_AZIMUTH_DEG, SUN_ALTITUDE_DEG) each sample's slope faces; gentle ground (most slopes under
+    GENTLE_SLOPE) drawn steeper, up to MAX_EXAGGERATION, so that its shape shows."""
     dz_dy, dz_dx = np.gradient(np.asarray(heights, dtype=float), cell_m)  # rows: north, columns: east
+    steep = float(np.percentile(np.hypot(dz_dx, dz_dy), 95))
+    z = float(np.clip(GENTLE_SLOPE / max(steep, 1e-9), 1.0, MAX_EXAGGERATION))
+    dz_dx, dz_dy = dz_dx * z, dz_dy * z
     az, alt = math.radians(SUN_AZIMUTH_DEG), math.radians(SUN_ALTITUDE_DEG)
     sun = np.array([math.sin(az) * math.cos(alt), math.cos(az) * math.cos(alt), math.sin(alt)])  # east, north, up
     normal = np.stack([-dz_dx, -dz_dy, np.ones_like(dz_dx)], axis=-1)

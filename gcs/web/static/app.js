@@ -5,6 +5,7 @@
 const OWN = ["#1f5fbf", "#2a8f3a", "#7b3fb0", "#b05f1f"];
 const OTHER = "#d9822b";
 const ZONE = "#c0392b";
+const FENCE = "#1f6fb2";
 const state = { snap: null, ref: null, scale: 0.5, cx: 0, cy: 0, drag: null, pinch: null, frames: 0, moved: false,
                 labels: [], grounds: {} };  // grounds: fleet -> {version, image, ready}: its map's hillshade
 window.fm2gcsStats = { ageS: null, frames: 0, vehicles: 0, snapshots: 0, trajectories: 0, groundsShown: 0, zones: 0 };
@@ -68,6 +69,11 @@ function ground(name, map) {  // the hillshade of a fleet's map, fetched once pe
   return g;
 }
 
+function height(v, digits) {  // above the flight's ground where its map holds it, else above its home
+  if (v.agl_m !== null && v.agl_m !== undefined) return `${v.agl_m.toFixed(digits)} m AGL`;
+  return v.alt_rel_m === null ? "?" : `${v.alt_rel_m.toFixed(digits)} m above home`;
+}
+
 function drawGrounds(ctx, canvas, snap) {  // under everything: the ground's hillshade, then the no-fly zones
   let shown = 0, zones = 0;
   for (const [name, fleet] of Object.entries(snap.fleets)) {
@@ -89,10 +95,14 @@ function drawGrounds(ctx, canvas, snap) {  // under everything: the ground's hil
         if (k === 0) ctx.moveTo(x, y); else ctx.lineTo(x, y);
       });
       ctx.closePath();
-      ctx.fillStyle = ZONE; ctx.globalAlpha = 0.2; ctx.fill();
-      ctx.globalAlpha = 0.9; ctx.strokeStyle = ZONE; ctx.lineWidth = 2; ctx.stroke();
+      const fence = z.kind === "inclusion";  // a fence to stay inside: its edge only, dashed
+      const colour = fence ? FENCE : ZONE;
+      if (!fence) { ctx.fillStyle = colour; ctx.globalAlpha = 0.2; ctx.fill(); }
+      if (fence) ctx.setLineDash([8, 5]);
+      ctx.globalAlpha = 0.9; ctx.strokeStyle = colour; ctx.lineWidth = 2; ctx.stroke();
       const [lx, ly] = toScreen(...metres(...z.outline[0]), canvas);
-      ctx.fillStyle = ZONE; ctx.font = "12px system-ui"; ctx.fillText(`no-fly: ${z.name}`, lx + 4, ly - 4);
+      ctx.fillStyle = colour; ctx.font = "12px system-ui";
+      ctx.fillText(`${fence ? "fence" : "no-fly"}: ${z.name}`, lx + 4, ly - 4);
       ctx.restore();
       zones += 1;
     }
@@ -129,12 +139,12 @@ function drawFleet(ctx, canvas, fleet, colour) {
     ctx.fill(); ctx.stroke();
     ctx.restore();
     ctx.fillStyle = "#111"; ctx.font = "12px system-ui";
-    const agl = v.alt_rel_m === null ? "?" : v.alt_rel_m.toFixed(0);
+    const agl = height(v, 0);
     const bat = v.battery_remaining === null ? "?" : Math.round(v.battery_remaining * 100);
     let ly = y - 8;  // labels of vehicles close together are stacked, not drawn over each other
     while (state.labels.some(([lx, l]) => Math.abs(lx - x) < 150 && Math.abs(l - ly) < 14)) ly += 14;
     state.labels.push([x, ly]);
-    ctx.fillText(`${v.sysid} ${text(v.mode)}${v.armed ? " armed" : ""} ${agl} m ${bat}%`, x + 10, ly);
+    ctx.fillText(`${v.sysid} ${text(v.mode)}${v.armed ? " armed" : ""} ${agl} ${bat}%`, x + 10, ly);
   }
 }
 
@@ -218,7 +228,7 @@ function panel(snap) {
     child(box, "h2", "title").textContent =
       `fleet ${name}: service ${fleet.service_online === null ? "?" : fleet.service_online ? "online" : "offline"}`;
     const table = child(box, "table", "vehicles", (t) => {
-      t.innerHTML = "<tr><th>id</th><th>mode</th><th>armed</th><th>AGL</th><th>bat</th><th></th></tr>";
+      t.innerHTML = "<tr><th>id</th><th>mode</th><th>armed</th><th title='above the ground where the map holds it, else above its home'>height</th><th>bat</th><th></th></tr>";
     });
     for (const v of fleet.vehicles) {
       const tr = child(table, "tr", `v${v.sysid}`, (row) => {
@@ -235,7 +245,7 @@ function panel(snap) {
         b.disabled = fleet.commands !== true;
         b.title = b.disabled ? "this login's requests do not reach a service that takes commands" : "";
       }
-      const cells = [v.sysid, text(v.mode), v.armed ? "yes" : "no", v.alt_rel_m === null ? "?" : v.alt_rel_m.toFixed(1),
+      const cells = [v.sysid, text(v.mode), v.armed ? "yes" : "no", height(v, 1),
                      v.battery_remaining === null ? "?" : `${Math.round(v.battery_remaining * 100)}%`];
       cells.forEach((c, k) => { tr.children[k].textContent = c; });
     }

@@ -241,3 +241,25 @@ def test_a_low_way_only_over_ground_no_higher_than_the_home():
     starts = np.array([[55.0, 300.0, 60.0], [255.0, 300.0, 60.0]])
     assert low_ways_allowed(g, ups, starts).tolist() == [False, True]
     assert low_ways_allowed(g, ups, np.array([[55.0, 500.0, 60.0], [255.0, 300.0, 60.0]])).tolist() == [False, True]
+
+
+def test_a_line_of_homes_5_m_apart_crosses_under_the_formations_starts_where_low_ways_meet_head_on():
+    """Ten vehicles in a line 5 m apart to a block formation: neighbours' low ways run along the line in
+    opposite directions, so one of each pair crosses above the line; at the plan's clearance (15 m), under
+    the others' starts, instead of over them (128 m): 1.56x the slowest alone, not 2.59x; 30 vehicles 1.30x."""
+    from gcs.cli.bench_transfer import formation_starts_enu
+    from gcs.flight.spread import alone_transfer_s, highest_z_m, plan_spread_out
+
+    starts = formation_starts_enu(10)
+    ups = np.column_stack([np.arange(10) * 5.0, np.zeros(10), np.full(10, 10.0)])
+    under = np.full(10, 15.0)
+    floors = np.maximum(starts[:, 2], under)
+    alone = max(alone_transfer_s(f, u, s) for f, u, s in zip(floors, ups, starts))
+    over = plan_spread_out(ups, starts, floors, SAFE_M + 4.0, low_allowed=np.ones(10, bool))
+    legs = plan_spread_out(ups, starts, floors, SAFE_M + 4.0, low_allowed=np.ones(10, bool), under_floors_z_m=under)
+    trajs = spread_trajectories(legs)
+    assert trajs[0].t_s[-1] <= 1.6 * alone < spread_trajectories(over)[0].t_s[-1]
+    assert any(l[1].a[2] == 15.0 and not l[1].low for l in legs)  # one crosses at the clearance, under the starts
+    assert max(highest_z_m(l) for l in legs) == 60.0
+    assert least_separation_above_ground(trajs, ups[:, 2] + 0.5 - NEAR_GROUND_M) >= SAFE_M + 4.0
+    assert _low_distances_kept(trajs, ups) <= 0.3

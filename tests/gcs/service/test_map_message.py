@@ -6,7 +6,7 @@ import numpy as np
 
 from gcs.jobs.events_file import events_of
 from gcs.protocol.geo import EnuFrame, GeoPoint
-from gcs.service.map_message import MAX_SIDE, map_message, zone_on_map
+from gcs.service.map_message import MAX_SIDE, map_message, zone_dict, zone_on_map
 from gcs.web.map_layer import checked_map
 from planner.scenarios import paper_scenario
 
@@ -48,3 +48,35 @@ def test_a_replans_zone_is_drawn_where_the_geojson_put_it_and_the_page_takes_the
     # what the service publishes passes the web page's checks whole (both ends of the topic)
     seen = checked_map(json.loads(json.dumps(map_message("f1", grid, FRAME, [zone]))))
     assert seen["flight"] == "f1" and seen["zones"][0]["outline"] == zone["outline"]
+
+
+def test_a_fence_circle_and_a_zone_file_polygon_are_drawn_as_what_they_are():
+    """A fence circle (of a .plan uploaded to a vehicle) becomes a polygon of its radius around its centre,
+    kind inclusion, named after the vehicle; a no-fly polygon of a zone file keeps its vertices and kind."""
+    from pyproj import Geod
+
+    from gcs.maps.zones import Zone, ZoneKind, load_zones
+
+    circle = zone_dict(Zone("fence circle 0", ZoneKind.INCLUSION, centre=(47.3977, 8.5456), radius_m=120.0),
+                       "vehicle 2's fence")
+    assert circle["kind"] == "inclusion" and circle["name"] == "vehicle 2's fence: fence circle 0"
+    lats, lons = zip(*circle["outline"])
+    _, _, dist = Geod(ellps="WGS84").inv([8.5456] * len(lats), [47.3977] * len(lats), lons, lats)
+    assert len(lats) >= 32 and np.all(np.abs(np.array(dist) - 120.0) < 1.5)
+    (hospital,) = load_zones("tests/data/zurich_nofly.geojson")
+    poly = zone_dict(hospital)
+    assert poly["kind"] == "exclusion" and poly["name"] == "hospital (no-fly)"
+    assert {tuple(p) for p in poly["outline"]} == {(round(lat, 7), round(lon, 7)) for lat, lon in hospital.outline}
+    seen = checked_map(json.loads(json.dumps(map_message("f1", paper_scenario().grid, FRAME, [circle, poly]))))
+    assert [z["kind"] for z in seen["zones"]] == ["inclusion", "exclusion"]
+
+
+def test_a_dems_ground_is_sent_as_the_dem_gives_it_not_in_the_grids_layers():
+    grid = paper_scenario().grid
+    nx, ny, _ = grid.shape
+    fine = 400.0 + np.add.outer(np.arange(nx) * 0.37, np.arange(ny) * 0.11)  # (nx, ny), no two alike
+    msg = map_message("f1", grid, FRAME, ground_amsl_m=fine)
+    heights = np.array(msg["heights_amsl_m"])
+    step = max(1, -(-max(nx, ny) // MAX_SIDE))
+    assert np.allclose(heights, np.round(fine[::step, ::step].T, 1))
+    assert np.array(map_message("f1", grid, FRAME, ground_amsl_m=fine[:-1])["heights_amsl_m"]).shape == heights.shape

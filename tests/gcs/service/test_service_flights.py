@@ -280,9 +280,41 @@ BASES = [{"action": "status"}, {"action": "hold", "vehicle": 200}, {"action": "l
          {"action": "abort", "flight": "zz"}, {"action": "upload", "vehicle": 200, "plan": {}}]
 FIELDS = {"status": [], "hold": ["vehicle"], "land": ["vehicle"], "return": ["vehicle"],
           "plan": ["scenario", "start", "goal", "flight_level", "alpha", "start_at_unix_s"],
-          "fly": ["case", "followers", "start", "goal", "vehicles", "abort_action", "on_lost"],
+          "fly": ["case", "followers", "start", "goal", "goal_geo", "vehicles", "abort_action", "on_lost"],
           "replan": ["flight", "zone", "goal"], "abort": ["flight"], "upload": ["vehicle", "plan"]}
 #: Replans of the flight in progress that are refused, as fm2gcs fly --events refuses them in a file.
+async def test_a_flight_to_a_place_flies_over_flat_ground_and_the_map_shows_the_fence_uploaded_before(flying_fleet):
+    """A fence circle uploaded to vehicle 2 by a request, then ``fly`` with ``goal_geo`` (150 m north of the
+    leader's home, 25 m up; the service has no --dem: flat ground at the leader's home, as PX4 SITL's): the
+    formation flies there and lands, and the flight's retained map carries the fence, named for vehicle 2."""
+    broker, svc, port, _ = flying_fleet
+    async with _client(broker.port, "pilot") as c:
+        await _all_heard(c)
+        await c.subscribe(f"fm2gcs/{FLEET}/vehicles/1/state", qos=0)
+        state = _json(await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/vehicles/1/state") and
+                                   _json(m)["lat_deg"], 10))
+        lat, lon = state["lat_deg"], state["lon_deg"]
+        fence = {"version": 2, "polygons": [], "circles": [{"version": 1, "inclusion": True,
+                                                             "circle": {"center": [lat, lon], "radius": 900}}]}
+        plan = {"fileType": "Plan", "version": 1, "groundStation": "test",
+                "mission": {"version": 2, "items": [], "plannedHomePosition": [lat, lon, 0]},
+                "geoFence": fence, "rallyPoints": {"version": 2, "points": []}}
+        await _ask(c, {"id": "u5", "action": "upload", "vehicle": 2, "plan": plan}, b"u5", FLEET)
+        a = [_json(await _until(c, _answers(b"u5"), 30)) for _ in range(2)]
+        assert a[1]["status"] == "result" and "fence: 1 items uploaded and verified" in a[1]["detail"], a
+        await c.subscribe(f"fm2gcs/{FLEET}/map", qos=1)
+        await _ask(c, {"id": "p5", "action": "fly", "goal_geo": [lat + 150 / 111_180, lon, 25]}, b"p5", FLEET)
+        accepted = _json(await _until(c, _answers(b"p5"), 10))
+        assert "over flat ground at the leader's home" in accepted["detail"], accepted
+        seen = _json(await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/map"), 120))
+        assert seen["flight"] == "p5", seen
+        (zone,) = seen["zones"]
+        assert zone["kind"] == "inclusion" and zone["name"] == "vehicle 2's fence: fence circle 0", zone
+    res = await _result(broker.port, "p5", 240)
+    assert res["status"] == "result" and res["summary"]["aborted"] is None, res["detail"]
+    assert res["summary"]["end_states"] == ["landed and disarmed"] * 3
+
+
 BAD_REPLANS = [({"goal": [999, 999, 999]}, "outside the grid"), ({"goal": [48, 40, 0]}, "inside terrain"),
                ({"goal": [1, 2]}, "goal"), ({"zone": {"type": "Nope"}}, "not GeoJSON"),
                ({"zone": {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates":

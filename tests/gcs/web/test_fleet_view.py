@@ -3,6 +3,8 @@ collection bounded; trails as old as they should be."""
 
 import json
 
+import numpy as np
+
 from gcs.web.fleet_view import MAX_TRAJECTORIES, MAX_TRAJECTORY_POINTS, TRAIL_S, FleetView
 
 
@@ -51,3 +53,26 @@ def test_trajectories_are_bounded_thinned_and_cleared():
     for k in range(MAX_TRAJECTORIES + 10):
         v.on_message(f"fm2gcs/b/trajectories/s{k}", json.dumps(small).encode(), 1.0)
     assert len(v.snapshot()["trajectories"]) == MAX_TRAJECTORIES and v.counters["dropped"] == 10
+
+
+def test_a_vehicle_over_its_flights_map_is_shown_at_its_height_above_that_ground():
+    """The map's ground rises from 400 m (south) to 460 m (north): a vehicle at 500 m AMSL over its north
+    end is 40 m above the ground there (60 m over the south end); off the map, or before one, no AGL."""
+    from gcs.service.map_message import map_message
+    from gcs.protocol.geo import EnuFrame, GeoPoint
+    from planner.grid import grid_from_heightmap
+
+    ground = np.repeat(np.linspace(0.0, 60.0, 40)[None, :], 30, axis=0)  # (nx, ny): rising to the north
+    grid = grid_from_heightmap(ground, cell_m=10.0, nz=12)
+    frame = EnuFrame(GeoPoint(47.4, 8.5, 400.0))
+    v = FleetView(["a"])
+    v.on_message("fm2gcs/a/vehicles/1/state", _state(lat_deg=47.4 + 390 / 111_200, lon_deg=8.5 + 150 / 75_300), 1.0)
+    assert v.snapshot()["fleets"]["a"]["vehicles"][0]["agl_m"] is None  # no map yet: the page says above home
+    v.on_message("fm2gcs/a/map", json.dumps(map_message("f1", grid, frame)).encode(), 2.0)
+    north = v.snapshot()["fleets"]["a"]["vehicles"][0]["agl_m"]
+    top = float(grid.ground_top_m(np.array([15, 39, 0]))) + 400.0
+    assert abs(north - (500.0 - top)) < 1e-6 and 30.0 < north < 45.0
+    v.on_message("fm2gcs/a/vehicles/1/state", _state(lat_deg=47.4 + 5 / 111_200, lon_deg=8.5 + 150 / 75_300), 3.0)
+    assert 55.0 < v.snapshot()["fleets"]["a"]["vehicles"][0]["agl_m"] < 100.0
+    v.on_message("fm2gcs/a/vehicles/1/state", _state(lat_deg=47.5), 4.0)
+    assert v.snapshot()["fleets"]["a"]["vehicles"][0]["agl_m"] is None

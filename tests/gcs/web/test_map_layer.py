@@ -9,7 +9,7 @@ import pytest
 from PIL import Image
 
 from gcs.web.fleet_view import FleetView
-from gcs.web.map_layer import checked_map, hillshade, map_png
+from gcs.web.map_layer import GENTLE_SLOPE, SUN_ALTITUDE_DEG, SUN_AZIMUTH_DEG, checked_map, hillshade, map_png
 
 
 def _map(**over) -> dict:
@@ -84,3 +84,14 @@ def test_the_png_is_north_up_and_decodes_as_the_grey_it_was_given():
     pixels = np.asarray(img)
     assert (pixels == hillshade(heights, 10.0)[::-1]).all()  # first image row = the northmost samples
     assert pixels[0, 1] != pixels[-1, 1]
+
+
+def test_gentle_ground_is_drawn_steeper_so_that_its_shape_shows_and_steep_ground_as_it_is():
+    ramp = np.add.outer(np.arange(9.0), -np.arange(9.0))  # rises to the NW (faces away from the sun), slope 0.14
+    gentle = hillshade(ramp, 10.0)
+    raised = hillshade(ramp * GENTLE_SLOPE / float(np.hypot(0.1, 0.1)), 10.0)  # its slope at GENTLE_SLOPE, as is
+    assert gentle[4, 4] == raised[4, 4] and int(gentle[4, 4]) < int(hillshade(np.zeros((9, 9)), 10.0)[4, 4]) - 40
+    steep = np.add.outer(np.arange(9.0), np.arange(9.0)) * 10.0  # 1 m a metre both ways: not raised
+    az, alt = math.radians(SUN_AZIMUTH_DEG), math.radians(SUN_ALTITUDE_DEG)
+    lit = (-math.sin(az) * math.cos(alt) - math.cos(az) * math.cos(alt) + math.sin(alt)) / math.sqrt(3.0)
+    assert hillshade(steep, 10.0)[4, 4] == round(60 + 195 * lit)

@@ -205,3 +205,51 @@ def test_a_telemetry_only_login_sees_the_fleet_with_its_buttons_disabled(secured
         browser.save_screenshot(str(tmp_path / "viewer.png"))
     finally:
         stop_all(web, svc, sim)
+
+
+ZURICH_DEM, ZURICH_ZONES = "tests/data/zurich_srtm_1arcsec.tif", "tests/data/zurich_nofly.geojson"
+ZURICH_HOME, ZURICH_GOAL = (47.397742, 8.545594), [47.3977, 8.5640, 40]
+
+
+def test_the_page_over_zurich_shows_its_ground_its_no_fly_zone_and_a_flight_to_a_place(broker, browser, tmp_path):
+    """The README's real-ground scenario as a service flight: ``fm2gcs serve --dem --zones`` and a ``fly``
+    request with ``goal_geo``; the page draws the SRTM's hillshade, the hospital's no-fly zone and the
+    formation flying around it (the screenshot ``zurich.png`` is the README's), then its abort lands them."""
+    port, web_port = free_udp_port(), free_tcp_port()
+    sim = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
+                      "--home", f"{ZURICH_HOME[0]},{ZURICH_HOME[1]},0", "--spacing", "30", "--dem", ZURICH_DEM,
+                      *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
+                      "--gcs-port-base", "0", "--gcs-remote", str(port),
+                      "--api-port-base", "0", "--api-remote-base", str(free_udp_port()))
+    svc = serve_process(broker.port, port, FLEET, "--speed", str(SPEED), "--rate", "60", "--runs-dir",
+                        str(tmp_path / "runs"), "--endurance-s", "1500", "--dem", ZURICH_DEM, "--zones", ZURICH_ZONES)
+    (tmp_path / "web.pass").write_text(PASSWORD + "\n")
+    web = fm2gcs("web", "--fleet", FLEET, "--listen", f"127.0.0.1:{web_port}", "--password-file",
+                 str(tmp_path / "web.pass"), "--broker-port", str(broker.port))
+    try:
+        web.started("the page is at", 30, "fm2gcs web")
+        browser.get(f"http://127.0.0.1:{web_port}/")
+        browser.find_element(By.ID, "password").send_keys(PASSWORD)
+        browser.find_element(By.CSS_SELECTOR, "#login-form button").click()
+        _until(browser, lambda s: s.get("vehicles") == 3 and s.get("ageS") is not None, 60, "three vehicles")
+        asyncio.run(_ask_fly_to(broker.port, ZURICH_GOAL))
+        _until(browser, lambda s: s.get("groundsShown") == 1 and s.get("zones") == 1, 120, "Zurich's ground and its zone")
+        (zone,) = _snapshot(browser)["fleets"][FLEET]["map"]["zones"]
+        assert zone["name"] == "hospital (no-fly)" and zone["kind"] == "exclusion", zone
+        start = {v["sysid"]: (v["lat_deg"], v["lon_deg"]) for v in _snapshot(browser)["fleets"][FLEET]["vehicles"]}
+        _until_moved(browser, start, 250.0, 180)  # well on its way, beside the hospital
+        browser.save_screenshot(str(tmp_path / "zurich.png"))
+        snap = _snapshot(browser)["fleets"][FLEET]
+        east = [v["lon_deg"] for v in snap["vehicles"]]
+        assert min(east) > ZURICH_HOME[1] + 0.002, east  # they flew east, towards the goal
+        browser.find_element(By.XPATH, "//button[starts-with(text(), 'abort ')]").click()
+        browser.switch_to.alert.accept()
+        _until_text(browser, "progress", "z1 error", 240)  # aborted, everyone down
+        assert all(v["armed"] is False for v in _snapshot(browser)["fleets"][FLEET]["vehicles"])
+    finally:
+        stop_all(web, svc, sim)
+
+
+async def _ask_fly_to(port: int, goal_geo: list) -> None:
+    async with _client(port, "pilot") as c:
+        await _ask(c, {"id": "z1", "action": "fly", "goal_geo": goal_geo}, b"z1", FLEET)
