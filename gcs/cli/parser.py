@@ -362,42 +362,6 @@ def _broker_login(p) -> None:
     p.add_argument("--broker-tls-ca-file", default=None, type=at.in_file(1 * at.MIB, "CA file"), metavar="FILE", help="TLS to the broker, trusting this CA")
 
 
-def _add_serve(sub) -> None:
-    sv = _sub(sub, "serve", "the ground-station service: the fleet on an MQTT bus, requests in, answers out",
-              commands.cmd_serve, "fm2gcs serve --config fleet.toml",
-              "fm2gcs serve --fleet alpha --connect udpin://0.0.0.0:14550 --broker-host 127.0.0.1 --broker-port 1883",
-              "mosquitto_sub -t 'fm2gcs/alpha/#' -v        # watch it")
-    sv.add_argument("--config", default=None, type=at.in_file(1 * at.MIB, "configuration"), metavar="FILE.toml", help="the configuration (flags override it)")
-    sv.add_argument("--fleet", default=None, help="the fleet's name: the topics' second level")
-    sv.add_argument("--connect", action="append", default=None, metavar="URL", help="a MAVLink connection (repeatable)")
-    _broker_login(sv)
-    sv.add_argument("--state-rate-hz", type=at.positive, default=None, metavar="HZ", help="vehicle states per second")
-    sv.add_argument("--telemetry-only", action="store_true", help="publish, and refuse every command")
-    sv.add_argument("--plan-processes", type=at.int_in(0, 64, "a number of processes"), default=None,
-                    help="planning processes of its own (default 1); 0: plans go to fm2gcs worker processes")
-    sv.add_argument("--plan-retry-s", type=at.positive, default=None, metavar="S",
-                    help="a plan job with no worker's result by then is sent again (default 30)")
-    sv.add_argument("--runs-dir", default=None, type=at.out_dir, metavar="DIR", help="where flights' run folders go (default runs)")
-    sv.add_argument("--speed", type=at.positive, default=None, metavar="X",
-                    help="the vehicles' time scale: 1 for real ones (default), the simulator's --speed")
-    sv.add_argument("--endurance-s", type=at.positive, default=None, metavar="S",
-                    help="the vehicles' flight time on a full battery (default 1200)")
-    sv.add_argument("--rate", type=at.positive, default=None, metavar="HZ", help="a flight's setpoints per second (default 20)")
-    sv.add_argument("--dem", default=None, type=at.in_file(8 * at.GIB, "elevation model"), metavar="FILE",
-                    help="the ground of flights to a place (goal_geo; default: flat at the leader's home)")
-    sv.add_argument("--zones", action="append", default=None, type=at.in_file(64 * at.MIB, "zones file"), metavar="FILE",
-                    help="no-fly zones and fences of flights to a place, uploaded as the vehicles' fence (repeatable)")
-    sv.add_argument("--cell-m", type=at.positive, default=None, metavar="M", help="their grid's cell (default 15)")
-    wk = _sub(sub, "worker", "a planning worker: takes plan jobs from a shared MQTT subscription",
-              commands.cmd_worker, "fm2gcs worker --fleet alpha --broker-host 10.0.0.5   # on any machine",
-              "fm2gcs worker --fleet alpha --group planners --processes 2")
-    wk.add_argument("--fleet", required=True)
-    wk.add_argument("--group", default="planners", help="the shared subscription's group (default planners)")
-    _broker_login(wk)
-    wk.add_argument("--processes", type=at.int_in(1, 64, "a number of processes"), default=1)
-    wk.add_argument("--name", default="", help="how results name this worker (default host-pid)")
-
-
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -416,10 +380,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("-v", "--verbose", action="count", default=0, help="more detail (debug, with logger names)")
     ap.add_argument("-q", "--quiet", action="count", default=0, help="only warnings and errors")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
-    for add in (_add_plan, _add_sim, _add_replay, _add_demo, _add_fly, _add_reproduce, _add_vehicle_commands, _add_bench,
-                _add_serve):
+    for add in (_add_plan, _add_sim, _add_replay, _add_demo, _add_fly, _add_reproduce, _add_vehicle_commands, _add_bench):
         add(sub)
+    from gcs.cli.serve_command import add_serve
     from gcs.cli.web_command import add_web
 
+    add_serve(sub, _sub, _broker_login)
     add_web(sub, _sub, _broker_login, at.in_file, at.float_in)
     return ap

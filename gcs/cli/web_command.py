@@ -38,7 +38,7 @@ def cmd_web(a: argparse.Namespace) -> int:
     """``fm2gcs web``: serve the page until SIGTERM or Ctrl-C."""
     from pydantic import ValidationError
 
-    from gcs.cli.commands import _until_signal
+    from gcs.cli.serve_command import until_signal
     from gcs.files.input_file import read_text_file
     from gcs.service.config import FLEET_PATTERN, BrokerConfig
     from gcs.web.server import WebConfig, WebServer
@@ -60,7 +60,7 @@ def cmd_web(a: argparse.Namespace) -> int:
                        f"{err['msg'].removeprefix('Value error, ')}") from None
     server = WebServer(WebConfig(tuple(dict.fromkeys(a.fleet)), a.listen[0], a.listen[1], broker, password, a.rate_hz))
     try:
-        _until_signal(server.run(), "web server")
+        until_signal(server.run(), "web server")
     except OSError as e:
         raise GcsError(f"--listen {a.listen[0]}:{a.listen[1]}: {e.strerror or e}") from None
     return 0

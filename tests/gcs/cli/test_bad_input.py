@@ -35,6 +35,7 @@ def _files(tmp):
     np.save(tmp / "bool.npy", np.zeros((20, 20), dtype=bool))
     np.save(tmp / "complex.npy", np.zeros((20, 20), dtype=complex))
     np.save(tmp / "ground.npy", np.zeros((20, 20)))
+    (tmp / "dem_missing.toml").write_text('fleet = "a"\ndem = "/no/such/dem.tif"\n')
     (tmp / "password_missing.toml").write_text('fleet = "a"\n[broker]\npassword_file = "/no/such/password"\n')
     with open(tmp / "huge.plan", "wb") as f:  # 17 MiB, sparse: refused by its size before it is read
         f.truncate(17 * 1024 * 1024)
@@ -171,6 +172,13 @@ TABLE = [
     (["serve", "--fleet", "a", "--broker-tls-ca-file", "{t}/binary.plan"], "broker.tls_ca_file: '{t}/binary.plan' holds no "
                                                                             "certificate authority"),
     (["worker", "--fleet", "a", "--broker-tls-ca-file", "{t}/text.txt"], "holds no certificate authority"),
+    # the service's ground for flights to a place: checked at start, not at the first flight
+    (["serve", "--fleet", "a", "--dem", "{t}/text.txt"], "text.txt: cannot read as a DEM"),
+    (["serve", "--fleet", "a", "--dem", "{t}/fifo.plan"], "argument --dem: '{t}/fifo.plan' is not a regular file"),
+    (["serve", "--fleet", "a", "--zones", "{t}/text.txt"], "text.txt"),
+    (["serve", "--fleet", "a", "--zones", "{t}/items1.plan"], "items1.plan"),
+    (["serve", "--config", "{t}/dem_missing.toml"], "dem: '/no/such/dem.tif': no such file"),
+    (["serve", "--fleet", "a", "--cell-m", "0.5"], "map_cell_m: Input should be greater than or equal to 2"),
 ]
 
 
