@@ -141,3 +141,19 @@ def least_separation(points: np.ndarray, counted: np.ndarray | None = None) -> n
         d = np.where(c[..., :, None] & c[..., None, :], d, np.inf)
     iu = np.triu_indices(n, 1)
     return d[..., iu[0], iu[1]].min(axis=-1)
+
+
+def closest_pair(points: np.ndarray, counted: np.ndarray | None = None) -> tuple[float, int, int]:
+    """``(distance, a, b)``: the two closest of ``points (n, 3)`` (only those ``counted (n,)``), or
+    ``(inf, -1, -1)`` when fewer than two are; a k-d tree's nearest neighbours, O(n log n), for the watch of
+    a hundred vehicles at every sample."""
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points, dtype=float)
+    idx = np.arange(len(p)) if counted is None else np.flatnonzero(np.asarray(counted, dtype=bool))
+    if len(idx) < 2:
+        return float("inf"), -1, -1
+    d, j = cKDTree(p[idx]).query(p[idx], k=2)
+    i = int(np.argmin(d[:, 1]))
+    other = j[i, 1] if j[i, 1] != i else j[i, 0]  # two at one spot: either may come first
+    return float(d[i, 1]), int(idx[i]), int(idx[other])

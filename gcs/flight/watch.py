@@ -10,7 +10,7 @@ from gcs.protocol.geo import EnuFrame, NedFrame, ned_to_enu
 from gcs.protocol.px4 import FlightMode
 from gcs.vehicles.link import VehicleLink
 from gcs.flight.spread import NEAR_GROUND_M
-from planner.metrics import pairwise_distances
+from planner.metrics import closest_pair
 
 def _enu_of(link: VehicleLink, grid_frame: EnuFrame, frame: NedFrame) -> np.ndarray | None:
     """The vehicle's last local position in the grid's ENU frame (``frame``: the vehicle's own)."""
@@ -54,13 +54,10 @@ def check_sample(links, flown: np.ndarray, planned: np.ndarray, opts: FlightOpti
             mode = l.telemetry.mode.name if l.telemetry.mode else "unknown"
             return f"vehicle {l.system_id} left offboard (now {mode})"
     if len(links) > 1:
-        d = pairwise_distances(flown)
-        high = flown[:, 2] - homes_z_m > NEAR_GROUND_M
-        d[~(high[:, None] & high[None, :])] = np.inf
-        np.fill_diagonal(d, np.inf)
-        a, b = np.unravel_index(int(np.argmin(d)), d.shape)
-        if d[a, b] < opts.safe_distance_m:
-            return (f"vehicles {links[a].system_id} and {links[b].system_id} only {d[a, b]:.1f} m apart "
+        d, a, b = closest_pair(flown, flown[:, 2] - homes_z_m > NEAR_GROUND_M)
+        if d < opts.safe_distance_m:
+            a, b = sorted((a, b))
+            return (f"vehicles {links[a].system_id} and {links[b].system_id} only {d:.1f} m apart "
                     f"(safe distance {opts.safe_distance_m:g} m)")
     if in_formation:
         err = np.linalg.norm(flown - planned, axis=1)

@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.grid import Grid
 from planner.metrics import level_stats, max_turn_rad_per_m, path_metrics
@@ -38,3 +40,21 @@ def test_level_stats_excludes_transitions_only():
     assert lv.excluded_start_cells == pytest.approx(5) and lv.excluded_goal_cells == pytest.approx(3)
     assert lv.share_within_1 == 1.0
     assert lv.share_within_1_whole < 1.0
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, 120), st.integers(0, 2**32 - 1), st.floats(0.0, 1.0))
+def test_the_closest_pair_by_k_d_tree_is_the_least_of_all_pairs(n, seed, share):
+    """The watch's separation check (a k-d tree, not every pair): the same distance as the pairwise least,
+    between two counted vehicles, for any number of vehicles, some at one spot."""
+    from planner.metrics import closest_pair, least_separation, pairwise_distances
+
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(-200, 200, (n, 3))
+    if n > 3:
+        p[1] = p[0]  # two at one spot
+    counted = rng.random(n) < share
+    d, a, b = closest_pair(p, counted)
+    assert d == pytest.approx(float(least_separation(p, counted)), abs=1e-9) or (d == np.inf and counted.sum() < 2)
+    if np.isfinite(d):
+        assert a != b and counted[a] and counted[b] and pairwise_distances(p)[a, b] == pytest.approx(d)

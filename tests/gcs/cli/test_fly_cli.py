@@ -105,7 +105,7 @@ def test_ctrl_c_holds_lands_and_reports(sim_three, tmp_path):
 
 def test_fly_to_a_place_from_where_the_vehicles_stand_all_at_one_home(tmp_path):
     """``fly --goal LAT,LON,AGL`` with no map: the start over the leader's home, flat ground at its altitude
-    (PX4 SITL's ground), three vehicles standing at one spot taking off one after another."""
+    (PX4 SITL's ground), three vehicles standing at one spot, fanning out low to under their starts."""
     gcs_port = free_udp_port()
     sim = sim_process("--vehicles", "3", "--spacing", "0", "--speed", str(SPEED), "--preflight-s", "0.5",
                       *fast_descent_args(), *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
