@@ -15,7 +15,7 @@ from gcs.flight.plan_clock import BRAKE_S, HeldClock, LoopGaps, heading_to
 from gcs.flight.planning_pool import planning_pool
 from gcs.flight.replanner import InFlightReplanner
 from gcs.flight.frames import trajectory_to_vehicle_ned
-from gcs.flight.spread import SAFE_MARGIN_M, plan_transfers, spread_trajectories
+from gcs.flight.spread import NEAR_GROUND_M, SAFE_MARGIN_M, plan_transfers, spread_trajectories
 from gcs.flight.transfer import chain_trajectories
 from gcs.flight.watch import check_sample, flown_enu, flown_velocity_enu
 from gcs.vehicles.clock import VehicleClock
@@ -96,8 +96,12 @@ async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(
                 on = replanner.active
                 if not in_form:
                     run_on_s = (ages + gap_s) * opts.time_scale + BRAKE_S
+                    heading = heading_to(flown, flown_velocity_enu(links), run_on_s)
+                    # low: seen, headed and planned within NEAR_GROUND_M of its home (a vehicle climbing
+                    # into one above is planned high: that pair is held for as before)
+                    low = np.max([flown[:, 2], heading[:, 2], planned[:, 2]], axis=0) - log.homes_z_m <= NEAR_GROUND_M
                     clock.guard(flown[on], planned[on], spacing_m, vehicle_clock.vehicle_elapsed_s(),
-                                [log.names[k] for k in on], heading_to(flown, flown_velocity_enu(links), run_on_s)[on])
+                                [log.names[k] for k in on], heading[on], low[on])
                 elif not formation_started:
                     formation_started = True
                     if clock.held_s > 0.5:  # the formation began later than first said

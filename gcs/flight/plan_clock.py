@@ -46,14 +46,20 @@ class SpreadStalled(FlightAborted):
     """The spread-out was held and the vehicles it waited for stopped drawing apart."""
 
 
-def closest_shortfall(flown_enu: np.ndarray, planned_enu: np.ndarray, spacing_m: float) -> tuple[float, int, int]:
+def closest_shortfall(flown_enu: np.ndarray, planned_enu: np.ndarray, spacing_m: float,
+                      low: np.ndarray | None = None) -> tuple[float, int, int]:
     """``(shortfall m, a, b)``: how far the pair of vehicles most inside its bound is inside it (< 0: every
     pair is outside). A pair's bound is the stagger's ``spacing_m``, or its planned distance less
-    PLANNED_SLACK_M when the plan has them closer (side by side at take-off). Arrays ``(n, 3)``."""
+    PLANNED_SLACK_M when the plan has them closer (side by side at take-off). Arrays ``(n, 3)``; a pair
+    both ``low (n,)`` (seen, headed and planned within NEAR_GROUND_M of their homes, where no separation
+    is asked: crossing low to under their starts, lagging a little) holds nothing (a hold there only jerks
+    their setpoints; a vehicle climbing into one above is planned high, so that pair is still held for)."""
     if len(flown_enu) < 2:
         return -np.inf, 0, 0
     bound = np.minimum(pairwise_distances(planned_enu) - PLANNED_SLACK_M, spacing_m)
     short = bound - pairwise_distances(flown_enu)
+    if low is not None:
+        short[np.outer(low, low)] = -np.inf
     np.fill_diagonal(short, -np.inf)
     a, b = np.unravel_index(int(np.argmax(short)), short.shape)
     return float(short[a, b]), int(a), int(b)
@@ -106,15 +112,15 @@ class HeldClock:
         return self._t
 
     def guard(self, flown_enu: np.ndarray, planned_enu: np.ndarray, spacing_m: float, vehicle_s: float,
-              names: list[str], heading_enu: np.ndarray | None = None) -> None:
+              names: list[str], heading_enu: np.ndarray | None = None, low: np.ndarray | None = None) -> None:
         """Hold or go on from where the vehicles are seen (``flown_enu``) and where they are headed
         (``heading_enu``, :func:`heading_to`; the worse of the two) against their setpoints now
         (``planned_enu``, all ``(n, 3)``); SpreadStalled when a hold draws no pair apart for STALL_S of
-        ``vehicle_s`` (the vehicles' clock)."""
+        ``vehicle_s`` (the vehicles' clock); pairs both ``low (n,)`` are not held for (:func:`closest_shortfall`)."""
         self.now()
-        short, a, b = closest_shortfall(flown_enu, planned_enu, spacing_m)
+        short, a, b = closest_shortfall(flown_enu, planned_enu, spacing_m, low)
         if heading_enu is not None:
-            short, a, b = max((short, a, b), closest_shortfall(heading_enu, planned_enu, spacing_m))
+            short, a, b = max((short, a, b), closest_shortfall(heading_enu, planned_enu, spacing_m, low))
         if self.rate == 1.0:
             if short > 0.0:
                 self.rate, self.holds, self._progress = 0.0, self.holds + 1, (short, vehicle_s)

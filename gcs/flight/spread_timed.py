@@ -8,9 +8,11 @@ reaches a kilometre).
 Where the ground lets it (:func:`gcs.flight.spread.low_ways_allowed`), a vehicle may instead cross
 first, at its hover height (below NEAR_GROUND_M, where separation is not asked), to under its start,
 then climb there: vehicles at one spot fan out low and climb at once in their own columns, as far apart
-as the formation's starts. A low way keeps LOW_SEPARATION_M (or the homes' own distance, when they stand
-closer) from every other vehicle's low way and home, by geometry rather than timing
-(:func:`low_ways`): two vehicles low are never planned into each other.
+as the formation's starts. While either of two vehicles is low they keep LOW_SEPARATION_M (or their
+homes' own distance, when they stand closer), checked within every step of the search as both fly
+straight (:func:`_closest_in_steps`), a vehicle waiting at its hover point too; a low way that passes
+another's home is placed after that one (:func:`low_order`): two vehicles low are never planned into
+each other. A vehicle may also cross at the plan's clearance under the others' starts, then climb.
 
 Only for a flight that streams the legs on one clock (offboard): a mission flight moves phase by phase
 and keeps the stacked plan of :func:`gcs.flight.spread.plan_spread`, whose safety needs no timing.
@@ -95,8 +97,9 @@ def plan_spread_timed(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: n
     one by one: of its floor and ``EXTRA_HEIGHTS`` heights a safe
     distance apart above it, the one and the earliest start (a multiple of STEP_S) that end soonest with
     the vehicle never within ``safe_m`` (+ BETWEEN_SAMPLES_M) of a placed one while both are above their
-    hover heights; a vehicle of :func:`low_ways` (of ``low_allowed (n,)``, default none) tries its low way
-    first. None when some vehicle finds no start (one is blocked for good when it is blocked after
+    hover heights, and their low distances while either is low; a vehicle ``low_allowed (n,)`` (default
+    none) tries its low way first, and one whose ``under_floors_z_m (n,)`` lie below its floor also the
+    crossing there. None when some vehicle finds no start (one is blocked for good when it is blocked after
     every placed vehicle has come to rest), or for more than MAX_VEHICLES.
     The order: the one that must cross highest first, then the one whose start is farthest from the homes
     (it clears the way soonest and rests where it blocks no one's climb)."""
@@ -106,7 +109,8 @@ def plan_spread_timed(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: n
     allowed = np.zeros(n, bool) if low_allowed is None else np.asarray(low_allowed, bool)
     under = floors_z_m if under_floors_z_m is None else under_floors_z_m
     legs = _place(ups_enu, starts_enu, floors_z_m, under, safe_m, limits, allowed, True)
-    # a vehicle that went low past the home of one placed after it may leave that one no start: without
+    # a vehicle that went low past the home of one placed after it may leave that one no start: then again,
+    # without letting it
     return legs if legs is not None or not allowed.any() else _place(ups_enu, starts_enu, floors_z_m, under, safe_m,
                                                                       limits, allowed, False)
 

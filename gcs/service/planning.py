@@ -29,6 +29,10 @@ def plan_job(request: dict) -> dict:
             "plan_s": round(time.perf_counter() - t0, 3)}
 
 
+#: How far a flight to a place may go from the leader's home (metres).
+MAX_PLACE_DISTANCE_M = 10_000.0
+
+
 @dataclass(frozen=True)
 class PlacedPlan:
     """A flight to a place, planned over its ground: the formation, where the grid's corner lies on the
@@ -76,6 +80,12 @@ def _to_a_place(request: dict, ground: dict) -> PlacedPlan:
 
     lat, lon, agl = request["goal_geo"]
     home_lat, home_lon, home_alt = ground["home"]
+    from pyproj import Geod
+
+    away_m = float(Geod(ellps="WGS84").inv(home_lon, home_lat, lon, lat)[2])
+    if away_m > MAX_PLACE_DISTANCE_M:  # before a grid is made: one over tens of km would not fit the memory
+        raise ValueError(f"goal_geo is {away_m / 1000:.1f} km from the leader's home (at most "
+                         f"{MAX_PLACE_DISTANCE_M / 1000:g} km)")
     cell_m = ground["cell_m"]
     opts = MapOptions(cell_m=cell_m, headroom_m=max(MapOptions.headroom_m, agl + 3 * cell_m),
                       clearance_m=ground["clearance_m"])

@@ -91,3 +91,18 @@ def test_the_guards_period_is_the_longest_recent_gap_of_its_loop():
     assert seen == pytest.approx(0.35)  # a stall three turns ago is still in the window
     wall.t += 0.06
     assert gaps.tick() == pytest.approx(0.06)
+
+
+def test_two_vehicles_both_low_hold_nothing_but_one_climbing_into_another_does():
+    """Crossing low to under their starts, two vehicles a little closer than planned are not held for (no
+    separation is asked below 12 m, and a hold would only jerk their setpoints); once one of them is high,
+    the same shortfall holds."""
+    planned = np.array([[0.0, 0.0, 10.0], [5.0, 0.0, 10.0]])
+    flown = planned + [[0, 0, 0], [-2.0, 0, 0]]
+    assert closest_shortfall(flown, planned, SPACING, np.array([True, True]))[0] == -np.inf
+    assert closest_shortfall(flown, planned, SPACING, np.array([True, False]))[0] > 0
+    clock = HeldClock(Base())
+    clock.guard(flown, planned, SPACING, 0.0, NAMES, low=np.array([True, True]))
+    assert clock.rate == 1.0
+    clock.guard(flown, planned, SPACING, 0.0, NAMES, low=np.array([False, True]))
+    assert clock.rate == 0.0

@@ -36,9 +36,11 @@ def test_a_flight_to_a_place_plans_over_the_services_dem_around_its_zones_from_o
     assert len(np.unique(np.round(got.ground_amsl_m))) > 3 * len(np.unique(tops))
 
 
-def test_a_flight_to_a_place_beyond_the_dem_is_refused_in_one_line():
-    got = formation_job({"goal_geo": (47.5, 8.546, 30.0), "followers": 2}, ZURICH)
+def test_a_flight_to_a_place_beyond_the_dem_or_too_far_is_refused_in_one_line():
+    got = formation_job({"goal_geo": (47.43, 8.546, 30.0), "followers": 2}, ZURICH)
     assert isinstance(got, dict) and "is not covered by the DEM" in got["error"] and "\n" not in got["error"]
+    far = formation_job({"goal_geo": (40.0, 8.546, 30.0), "followers": 2}, {**ZURICH, "dem": None})
+    assert far == {"error": "goal_geo is 821.9 km from the leader's home (at most 10 km)"}  # 7.4 degrees of latitude
 
 
 @pytest.mark.parametrize("req, why", [
