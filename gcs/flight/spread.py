@@ -231,11 +231,10 @@ def plan_transfers(plan: FormationPlan, ups_enu: np.ndarray, timed: bool = True)
     its safe distance, within the plan's limits (the vehicles' own once the preflight has read them)."""
     g, p = plan.grid, plan.params
     starts = np.array([tr.position_enu_m[0] for tr in plan.trajectories])
-    clearance_m = p.min_clearance_cells * g.cell_m
-    floors = crossing_floors_z(g, ups_enu, starts, clearance_m)
+    under = crossing_floors_z(g, ups_enu, starts, p.min_clearance_cells * g.cell_m, above_start=False)
+    floors = np.maximum(under, starts[:, 2])  # crossing_floors_z's above_start, without sampling the ways again
     return plan_spread_out(ups_enu, starts, floors, p.safe_distance_cells * g.cell_m + SAFE_MARGIN_M,
-                           TransferLimits.within(p.limits), timed, low_ways_allowed(g, ups_enu, starts),
-                           crossing_floors_z(g, ups_enu, starts, clearance_m, above_start=False))
+                           TransferLimits.within(p.limits), timed, low_ways_allowed(g, ups_enu, starts), under)
 
 
 def plan_spread_out(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.ndarray, safe_m: float,
