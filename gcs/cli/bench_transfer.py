@@ -91,8 +91,7 @@ def bench_transfer(args) -> dict:
                       f"({row['spread_over_alone']:.2f}x), highest crossing {row['highest_crossing_m']:6.0f} m, least "
                       f"separation above 12 m {row['least_separation_above_m']} m, planned in "
                       f"{row['plan_ms']:.0f} ms", flush=True)
-    three = [r for r in out["rows"] if r["vehicles"] == 3]
-    out["targets"] = {"three_vehicles_spread_le_1_3x_alone": all(r["spread_over_alone"] <= 1.3 for r in three),
+    out["targets"] = {"spread_le_1_3x_alone_everywhere": all(r["spread_over_alone"] <= 1.3 for r in out["rows"]),
                       "separation_kept_everywhere": all(r["separation_kept"] for r in out["rows"])}
     if not quiet:
         print(f"landing from {LEADER_START_ENU[2]:.0f} m (PX4's law, as the simulator flies it): "

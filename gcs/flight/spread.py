@@ -206,17 +206,25 @@ def crossing_floors_z(grid: Grid, ups_enu: np.ndarray, starts_enu: np.ndarray, c
 
 def low_ways_allowed(grid: Grid, ups_enu: np.ndarray, starts_enu: np.ndarray) -> np.ndarray:
     """``(n,)`` whether each vehicle may cross to under its start at its hover height (``ups_enu (n, 3)``):
-    where the ground all along its way, and under its start, is no higher than under its home by the
-    plan's grid (the way is then as high above the ground as the vehicle hovers after take-off); on
-    PX4 SITL's flat ground, always."""
+    where the ground all along its way and within a sidestep of it (``spread_timed.SIDESTEP_M``, either
+    side), and under its start, is no higher than under its home by the plan's grid (the way is then as
+    high above the ground as the vehicle hovers after take-off); on PX4 SITL's flat ground, always."""
+    from gcs.flight.spread_timed import SIDESTEP_M
+
     out = np.zeros(len(ups_enu), dtype=bool)
     top = np.array(grid.shape) - 1
     for k, (a, b) in enumerate(zip(ups_enu, starts_enu)):
-        pts = segment_points(a, np.array([b[0], b[1], a[2]]), grid.cell_m / 2)
-        cells = grid.enu_to_cell(pts)
-        inside = np.all((cells[:, :2] >= 0) & (cells[:, :2] < np.array(grid.shape[:2])), axis=1)
-        ground = grid.ground_top_m(np.clip(cells, 0, top))
-        out[k] = bool(inside.all() and ground.max() <= ground[0] + 1e-6)
+        b_low = np.array([b[0], b[1], a[2]])
+        way = (b_low - a)[:2]
+        left = np.array([-way[1], way[0], 0.0]) / max(float(np.linalg.norm(way)), 1e-9)
+        home = grid.ground_top_m(np.clip(grid.enu_to_cell(a[None, :]), 0, top))[0]
+        ok = True
+        for off in (0.0, SIDESTEP_M, -SIDESTEP_M):
+            pts = segment_points(a + off * left, b_low + off * left, grid.cell_m / 4)
+            cells = grid.enu_to_cell(pts)
+            inside = np.all((cells[:, :2] >= 0) & (cells[:, :2] < np.array(grid.shape[:2])), axis=1)
+            ok = ok and bool(inside.all() and grid.ground_top_m(np.clip(cells, 0, top)).max() <= home + 1e-6)
+        out[k] = ok
     return out
 
 

@@ -10,9 +10,9 @@ first, at its hover height (below NEAR_GROUND_M, where separation is not asked),
 then climb there: vehicles at one spot fan out low and climb at once in their own columns, as far apart
 as the formation's starts. While either of two vehicles is low they keep LOW_SEPARATION_M (or their
 homes' own distance, when they stand closer), checked within every step of the search as both fly
-straight (:func:`_closest_in_steps`), a vehicle waiting at its hover point too; a low way that passes
-another's home is placed after that one (:func:`low_order`): two vehicles low are never planned into
-each other. A vehicle may also cross at the plan's clearance under the others' starts, then climb.
+straight (:func:`_closest_in_steps`), a vehicle waiting at its hover point too; a low way may first
+step SIDESTEP_M aside, off a line of homes it would run along; a low way that passes another's home is
+placed after that one (:func:`low_order`): two vehicles low are never planned into each other. A vehicle may also cross at the plan's clearance under the others' starts, then climb.
 
 Only for a flight that streams the legs on one clock (offboard): a mission flight moves phase by phase
 and keeps the stacked plan of :func:`gcs.flight.spread.plan_spread`, whose safety needs no timing.
@@ -38,6 +38,10 @@ EXTRA_HEIGHTS = 3
 MAX_VEHICLES = 30
 #: Metres every low way keeps from the other vehicles' low ways and homes (less where two homes are closer).
 LOW_SEPARATION_M = 5.0
+#: Metres a low way may first step aside from its straight line, to pass a neighbour's home at more than
+#: LOW_SEPARATION_M (homes in a line, ways along it). Where the ground allows low ways, it does so within
+#: this distance of the straight one (:func:`gcs.flight.spread.low_ways_allowed`).
+SIDESTEP_M = 6.0
 
 
 def _vehicle_legs(up: np.ndarray, start: np.ndarray, height_z_m: float, t0_s: float, limits: TransferLimits) -> list[Leg]:
@@ -48,10 +52,36 @@ def _vehicle_legs(up: np.ndarray, start: np.ndarray, height_z_m: float, t0_s: fl
     return [climb, cross, _leg(over, start, cross.end_s, vertical_profile(over[2], start[2], limits))]
 
 
-def _low_vehicle_legs(up: np.ndarray, start: np.ndarray, t0_s: float, limits: TransferLimits) -> list[Leg]:
+def _low_vehicle_legs(up: np.ndarray, start: np.ndarray, t0_s: float, limits: TransferLimits,
+                      side: int = 0) -> list[Leg]:
+    """A low way to under ``start``, then the climb: straight (``side`` 0), or first SIDESTEP_M to the
+    left (+1) or right (-1) of the straight way, off a line of homes it would otherwise run along."""
     under = np.array([start[0], start[1], up[2]])
-    cross = _leg(up, under, t0_s, limits.across, low=True)
-    return [cross, _leg(under, start, cross.end_s, vertical_profile(under[2], start[2], limits))]
+    out: list[Leg] = []
+    a, t = up, t0_s
+    if side:
+        way = (under - up)[:2]
+        left = np.array([-way[1], way[0]]) / max(float(np.linalg.norm(way)), 1e-9)
+        a = up + np.array([*(side * SIDESTEP_M * left), 0.0])
+        out.append(_leg(up, a, t, limits.across, low=True))
+        t = out[-1].end_s
+    cross = _leg(a, under, t, limits.across, low=True)
+    return [*out, cross, _leg(under, start, cross.end_s, vertical_profile(under[2], start[2], limits))]
+
+
+def _low_ways(up: np.ndarray, start: np.ndarray, limits: TransferLimits) -> list[list[Leg]]:
+    """A vehicle's low ways, timed from 0: straight, and with a sidestep to either side (a way shorter
+    than two sidesteps has none)."""
+    straight = _low_vehicle_legs(up, start, 0.0, limits)
+    if np.linalg.norm((start - up)[:2]) < 2 * SIDESTEP_M:
+        return [straight]
+    return [straight] + [_low_vehicle_legs(up, start, 0.0, limits, side) for side in (1, -1)]
+
+
+def _way_blocks(way: list[Leg], ups: np.ndarray, need: np.ndarray, k: int, j: int) -> bool:
+    """Whether ``k``'s low ``way`` passes within the low distance of ``j``'s home."""
+    return need[j, k] > 0 and any(segment_distance_2d(leg.a, leg.b, ups[j], ups[j]) < need[j, k]
+                                  for leg in way if leg.low)
 
 
 def low_need_m(ups_enu: np.ndarray) -> np.ndarray:
@@ -61,17 +91,14 @@ def low_need_m(ups_enu: np.ndarray) -> np.ndarray:
     return np.clip(np.minimum(LOW_SEPARATION_M, d - 0.5), 0.0, None)
 
 
-def _low_way_blocks(ups: np.ndarray, starts: np.ndarray, need: np.ndarray, k: int, j: int) -> bool:
-    """Whether ``k``'s low way passes within the low distance of ``j``'s home."""
-    return need[j, k] > 0 and segment_distance_2d(ups[k], starts[k], ups[j], ups[j]) < need[j, k]
-
-
-def low_order(ups_enu: np.ndarray, starts_enu: np.ndarray, need: np.ndarray, order: list[int]) -> tuple[list[int], set[int]]:
-    """``order``, with each vehicle placed after those near whose homes its low way passes (they leave
-    before it comes by); where some wait for each other, the first of them in ``order`` goes first (and
-    is returned among the second item: those placed before a vehicle whose home they pass)."""
+def low_order(ups_enu: np.ndarray, ways: list[list[list[Leg]]], need: np.ndarray, order: list[int]) -> tuple[list[int], set[int]]:
+    """``order``, with each vehicle placed after those near whose homes all its low ``ways`` (per vehicle,
+    :func:`_low_ways`) pass (they leave before it comes by); where some wait for each other, the first of
+    them in ``order`` goes first (and is returned among the second item: those placed before a vehicle
+    whose home they pass)."""
     n = len(order)
-    after = [{j for j in range(n) if j != k and _low_way_blocks(ups_enu, starts_enu, need, k, j)} for k in range(n)]
+    after = [set.intersection(*({j for j in range(n) if j != k and _way_blocks(w, ups_enu, need, k, j)} for w in ways[k]))
+             if ways[k] else set() for k in range(n)]
     out: list[int] = []
     first_of_cycles: set[int] = set()
     left = list(order)
@@ -128,9 +155,10 @@ def _place(ups_enu, starts_enu, floors_z_m, under_floors_z_m, safe_m: float, lim
     far = np.linalg.norm(starts[:, :2] - ups[:, :2].mean(axis=0), axis=1)
     order = sorted(range(n), key=lambda k: (-floors[k], -far[k], k))  # the farthest first: it clears the way
     low_m = low_need_m(ups)
+    ways = [_low_ways(ups[k], starts[k], limits) if allowed[k] else [] for k in range(n)]
     cycles: set[int] = set()
     if allowed.any():
-        order, cycles = low_order(ups, starts, low_m, order)
+        order, cycles = low_order(ups, ways, low_m, order)
     for k in order:
         placed_end = max((legs[j][-1].end_s for j in placed), default=0.0)
         longest = _vehicle_legs(ups[k], starts[k], floors[k] + EXTRA_HEIGHTS * safe_m, 0.0, limits)[-1].end_s
@@ -143,9 +171,10 @@ def _place(ups_enu, starts_enu, floors_z_m, under_floors_z_m, safe_m: float, lim
         if under_floors_z_m[k] < floors[k] - 1.0:  # under the others' starts, then up to its own
             shapes.append(_vehicle_legs(ups[k], starts[k], float(under_floors_z_m[k]), 0.0, limits))
         unplaced = [j for j in range(n) if legs[j] is None and j != k]
-        if allowed[k] and ((past_homes and k in cycles) or not any(_low_way_blocks(ups, starts, low_m, k, j)
-                                                                   for j in unplaced)):
-            shapes.insert(0, _low_vehicle_legs(ups[k], starts[k], 0.0, limits))  # tried first: ties go low
+        lows = [w for w in ways[k] if not any(_way_blocks(w, ups, low_m, k, j) for j in unplaced)]
+        if past_homes and k in cycles and not lows:
+            lows = ways[k][:1]
+        shapes[:0] = lows  # tried first: ties go low
         best: list[Leg] | None = None
         for shape in shapes:
             dur = shape[-1].end_s

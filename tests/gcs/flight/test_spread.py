@@ -229,7 +229,8 @@ def test_two_low_ways_that_cross_are_flown_one_after_the_other():
 
 
 def test_a_low_way_only_over_ground_no_higher_than_the_home():
-    """A hill between a home and its start: that vehicle climbs first; over flat ground the other goes low."""
+    """A hill between a home and its start, or beside the way within a sidestep: that vehicle climbs first;
+    over flat ground the other goes low."""
     from gcs.flight.spread import low_ways_allowed
     from planner.grid import grid_from_heightmap
 
@@ -241,25 +242,52 @@ def test_a_low_way_only_over_ground_no_higher_than_the_home():
     starts = np.array([[55.0, 300.0, 60.0], [255.0, 300.0, 60.0]])
     assert low_ways_allowed(g, ups, starts).tolist() == [False, True]
     assert low_ways_allowed(g, ups, np.array([[55.0, 500.0, 60.0], [255.0, 300.0, 60.0]])).tolist() == [False, True]
+    beside = np.full((40, 40), 5.0)
+    beside[6, :] = 25.0  # a wall 60-70 m east, 5 m beside the first way: within its sidestep
+    assert low_ways_allowed(grid_from_heightmap(beside, cell_m=10.0, nz=12), ups, starts).tolist() == [False, True]
+    beside[6, :], beside[7, :] = 5.0, 25.0  # 70-80 m east: out of its reach
+    assert low_ways_allowed(grid_from_heightmap(beside, cell_m=10.0, nz=12), ups, starts).tolist() == [True, True]
 
 
-def test_a_line_of_homes_5_m_apart_crosses_under_the_formations_starts_where_low_ways_meet_head_on():
-    """Ten vehicles in a line 5 m apart to a block formation: neighbours' low ways run along the line in
-    opposite directions, so one of each pair crosses above the line; at the plan's clearance (15 m), under
-    the others' starts, instead of over them (128 m): 1.56x the slowest alone, not 2.59x; 30 vehicles 1.30x."""
+def test_a_line_of_homes_5_m_apart_steps_aside_where_low_ways_would_pass_the_neighbours():
+    """Ten and thirty vehicles in a line 5 m apart to a block formation: neighbours' straight low ways run
+    along the line and pass each other's homes (so one of each pair had to climb and cross above: 1.56x
+    the slowest alone for ten); stepping SIDESTEP_M aside first, they pass at more than LOW_SEPARATION_M
+    and leave together: at most 1.3x, apart above 12 m and low."""
     from gcs.cli.bench_transfer import formation_starts_enu
     from gcs.flight.spread import alone_transfer_s, highest_z_m, plan_spread_out
+    from gcs.flight.spread_timed import SIDESTEP_M
+
+    for n in (10, 30):
+        starts = formation_starts_enu(n)
+        ups = np.column_stack([np.arange(n) * 5.0, np.zeros(n), np.full(n, 10.0)])
+        under = np.full(n, 15.0)
+        floors = np.maximum(starts[:, 2], under)
+        alone = max(alone_transfer_s(f, u, s) for f, u, s in zip(floors, ups, starts))
+        legs = plan_spread_out(ups, starts, floors, SAFE_M + 4.0, low_allowed=np.ones(n, bool), under_floors_z_m=under)
+        trajs = spread_trajectories(legs)
+        assert trajs[0].t_s[-1] <= 1.3 * alone, (n, trajs[0].t_s[-1] / alone)
+        stepped = [l for l in legs if len(l) == 3 and l[0].low and l[1].low]
+        assert stepped and all(abs(np.linalg.norm(l[0].b - l[0].a) - SIDESTEP_M) < 1e-9 for l in stepped)
+        assert max(highest_z_m(l) for l in legs) == 60.0
+        assert least_separation_above_ground(trajs, ups[:, 2] + 0.5 - NEAR_GROUND_M) >= SAFE_M + 4.0
+        assert _low_distances_kept(trajs, ups) <= 0.3
+
+
+def test_where_no_low_way_is_allowed_some_cross_under_the_formations_starts():
+    """The same line of ten with low ways not allowed (ground rising along them): climbing to the plan's
+    clearance (15 m) and crossing there, under the others' starts, then up, is shorter than crossing over
+    the starts (2.19x the slowest alone against 2.66x), still apart above 12 m."""
+    from gcs.cli.bench_transfer import formation_starts_enu
+    from gcs.flight.spread import plan_spread_out
 
     starts = formation_starts_enu(10)
     ups = np.column_stack([np.arange(10) * 5.0, np.zeros(10), np.full(10, 10.0)])
     under = np.full(10, 15.0)
     floors = np.maximum(starts[:, 2], under)
-    alone = max(alone_transfer_s(f, u, s) for f, u, s in zip(floors, ups, starts))
-    over = plan_spread_out(ups, starts, floors, SAFE_M + 4.0, low_allowed=np.ones(10, bool))
-    legs = plan_spread_out(ups, starts, floors, SAFE_M + 4.0, low_allowed=np.ones(10, bool), under_floors_z_m=under)
+    over = spread_trajectories(plan_spread_out(ups, starts, floors, SAFE_M + 4.0))
+    legs = plan_spread_out(ups, starts, floors, SAFE_M + 4.0, under_floors_z_m=under)
     trajs = spread_trajectories(legs)
-    assert trajs[0].t_s[-1] <= 1.6 * alone < spread_trajectories(over)[0].t_s[-1]
-    assert any(l[1].a[2] == 15.0 and not l[1].low for l in legs)  # one crosses at the clearance, under the starts
-    assert max(highest_z_m(l) for l in legs) == 60.0
+    assert trajs[0].t_s[-1] < 0.9 * over[0].t_s[-1]
+    assert any(l[1].a[2] == 15.0 and l[1].b[2] == 15.0 and not l[1].low for l in legs)
     assert least_separation_above_ground(trajs, ups[:, 2] + 0.5 - NEAR_GROUND_M) >= SAFE_M + 4.0
-    assert _low_distances_kept(trajs, ups) <= 0.3
