@@ -32,7 +32,7 @@ import numpy as np
 from planner.fm2 import plan
 from planner.formation_model import (SETTLE_CYCLES, CycleRecord, Engine, FormationError, FormationNow,
                                      FormationParams, FormationPlan, VehicleLimits)
-from planner.formation_safety import check_fits, check_separation, cycle_record
+from planner.formation_safety import check_fits, check_places_fit, check_separation, cycle_record
 from planner.grid import Grid
 from planner.metrics import pairwise_distances
 from planner.partial_goals import PartialGoals
@@ -196,6 +196,10 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     route_s = time.perf_counter() - t0
     check_fits(grid, params.shape)
     loop = _CycleLoop(grid, terrain, route, params, None if now is None else now.velocities_enu_mps)
+    ends = [("at its goal", route[-1], _end_heading(route, loop.heading))]
+    for where, lead, v in ([("where it starts", route[0], loop.heading)] if now is None else []) + ends:
+        check_places_fit(grid, params.shape, loop.names, where, lead, *loop.goals.places(lead, v),
+                         params.safe_distance_cells)
     if now is None:
         positions = initial = loop.initial_positions()
     else:
@@ -225,6 +229,16 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
     else:
         raise FormationError(f"the formation did not reach the goal in {params.max_cycles} cycles")
     return with_trajectories(FormationPlan(terrain, params, route, initial, cycles, loop.names, route_seconds=route_s), now)
+
+
+def _end_heading(route: np.ndarray, default_xy: np.ndarray) -> np.ndarray:
+    """The unit x-y direction of the route's last horizontal move (``default_xy`` if it has none)."""
+    d = route[-1, :2] - route[:-1, :2]
+    moved = np.flatnonzero(np.linalg.norm(d, axis=1) > 1e-9)
+    if not len(moved):
+        return default_xy
+    v = d[moved[-1]]
+    return v / np.linalg.norm(v)
 
 
 def with_trajectories(result: FormationPlan, now: FormationNow | None = None) -> FormationPlan:

@@ -46,6 +46,39 @@ def cycle_record(maps: CycleMaps, params: FormationParams, cycle: int, positions
                        float(min(clear)), hag, seconds)
 
 
+def check_places_fit(grid: Grid, shape: Shape, names: list[str], where: str, leader_ijk: np.ndarray,
+                     nominal_xy: np.ndarray, places: np.ndarray, safe_cells: float) -> None:
+    """Refuse (FormationError, one line) a formation whose nominal places (``nominal_xy (n_followers, 2)``)
+    about ``leader_ijk`` must move (``places (n_followers, 3)``: onto the map, or to a column where the
+    flight level fits; ``where``: "where it starts", "at its goal") so that two vehicles come within
+    ``safe_cells``: the shape does not fit there."""
+    if shape.n_followers == 0:
+        return
+    lead = np.asarray(leader_ijk, float)
+    shift = np.linalg.norm(places[:, :2] - nominal_xy, axis=1)
+    pts = np.vstack([lead, places]) if shape.has_leader else places
+    nominal = np.vstack([lead[:2], nominal_xy]) if shape.has_leader else nominal_xy
+    shift = np.concatenate([[0.0], shift]) if shape.has_leader else shift
+    moved = shift > 1e-6
+    d = pairwise_distances(pts)
+    d[np.tril_indices(len(d))] = np.inf
+    a, b = np.unravel_index(int(np.argmin(d)), d.shape)
+    if d[a, b] >= safe_cells:
+        return
+    if not (moved[a] or moved[b]):
+        raise FormationError(f"the formation ({shape.name}) puts {names[a]} and {names[b]} only {d[a, b]:.2f} cells "
+                             f"apart {where} (safe distance {safe_cells:g} cells of {grid.cell_m:g} m): give it a "
+                             f"larger spacing")
+    k = a if shift[a] >= shift[b] else b
+    off = np.any((nominal[k] < 0) | (nominal[k] > np.array(grid.shape[:2]) - 1))
+    why = f"off the map ({' x '.join(str(n) for n in grid.shape[:2])} cells)" if off else "where the flight level fits"
+    raise FormationError(f"the formation ({shape.name}, {shape.width_cells():.0f} cells across) does not fit "
+                         f"{where}: {names[k]}'s place {fmt_point(nominal[k])} is {why}; moved {shift[k]:.1f} "
+                         f"cells it comes {d[a, b]:.1f} cells from {names[b if k == a else a]}'s (safe distance "
+                         f"{safe_cells:g}); take fewer vehicles, a smaller spacing, or a start and goal farther "
+                         f"from the map's edge and its high ground")
+
+
 def check_fits(grid: Grid, shape: Shape) -> None:
     width = shape.width_cells()
     span = min(grid.shape[0], grid.shape[1])

@@ -33,6 +33,18 @@ class PartialGoals:
             x, y = float(ci[0]), float(ci[1])
         return x, y, float(self.terrain.surface[ci[0], ci[1]] + level.level_cells)
 
+    def places(self, leader_pos: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The shape's nominal places (B = 1) about ``leader_pos`` facing ``v``: their x-y ``(n_followers, 2)``,
+        and ``(n_followers, 3)`` where the partial goals would put them before any keeps them apart: on the
+        map, and with a flight level in the nearest column where it fits, at its height."""
+        shape = self.params.shape
+        xy = shape.partial_goals_xy(np.asarray(leader_pos, float)[:2], v, np.ones(len(self.fol)))
+        top = self.maps.shape - 1
+        out = np.array([self._height(float(np.clip(x, 0, top[0])), float(np.clip(y, 0, top[1])), float(leader_pos[2]))
+                        for x, y in xy])
+        out[:, 2] = np.clip(out[:, 2] + shape.offsets_cells[:, 2], 0, top[2])
+        return xy, out
+
     def for_followers(self, leader_pos: np.ndarray, v: np.ndarray, b: np.ndarray, taken: list,
                       current: np.ndarray) -> np.ndarray:
         """``(n_followers, 3)`` goals about ``leader_pos`` facing unit x-y ``v`` with ``B`` per follower;

@@ -226,7 +226,7 @@ def _add_fly(sub) -> None:
                     help="hold CELLS above the ground (1 to 1000; the grid must have room for it)")
     fl.add_argument("--hold-level-gain", type=at.non_negative, default=0.0, metavar="G",
                     help="slow the formation while a vehicle is off its level (0: the paper's constant speed; "
-                         "16 holds Case 2 within +-1 cell for >= 90 %% of the route, 4.3x slower)")
+                         "Case 2 uses 16: `fm2gcs reproduce case2` prints how well it holds the level and how much slower)")
     fl.add_argument("--shape", default="triangle", metavar="SPEC", help=f"the formation: {SHAPE_HELP}")
     fl.add_argument("--start", type=_endpoint, default=None, metavar="I,J,K|LAT,LON,AGL",
                     help="the leader's start (default the paper's)")

@@ -12,7 +12,8 @@ as the formation's starts. While either of two vehicles is low they keep LOW_SEP
 homes' own distance, when they stand closer), checked within every step of the search as both fly
 straight (:func:`_closest_in_steps`), a vehicle waiting at its hover point too; a low way may first
 step SIDESTEP_M aside, off a line of homes it would run along; a low way that passes another's home is
-placed after that one (:func:`low_order`): two vehicles low are never planned into each other. A vehicle may also cross at the plan's clearance under the others' starts, then climb.
+placed after that one (:func:`low_order`): two vehicles low are never planned into each other. A
+vehicle may also cross at the plan's clearance under the others' starts, then climb.
 
 Only for a flight that streams the legs on one clock (offboard): a mission flight moves phase by phase
 and keeps the stacked plan of :func:`gcs.flight.spread.plan_spread`, whose safety needs no timing.

@@ -182,15 +182,33 @@ def write_trajectories(out: FsPath, fp: FormationPlan) -> FsPath:
     return write_text(f, "\n".join(rows) + "\n")
 
 
-def level_shares(fp: FormationPlan) -> dict[str, float]:
-    """Each vehicle's share of cycle positions within +-1 cell of the flight level, start and goal
-    transitions excluded (as :func:`planner.metrics.level_stats`); empty without a flight level."""
+def level_shares(fp: FormationPlan) -> dict[str, dict]:
+    """Each vehicle's share of cycle positions within +-1 cell of the flight level over the whole route
+    (``whole``), and between the start and goal transitions (``judged``, as :func:`planner.metrics.level_stats`
+    leaves them out: ``judged_points`` of ``points``, ``start_cells`` and ``goal_cells`` of track each);
+    empty without a flight level."""
     level = fp.params.fm2.flight_level
     if level is None:
         return {}
     pos = np.concatenate([[fp.initial_positions], fp.positions])
-    return {name: level_stats(fp.grid, pos[:, i], level.level_cells).share_within_1
-            for i, name in enumerate(fp.vehicle_names)}
+    out = {}
+    for i, name in enumerate(fp.vehicle_names):
+        st = level_stats(fp.grid, pos[:, i], level.level_cells)
+        out[name] = {"whole": st.share_within_1_whole, "judged": st.share_within_1, "points": len(pos),
+                     "judged_points": st.judged_points, "start_cells": st.excluded_start_cells,
+                     "goal_cells": st.excluded_goal_cells}
+    return out
+
+
+def level_lines(shares: dict[str, dict], what: str) -> list[str]:
+    """The report's lines for :func:`level_shares` of a plan (``what``: which plan)."""
+    if not shares:
+        return []
+    whole = ", ".join(f"{k} {v['whole']:.0%}" for k, v in shares.items())
+    judged = ", ".join(f"{k} {v['judged']:.0%} ({v['judged_points']} of {v['points']}, transitions "
+                       f"{v['start_cells']:.1f} / {v['goal_cells']:.1f} cells)" for k, v in shares.items())
+    return [f"{what}: within +-1 cell of the flight level over the whole route (cycle positions): {whole}",
+            f"{what}: the same between the start and goal transitions: {judged}"]
 
 
 def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, timed_cycles: int = 20) -> CaseReport:
@@ -205,6 +223,11 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
     say(f"{case}: faithful engine, 2 followers (whole-map FMMs, as the paper; Case 2 holding its level: about 4 minutes)")
     faithful = run_case(case, engine=Engine.FAITHFUL)
     worst, at = engines_worst_difference_cells(fast, faithful)
+    constant = None
+    if case == "case2":  # the paper's constant speed, against ours slowed while a vehicle is off its level
+        say(f"{case}: fast engine at the paper's constant speed")
+        sc = paper_scenario()
+        constant = plan_formation(sc.grid, PAPER_START_IJK, PAPER_GOAL_IJK, case_params(case, hold_level=False))
     per_cycle, refusals = {}, []
     for nf in (2, 3, 4):
         say(f"{case}: timing cycles with {nf} followers")
@@ -247,13 +270,23 @@ def reproduce(case: str, out: FsPath, progress=None, table_cycles: int = 3, time
         "max_formation_error_cells": max(c.formation_error_cells for c in fast.cycles),
         "mean_formation_error_cells": float(np.mean([c.formation_error_cells for c in fast.cycles])),
         "within_level_share": level_shares(fast),
+        "clock_fitting_slowdown": fast.slowdown,
     }
+    if constant is not None:
+        metrics["constant_speed"] = {"cycles": len(constant.cycles), "flight_time_s": constant.cycles[-1].t_s,
+                                     "clock_fitting_slowdown": constant.slowdown,
+                                     "within_level_share": level_shares(constant)}
     write_text(out / "metrics.json", json.dumps(metrics, indent=2))
     lines = [f"{name}: {n} cycles of {fast.params.cycle_s:g} s, flight {fast.cycles[-1].t_s:.0f} s", *table, *refusals, totals,
              agree, f"least separation {metrics['min_separation_cells']:.2f} cells, least height above ground "
              f"{metrics['min_height_above_ground_cells']:.2f} cells, formation error mean "
              f"{metrics['mean_formation_error_cells']:.2f} / max {metrics['max_formation_error_cells']:.2f} cells"]
-    if metrics["within_level_share"]:
-        lines.append("within +-1 cell of the flight level (cycle positions, start and goal transitions excluded): "
-                     + ", ".join(f"{k} {v:.0%}" for k, v in metrics["within_level_share"].items()))
+    lines.append(f"clock fitting (the trajectories kept within the vehicles' limits) slows it {fast.slowdown:.2f}x")
+    lines += level_lines(metrics["within_level_share"], "holding the level" if constant is not None else name)
+    if constant is not None:
+        c = metrics["constant_speed"]
+        lines.append(f"at the paper's constant speed: {c['cycles']} cycles, flight {c['flight_time_s']:.0f} s (holding "
+                     f"the level takes {metrics['flight_time_s'] / c['flight_time_s']:.1f}x as long), clock fitting "
+                     f"{constant.slowdown:.2f}x")
+        lines += level_lines(c["within_level_share"], "constant speed")
     return CaseReport(case, n, fast.total_seconds, faithful.total_seconds, worst, per_cycle, lines)

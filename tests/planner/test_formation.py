@@ -104,9 +104,13 @@ def test_trajectory_samples_keep_the_limits(valley_plans):
 
 
 def test_unsafe_plans_fail_with_when_where_who():
+    """A shape tighter than the safe distance is refused before any cycle, naming the pair; a block that
+    fits but cannot make its way along the valley fails at the cycle, naming the vehicle and where it is."""
     g = _valley()
-    with pytest.raises(FormationError, match=r"cycle \d+ \(t = \d+ s\): .* and .* apart"):
+    with pytest.raises(FormationError, match=r"puts leader and follower 1 only 1.41 cells apart where it starts"):
         plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(triangle(0.5, 1.0), safe_distance_cells=3.0))
+    with pytest.raises(FormationError, match=r"cycle \d+ \(t = \d+ s\): follower \d+ at \(.*\) cannot reach"):
+        plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(block(8, 2.0), safe_distance_cells=2.0))
 
 
 @pytest.mark.parametrize("kw, why", [
@@ -123,6 +127,31 @@ def test_formation_wider_than_the_map():
     g = _valley()
     with pytest.raises(FormationError, match="wider than the map"):
         plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(polygon(4, 40.0)))
+
+
+def test_a_block_that_hangs_off_the_map_where_it_starts_is_refused_before_any_cycle():
+    """A leader and 99 followers in a block 5 cells apart, starting near the paper map's west edge: its last
+    rows fall off the map; moved onto the edge two would share a place (the plan used to fail at cycle 0
+    with "only 1.00 cells apart"). Refused at once, naming the place, no cycle planned."""
+    from planner.scenarios import paper_scenario
+
+    sc = paper_scenario()
+    cycles = []
+    with pytest.raises(FormationError, match=r"does not fit where it starts: follower \d+'s place .* is off the map"):
+        plan_formation(sc.grid, sc.start_ijk, sc.goal_ijk, FormationParams(block(99, 5.0)),
+                       progress=lambda c, f: cycles.append(c))
+    assert cycles == []
+    with pytest.raises(FormationError, match=r"puts follower \d+ and follower \d+ only 0.50 cells apart where it starts"):
+        plan_formation(sc.grid, sc.start_ijk, sc.goal_ijk, FormationParams(block(8, 0.5)))  # its own spacing
+
+
+def test_a_place_just_off_the_map_that_keeps_its_distance_is_flown():
+    """A follower ahead and to the left, whose nominal place at the goal is beyond the map's east end: moved
+    onto the edge it is still apart from the others, so the plan goes on (the check refuses only a clash)."""
+    g = _valley()
+    shape = offsets_m([[30.0, 60.0, 0.0], [-30.0, -60.0, 0.0]], 15.0)
+    fp = plan_formation(g, (6, 20, 10), (g.shape[0] - 2, 20, 10), FormationParams(shape))
+    assert fp.cycles and fp.cycles[-1].min_separation_cells >= 2.0
 
 
 def test_swarm_follows_a_virtual_leader():
