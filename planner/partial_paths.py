@@ -60,7 +60,6 @@ class CycleMaps:
             if self.level_fits.any() and not self.level_fits.all():
                 self.level_column = ndimage.distance_transform_edt(~self.level_fits, return_distances=False,
                                                                    return_indices=True)
-        self.idx = np.indices(grid.shape, dtype=np.float32)
 
     def speed(self, d_m: np.ndarray, occupied: np.ndarray, window, leader: bool = True) -> np.ndarray:
         """``W`` of the window for the leader or a follower (see :func:`w_params`)."""
@@ -128,11 +127,29 @@ def _touches_edge(pts_local: np.ndarray, lo: np.ndarray, win_shape, map_shape: n
 def _nearest_other_sq(maps: CycleMaps, win, others: np.ndarray) -> np.ndarray:
     """Squared distance in cells from each cell of the window to the nearest other vehicle's cell
     (inf without others): exact, as the EDT of their cells gives it."""
-    pts = maps.idx[(slice(None),) + win]
-    best = np.full(pts.shape[1:], np.inf, dtype=np.float64)
-    for o in others:
-        np.minimum(best, (pts[0] - o[0]) ** 2 + (pts[1] - o[1]) ** 2 + (pts[2] - o[2]) ** 2, out=best)
-    return best
+    axes = [np.arange(w.start, w.stop, dtype=np.int32) for w in win]
+    shape = tuple(len(a) for a in axes)
+    if not len(others):
+        return np.full(shape, np.inf)
+    best = np.full(shape, np.iinfo(np.int32).max, dtype=np.int32)
+    for o in np.asarray(others, dtype=np.int32):
+        # separable: three short squares broadcast into one sum (integers: exact, as the EDT's)
+        dx, dy, dz = ((a - c) ** 2 for a, c in zip(axes, o))
+        np.minimum(best, dx[:, None, None] + dy[None, :, None] + dz[None, None, :], out=best)
+    return best.astype(np.float64)
+
+
+def others_within_reach(maps: CycleMaps, win, others: np.ndarray, keep_out_cells: float) -> np.ndarray:
+    """The rows of ``others`` (vehicle cells ``(m, 3)``) that can change ``W_i`` or the keep-out in the
+    window ``win``: those nearer to it than the saturation distance (or the keep-out radius, if longer)
+    plus a cell. Farther ones leave every cell of the window at least that far from them, where ``W`` is
+    full whatever they do, so the plan is the same as with every vehicle in ``W_i``; a vehicle's cost
+    then grows with its neighbours within that distance, not with the formation."""
+    lo = np.array([w.start for w in win])
+    hi = np.array([w.stop for w in win])
+    gap = np.maximum(np.maximum(lo - others, others - (hi - 1)), 0)
+    reach = max(maps.saturation_cells, keep_out_cells) + 1.0
+    return others[np.sum(gap * gap, axis=1) < reach * reach]
 
 
 def _keep_out(maps: CycleMaps, win, near_sq: np.ndarray, start: np.ndarray, radius: float) -> np.ndarray:
@@ -141,8 +158,8 @@ def _keep_out(maps: CycleMaps, win, near_sq: np.ndarray, start: np.ndarray, radi
     close can still move away."""
     if radius <= 0:
         return np.zeros(near_sq.shape, dtype=bool)
-    pts = maps.idx[(slice(None),) + win]
-    near_start = (pts[0] - start[0]) ** 2 + (pts[1] - start[1]) ** 2 + (pts[2] - start[2]) ** 2 <= 1.0
+    dx, dy, dz = ((np.arange(w.start, w.stop) - c) ** 2 for w, c in zip(win, np.asarray(start, float)))
+    near_start = dx[:, None, None] + dy[None, :, None] + dz[None, None, :] <= 1.0
     return (near_sq < radius * radius) & ~near_start
 
 
@@ -164,11 +181,7 @@ def partial_path(maps: CycleMaps, me: int, cells: np.ndarray, start: np.ndarray,
         occ = grid.occupied[win].copy()
         inside = others[np.all((others >= lo) & (others < hi), axis=1)]
         occ[tuple((inside - lo).T)] = True
-        # only vehicles within reach of the window change it: beyond the saturation distance W is
-        # full anyway, and the keep-out is shorter
-        gap = np.maximum(np.maximum(lo - others, others - (hi - 1)), 0)
-        reach = max(maps.saturation_cells, keep_out_cells) + 1.0
-        near_sq = _nearest_other_sq(maps, win, others[np.sum(gap * gap, axis=1) < reach * reach])
+        near_sq = _nearest_other_sq(maps, win, others_within_reach(maps, win, others, keep_out_cells))
         keep_out = _keep_out(maps, win, near_sq, start, keep_out_cells)
         if engine is Engine.FAITHFUL:
             d = distance_to_obstacles_m(occ, grid.cell_m)

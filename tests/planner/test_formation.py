@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.errors import PlanningError
 from planner.fm2 import FM2Params
@@ -251,3 +253,42 @@ def test_a_formation_that_cannot_settle_at_the_goal_fails_saying_who(monkeypatch
     with pytest.raises(FormationError, match=r"cycle \d+ \(t = \d+ s\): the leader's route ended 0 cycles ago "
                                              r"but .+ at \(.+\) is still [\d.]+ cells from its place"):
         plan_formation(_valley(), (6, 20, 10), (54, 20, 10), FormationParams(triangle(2, 4), cycle_s=3.0))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(2, 100), st.integers(0, 10_000), st.integers(0, 119), st.integers(0, 89), st.integers(8, 38))
+def test_only_the_vehicles_within_the_saturation_distance_of_a_window_change_its_w(n, seed, i, j, k):
+    """Up to 100 vehicles anywhere over the paper's terrain, a fast engine's window anywhere: ``W_i`` and the
+    keep-out in the window from the vehicles within reach (saturation distance plus a cell) are those
+    from every vehicle, to the last bit; the plan is the same as with all of them in ``W_i``."""
+    from planner.partial_paths import _keep_out, _nearest_other_sq, _window, others_within_reach
+    from planner.scenarios import paper_scenario
+
+    grid = paper_scenario().grid
+    params = FormationParams(block(3, 5.0))
+    maps = _cycle_maps(grid, params)
+    rng = np.random.default_rng(seed)
+    others = rng.integers(0, grid.shape, size=(n, 3))
+    start = np.array([i, j, k], float)
+    win = _window(np.vstack([start, start + rng.integers(-3, 4, size=3)]), params.window_margin_cells, maps.shape)
+    near = others_within_reach(maps, win, others, params.safe_distance_cells + 1.0)
+    assert len(near) <= len(others)
+    terrain_d = maps.terrain_d_m[win]
+    w_all, w_near = (maps.speed(np.minimum(terrain_d, np.sqrt(_nearest_other_sq(maps, win, o)) * grid.cell_m),
+                                grid.occupied[win], win, leader=False) for o in (others, near))
+    assert np.array_equal(w_all, w_near)
+    radius = params.safe_distance_cells + 1.0
+    assert np.array_equal(_keep_out(maps, win, _nearest_other_sq(maps, win, others), start, radius),
+                          _keep_out(maps, win, _nearest_other_sq(maps, win, near), start, radius))
+
+
+_MAPS: dict = {}
+
+
+def _cycle_maps(grid, params):
+    """One CycleMaps of the paper grid for every example (its terrain distance map takes a second)."""
+    from planner.partial_paths import CycleMaps
+
+    if "paper" not in _MAPS:
+        _MAPS["paper"] = CycleMaps(grid, params, grid)
+    return _MAPS["paper"]
