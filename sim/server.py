@@ -94,10 +94,14 @@ def yield_cpu_to_the_ground_station() -> None:
         logger.info("could not lower the simulator's priority; it runs at the ground station's")
 
 
-def line_of_homes(n: int, first: GeoPoint = DEFAULT_HOME, spacing_m: float = 5.0) -> tuple[GeoPoint, ...]:
-    """``n`` homes in a line east of ``first``, ``spacing_m`` apart (as PX4 SITL's multi-vehicle script)."""
+def line_of_homes(n: int, first: GeoPoint = DEFAULT_HOME, spacing_m: float = 5.0,
+                  per_row: int | None = None) -> tuple[GeoPoint, ...]:
+    """``n`` homes in a line east of ``first``, ``spacing_m`` apart (as PX4 SITL's multi-vehicle script);
+    with ``per_row``, a field of rows of that many, each row ``spacing_m`` south of the one before."""
     f = EnuFrame(first)
-    return tuple(GeoPoint(*map(float, f.to_geodetic([i * spacing_m, 0.0, 0.0]))) for i in range(n))
+    row = per_row or n
+    return tuple(GeoPoint(*map(float, f.to_geodetic([(i % row) * spacing_m, -(i // row) * spacing_m, 0.0])))
+                 for i in range(n))
 
 
 class Simulator:

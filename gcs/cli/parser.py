@@ -170,12 +170,15 @@ def _add_sim(sub) -> None:
     s = _sub(sub, "sim", "run PX4-like simulated vehicles on PX4 SITL's UDP ports", sim_command.cmd_sim,
              "fm2gcs sim --vehicles 3 --speed 4",
              "fm2gcs sim --vehicles 2 --home 47.397742,8.545594,488 --spacing 20 --fault 1:gcs:loss=0.2",
-             "fm2gcs sim --vehicles 3 --home 47.397742,8.545594,0 --spacing 20 --dem zurich.tif")
+             "fm2gcs sim --vehicles 3 --home 47.397742,8.545594,0 --spacing 20 --dem zurich.tif",
+             "fm2gcs sim --vehicles 100 --per-row 10 --spacing 5 --speed 4")
     s.add_argument("--vehicles", type=at.int_in(1, 255, "a number of vehicles"), default=1)
     s.add_argument("--home", type=_latlonalt, default=None, metavar="LAT,LON,ALT", help="first vehicle's home (AMSL)")
     s.add_argument("--dem", default=None, type=at.in_file(8 * at.GIB, "elevation model"), metavar="FILE",
                    help="the world's ground from an elevation model; each home's altitude is the ground there")
     s.add_argument("--spacing", type=at.non_negative, default=5.0, metavar="M", help="homes this far apart, eastward")
+    s.add_argument("--per-row", type=at.int_in(1, 255, "a number of vehicles"), default=None, metavar="N",
+                   help="homes in rows of N (a field), each row --spacing south of the one before (default: one line)")
     s.add_argument("--speed", type=at.float_in(0.1, 50.0, "a time scale"), default=1.0,
                    help="simulated seconds per wall second (0.1 to 50)")
     s.add_argument("--preflight-s", type=at.non_negative, default=3.0, help="seconds before pre-arm checks pass")

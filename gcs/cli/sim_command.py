@@ -28,7 +28,7 @@ def cmd_sim(a: argparse.Namespace) -> int:
                                   a.api_remote_base + i if a.api_remote_base else p.api_remote))
     from gcs.protocol.signing import key_from_options
 
-    homes, terrain = line_of_homes(a.vehicles, home, a.spacing), None
+    homes, terrain = line_of_homes(a.vehicles, home, a.spacing, a.per_row), None
     if a.dem:
         homes, terrain = _homes_on_dem(a.dem, homes)
     cfg = SimConfig(homes, tuple(ports), speed=a.speed, preflight_s=a.preflight_s, terrain=terrain,
