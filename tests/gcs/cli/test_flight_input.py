@@ -7,7 +7,8 @@ import pytest
 
 
 @pytest.mark.parametrize("shape, why", [("polygon:2,100", "at least 3 sides"), ("polygon:5,3000", "wider than the map"),
-                                        ("block:99,5", "does not fit where it starts")])
+                                        ("block:99,75", "does not fit where it starts"),
+                                        ("block:99,5", "only 0.33 cells apart where it starts")])
 def test_fly_with_a_bad_shape_is_one_line_and_writes_nothing(tmp_path, shape, why):
     run_dir = tmp_path / "run"
     out = subprocess.run([sys.executable, "-m", "gcs.cli.main", "fly", "--connect", "udpin://127.0.0.1:0",
