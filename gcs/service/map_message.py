@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from gcs.protocol.geo import EnuFrame
+from gcs.protocol.geo import EnuFrame, GeoPoint
 
 #: Height samples a side, at most (160 x 160 x ~7 bytes of JSON: under 200 kB).
 MAX_SIDE = 160
@@ -77,9 +77,8 @@ def zone_dict(zone, name: str | None = None) -> dict:
     if zone.is_cylinder:
         lat0, lon0 = zone.centre
         a = np.linspace(0.0, 2 * np.pi, CIRCLE_VERTICES, endpoint=False)
-        north_deg = zone.radius_m / 111_320.0  # degrees of latitude per metre, near enough for a drawing
-        east_deg = north_deg / max(np.cos(np.radians(lat0)), 1e-6)
-        outline = np.column_stack([lat0 + north_deg * np.cos(a), lon0 + east_deg * np.sin(a)])
+        ring = np.column_stack([zone.radius_m * np.sin(a), zone.radius_m * np.cos(a), np.zeros_like(a)])
+        outline = EnuFrame(GeoPoint(float(lat0), float(lon0), 0.0)).to_geodetic(ring)[:, :2]
     else:
         outline = np.asarray(zone.outline, dtype=float)
     outline = outline[::max(1, math.ceil(len(outline) / MAX_VERTICES))]

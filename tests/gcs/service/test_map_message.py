@@ -62,7 +62,7 @@ def test_a_fence_circle_and_a_zone_file_polygon_are_drawn_as_what_they_are():
     assert circle["kind"] == "inclusion" and circle["name"] == "vehicle 2's fence: fence circle 0"
     lats, lons = zip(*circle["outline"])
     _, _, dist = Geod(ellps="WGS84").inv([8.5456] * len(lats), [47.3977] * len(lats), lons, lats)
-    assert len(lats) >= 32 and np.all(np.abs(np.array(dist) - 120.0) < 1.5)
+    assert len(lats) >= 32 and np.all(np.abs(np.array(dist) - 120.0) < 0.05)  # the ENU frame at its centre: exact
     (hospital,) = load_zones("tests/data/zurich_nofly.geojson")
     poly = zone_dict(hospital)
     assert poly["kind"] == "exclusion" and poly["name"] == "hospital (no-fly)"
