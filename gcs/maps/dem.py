@@ -12,6 +12,8 @@ a larger void inside the area asked for is refused, naming where it is.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import logging
 import math
 import zipfile
@@ -142,28 +144,17 @@ def read_dem(path: Path | str, bounds_lonlat: tuple[float, float, float, float],
     """The DEM window of ``path`` covering the WGS84 box ``(west, south, east, north)`` (degrees), voids
     filled (``partial``: as much of the box as the file covers). Any problem is one
     :class:`FileFormatError` naming the file."""
-    import rasterio
-    from rasterio.errors import RasterioError
-
     path = Path(path)
     if not path.is_file():
         raise FileFormatError(f"{path}: no such DEM file")
-    target = _open_target(path)
-    try:
-        with rasterio.open(target) as src:
-            if src.crs is None:
-                raise FileFormatError(f"{path}: the DEM has no coordinate reference system")
-            try:
-                win = _window(src, bounds_lonlat, partial)
-            except FileFormatError as e:
-                raise FileFormatError(str(e).replace(src.name, str(path), 1)) from None
-            band = src.read(1, window=win, masked=True)
-            transform = src.window_transform(win)
-            crs, nodata = src.crs, src.nodata
-    except FileFormatError:
-        raise
-    except (RasterioError, OSError, ValueError) as e:
-        raise FileFormatError(f"{path}: cannot read as a DEM ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+    with _opened(path) as src:
+        try:
+            win = _window(src, bounds_lonlat, partial)
+        except FileFormatError as e:
+            raise FileFormatError(str(e).replace(src.name, str(path), 1)) from None
+        band = src.read(1, window=win, masked=True)
+        transform = src.window_transform(win)
+        crs, nodata = src.crs, src.nodata
     h = np.ma.filled(band.astype(float), np.nan)
     if nodata is not None and not math.isnan(nodata):
         h[h == nodata] = np.nan
@@ -191,14 +182,24 @@ def read_dem(path: Path | str, bounds_lonlat: tuple[float, float, float, float],
 def check_dem(path: Path | str) -> None:
     """``path`` opens as a raster with a coordinate reference system (its heights are read, for an area,
     only when a plan needs them): FileFormatError naming the file otherwise."""
+    with _opened(Path(path)):
+        pass
+
+
+@contextmanager
+def _opened(path: Path):
+    """The raster at ``path`` opened, with a coordinate reference system; whatever goes wrong opening or
+    reading it inside the block is one FileFormatError naming the file."""
     import rasterio
     from rasterio.errors import RasterioError
 
-    path = Path(path)
     try:
         with rasterio.open(_open_target(path)) as src:
             if src.crs is None:
                 raise FileFormatError(f"{path}: the DEM has no coordinate reference system")
+            yield src
+    except FileFormatError:
+        raise
     except (RasterioError, OSError, ValueError) as e:
         raise FileFormatError(f"{path}: cannot read as a DEM ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
 
