@@ -174,7 +174,8 @@ def bench_link(args) -> dict:
 
 
 def bench_formation(args) -> dict:
-    """Per-cycle time with a leader and 2..32 followers (fast; faithful up to 4, same run), the whole
+    """Per-cycle time (and per vehicle) with a leader and 2..99 followers (fast; faithful up to 4, same run;
+    a shape the planner refuses is timed with the separation check off, and says why), the whole
     Case 1 and Case 2, and the ratios against the paper's MATLAB figures."""
     from gcs.report.formation_report import PAPER_PER_CYCLE_S, PAPER_TOTAL_S, run_case, time_cycles
     from planner.scenarios import shape_for
@@ -183,9 +184,10 @@ def bench_formation(args) -> dict:
     quiet = getattr(args, "json", False)
     timed_cycles = 6
     out: dict = {"benchmark": "formation", "timed_cycles": timed_cycles, "per_cycle": [], "cases": {}}
-    for nf in (2, 3, 4, 8, 16, 32):
+    for nf in (2, 3, 4, 8, 16, 32, 64, 99):
         fast_s, why = time_cycles("case1", nf, Engine.FAST, timed_cycles)
-        row = {"followers": nf, "shape": shape_for(nf).name, "fast_s": round(fast_s, 5), "plan_refused": why}
+        row = {"followers": nf, "shape": shape_for(nf).name, "fast_s": round(fast_s, 5),
+               "fast_ms_per_vehicle": round(fast_s * 1000 / (nf + 1), 3), "plan_refused": why}
         if nf <= 4:
             slow_s, _ = time_cycles("case1", nf, Engine.FAITHFUL, 3)
             row["faithful_s"] = round(slow_s, 4)
@@ -197,8 +199,8 @@ def bench_formation(args) -> dict:
             extra = (f", faithful {row['faithful_s'] * 1000:.0f} ms ({row['fast_speedup_over_faithful']:.0f}x), paper "
                      f"{row['paper_s']:.2f} s ({row['paper_over_fast']:.0f}x)" if nf <= 4 else "")
             refused = f" (plan refused: {why})" if why else ""
-            print(f"leader + {nf:>2} followers ({row['shape']}): fast {row['fast_s'] * 1000:7.2f} ms per cycle{extra}"
-                  f"{refused}", flush=True)
+            print(f"leader + {nf:>2} followers ({row['shape']}): fast {row['fast_s'] * 1000:7.2f} ms per cycle "
+                  f"({row['fast_ms_per_vehicle']:.2f} ms a vehicle){extra}{refused}", flush=True)
     for case in ("case1", "case2"):
         t0 = time.perf_counter()
         fp = run_case(case)

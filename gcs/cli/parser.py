@@ -325,7 +325,7 @@ BENCH_HELP = {
     "planner": "plan time and memory on the paper grid and a 9.6 M-cell DEM grid, engines side by side",
     "sim": "the simulator with 1 to 100 vehicles: tick rate, CPU, packets",
     "link": "setpoint jitter to 10 and 50 vehicles; verified uploads over a clean and a lossy link",
-    "formation": "per-cycle time of the formation with 2 to 32 followers, both engines",
+    "formation": "per-cycle time (and per vehicle) of the formation with 2 to 99 followers, both engines",
     "fuzz": "hostile frames into a flying link, then hostile bus messages to the service",
     "replan": "time from a replanning event to the first new setpoint",
     "web": "100 vehicles at 5 Hz on the page in a headless Chromium: the age of what it shows, its memory",
