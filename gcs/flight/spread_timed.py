@@ -35,8 +35,9 @@ STEP_S = 0.5
 BETWEEN_SAMPLES_M = 2.8
 #: Crossing heights tried for each vehicle: its floor and this many safe distances above it.
 EXTRA_HEIGHTS = 3
-#: More vehicles than this are stacked (the search grows with the square of their number).
-MAX_VEHICLES = 30
+#: More vehicles than this are stacked (the search grows with the square of their number: 50 in a field
+#: of homes 5 m apart take 8.5 s on this project's 2 cores, 100 took ten minutes).
+MAX_VEHICLES = 50
 #: Metres every low way keeps from the other vehicles' low ways and homes (less where two homes are closer).
 LOW_SEPARATION_M = 5.0
 #: Metres a low way may first step aside from its straight line, to pass a neighbour's home at more than

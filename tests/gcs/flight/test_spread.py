@@ -274,6 +274,27 @@ def test_a_line_of_homes_5_m_apart_steps_aside_where_low_ways_would_pass_the_nei
         assert _low_distances_kept(trajs, ups) <= 0.3
 
 
+def test_fifty_vehicles_in_a_field_spread_out_on_one_clock_not_in_a_stack():
+    """Fifty homes in rows of ten, 5 m apart (`sim --per-row 10`), to a block formation at 60 m: the timed
+    search (up to MAX_VEHICLES) keeps everyone at the formation's height, apart above 12 m and low,
+    within 1.6x the slowest alone; stacked, the highest would cross a kilometre and a half up."""
+    from gcs.cli.bench_transfer import formation_starts_enu
+    from gcs.flight.spread import alone_transfer_s, highest_z_m, plan_spread_out
+
+    n = 50
+    starts = formation_starts_enu(n)
+    k = np.arange(n)
+    ups = np.column_stack([(k % 10) * 5.0, -(k // 10) * 5.0, np.full(n, 10.0)])
+    floors = np.maximum(starts[:, 2], 15.0)
+    legs = plan_spread_out(ups, starts, floors, SAFE_M + 4.0, low_allowed=np.ones(n, bool),
+                           under_floors_z_m=np.full(n, 15.0))
+    trajs = spread_trajectories(legs)
+    assert max(highest_z_m(l) for l in legs) == 60.0
+    assert trajs[0].t_s[-1] <= 1.6 * max(alone_transfer_s(f, u, s) for f, u, s in zip(floors, ups, starts))
+    assert least_separation_above_ground(trajs, ups[:, 2] + 0.5 - NEAR_GROUND_M) >= SAFE_M + 4.0
+    assert _low_distances_kept(trajs, ups) <= 0.3
+
+
 def test_where_no_low_way_is_allowed_some_cross_under_the_formations_starts():
     """The same line of ten with low ways not allowed (ground rising along them): climbing to the plan's
     clearance (15 m) and crossing there, under the others' starts, then up, is shorter than crossing over
