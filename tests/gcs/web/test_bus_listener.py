@@ -64,7 +64,7 @@ async def test_the_view_says_bus_offline_while_the_broker_is_gone_and_catches_up
             while not predicate():
                 await asyncio.sleep(0.05)
 
-    async with asyncio.TaskGroup() as tg:
+    async with asyncio.timeout(120), asyncio.TaskGroup() as tg:  # bounded: one CI run hung here for 14 min
         run = tg.create_task(listener.run())
         await until(lambda: view.bus_online, "online")
         broker.stop()
