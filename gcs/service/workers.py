@@ -23,7 +23,7 @@ import aiomqtt
 from gcs.service.config import BrokerConfig
 from gcs.service.planning import plan_job
 from gcs.service.topics import Topics
-from gcs.protocol.tasks import cancels_asked, kept_cancel
+from gcs.protocol.tasks import cancels_asked, kept_cancel, raise_if_cancelled_since
 
 logger = logging.getLogger(__name__)
 
@@ -80,6 +80,7 @@ async def run_worker(cfg: WorkerConfig) -> None:
                             await slots.acquire()  # no more jobs taken than processes to plan them
                             tg.create_task(_one_job(client, pool, slots, topics, name, message.payload))
             except* aiomqtt.MqttError as eg:
+                raise_if_cancelled_since(base)  # the worker's end, as aiomqtt's calls may report it: not an outage
                 logger.warning("worker %s: broker %s:%d: %s; again in %.1f s", name, cfg.broker.host, cfg.broker.port,
                                eg.exceptions[0], delay)
             await asyncio.sleep(delay)

@@ -14,6 +14,7 @@ import aiomqtt
 from paho.mqtt.packettypes import PacketTypes
 from paho.mqtt.properties import Properties
 
+from gcs.protocol.tasks import cancels_asked, kept_cancel, raise_if_cancelled_since, within
 from gcs.service.bus import NO_DELAY
 from gcs.service.config import BrokerConfig
 from gcs.web.fleet_view import FleetView
@@ -51,15 +52,21 @@ class BusListener:
         self._accepted: dict[bytes, dict] = {}  # a pending request's "accepted" answer, while its result is awaited
 
     async def run(self) -> None:
-        """Connect, subscribe and read until cancelled; after a broken connection, again with back-off."""
+        """Connect, subscribe and read until cancelled; after a broken connection, again with back-off.
+
+        A cancel ends it however aiomqtt reports it: its calls wait with ``asyncio.wait_for``, which can lose a
+        cancel, and its disconnect, cancelled against a frozen broker, fails 5 s later with an MqttError in the
+        cancel's place; the reconnect loop would take either for an outage and go on for ever."""
         delay = 0.5
         while True:
+            base = cancels_asked()
             try:
                 async with aiomqtt.Client(self.broker.host, self.broker.port, identifier=self.client_id,
                                           protocol=aiomqtt.ProtocolVersion.V5, timeout=5, socket_options=NO_DELAY,
                                           **self.broker.client_options()) as client:
+                    raise_if_cancelled_since(base)
                     for topic in subscriptions(list(self.view.fleets)):
-                        await client.subscribe(topic, qos=1)
+                        await kept_cancel(client.subscribe(topic, qos=1), base)
                     self.client, self.view.bus_online, delay = client, True, 0.5
                     self.view.version += 1
                     logger.info("web: connected to the broker %s:%d", self.broker.host, self.broker.port)
@@ -67,8 +74,10 @@ class BusListener:
                         probe = tg.create_task(self._probe())
                         async for m in client.messages:
                             self._message(m)
+                            raise_if_cancelled_since(base)
                         probe.cancel()
             except* aiomqtt.MqttError as eg:  # the connect's own, or the reading's as the probe's TaskGroup reports it
+                raise_if_cancelled_since(base)  # not an outage: the end of the server, as aiomqtt reported it
                 logger.warning("web: broker %s:%d: %s; again in %.1f s", self.broker.host, self.broker.port,
                                eg.exceptions[0], delay)
             finally:
@@ -100,10 +109,12 @@ class BusListener:
     async def _probe(self) -> None:
         """Ask each fleet's service for its status now and then: answered, and taking commands, the page's
         buttons work; else they are disabled (a telemetry-only login, or service)."""
+        base = cancels_asked()
         while True:
             answered = True
             for fleet in list(self.view.fleets):
                 answer = await self.request(fleet, {"action": "status"}, PROBE_TIMEOUT_S)
+                raise_if_cancelled_since(base)
                 answered &= answer.get("status") == "result"
                 self.view.set_commands(fleet, answer.get("status") == "result" and answer.get("commands") is True)
             await asyncio.sleep(PROBE_S if answered else PROBE_AGAIN_S)
@@ -122,10 +133,11 @@ class BusListener:
         props.ResponseTopic, props.CorrelationData = f"fm2gcs/{fleet}/replies/web", corr
         fut = asyncio.get_running_loop().create_future()
         self._pending[corr] = fut
+        base = cancels_asked()
         try:
-            await client.publish(f"fm2gcs/{fleet}/requests", json.dumps({**body, "id": corr.decode()}), qos=1,
-                                 properties=props)
-            return await asyncio.wait_for(fut, timeout_s)
+            await kept_cancel(client.publish(f"fm2gcs/{fleet}/requests", json.dumps({**body, "id": corr.decode()}),
+                                             qos=1, properties=props), base)
+            return await within(fut, timeout_s)
         except TimeoutError:
             taken = self._accepted.get(corr)
             if taken is not None:  # an abort's result comes once every vehicle is down: minutes from height

@@ -2,6 +2,8 @@
 
 import asyncio
 import json
+import random
+import signal
 
 from paho.mqtt.packettypes import PacketTypes
 from paho.mqtt.properties import Properties
@@ -74,3 +76,42 @@ async def test_the_view_says_bus_offline_while_the_broker_is_gone_and_catches_up
             await c.publish("fm2gcs/air/service/status", json.dumps({"status": "online"}), qos=1, retain=True)
         await until(lambda: view.bus_online and view.fleets["air"].service_online is True, "back, caught up", 30.0)
         run.cancel()
+
+
+async def test_a_cancel_ends_the_listener_even_when_the_broker_has_frozen(broker):
+    """Cancelled while its broker is frozen (connections open, nothing answered), the listener ends, bounded:
+    aiomqtt's disconnect then fails 5 s later with an MqttError in the cancel's place, which the reconnect loop
+    took for an outage and went on for ever (the web server hung on its Ctrl-C)."""
+    view = FleetView(["air"])
+    listener = BusListener(BrokerConfig(port=broker.port), view)
+    run = asyncio.create_task(listener.run())
+    try:
+        async with asyncio.timeout(20):
+            while not view.bus_online:
+                await asyncio.sleep(0.05)
+        broker.proc.send_signal(signal.SIGSTOP)
+        run.cancel()
+        done, _ = await asyncio.wait([run], timeout=15)
+        assert run in done and run.cancelled(), "the listener went on after its cancel"
+    finally:
+        broker.proc.send_signal(signal.SIGCONT)
+        run.cancel()
+        await asyncio.wait([run], timeout=15)
+
+
+async def test_a_cancel_at_any_moment_of_connecting_subscribing_or_probing_ends_the_listener(broker):
+    """Cancelled at a random moment of its connect, subscribes and first status probes, 100 times: it ends every
+    time. aiomqtt waits with ``asyncio.wait_for``, which on Python 3.11 loses a cancel that lands as its call
+    completes; unguarded, about one in fifteen of these listeners went on for ever (in its reading loop, or its
+    probe's next request), which hung a CI run and would hang the web server's Ctrl-C."""
+    rng = random.Random(25)
+    for attempt in range(100):
+        listener = BusListener(BrokerConfig(port=broker.port), FleetView(["air", "sea", "land"]))
+        run = asyncio.create_task(listener.run())
+        await asyncio.sleep(rng.uniform(0.0, 0.03))
+        run.cancel()
+        done, _ = await asyncio.wait([run], timeout=5)
+        if not done:
+            run.cancel()
+            await asyncio.wait([run], timeout=10)
+        assert run in done and run.cancelled(), f"attempt {attempt}: the listener went on after its cancel"
