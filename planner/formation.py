@@ -12,6 +12,10 @@ Two engines give the same answer:
   their union, which is what the faithful map is: the authors' "minimum" trick) and marches only a
   window around the vehicle and its partial goal, widened whenever the window cuts the way off.
 
+Beyond the paper, for dense formations (a block of a hundred): two vehicles whose advances end closer than
+the safe distance advance again against where the others end, and a vehicle the others' safe distance walls
+in holds a cycle (up to ``HELD_CYCLES``); a plan that needs neither is the paper's, to the bit.
+
 Readings (paper-notes "Formation"): every vehicle is one cell; a partial goal inside terrain, on
 another vehicle or off the map moves to the nearest free cell; without a flight level followers
 fly at the leader's height, with one at the terrain under them plus the level; heights are in
@@ -34,7 +38,7 @@ from planner.formation_model import (SETTLE_CYCLES, CycleRecord, Engine, Formati
                                      FormationParams, FormationPlan, VehicleLimits)
 from planner.formation_safety import check_fits, check_places_fit, check_separation, cycle_record
 from planner.grid import Grid
-from planner.metrics import pairwise_distances
+from planner.metrics import pairs_closer_than, pairwise_distances
 from planner.partial_goals import PartialGoals
 from planner.partial_paths import CycleMaps, Unreachable, advance_along, clearance_grid, fmt_point, partial_path, w_params
 from planner.route_geometry import arc_length, heading_ahead_xy, horizontal_arc_length, point_at, turn_towards
@@ -43,6 +47,19 @@ from planner.trajectory import fit_to_limits, trajectories_from_cycles
 
 __all__ = ["CycleRecord", "Engine", "FormationError", "FormationNow", "FormationParams", "FormationPlan", "VehicleLimits",
            "plan_formation", "vehicle_speed_map"]
+
+
+#: How many times a cycle's advances that end too close are advanced again (:meth:`_CycleLoop._kept_apart`).
+APART_ROUNDS = 4
+#: How many cycles on end a vehicle walled in by the others' safe distance holds where it is before the plan
+#: is refused.
+HELD_CYCLES = 3
+
+
+def _nearest(points: np.ndarray, me: int, at: np.ndarray) -> float:
+    """Distance from ``at`` to the nearest of ``points (n, 3)`` but ``me``."""
+    d = np.linalg.norm(np.delete(points, me, axis=0) - at, axis=1)
+    return float(d.min()) if len(d) else np.inf
 
 
 def _names(shape: Shape) -> list[str]:
@@ -90,6 +107,7 @@ class _CycleLoop:
             lv = v[self.lead, :2] if self.lead is not None else v[:, :2].mean(axis=0)
             if np.linalg.norm(lv) > 0.5:
                 self.heading = lv / np.linalg.norm(lv)
+        self.blocked_since: dict[int, int] = {}  # vehicle -> the first cycle of the cycles it has held, walled in
         self.step_fraction = 1.0  # of the route step this cycle; below 1 when vehicles lag their level
 
     def initial_positions(self) -> np.ndarray:
@@ -129,11 +147,41 @@ class _CycleLoop:
         # a swarm's virtual leader is its route goal
         goals[fol] = self.goals.for_followers(route_goal if lead is None else positions[lead], self.heading, b, taken,
                                               cells)
+        steps = self.last_step.copy()
         new = np.array([self._advance(c, i, cells, positions[i], goals[i]) for i in range(self.n)])
+        new = self._kept_apart(c, cells, positions, goals, new, steps)
         rec = cycle_record(self.maps, self.params, c, new, goals, b, route_goal, self.heading, fol, lead,
                            time.perf_counter() - tc, self.names)
         self._slow_for_level(rec)
         return rec
+
+    def _kept_apart(self, c: int, cells: np.ndarray, positions: np.ndarray, goals: np.ndarray, new: np.ndarray,
+                    steps: np.ndarray) -> np.ndarray:
+        """The cycle's advances ``new``, with any two that end closer than the safe distance advanced again.
+
+        Every vehicle avoids where the others *are* (the paper's ``W_i``), not where they go: in a dense
+        formation (a block of a hundred) two neighbours may step towards one spot. Each pair that does, the
+        later vehicle advances again from where it is, avoiding where every other vehicle now ends
+        (``steps``: the advances' limits the cycle started with), up to ``APART_ROUNDS`` times; a plan whose
+        vehicles stay apart without it is unchanged, to the bit."""
+        safe = self.params.safe_distance_cells
+        for r in range(APART_ROUNDS):
+            close = pairs_closer_than(new, safe)
+            if not close:
+                break
+            ends = np.rint(new).astype(int)
+            # the later of each pair first; if that did not part them, the earlier
+            for j in sorted({pair[1 - r % 2] for pair in close}):
+                others = ends.copy()
+                others[j] = cells[j]
+                self.last_step[j] = steps[j]
+                moved = self._advance(c, j, others, positions[j], goals[j])
+                if _nearest(new, j, moved) < safe <= _nearest(new, j, positions[j]):
+                    moved = positions[j].copy()  # its climb limit kept it beside another (the path went under): it holds
+                    self.last_step[j] = 0.0
+                new[j] = moved
+                ends[j] = np.rint(new[j]).astype(int)
+        return new
 
     def _slow_for_level(self, rec: CycleRecord) -> None:
         """The next cycle's share of the route step: slowed while a vehicle is more than a cell off its
@@ -155,8 +203,15 @@ class _CycleLoop:
             path = partial_path(self.maps, i, cells, here, goal, p.engine, p.window_margin_cells, self.keep_radius,
                                 leader=i == self.lead)
         except Unreachable as e:
-            raise FormationError(f"cycle {c} (t = {c * p.cycle_s:.0f} s): {self.names[i]} {e} "
-                                 f"(terrain and the other vehicles' safe distance close the way)") from None
+            # the others' keep-out may wall a vehicle in for a cycle or two in a dense formation: it holds
+            first = self.blocked_since.setdefault(i, c)
+            if c - first >= HELD_CYCLES:
+                raise FormationError(f"cycle {c} (t = {c * p.cycle_s:.0f} s): {self.names[i]} {e} "
+                                     f"(terrain and the other vehicles' safe distance close the way"
+                                     f"{f' since cycle {first}' if c > first else ''})") from None
+            self.last_step[i] = 0.0
+            return np.array(here, dtype=float)
+        self.blocked_since.pop(i, None)
         step = min(self.max_step, self.last_step[i] + self.max_dstep)
         new = advance_along(path, step, self.max_climb, self.max_descent, self.grid.occupied)
         self.last_step[i] = float(np.linalg.norm(new - here))

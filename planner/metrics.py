@@ -143,6 +143,18 @@ def least_separation(points: np.ndarray, counted: np.ndarray | None = None) -> n
     return d[..., iu[0], iu[1]].min(axis=-1)
 
 
+def pairs_closer_than(points: np.ndarray, distance: float) -> list[tuple[int, int]]:
+    """Every pair ``(a, b)``, ``a < b``, of ``points (n, 3)`` strictly closer than ``distance``, sorted; a k-d
+    tree's, O(n log n) for vehicles spread apart."""
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points, dtype=float)
+    if len(p) < 2 or not distance > 0:
+        return []
+    near = cKDTree(p).query_pairs(np.nextafter(distance, 0.0))  # query_pairs counts a pair at the distance itself
+    return sorted((min(a, b), max(a, b)) for a, b in near)
+
+
 def closest_pair(points: np.ndarray, counted: np.ndarray | None = None) -> tuple[float, int, int]:
     """``(distance, a, b)``: the two closest of ``points (n, 3)`` (only those ``counted (n,)``), or
     ``(inf, -1, -1)`` when fewer than two are; a k-d tree's nearest neighbours, O(n log n), for the watch of

@@ -1,5 +1,7 @@
 """Formation planning: shapes, the cycle loop, both engines, safety and bad input."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -111,8 +113,38 @@ def test_unsafe_plans_fail_with_when_where_who():
     g = _valley()
     with pytest.raises(FormationError, match=r"puts leader and follower 1 only 1.41 cells apart where it starts"):
         plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(triangle(0.5, 1.0), safe_distance_cells=3.0))
-    with pytest.raises(FormationError, match=r"cycle \d+ \(t = \d+ s\): follower \d+ at \(.*\) cannot reach"):
-        plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(block(8, 2.0), safe_distance_cells=2.0))
+    with pytest.raises(FormationError, match=r"cycle 4 \(t = \d+ s\): follower \d+ at \(.*\) cannot reach .* "
+                                             r"close the way since cycle 1\)"):
+        plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(block(12, 2.0), safe_distance_cells=2.0))
+
+
+def test_neighbours_stepping_to_one_spot_step_again_or_hold_and_the_block_flies(monkeypatch):
+    """Every vehicle avoids where the others are, not where they go: a leader and 99 followers 3 cells apart
+    on the paper's map (its Case 1) had two neighbours end the first cycle 1.62 cells apart; at the flight
+    level of Case 2 one was walled in by the others' safe distance at the second. Advanced again against where the others end, or held a cycle,
+    they keep the safe distance; with neither the same plan is refused."""
+    import planner.formation as formation
+    from planner.scenarios import PAPER_GOAL_IJK, PAPER_START_IJK, case_params, paper_scenario
+
+    sc = paper_scenario()
+    params = replace(case_params("case1"), shape=block(99, 3.0))
+    fp = plan_formation(sc.grid, PAPER_START_IJK, PAPER_GOAL_IJK, params, only_cycles=12)
+    assert min(c.min_separation_cells for c in fp.cycles) >= 2.0
+    assert np.linalg.norm(fp.positions[-1] - fp.positions[0], axis=1).min() > 3.0  # every vehicle is on its way
+    monkeypatch.setattr(formation, "APART_ROUNDS", 0)
+    monkeypatch.setattr(formation, "HELD_CYCLES", 0)
+    with pytest.raises(FormationError, match=r"cycle 1 .* only 1\.\d+ cells apart"):
+        plan_formation(sc.grid, PAPER_START_IJK, PAPER_GOAL_IJK, params, only_cycles=12)
+
+
+def test_a_plan_whose_vehicles_keep_apart_by_themselves_is_the_papers_to_the_bit(valley_plans, monkeypatch):
+    import planner.formation as formation
+
+    g, plans = valley_plans
+    monkeypatch.setattr(formation, "APART_ROUNDS", 0)
+    monkeypatch.setattr(formation, "HELD_CYCLES", 0)
+    plain = plan_formation(g, (6, 20, 10), (54, 20, 10), FormationParams(triangle(2, 4), cycle_s=3.0))
+    assert np.array_equal(plain.positions, plans[Engine.FAST].positions)
 
 
 @pytest.mark.parametrize("kw, why", [
@@ -292,3 +324,23 @@ def _cycle_maps(grid, params):
     if "paper" not in _MAPS:
         _MAPS["paper"] = CycleMaps(grid, params, grid)
     return _MAPS["paper"]
+
+
+@pytest.mark.parametrize("rounds, held, refused", [(0, 3, r"cycle 7 .* only 1\.\d+ cells apart"),
+                                                   (4, 0, r"cycle 1 .* cannot reach its partial goal"),
+                                                   (4, 3, None)])
+def test_a_tight_block_in_the_valley_flies_only_with_both_steps_again_and_holds(monkeypatch, rounds, held, refused):
+    """Eight followers at the safe distance up a valley: a follower walled in at the first cycle must hold, and
+    two neighbours that step to one spot at the seventh must step again; with both the block flies apart."""
+    import planner.formation as formation
+
+    monkeypatch.setattr(formation, "APART_ROUNDS", rounds)
+    monkeypatch.setattr(formation, "HELD_CYCLES", held)
+    params = FormationParams(block(8, 2.0), safe_distance_cells=2.0)
+    if refused:
+        with pytest.raises(FormationError, match=refused):
+            plan_formation(_valley(), (6, 20, 10), (54, 20, 10), params)
+    else:
+        fp = plan_formation(_valley(), (6, 20, 10), (54, 20, 10), params)
+        assert min(c.min_separation_cells for c in fp.cycles) >= 2.0
+        assert np.linalg.norm(fp.positions[-1, 0] - np.array([54, 20, 10])) < 1.5
