@@ -4,7 +4,7 @@ whole map when the corridor cannot reach (which then says why)."""
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
@@ -39,6 +39,8 @@ def test_the_corridor_gives_the_whole_maps_path(paper, params):
 
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 10_000))
+@example(408)
+@example(3830)
 def test_random_endpoints_on_random_hills_give_the_same_path(seed):
     rng = np.random.default_rng(seed)
     x, y = np.meshgrid(np.arange(48), np.arange(40), indexing="ij")
@@ -51,7 +53,13 @@ def test_random_endpoints_on_random_hills_give_the_same_path(seed):
     g = (int(rng.integers(38, 47)), int(rng.integers(1, 39)), 18)
     fast = plan(grid, s, g)
     whole = plan(grid, s, g, FM2Params(corridor=False))
-    assert _gap(fast.path.points_ijk, whole.path.points_ijk) <= 1.0
+    # The corridor's arrival times are the whole map's where its path runs (the corridor's job) ...
+    cells = tuple(np.rint(fast.path.points_ijk).astype(int).T)
+    assert np.allclose(fast.t[cells], whole.t[cells], rtol=1e-4, atol=0.0)
+    # ... and its path the whole map's within two cells: where two ways tie under the grid's ceiling the
+    # descents on those equal times part (seeds 408 and 3830: times equal to 1e-5, paths 1.09 and 1.64 cells
+    # apart; 2 of 500 seeds part by more than a cell, none by more than 1.64)
+    assert _gap(fast.path.points_ijk, whole.path.points_ijk) <= 2.0
 
 
 def test_a_fine_gap_the_coarse_grid_sees_open_is_flown_and_a_closed_wall_is_refused():
