@@ -58,7 +58,7 @@ def test_random_endpoints_on_random_hills_give_the_same_path(seed):
     assert np.allclose(fast.t[cells], whole.t[cells], rtol=1e-4, atol=0.0)
     # ... and its path the whole map's within two cells: where two ways tie under the grid's ceiling the
     # descents on those equal times part (seeds 408 and 3830: times equal to 1e-5, paths 1.09 and 1.64 cells
-    # apart; 2 of 500 seeds part by more than a cell, none by more than 1.64)
+    # apart; of seeds 0 to 499 only 408 parts by more than a cell)
     assert _gap(fast.path.points_ijk, whole.path.points_ijk) <= 2.0
 
 
