@@ -21,7 +21,7 @@ and keeps the stacked plan of :func:`gcs.flight.spread.plan_spread`, whose safet
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -35,8 +35,9 @@ STEP_S = 0.5
 BETWEEN_SAMPLES_M = 2.8
 #: Crossing heights tried for each vehicle: its floor and this many safe distances above it.
 EXTRA_HEIGHTS = 3
-#: More vehicles than this are stacked (the search grows with the square of their number: 50 in a field
-#: of homes 5 m apart take 8.5 s on this project's 2 cores, 100 took ten minutes).
+#: More vehicles than this leave in waves of at most this many (the search grows with the square of the
+#: vehicles placed together: 50 in a field of homes 5 m apart take 8.5 s on this project's 2 cores, 100 took
+#: ten minutes).
 MAX_VEHICLES = 50
 #: Metres every low way keeps from the other vehicles' low ways and homes (less where two homes are closer).
 LOW_SEPARATION_M = 5.0
@@ -129,25 +130,73 @@ def plan_spread_timed(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: n
     hover heights, and their low distances while either is low; a vehicle ``low_allowed (n,)`` (default
     none) tries its low way first, and one whose ``under_floors_z_m (n,)`` lie below its floor also the
     crossing there. None when some vehicle finds no start (one is blocked for good when it is blocked after
-    every placed vehicle has come to rest), or for more than MAX_VEHICLES.
+    every placed vehicle has come to rest). More than MAX_VEHICLES leave in waves (:func:`_in_waves`).
     The order: the one that must cross highest first, then the one whose start is farthest from the homes
     (it clears the way soonest and rests where it blocks no one's climb)."""
     n = len(ups_enu)
-    if n > MAX_VEHICLES:
-        return None
     allowed = np.zeros(n, bool) if low_allowed is None else np.asarray(low_allowed, bool)
-    under = floors_z_m if under_floors_z_m is None else under_floors_z_m
-    legs = _place(ups_enu, starts_enu, floors_z_m, under, safe_m, limits, allowed, True)
+    under = np.asarray(floors_z_m if under_floors_z_m is None else under_floors_z_m, float)
+    if n > MAX_VEHICLES:
+        return _in_waves(np.asarray(ups_enu, float), np.asarray(starts_enu, float), np.asarray(floors_z_m, float),
+                         under, safe_m, limits, allowed)
+    return _placed(ups_enu, starts_enu, floors_z_m, under, safe_m, limits, allowed)
+
+
+def _placed(ups_enu, starts_enu, floors_z_m, under, safe_m: float, limits: TransferLimits, allowed: np.ndarray,
+            statics: _Statics | None = None) -> list[list[Leg]] | None:
+    legs = _place(ups_enu, starts_enu, floors_z_m, under, safe_m, limits, allowed, True, statics)
     # a vehicle that went low past the home of one placed after it may leave that one no start: then again,
     # without letting it
     return legs if legs is not None or not allowed.any() else _place(ups_enu, starts_enu, floors_z_m, under, safe_m,
-                                                                      limits, allowed, False)
+                                                                      limits, allowed, False, statics)
+
+
+@dataclass(frozen=True)
+class _Statics:
+    """Vehicles at rest through a wave: ``positions_enu_m (m, 3)``, whether each is above its hover height
+    ``high (m,)``, and the low distance each wave vehicle keeps from each ``low_m (n_wave, m)``."""
+
+    positions_enu_m: np.ndarray
+    high: np.ndarray
+    low_m: np.ndarray
+
+
+def _in_waves(ups, starts, floors, under, safe_m: float, limits: TransferLimits, allowed: np.ndarray
+              ) -> list[list[Leg]] | None:
+    """More than MAX_VEHICLES, in waves of at most MAX_VEHICLES, one after another: the vehicles whose starts
+    lie farthest from the homes first (the later ones do not cross their starts); each wave is placed by the
+    timed search among its own vehicles, and keeps away from the vehicles at rest meanwhile: those of the
+    waves before at their starts, those of the waves after hovering over their homes. A wave leaves when the
+    one before has come to rest. None when a wave finds no plan."""
+    n = len(ups)
+    far = np.linalg.norm(starts[:, :2] - ups[:, :2].mean(axis=0), axis=1)
+    order = sorted(range(n), key=lambda k: (-far[k], k))
+    n_waves = -(-n // MAX_VEHICLES)
+    size = -(-n // n_waves)  # waves of even sizes
+    waves = [order[i:i + size] for i in range(0, n, size)]
+    low_all = low_need_m(ups)
+    legs: list[list[Leg] | None] = [None] * n
+    begin_s = 0.0
+    for w, wave in enumerate(waves):
+        before = [k for v in waves[:w] for k in v]
+        after = [k for v in waves[w + 1:] for k in v]
+        rest = before + after
+        statics = _Statics(np.concatenate([starts[before], ups[after]]).reshape(-1, 3),
+                           np.array([True] * len(before) + [False] * len(after)), low_all[np.ix_(wave, rest)])
+        placed = _placed(ups[wave], starts[wave], floors[wave], under[wave], safe_m, limits, allowed[wave], statics)
+        if placed is None:
+            return None
+        for k, own in zip(wave, placed):
+            legs[k] = [replace(leg, t0_s=leg.t0_s + begin_s) for leg in own]
+        begin_s = max(l[-1].end_s for l in legs if l is not None)
+    return legs
 
 
 def _place(ups_enu, starts_enu, floors_z_m, under_floors_z_m, safe_m: float, limits: TransferLimits,
-           allowed: np.ndarray, past_homes: bool) -> list[list[Leg]] | None:
+           allowed: np.ndarray, past_homes: bool, statics: _Statics | None = None) -> list[list[Leg]] | None:
     """:func:`plan_spread_timed`'s placement; ``past_homes``: the first of vehicles waiting for each other
-    (:func:`low_order`) may go low past the homes of those placed after it (they must leave in time)."""
+    (:func:`low_order`) may go low past the homes of those placed after it (they must leave in time);
+    ``statics``: vehicles at rest all the while (other waves), which no way may meet."""
     n = len(ups_enu)
     ups, starts = np.asarray(ups_enu, float), np.asarray(starts_enu, float)
     floors = np.asarray(floors_z_m, float)
@@ -182,6 +231,8 @@ def _place(ups_enu, starts_enu, floors_z_m, under_floors_z_m, safe_m: float, lim
             dur = shape[-1].end_s
             if best is not None and dur >= best[-1].end_s:
                 continue
+            if statics is not None and _meets_statics(shape, ups[k], statics, statics.low_m[k], need):
+                continue
             t0 = _earliest_start(k, shape, ups, placed, others, placed_end, need)
             if t0 is not None and (best is None or t0 + dur < best[-1].end_s):
                 best = [replace(leg, t0_s=leg.t0_s + t0) for leg in shape]
@@ -190,6 +241,19 @@ def _place(ups_enu, starts_enu, floors_z_m, under_floors_z_m, safe_m: float, lim
         legs[k] = best
         placed.append(k)
     return legs
+
+
+def _meets_statics(shape: list[Leg], up: np.ndarray, statics: _Statics, low_m: np.ndarray, need_m: float) -> bool:
+    """Whether ``shape`` (from hover point ``up``) comes within ``need_m`` of a vehicle at rest while both are
+    above their hover heights, or within its low distance ``low_m (m,)`` while either is not, at any start
+    (they do not move: when it leaves does not matter)."""
+    own = _samples(shape, int(np.ceil(shape[-1].end_s / STEP_S)) + 1)
+    rel = statics.positions_enu_m[None, :, :] - own[:, None, :]  # (S, m, 3)
+    both_high = (own[:, 2] > up[2] + 0.5)[:, None] & statics.high[None, :]
+    if np.any(both_high & (np.linalg.norm(rel, axis=2) < need_m)):
+        return True
+    low = ~(both_high[:-1] & both_high[1:])
+    return bool(np.any(low & (_closest_in_steps(rel) < low_m[None, :])))
 
 
 def _closest_in_steps(rel_enu: np.ndarray) -> np.ndarray:

@@ -274,6 +274,21 @@ def test_a_line_of_homes_5_m_apart_steps_aside_where_low_ways_would_pass_the_nei
         assert _low_distances_kept(trajs, ups) <= 0.3
 
 
+def _field_spread_out(n: int):
+    """``n`` homes in rows of ten, 5 m apart (`sim --per-row 10`), hovering at 10 m, to a block formation at
+    60 m, low ways allowed: (hover points, starts, crossing floors, the offboard spread-out's legs)."""
+    from gcs.cli.bench_transfer import formation_starts_enu
+    from gcs.flight.spread import plan_spread_out
+
+    starts = formation_starts_enu(n)
+    k = np.arange(n)
+    ups = np.column_stack([(k % 10) * 5.0, -(k // 10) * 5.0, np.full(n, 10.0)])
+    floors = np.maximum(starts[:, 2], 15.0)
+    legs = plan_spread_out(ups, starts, floors, SAFE_M + 4.0, low_allowed=np.ones(n, bool),
+                           under_floors_z_m=np.full(n, 15.0))
+    return ups, starts, floors, legs
+
+
 def test_fifty_vehicles_in_a_field_spread_out_on_one_clock_not_in_a_stack():
     """Fifty homes in rows of ten, 5 m apart (`sim --per-row 10`), to a block formation at 60 m: the timed
     search (up to MAX_VEHICLES) keeps everyone at the formation's height, apart above 12 m and low,
@@ -281,16 +296,32 @@ def test_fifty_vehicles_in_a_field_spread_out_on_one_clock_not_in_a_stack():
     from gcs.cli.bench_transfer import formation_starts_enu
     from gcs.flight.spread import alone_transfer_s, highest_z_m, plan_spread_out
 
-    n = 50
-    starts = formation_starts_enu(n)
-    k = np.arange(n)
-    ups = np.column_stack([(k % 10) * 5.0, -(k // 10) * 5.0, np.full(n, 10.0)])
-    floors = np.maximum(starts[:, 2], 15.0)
-    legs = plan_spread_out(ups, starts, floors, SAFE_M + 4.0, low_allowed=np.ones(n, bool),
-                           under_floors_z_m=np.full(n, 15.0))
+    ups, starts, floors, legs = _field_spread_out(50)
     trajs = spread_trajectories(legs)
     assert max(highest_z_m(l) for l in legs) == 60.0
     assert trajs[0].t_s[-1] <= 1.6 * max(alone_transfer_s(f, u, s) for f, u, s in zip(floors, ups, starts))
+    assert least_separation_above_ground(trajs, ups[:, 2] + 0.5 - NEAR_GROUND_M) >= SAFE_M + 4.0
+    assert _low_distances_kept(trajs, ups) <= 0.3
+
+
+def test_sixty_vehicles_in_a_field_leave_in_two_waves_at_the_formations_height_not_in_a_stack():
+    """Above MAX_VEHICLES the timed search would take minutes (100 took ten): sixty homes in rows of ten leave in
+    two waves of thirty, the one whose starts lie farther first, the second once the first is at rest; every
+    vehicle at the formation's 60 m (stacked, the highest would cross two kilometres up), apart above 12 m and
+    low, the second wave kept from the first at their starts and the first from the second over their homes."""
+    from gcs.cli.bench_transfer import formation_starts_enu
+    from gcs.flight.spread import highest_z_m, plan_spread_out
+    from gcs.flight.spread_timed import MAX_VEHICLES
+
+    assert 60 > MAX_VEHICLES
+    ups, starts, _, legs = _field_spread_out(60)
+    begins, ends = np.array([l[0].t0_s for l in legs]), np.array([l[-1].end_s for l in legs])
+    first = ends <= np.sort(ends)[29]
+    assert first.sum() == 30 and begins[~first].min() >= ends[first].max()  # two waves, one after the other
+    far = np.linalg.norm(starts[:, :2] - ups[:, :2].mean(axis=0), axis=1)
+    assert far[first].min() >= far[~first].max()
+    assert max(highest_z_m(l) for l in legs) == 60.0
+    trajs = spread_trajectories(legs)
     assert least_separation_above_ground(trajs, ups[:, 2] + 0.5 - NEAR_GROUND_M) >= SAFE_M + 4.0
     assert _low_distances_kept(trajs, ups) <= 0.3
 
