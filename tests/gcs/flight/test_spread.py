@@ -293,8 +293,7 @@ def test_fifty_vehicles_in_a_field_spread_out_on_one_clock_not_in_a_stack():
     """Fifty homes in rows of ten, 5 m apart (`sim --per-row 10`), to a block formation at 60 m: the timed
     search (up to MAX_VEHICLES) keeps everyone at the formation's height, apart above 12 m and low,
     within 1.6x the slowest alone; stacked, the highest would cross a kilometre and a half up."""
-    from gcs.cli.bench_transfer import formation_starts_enu
-    from gcs.flight.spread import alone_transfer_s, highest_z_m, plan_spread_out
+    from gcs.flight.spread import alone_transfer_s, highest_z_m
 
     ups, starts, floors, legs = _field_spread_out(50)
     trajs = spread_trajectories(legs)
@@ -309,8 +308,7 @@ def test_sixty_vehicles_in_a_field_leave_in_two_waves_at_the_formations_height_n
     two waves of thirty, the one whose starts lie farther first, the second once the first is at rest; every
     vehicle at the formation's 60 m (stacked, the highest would cross two kilometres up), apart above 12 m and
     low, the second wave kept from the first at their starts and the first from the second over their homes."""
-    from gcs.cli.bench_transfer import formation_starts_enu
-    from gcs.flight.spread import highest_z_m, plan_spread_out
+    from gcs.flight.spread import highest_z_m
     from gcs.flight.spread_timed import MAX_VEHICLES
 
     assert 60 > MAX_VEHICLES
