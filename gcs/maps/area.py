@@ -31,7 +31,8 @@ class AreaSpec:
         cell_m: cell edge in metres.
         headroom_m: height above the highest ground the grid must hold.
         centre: (lat_deg, lon_deg) of the area's centre, or None for the box of ``points``.
-        size_m: (east-west, north-south) extent in metres, or None for the box of ``points``.
+        size_m: (east-west, north-south) extent in metres (about the middle of ``points`` when there is no
+            ``centre``), or None for the box of ``points``.
         points: (lat_deg, lon_deg) pairs the area must hold (start, goal, vehicles).
         margin_m: added around the box of ``points`` on every side.
     """
@@ -109,6 +110,8 @@ def _box(spec: AreaSpec) -> tuple[float, float, float, float]:
     lat0, lon0 = (min(lats) + max(lats)) / 2, (min(lons) + max(lons)) / 2
     if spec.centre is not None:
         lat0, lon0 = spec.centre
+    if spec.size_m is not None:  # an extent about the middle of the points
+        return lat0, lon0, float(spec.size_m[0]), float(spec.size_m[1])
     frame = EnuFrame(GeoPoint(lat0, lon0, 0.0))
     enu = frame.from_geodetic(np.array([[la, lo, 0.0] for la, lo in spec.points]))
     half_e = float(np.abs(enu[:, 0]).max()) + spec.margin_m

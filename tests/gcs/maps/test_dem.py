@@ -157,3 +157,15 @@ def test_a_file_without_or_with_the_wrong_crs_is_refused(tmp_path):
         dst.write(data, 1)
     with pytest.raises(FileFormatError, match="wrong.tif: the area .* is not covered"):
         read_dem(wrong, bounds_lonlat(SPEC))
+
+
+def test_a_size_without_a_centre_is_the_extent_about_the_middle_of_the_points():
+    """`fly --goal ... --size-m 1800,2600` without --centre: the grid is that big about the middle of start and
+    goal (it was silently the points' box plus the margin)."""
+    pts = [(47.3977, 8.5456), (47.4067, 8.5456)]
+    west, south, east, north = bounds_lonlat(AreaSpec(cell_m=15.0, headroom_m=100.0, size_m=(1800.0, 2600.0), points=pts))
+    boxed = bounds_lonlat(AreaSpec(cell_m=15.0, headroom_m=100.0, points=pts, margin_m=300.0))
+    assert (north + south) / 2 == pytest.approx(47.4022) and (east + west) / 2 == pytest.approx(8.5456)
+    assert (north - south) * 111_000 == pytest.approx(2600 + 4 * 15, rel=0.01)
+    assert (east - west) * 111_000 * np.cos(np.radians(47.4022)) == pytest.approx(1800 + 4 * 15, rel=0.01)
+    assert (boxed[2] - boxed[0]) < (east - west) / 2
