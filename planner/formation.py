@@ -51,6 +51,10 @@ __all__ = ["CycleRecord", "Engine", "FormationError", "FormationNow", "Formation
 
 #: How many times a cycle's advances that end too close are advanced again (:meth:`_CycleLoop._kept_apart`).
 APART_ROUNDS = 4
+#: Cycles of settling at the goal with each follower's B read afresh; then B stays, so the places stop moving
+#: (seen: two followers of a block of 99 swapping places 3 cells apart every cycle, as each one's B followed
+#: the other's distance, for the 60 cycles the settling may take).
+FREE_B_SETTLE_CYCLES = 10
 #: How many cycles on end a vehicle walled in by the others' safe distance holds where it is before the plan
 #: is refused.
 HELD_CYCLES = 3
@@ -107,6 +111,8 @@ class _CycleLoop:
             lv = v[self.lead, :2] if self.lead is not None else v[:, :2].mean(axis=0)
             if np.linalg.norm(lv) > 0.5:
                 self.heading = lv / np.linalg.norm(lv)
+        self.settling = 0  # cycles begun since the leader's route goal reached the route's end
+        self.settle_b: np.ndarray | None = None  # B held from FREE_B_SETTLE_CYCLES into the settling on
         self.blocked_since: dict[int, int] = {}  # vehicle -> the first cycle of the cycles it has held, walled in
         self.step_fraction = 1.0  # of the route step this cycle; below 1 when vehicles lag their level
 
@@ -139,6 +145,10 @@ class _CycleLoop:
                                     self.max_turn)
         cells = np.rint(positions).astype(int)
         b = self._b(cells)
+        if self.route_done:
+            self.settling += 1
+            if self.settling > FREE_B_SETTLE_CYCLES:  # the places stop moving: a crowd cannot chase its own B round
+                b = self.settle_b = self.settle_b if self.settle_b is not None else b
         lead, fol = self.lead, self.fol
         taken = [cells[lead]] if lead is not None else []
         goals = np.zeros((self.n, 3))
