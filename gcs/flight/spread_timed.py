@@ -10,7 +10,7 @@ first, at its hover height (below NEAR_GROUND_M, where separation is not asked),
 then climb there: vehicles at one spot fan out low and climb at once in their own columns, as far apart
 as the formation's starts. While either of two vehicles is low they keep LOW_SEPARATION_M (or their
 homes' own distance, when they stand closer), checked within every step of the search as both fly
-straight (:func:`_closest_in_steps`), a vehicle waiting at its hover point too; a low way may first
+straight (:func:`closest_in_steps`), a vehicle waiting at its hover point too; a low way may first
 step SIDESTEP_M aside, off a line of homes it would run along; a low way that passes another's home is
 placed after that one (:func:`low_order`): two vehicles low are never planned into each other. A
 vehicle may also cross at the plan's clearance under the others' starts, then climb.
@@ -130,20 +130,23 @@ def plan_spread_timed(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: n
     hover heights, and their low distances while either is low; a vehicle ``low_allowed (n,)`` (default
     none) tries its low way first, and one whose ``under_floors_z_m (n,)`` lie below its floor also the
     crossing there. None when some vehicle finds no start (one is blocked for good when it is blocked after
-    every placed vehicle has come to rest). More than MAX_VEHICLES leave in waves (:func:`_in_waves`).
+    every placed vehicle has come to rest). More than MAX_VEHICLES leave in waves (:func:`gcs.flight.spread_waves.in_waves`).
     The order: the one that must cross highest first, then the one whose start is farthest from the homes
     (it clears the way soonest and rests where it blocks no one's climb)."""
     n = len(ups_enu)
     allowed = np.zeros(n, bool) if low_allowed is None else np.asarray(low_allowed, bool)
     under = np.asarray(floors_z_m if under_floors_z_m is None else under_floors_z_m, float)
     if n > MAX_VEHICLES:
-        return _in_waves(np.asarray(ups_enu, float), np.asarray(starts_enu, float), np.asarray(floors_z_m, float),
-                         under, safe_m, limits, allowed)
-    return _placed(ups_enu, starts_enu, floors_z_m, under, safe_m, limits, allowed)
+        from gcs.flight.spread_waves import in_waves
+
+        return in_waves(np.asarray(ups_enu, float), np.asarray(starts_enu, float), np.asarray(floors_z_m, float),
+                        under, safe_m, limits, allowed)
+    return placed_timed(ups_enu, starts_enu, floors_z_m, under, safe_m, limits, allowed)
 
 
-def _placed(ups_enu, starts_enu, floors_z_m, under, safe_m: float, limits: TransferLimits, allowed: np.ndarray,
-            statics: _Statics | None = None) -> list[list[Leg]] | None:
+def placed_timed(ups_enu, starts_enu, floors_z_m, under, safe_m: float, limits: TransferLimits, allowed: np.ndarray,
+            statics: Statics | None = None) -> list[list[Leg]] | None:
+    """:func:`plan_spread_timed` of vehicles no more than MAX_VEHICLES, kept from ``statics`` too."""
     legs = _place(ups_enu, starts_enu, floors_z_m, under, safe_m, limits, allowed, True, statics)
     # a vehicle that went low past the home of one placed after it may leave that one no start: then again,
     # without letting it
@@ -152,7 +155,7 @@ def _placed(ups_enu, starts_enu, floors_z_m, under, safe_m: float, limits: Trans
 
 
 @dataclass(frozen=True)
-class _Statics:
+class Statics:
     """Vehicles at rest through a wave: ``positions_enu_m (m, 3)``, whether each is above its hover height
     ``high (m,)``, and the low distance each wave vehicle keeps from each ``low_m (n_wave, m)``."""
 
@@ -161,39 +164,8 @@ class _Statics:
     low_m: np.ndarray
 
 
-def _in_waves(ups, starts, floors, under, safe_m: float, limits: TransferLimits, allowed: np.ndarray
-              ) -> list[list[Leg]] | None:
-    """More than MAX_VEHICLES, in waves of at most MAX_VEHICLES, one after another: the vehicles whose starts
-    lie farthest from the homes first (the later ones do not cross their starts); each wave is placed by the
-    timed search among its own vehicles, and keeps away from the vehicles at rest meanwhile: those of the
-    waves before at their starts, those of the waves after hovering over their homes. A wave leaves when the
-    one before has come to rest. None when a wave finds no plan."""
-    n = len(ups)
-    far = np.linalg.norm(starts[:, :2] - ups[:, :2].mean(axis=0), axis=1)
-    order = sorted(range(n), key=lambda k: (-far[k], k))
-    n_waves = -(-n // MAX_VEHICLES)
-    size = -(-n // n_waves)  # waves of even sizes
-    waves = [order[i:i + size] for i in range(0, n, size)]
-    low_all = low_need_m(ups)
-    legs: list[list[Leg] | None] = [None] * n
-    begin_s = 0.0
-    for w, wave in enumerate(waves):
-        before = [k for v in waves[:w] for k in v]
-        after = [k for v in waves[w + 1:] for k in v]
-        rest = before + after
-        statics = _Statics(np.concatenate([starts[before], ups[after]]).reshape(-1, 3),
-                           np.array([True] * len(before) + [False] * len(after)), low_all[np.ix_(wave, rest)])
-        placed = _placed(ups[wave], starts[wave], floors[wave], under[wave], safe_m, limits, allowed[wave], statics)
-        if placed is None:
-            return None
-        for k, own in zip(wave, placed):
-            legs[k] = [replace(leg, t0_s=leg.t0_s + begin_s) for leg in own]
-        begin_s = max(l[-1].end_s for l in legs if l is not None)
-    return legs
-
-
 def _place(ups_enu, starts_enu, floors_z_m, under_floors_z_m, safe_m: float, limits: TransferLimits,
-           allowed: np.ndarray, past_homes: bool, statics: _Statics | None = None) -> list[list[Leg]] | None:
+           allowed: np.ndarray, past_homes: bool, statics: Statics | None = None) -> list[list[Leg]] | None:
     """:func:`plan_spread_timed`'s placement; ``past_homes``: the first of vehicles waiting for each other
     (:func:`low_order`) may go low past the homes of those placed after it (they must leave in time);
     ``statics``: vehicles at rest all the while (other waves), which no way may meet."""
@@ -243,7 +215,7 @@ def _place(ups_enu, starts_enu, floors_z_m, under_floors_z_m, safe_m: float, lim
     return legs
 
 
-def _meets_statics(shape: list[Leg], up: np.ndarray, statics: _Statics, low_m: np.ndarray, need_m: float) -> bool:
+def _meets_statics(shape: list[Leg], up: np.ndarray, statics: Statics, low_m: np.ndarray, need_m: float) -> bool:
     """Whether ``shape`` (from hover point ``up``) comes within ``need_m`` of a vehicle at rest while both are
     above their hover heights, or within its low distance ``low_m (m,)`` while either is not, at any start
     (they do not move: when it leaves does not matter)."""
@@ -253,10 +225,10 @@ def _meets_statics(shape: list[Leg], up: np.ndarray, statics: _Statics, low_m: n
     if np.any(both_high & (np.linalg.norm(rel, axis=2) < need_m)):
         return True
     low = ~(both_high[:-1] & both_high[1:])
-    return bool(np.any(low & (_closest_in_steps(rel) < low_m[None, :])))
+    return bool(np.any(low & (closest_in_steps(rel) < low_m[None, :])))
 
 
-def _closest_in_steps(rel_enu: np.ndarray) -> np.ndarray:
+def closest_in_steps(rel_enu: np.ndarray) -> np.ndarray:
     """``(S - 1, m)`` the least distance within each step, of relative positions ``(S, m, 3)`` at its
     ends, both vehicles moving straight between samples."""
     r0, dr = rel_enu[:-1], np.diff(rel_enu, axis=0)
@@ -282,7 +254,7 @@ def _earliest_start(k: int, shape: list[Leg], ups: np.ndarray, placed: list[int]
     checks_low = bool(np.any(low_m > 0))
     # waiting at its hover point (low) until step j0: clear when no step before j0 meets a placed one
     rest_rel = positions - own[:1][:, None, :]
-    rest_hits = np.any(_closest_in_steps(rest_rel) < low_m[None, :], axis=1) if checks_low else np.zeros(horizon - 1, bool)
+    rest_hits = np.any(closest_in_steps(rest_rel) < low_m[None, :], axis=1) if checks_low else np.zeros(horizon - 1, bool)
     rest_clear_to = int(np.argmax(rest_hits)) if rest_hits.any() else horizon  # the steps before it are clear
     for j0 in range(0, int(np.ceil(placed_end / STEP_S)) + 2):
         if j0 > rest_clear_to:
@@ -300,7 +272,7 @@ def _earliest_start(k: int, shape: list[Leg], ups: np.ndarray, placed: list[int]
             continue
         if checks_low:
             low = ~(both_high[:-1] & both_high[1:])
-            if np.any(low & (_closest_in_steps(rel) < low_m[None, :])):
+            if np.any(low & (closest_in_steps(rel) < low_m[None, :])):
                 continue
         return j0 * STEP_S
     return None

@@ -305,19 +305,19 @@ def test_fifty_vehicles_in_a_field_spread_out_on_one_clock_not_in_a_stack():
 
 def test_sixty_vehicles_in_a_field_leave_in_two_waves_at_the_formations_height_not_in_a_stack():
     """Above MAX_VEHICLES the timed search would take minutes (100 took ten): sixty homes in rows of ten leave in
-    two waves of thirty, the one whose starts lie farther first, the second once the first is at rest; every
-    vehicle at the formation's 60 m (stacked, the highest would cross two kilometres up), apart above 12 m and
-    low, the second wave kept from the first at their starts and the first from the second over their homes."""
+    two waves of thirty, the one whose starts lie farther first; the second leaves before the first is at rest
+    (as early as it keeps clear of it), every vehicle at the formation's 60 m (stacked, the highest would cross
+    two kilometres up), all apart above 12 m and low."""
     from gcs.flight.spread import highest_z_m
     from gcs.flight.spread_timed import MAX_VEHICLES
 
     assert 60 > MAX_VEHICLES
     ups, starts, _, legs = _field_spread_out(60)
-    begins, ends = np.array([l[0].t0_s for l in legs]), np.array([l[-1].end_s for l in legs])
-    first = ends <= np.sort(ends)[29]
-    assert first.sum() == 30 and begins[~first].min() >= ends[first].max()  # two waves, one after the other
     far = np.linalg.norm(starts[:, :2] - ups[:, :2].mean(axis=0), axis=1)
-    assert far[first].min() >= far[~first].max()
+    first = far >= np.sort(far)[30]
+    assert first.sum() == 30
+    begins, ends = np.array([l[0].t0_s for l in legs]), np.array([l[-1].end_s for l in legs])
+    assert begins[first].min() == 0.0 and 0.0 < begins[~first].min() < ends[first].max()
     assert max(highest_z_m(l) for l in legs) == 60.0
     trajs = spread_trajectories(legs)
     assert least_separation_above_ground(trajs, ups[:, 2] + 0.5 - NEAR_GROUND_M) >= SAFE_M + 4.0
