@@ -182,6 +182,9 @@ def _add_sim(sub) -> None:
     s.add_argument("--speed", type=at.float_in(0.1, 50.0, "a time scale"), default=1.0,
                    help="simulated seconds per wall second (0.1 to 50)")
     s.add_argument("--preflight-s", type=at.non_negative, default=3.0, help="seconds before pre-arm checks pass")
+    s.add_argument("--battery-s", type=at.positive, default=1500.0, metavar="S",
+                   help="seconds of hover on a full battery (a hundred vehicles' spread-out and flight take longer "
+                        "than one's; match fly's --endurance-s)")
     s.add_argument("--gcs-port-base", type=at.port, default=None,
                    help="GCS link listen port of vehicle 0, the next ones counting up (default 18570, PX4 SITL's; 0: "
                         "each a free port the OS chooses, printed)")

@@ -32,7 +32,7 @@ def cmd_sim(a: argparse.Namespace) -> int:
     if a.dem:
         homes, terrain = _homes_on_dem(a.dem, homes)
     cfg = SimConfig(homes, tuple(ports), speed=a.speed, preflight_s=a.preflight_s, terrain=terrain,
-                    signing_key=key_from_options(a.signing_key_file))
+                    battery_s=a.battery_s, signing_key=key_from_options(a.signing_key_file))
 
     yield_cpu_to_the_ground_station()
 

@@ -49,6 +49,7 @@ TABLE = [
     (["sim", "--vehicles", "0"], "argument --vehicles: must be a number of vehicles from 1 to 255"),
     (["sim", "--vehicles", "100000"], "from 1 to 255"),
     (["sim", "--spacing", "nan"], "argument --spacing: must be a finite number"),
+    (["sim", "--battery-s", "0"], "argument --battery-s: must be a positive number"),
     (["sim", "--per-row", "0"], "argument --per-row:"),
     (["sim", "--preflight-s", "-1"], "argument --preflight-s: must be a number >= 0"),
     (["sim", "--gcs-port-base", "70000"], "argument --gcs-port-base: must be a UDP port"),
