@@ -128,6 +128,10 @@ def pairwise_distances(points: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p[..., :, None, :] - p[..., None, :, :], axis=-1)
 
 
+#: Pairs of distances :func:`least_separation` holds at once (bounds its memory to some 100 MB).
+SEPARATION_CHUNK_PAIRS = 4_000_000
+
+
 def least_separation(points: np.ndarray, counted: np.ndarray | None = None) -> np.ndarray:
     """Least distance between any two vehicles: points ``(..., n, 3)`` -> ``(...)``; with ``counted``
     ``(..., n)`` only between vehicles both counted there (inf where fewer than two are)."""
@@ -135,12 +139,19 @@ def least_separation(points: np.ndarray, counted: np.ndarray | None = None) -> n
     n = p.shape[-2]
     if n < 2:
         return np.full(p.shape[:-2], np.inf)
-    d = pairwise_distances(p)
-    if counted is not None:
-        c = np.asarray(counted, dtype=bool)
-        d = np.where(c[..., :, None] & c[..., None, :], d, np.inf)
+    lead = p.shape[:-2]
+    flat = p.reshape(-1, n, 3)
+    c = None if counted is None else np.broadcast_to(np.asarray(counted, dtype=bool), lead + (n,)).reshape(-1, n)
     iu = np.triu_indices(n, 1)
-    return d[..., iu[0], iu[1]].min(axis=-1)
+    out = np.empty(len(flat))
+    step = max(1, SEPARATION_CHUNK_PAIRS // max(1, n * n))  # a hundred vehicles' 7000 samples were 1.6 GB at once
+    for lo in range(0, len(flat), step):
+        d = pairwise_distances(flat[lo:lo + step])
+        if c is not None:
+            cc = c[lo:lo + step]
+            d = np.where(cc[:, :, None] & cc[:, None, :], d, np.inf)
+        out[lo:lo + step] = d[:, iu[0], iu[1]].min(axis=-1)
+    return out.reshape(lead)
 
 
 def pairs_closer_than(points: np.ndarray, distance: float) -> list[tuple[int, int]]:

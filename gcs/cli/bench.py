@@ -268,11 +268,17 @@ def _bench_web(args) -> dict:
     return bench_web(args)
 
 
+def _bench_swarm(args) -> dict:
+    from gcs.cli.bench_swarm import bench_swarm
+
+    return bench_swarm(args)
+
+
 def _bench_transfer(args) -> dict:
     from gcs.cli.bench_transfer import bench_transfer
 
     return bench_transfer(args)
 
 
-BENCHES = {"transfer": _bench_transfer, "serve": _bench_serve, "workers": _bench_workers, "mqtt": _bench_mqtt, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
+BENCHES = {"swarm": _bench_swarm, "transfer": _bench_transfer, "serve": _bench_serve, "workers": _bench_workers, "mqtt": _bench_mqtt, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
            "fuzz": _bench_fuzz, "replan": _bench_replan, "web": _bench_web}

@@ -321,6 +321,7 @@ def _signing_option(p, what: str = "sign every packet and hear only packets sign
 
 #: What each benchmark measures, in a line.
 BENCH_HELP = {
+    "swarm": "4 to 100 vehicles: per-cycle plan time, spread-out, landing, setpoint jitter and GCS CPU",
     "transfer": "spread-out and landing times for 3, 10 and 30 vehicles at three layouts",
     "serve": "setpoint jitter to 10 vehicles while the service plans",
     "workers": "plans per minute with 1 and 2 planning workers on the bus",

@@ -58,3 +58,20 @@ def test_the_closest_pair_by_k_d_tree_is_the_least_of_all_pairs(n, seed, share):
     assert d == pytest.approx(float(least_separation(p, counted)), abs=1e-9) or (d == np.inf and counted.sum() < 2)
     if np.isfinite(d):
         assert a != b and counted[a] and counted[b] and pairwise_distances(p)[a, b] == pytest.approx(d)
+
+
+def test_least_separation_in_chunks_is_the_same_as_at_once(monkeypatch):
+    """Long flights of many vehicles are measured a few samples at a time (7000 samples of a hundred vehicles
+    were 1.6 GB at once): the same least distances, counted or not, whatever the chunk."""
+    import planner.metrics as metrics
+
+    rng = np.random.default_rng(7)
+    p = rng.uniform(0, 100, (5, 7, 12, 3))
+    counted = rng.uniform(size=(5, 7, 12)) > 0.3
+    whole = (metrics.least_separation(p), metrics.least_separation(p, counted))
+    monkeypatch.setattr(metrics, "SEPARATION_CHUNK_PAIRS", 300)  # two samples a chunk
+    chunked = (metrics.least_separation(p), metrics.least_separation(p, counted))
+    for a, b in zip(whole, chunked):
+        assert a.shape == (5, 7) and np.array_equal(a, b)
+    brute = min(np.linalg.norm(p[2, 3, i] - p[2, 3, j]) for i in range(12) for j in range(i + 1, 12))
+    assert chunked[0][2, 3] == pytest.approx(brute)

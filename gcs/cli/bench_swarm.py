@@ -1,0 +1,105 @@
+"""``fm2gcs bench swarm``: a leader and 3 to 99 followers side by side, in one run.
+
+Per formation size: the planner's cycle over the flat ground `fly --goal` grids under PX4 SITL's vehicles
+(a block 60 m apart, a kilometre north, the flight level 3 cells up) and its cost a vehicle; the
+spread-out from a field of homes in rows of ten, 5 m apart, to that plan's starts (planned and timed in
+the vehicles' seconds, against the slowest vehicle alone); the landing from the formation's end (every
+vehicle at once, PX4's descent law); and one ground station process streaming 20 Hz setpoints to that
+many simulated vehicles (the simulator in another process) while it takes in all their telemetry: the
+setpoints' period jitter and the station's CPU.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import numpy as np
+
+#: The formation sizes (vehicles, the leader among them).
+VEHICLES = (4, 16, 32, 64, 100)
+#: Cycles timed per size (the first ones: the formation leaving its starts, the widest windows).
+TIMED_CYCLES = 12
+#: Seconds of streaming measured per size.
+STREAM_S = 10.0
+RATE_HZ = 20.0
+
+
+def flat_ground_plan(n_vehicles: int, only_cycles: int | None = TIMED_CYCLES):
+    """The plan `fly --goal 47.4067,8.5456,40 --shape block:N-1,60 --flight-level 3 --size-m 2400,3000` makes
+    from the simulator's home over flat ground (``only_cycles``: its first cycles only)."""
+    from gcs.files.shape_spec import parse_shape
+    from gcs.maps.scenario import GeoEndpoint, MapOptions, map_scenario
+    from planner.fm2 import FlightLevel, FM2Params
+    from planner.formation import FormationParams, plan_formation
+
+    ms = map_scenario(None, GeoEndpoint(47.397742, 8.545594, 40.0), GeoEndpoint(47.4067, 8.5456, 40.0),
+                      MapOptions(headroom_m=200.0, size_m=(2400.0, 3000.0)), flat_ground_amsl_m=488.0)
+    params = FormationParams(parse_shape(f"block:{n_vehicles - 1},60", ms.zoned.grid.cell_m),
+                             fm2=FM2Params(flight_level=FlightLevel(3)))
+    return plan_formation(ms.zoned.grid, ms.start_ijk, ms.goal_ijk, params, only_cycles=only_cycles)
+
+
+def field_spread_out(starts_enu: np.ndarray, safe_m: float) -> dict:
+    """The offboard spread-out from homes in rows of ten, 5 m apart, south and east of the leader's, to
+    ``starts_enu (n, 3)`` (z above the ground), ``safe_m`` apart: its seconds, against the slowest alone, and
+    its plan time."""
+    from gcs.cli.bench_transfer import CLEARANCE_M, TAKEOFF_M
+    from gcs.flight.spread import SAFE_MARGIN_M, alone_transfer_s, plan_spread_out, spread_trajectories
+    from gcs.flight.transfer import TransferLimits
+
+    n = len(starts_enu)
+    k = np.arange(n)
+    lead = starts_enu[0]
+    ups = np.column_stack([lead[0] + (k % 10) * 5.0, lead[1] - (k // 10) * 5.0, np.full(n, TAKEOFF_M)])
+    under = np.maximum(ups[:, 2], CLEARANCE_M)
+    floors = np.maximum(starts_enu[:, 2], under)
+    t0 = time.perf_counter()
+    legs = plan_spread_out(ups, starts_enu, floors, safe_m + SAFE_MARGIN_M, TransferLimits(),
+                           low_allowed=np.ones(n, bool), under_floors_z_m=under)
+    plan_s = time.perf_counter() - t0
+    took = spread_trajectories(legs)[0].t_s[-1]
+    alone = max(alone_transfer_s(f, u, s) for f, u, s in zip(floors, ups, starts_enu))
+    return {"spread_out_s": round(float(took), 1), "spread_over_alone": round(float(took / alone), 2),
+            "spread_plan_s": round(plan_s, 2)}
+
+
+def bench_swarm(args) -> dict:
+    """Every size of :data:`VEHICLES`, side by side (see the module)."""
+    from gcs.cli.bench import _stream_to_fleet
+    from gcs.cli.bench_transfer import landing_s
+    from gcs.protocol.px4 import PX4_PARAMS
+
+    quiet = getattr(args, "json", False)
+    land = {k: PX4_PARAMS[k][0] for k in ("MPC_Z_V_AUTO_DN", "MPC_LAND_SPEED", "MPC_LAND_ALT1", "MPC_LAND_ALT2",
+                                          "COM_DISARM_LAND")}
+    out: dict = {"benchmark": "swarm", "timed_cycles": TIMED_CYCLES, "rate_hz": RATE_HZ, "stream_s": STREAM_S,
+                 "rows": []}
+    for n in VEHICLES:
+        fp = flat_ground_plan(n)
+        g = fp.grid
+        ground = float(g.ground_top_m(np.rint(fp.initial_positions[:1]))[0])  # flat
+        starts = g.index_to_enu(fp.initial_positions) - np.array([0.0, 0.0, ground])  # above the ground
+        ends_agl = g.index_to_enu(fp.cycles[-1].positions)[:, 2] - ground
+        row = {"vehicles": n, "cycle_ms": round(fp.per_cycle_seconds * 1000, 1),
+               "ms_a_vehicle": round(fp.per_cycle_seconds * 1000 / n, 2),
+               **field_spread_out(starts, fp.params.safe_distance_cells * g.cell_m),
+               "landing_s": round(landing_s(float(ends_agl.max()), land), 1)}
+        stream = asyncio.run(_stream_to_fleet(n, STREAM_S, RATE_HZ))
+        row |= {k: stream[k] for k in ("jitter_p50_ms", "jitter_p99_ms", "gcs_cpu_share_of_one_core",
+                                       "setpoint_rate_per_vehicle_hz", "telemetry_received_per_s")}
+        out["rows"].append(row)
+        if not quiet:
+            print(f"{n:>3} vehicles: cycle {row['cycle_ms']:6.1f} ms ({row['ms_a_vehicle']:.2f} ms a vehicle), "
+                  f"spread-out {row['spread_out_s']:6.1f} s ({row['spread_over_alone']:.2f}x alone, planned in "
+                  f"{row['spread_plan_s']:.1f} s), landing {row['landing_s']:.0f} s, setpoints "
+                  f"{row['setpoint_rate_per_vehicle_hz']:.1f} Hz each, jitter p50 {row['jitter_p50_ms']:.2f} ms p99 "
+                  f"{row['jitter_p99_ms']:.2f} ms, GCS CPU {row['gcs_cpu_share_of_one_core'] * 100:.0f}% of one core",
+                  flush=True)
+    rows = {r["vehicles"]: r for r in out["rows"]}
+    out["targets"] = {"cycle_100_le_100ms": rows[100]["cycle_ms"] <= 100.0,
+                      "per_vehicle_cost_100_over_4": round(rows[100]["ms_a_vehicle"] / rows[4]["ms_a_vehicle"], 2),
+                      "jitter_p99_100_le_10ms": rows[100]["jitter_p99_ms"] <= 10.0}
+    if not quiet:
+        print("targets: " + ", ".join(f"{k} {v}" for k, v in out["targets"].items()))
+    return out
