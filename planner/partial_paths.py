@@ -124,19 +124,34 @@ def _touches_edge(pts_local: np.ndarray, lo: np.ndarray, win_shape, map_shape: n
     return False
 
 
-def _nearest_other_sq(maps: CycleMaps, win, others: np.ndarray) -> np.ndarray:
+def _nearest_other_sq(maps: CycleMaps, win, others: np.ndarray, reach_cells: float | None = None) -> np.ndarray:
     """Squared distance in cells from each cell of the window to the nearest other vehicle's cell
-    (inf without others): exact, as the EDT of their cells gives it."""
-    axes = [np.arange(w.start, w.stop, dtype=np.int32) for w in win]
-    shape = tuple(len(a) for a in axes)
+    (inf without others): exact, as the EDT of their cells gives it. With ``reach_cells``, exact where it is
+    below ``reach_cells`` squared and int32's largest beyond (each other's cells are only those of its box
+    of that half-width): ``W`` saturates closer (:func:`reach_cells`), so ``W`` and the keep-out are the same
+    to the bit, for a neighbour's cost that no longer grows with the window (a crowd's widen)."""
+    lo = np.array([w.start for w in win])
+    hi = np.array([w.stop for w in win])
+    shape = tuple(int(v) for v in hi - lo)
     if not len(others):
         return np.full(shape, np.inf)
     best = np.full(shape, np.iinfo(np.int32).max, dtype=np.int32)
+    half = None if reach_cells is None else int(np.ceil(reach_cells))
     for o in np.asarray(others, dtype=np.int32):
+        a, b = (lo, hi) if half is None else (np.maximum(o - half, lo), np.minimum(o + half + 1, hi))
+        if np.any(a >= b):
+            continue
         # separable: three short squares broadcast into one sum (integers: exact, as the EDT's)
-        dx, dy, dz = ((a - c) ** 2 for a, c in zip(axes, o))
-        np.minimum(best, dx[:, None, None] + dy[None, :, None] + dz[None, None, :], out=best)
+        dx, dy, dz = ((np.arange(u, v, dtype=np.int32) - c) ** 2 for u, v, c in zip(a, b, o))
+        box = best[a[0] - lo[0]:b[0] - lo[0], a[1] - lo[1]:b[1] - lo[1], a[2] - lo[2]:b[2] - lo[2]]
+        np.minimum(box, dx[:, None, None] + dy[None, :, None] + dz[None, None, :], out=box)
     return best.astype(np.float64)
+
+
+def reach_cells(maps: CycleMaps, keep_out_cells: float) -> float:
+    """Cells beyond which another vehicle changes neither ``W_i`` (saturated) nor the keep-out: the
+    saturation distance (or the keep-out radius, if longer) plus a cell."""
+    return max(maps.saturation_cells, keep_out_cells) + 1.0
 
 
 def others_within_reach(maps: CycleMaps, win, others: np.ndarray, keep_out_cells: float) -> np.ndarray:
@@ -148,7 +163,7 @@ def others_within_reach(maps: CycleMaps, win, others: np.ndarray, keep_out_cells
     lo = np.array([w.start for w in win])
     hi = np.array([w.stop for w in win])
     gap = np.maximum(np.maximum(lo - others, others - (hi - 1)), 0)
-    reach = max(maps.saturation_cells, keep_out_cells) + 1.0
+    reach = reach_cells(maps, keep_out_cells)
     return others[np.sum(gap * gap, axis=1) < reach * reach]
 
 
@@ -181,7 +196,8 @@ def partial_path(maps: CycleMaps, me: int, cells: np.ndarray, start: np.ndarray,
         occ = grid.occupied[win].copy()
         inside = others[np.all((others >= lo) & (others < hi), axis=1)]
         occ[tuple((inside - lo).T)] = True
-        near_sq = _nearest_other_sq(maps, win, others_within_reach(maps, win, others, keep_out_cells))
+        near_sq = _nearest_other_sq(maps, win, others_within_reach(maps, win, others, keep_out_cells),
+                                    reach_cells(maps, keep_out_cells))
         keep_out = _keep_out(maps, win, near_sq, start, keep_out_cells)
         if engine is Engine.FAITHFUL:
             d = distance_to_obstacles_m(occ, grid.cell_m)

@@ -293,7 +293,7 @@ def test_only_the_vehicles_within_the_saturation_distance_of_a_window_change_its
     """Up to 100 vehicles anywhere over the paper's terrain, a fast engine's window anywhere: ``W_i`` and the
     keep-out in the window from the vehicles within reach (saturation distance plus a cell) are those
     from every vehicle, to the last bit; the plan is the same as with all of them in ``W_i``."""
-    from planner.partial_paths import _keep_out, _nearest_other_sq, _window, others_within_reach
+    from planner.partial_paths import _keep_out, _nearest_other_sq, _window, others_within_reach, reach_cells
     from planner.scenarios import paper_scenario
 
     grid = paper_scenario().grid
@@ -306,12 +306,15 @@ def test_only_the_vehicles_within_the_saturation_distance_of_a_window_change_its
     near = others_within_reach(maps, win, others, params.safe_distance_cells + 1.0)
     assert len(near) <= len(others)
     terrain_d = maps.terrain_d_m[win]
-    w_all, w_near = (maps.speed(np.minimum(terrain_d, np.sqrt(_nearest_other_sq(maps, win, o)) * grid.cell_m),
-                                grid.occupied[win], win, leader=False) for o in (others, near))
-    assert np.array_equal(w_all, w_near)
     radius = params.safe_distance_cells + 1.0
-    assert np.array_equal(_keep_out(maps, win, _nearest_other_sq(maps, win, others), start, radius),
-                          _keep_out(maps, win, _nearest_other_sq(maps, win, near), start, radius))
+    # every vehicle, exact; those within reach, exact; those within reach, each only within its reach (the plan's)
+    near_sq = [_nearest_other_sq(maps, win, others), _nearest_other_sq(maps, win, near),
+               _nearest_other_sq(maps, win, near, reach_cells(maps, radius))]
+    w_all, w_near, w_boxed = (maps.speed(np.minimum(terrain_d, np.sqrt(sq) * grid.cell_m), grid.occupied[win], win,
+                                         leader=False) for sq in near_sq)
+    assert np.array_equal(w_all, w_near) and np.array_equal(w_all, w_boxed)
+    keep_all, keep_near, keep_boxed = (_keep_out(maps, win, sq, start, radius) for sq in near_sq)
+    assert np.array_equal(keep_all, keep_near) and np.array_equal(keep_all, keep_boxed)
 
 
 _MAPS: dict = {}
