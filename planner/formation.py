@@ -13,8 +13,9 @@ Two engines give the same answer:
   window around the vehicle and its partial goal, widened whenever the window cuts the way off.
 
 Beyond the paper, for dense formations (a block of a hundred): two vehicles whose advances end closer than
-the safe distance advance again against where the others end, and a vehicle the others' safe distance walls
-in holds a cycle (up to ``HELD_CYCLES``); a plan that needs neither is the paper's, to the bit.
+the safe distance advance again against where the others end, a vehicle the others' safe distance walls in
+holds a cycle (up to ``HELD_CYCLES``), and from ``FREE_B_SETTLE_CYCLES`` into the settling at the goal each
+follower's ``B`` stays; a plan that needs none of them is the paper's, to the bit.
 
 Readings (paper-notes "Formation"): every vehicle is one cell; a partial goal inside terrain, on
 another vehicle or off the map moves to the nearest free cell; without a flight level followers
