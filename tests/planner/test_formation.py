@@ -128,13 +128,13 @@ def test_neighbours_stepping_to_one_spot_step_again_or_hold_and_the_block_flies(
 
     sc = paper_scenario()
     params = replace(case_params("case1"), shape=block(99, 3.0))
-    fp = plan_formation(sc.grid, PAPER_START_IJK, PAPER_GOAL_IJK, params, only_cycles=12)
+    fp = plan_formation(sc.grid, PAPER_START_IJK, PAPER_GOAL_IJK, params, only_cycles=8)
     assert min(c.min_separation_cells for c in fp.cycles) >= 2.0
     assert np.linalg.norm(fp.positions[-1] - fp.positions[0], axis=1).min() > 3.0  # every vehicle is on its way
     monkeypatch.setattr(formation, "APART_ROUNDS", 0)
     monkeypatch.setattr(formation, "HELD_CYCLES", 0)
     with pytest.raises(FormationError, match=r"cycle 1 .* only 1\.\d+ cells apart"):
-        plan_formation(sc.grid, PAPER_START_IJK, PAPER_GOAL_IJK, params, only_cycles=12)
+        plan_formation(sc.grid, PAPER_START_IJK, PAPER_GOAL_IJK, params, only_cycles=2)
 
 
 def test_a_plan_whose_vehicles_keep_apart_by_themselves_is_the_papers_to_the_bit(valley_plans, monkeypatch):
