@@ -34,6 +34,17 @@ def armed_time_s(v) -> float:
     return sum(max(0.0, end - c.t_s) for c, end in zip(v.mode_changes, ends) if c.armed)
 
 
+def end_state(v) -> str:
+    """How the log leaves the vehicle: armed or not by its last heartbeat, and where by its last
+    EXTENDED_SYS_STATE (``disarmed, on the ground``; ``ARMED, in the air``; no landed state: just the first)."""
+    from gcs.protocol.px4 import LandedState
+
+    armed = "ARMED" if v.armed else "disarmed"
+    where = {LandedState.ON_GROUND: "on the ground", LandedState.IN_AIR: "in the air", LandedState.TAKEOFF:
+             "taking off", LandedState.LANDING: "landing"}.get(v.landed_state)
+    return f"{armed}, {where}" if where else armed
+
+
 def _enum_name(enum: str, value) -> str:
     entry = M.enums[enum].get(value) if value is not None else None
     return entry.name.removeprefix(enum + "_").lower() if entry is not None else f"{enum.lower()} {value}"
@@ -60,7 +71,8 @@ def write_replay_report(path: Path, out_dir: Path) -> list[str]:
         tr = tracks.get(sysid)
         names = [c.name for c in v.mode_changes]
         seq = [n for i, n in enumerate(names) if i == 0 or n != names[i - 1]]
-        lines.append(f"  system {sysid}: {vehicle_kind(v)}, armed {armed_time_s(v):.0f} s, modes {' > '.join(seq)}")
+        lines.append(f"  system {sysid}: {vehicle_kind(v)}, armed {armed_time_s(v):.0f} s, modes {' > '.join(seq)}, "
+                     f"ends {end_state(v)}")
         if tr is not None and len(tr):
             lines.append(f"    last position {tr[-1, 1]:.6f}, {tr[-1, 2]:.6f}; highest {tr[:, 3].max():.1f} m above home")
             lat0 = tr[0, 1]
@@ -81,6 +93,9 @@ def write_replay_report(path: Path, out_dir: Path) -> list[str]:
         ax2.legend()
     ax3.set(xlabel="time (s)", title="modes (red: armed)")
     ax3.set_yticks(range(len(fleet.vehicles)), [f"sys {s}" for s in sorted(fleet.vehicles)])
+    down = sum(end_state(v) == "disarmed, on the ground" for v in fleet.vehicles.values())
+    lines.append(f"{down} of {len(fleet.vehicles)} vehicle(s) end disarmed on the ground (their last heartbeat and "
+                 f"landed state)")
     for name, fig in (("track.png", fig1), ("altitude.png", fig2), ("modes.png", fig3)):
         fig.tight_layout()
         save_png(fig, out_dir / name, 100)

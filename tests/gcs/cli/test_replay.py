@@ -14,6 +14,9 @@ def test_replay_summary_and_plots(tmp_path, capsys):
     # PX4's own names for its modes (pymavlink's map: AUTO.LOITER is LOITER, QGroundControl's "Hold")
     assert sum("quadrotor, px4, armed 6" in l and "modes LOITER > TAKEOFF > LOITER > OFFBOARD > LAND > OFFBOARD" in l
                for l in out) == 3
+    # how each ends, from its last heartbeat and EXTENDED_SYS_STATE: the check of a fleet's safe end from its log
+    assert sum(l.endswith("ends disarmed, on the ground") for l in out) == 3
+    assert "3 of 3 vehicle(s) end disarmed on the ground (their last heartbeat and landed state)" in out
     for png in ("track.png", "altitude.png", "modes.png"):
         assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
 
@@ -42,7 +45,9 @@ def test_a_log_armed_throughout_counts_its_whole_time(tmp_path, capsys):
         for k in range(31):
             w.write(hb.pack(mav), 1_700_000_000.0 + k)
     assert main(["replay", str(path), "--out", str(tmp_path / "o")]) == 0
-    assert "system 1: fixed_wing, px4, armed 30 s, modes MISSION" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "system 1: fixed_wing, px4, armed 30 s, modes MISSION, ends ARMED" in out
+    assert "0 of 1 vehicle(s) end disarmed on the ground" in out
 
 
 def test_replay_of_a_corrupt_file_is_one_line(tmp_path, capsys):
