@@ -20,7 +20,7 @@ from gcs.flight.transfer import chain_trajectories
 from gcs.flight.watch import check_sample, flown_enu, flown_velocity_enu
 from gcs.vehicles.clock import VehicleClock
 from gcs.vehicles.offboard import Follow, OffboardStreamer, start_offboard
-from planner.metrics import pairwise_distances
+from planner.metrics import closest_pair
 
 
 def hover_points(links, frames, grid_frame) -> np.ndarray:
@@ -150,9 +150,7 @@ def _now_line(flown: np.ndarray, planned: np.ndarray, in_formation: bool) -> str
     """The closest two vehicles and, in formation, the worst tracking now, for a progress line."""
     text = ""
     if len(flown) > 1:
-        d = pairwise_distances(flown)
-        np.fill_diagonal(d, np.inf)
-        text += f", closest two {d.min():.0f} m apart"
+        text += f", closest two {closest_pair(flown)[0]:.0f} m apart"
     if in_formation:
         text += f", worst tracking {np.linalg.norm(flown - planned, axis=1).max():.1f} m"
     return text

@@ -27,9 +27,9 @@ from collections import deque
 from typing import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from gcs.flight.errors import FlightAborted
-from planner.metrics import pairwise_distances
 
 #: A pair planned closer than the stagger's spacing holds the plan this far (m) below its planned distance.
 PLANNED_SLACK_M = 1.0
@@ -53,16 +53,24 @@ def closest_shortfall(flown_enu: np.ndarray, planned_enu: np.ndarray, spacing_m:
     PLANNED_SLACK_M when the plan has them closer (side by side at take-off). Arrays ``(n, 3)``; a pair
     both ``low (n,)`` (seen, headed and planned within NEAR_GROUND_M of their homes, where no separation
     is asked: crossing low to under their starts, lagging a little) holds nothing (a hold there only jerks
-    their setpoints; a vehicle climbing into one above is planned high, so that pair is still held for)."""
-    if len(flown_enu) < 2:
+    their setpoints; a vehicle climbing into one above is planned high, so that pair is still held for).
+    Only pairs seen within ``spacing_m`` + RELEASE_M of each other are measured (a k-d tree's, for a hundred
+    vehicles at every tick): the others are at least RELEASE_M outside, which is all a hold asks of them;
+    -inf when there is none."""
+    flown = np.asarray(flown_enu, float)
+    if len(flown) < 2:
         return -np.inf, 0, 0
-    bound = np.minimum(pairwise_distances(planned_enu) - PLANNED_SLACK_M, spacing_m)
-    short = bound - pairwise_distances(flown_enu)
+    near = np.array(sorted(cKDTree(flown).query_pairs(spacing_m + RELEASE_M)), dtype=int).reshape(-1, 2)
     if low is not None:
-        short[np.outer(low, low)] = -np.inf
-    np.fill_diagonal(short, -np.inf)
-    a, b = np.unravel_index(int(np.argmax(short)), short.shape)
-    return float(short[a, b]), int(a), int(b)
+        near = near[~(np.asarray(low, bool)[near[:, 0]] & np.asarray(low, bool)[near[:, 1]])]
+    if not len(near):
+        return -np.inf, 0, 0
+    planned = np.asarray(planned_enu, float)
+    a, b = near[:, 0], near[:, 1]
+    bound = np.minimum(np.linalg.norm(planned[a] - planned[b], axis=1) - PLANNED_SLACK_M, spacing_m)
+    short = bound - np.linalg.norm(flown[a] - flown[b], axis=1)
+    k = int(np.argmax(short))
+    return float(short[k]), int(a[k]), int(b[k])
 
 
 def heading_to(flown_enu: np.ndarray, velocity_enu_mps: np.ndarray, run_on_s: np.ndarray) -> np.ndarray:

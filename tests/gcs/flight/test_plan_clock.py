@@ -106,3 +106,26 @@ def test_two_vehicles_both_low_hold_nothing_but_one_climbing_into_another_does()
     assert clock.rate == 1.0
     clock.guard(flown, planned, SPACING, 0.0, NAMES, low=np.array([False, True]))
     assert clock.rate == 0.0
+
+
+def test_the_shortfall_of_a_hundred_is_the_every_pair_one_wherever_a_hold_looks_at_it():
+    """A hundred vehicles seen anywhere about their setpoints: the k-d tree's pairs give the shortfall of the
+    every-pair measure wherever it is above -RELEASE_M (the hold's thresholds), and at most -RELEASE_M
+    where that one is."""
+    from gcs.flight.plan_clock import PLANNED_SLACK_M, RELEASE_M
+    from planner.metrics import pairwise_distances
+
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        planned = rng.uniform(0, 150, (100, 3))
+        flown = planned + rng.normal(0, 6.0, (100, 3))
+        low = rng.uniform(size=100) < 0.2
+        bound = np.minimum(pairwise_distances(planned) - PLANNED_SLACK_M, SPACING)
+        every = bound - pairwise_distances(flown)
+        every[np.outer(low, low)] = -np.inf
+        np.fill_diagonal(every, -np.inf)
+        short, a, b = closest_shortfall(flown, planned, SPACING, low)
+        if every.max() > -RELEASE_M:
+            assert short == pytest.approx(every.max()) and every[a, b] == pytest.approx(short), trial
+        else:
+            assert short <= -RELEASE_M, trial
