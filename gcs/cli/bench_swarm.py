@@ -67,12 +67,10 @@ def field_spread_out(starts_enu: np.ndarray, safe_m: float) -> dict:
 def bench_swarm(args) -> dict:
     """Every size of :data:`VEHICLES`, side by side (see the module)."""
     from gcs.cli.bench import _stream_to_fleet
-    from gcs.cli.bench_transfer import landing_s
-    from gcs.protocol.px4 import PX4_PARAMS
+    from gcs.cli.bench_transfer import landing_params, landing_s
 
     quiet = getattr(args, "json", False)
-    land = {k: PX4_PARAMS[k][0] for k in ("MPC_Z_V_AUTO_DN", "MPC_LAND_SPEED", "MPC_LAND_ALT1", "MPC_LAND_ALT2",
-                                          "COM_DISARM_LAND")}
+    land = landing_params()
     out: dict = {"benchmark": "swarm", "timed_cycles": TIMED_CYCLES, "rate_hz": RATE_HZ, "stream_s": STREAM_S,
                  "rows": []}
     for n in VEHICLES:

@@ -36,6 +36,14 @@ def formation_starts_enu(n: int) -> np.ndarray:
     return np.vstack([lead, followers])
 
 
+def landing_params() -> dict:
+    """PX4's defaults of the parameters :func:`landing_s` reads."""
+    from gcs.protocol.px4 import PX4_PARAMS
+
+    return {k: PX4_PARAMS[k][0] for k in ("MPC_Z_V_AUTO_DN", "MPC_LAND_SPEED", "MPC_LAND_ALT1", "MPC_LAND_ALT2",
+                                          "COM_DISARM_LAND")}
+
+
 def landing_s(height_m: float, params: dict) -> float:
     """Seconds from ``height_m`` over the ground to disarmed, under PX4's landing speed law (``params``:
     MPC_Z_V_AUTO_DN, MPC_LAND_SPEED, MPC_LAND_ALT1, MPC_LAND_ALT2, COM_DISARM_LAND)."""
@@ -75,11 +83,8 @@ def one_layout(n: int, spacing_m: float) -> dict:
 
 def bench_transfer(args) -> dict:
     """Every layout for 3, 10 and 30 vehicles, and the landing from the formation's height."""
-    from gcs.protocol.px4 import PX4_PARAMS
-
     quiet = getattr(args, "json", False)
-    params = {k: PX4_PARAMS[k][0] for k in ("MPC_Z_V_AUTO_DN", "MPC_LAND_SPEED", "MPC_LAND_ALT1", "MPC_LAND_ALT2",
-                                                "COM_DISARM_LAND")}
+    params = landing_params()
     out: dict = {"benchmark": "transfer", "safe_m": SAFE_M, "limits": "transfer defaults (5 m/s across, 2.5 up, 1.2 down)",
                  "landing_s_from_60m": round(landing_s(LEADER_START_ENU[2], params), 1), "rows": []}
     for n in VEHICLES:

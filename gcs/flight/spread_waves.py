@@ -66,18 +66,23 @@ def earliest_shift_s(before: list[list[Leg]], wave: list[list[Leg]], ups_before:
     of ``before`` comes to rest (then they are at rest where the wave's placement kept away from)."""
     rest_s = max(l[-1].end_s for l in before)
     last = int(np.ceil(rest_s / STEP_S))
+    wave_end_s = max(l[-1].end_s for l in wave)
+    # theirs do not move with the shift: sampled once, up to the latest end any shift reaches
+    t_all = np.arange(int(np.ceil(max(rest_s, last * STEP_S + wave_end_s) / STEP_S)) + 2) * STEP_S
+    theirs_all = np.stack([leg_states(l, t_all)[0] for l in before], axis=1)  # (S, m, 3)
     for j in list(range(0, last, SHIFT_STEPS)):
-        if _clear(before, wave, ups_before, ups_wave, low_m, need_m, j * STEP_S):
+        if _clear(theirs_all, wave, ups_before, ups_wave, low_m, need_m, j * STEP_S, rest_s, wave_end_s):
             return j * STEP_S
     return last * STEP_S
 
 
-def _clear(before, wave, ups_before, ups_wave, low_m: np.ndarray, need_m: float, shift_s: float) -> bool:
-    end_s = max(max(l[-1].end_s for l in before), shift_s + max(l[-1].end_s for l in wave))
+def _clear(theirs_all: np.ndarray, wave, ups_before, ups_wave, low_m: np.ndarray, need_m: float, shift_s: float,
+           rest_s: float, wave_end_s: float) -> bool:
+    end_s = max(rest_s, shift_s + wave_end_s)
     t = np.arange(int(np.ceil(end_s / STEP_S)) + 2) * STEP_S
     for lo in range(0, len(t) - 1, CHUNK_SAMPLES - 1):  # chunks share their last sample: every step is checked
         ts = t[lo:lo + CHUNK_SAMPLES]
-        theirs = np.stack([leg_states(l, ts)[0] for l in before], axis=1)  # (S, m, 3)
+        theirs = theirs_all[lo:lo + len(ts)]  # (S, m, 3)
         mine = np.stack([leg_states(l, ts - shift_s)[0] for l in wave], axis=1)  # (S, k, 3)
         rel = theirs[:, None, :, :] - mine[:, :, None, :]  # (S, k, m, 3)
         both_high = ((mine[:, :, 2] > ups_wave[None, :, 2] + 0.5)[:, :, None]
