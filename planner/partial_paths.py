@@ -105,39 +105,75 @@ def _block_ball(mask: np.ndarray, centre: np.ndarray, radius: float) -> None:
     mask[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] |= (ii - c[0]) ** 2 + (jj - c[1]) ** 2 + (kk - c[2]) ** 2 < radius ** 2
 
 
-def _window(lo_pts: np.ndarray, margin: int, shape: np.ndarray) -> tuple[slice, slice, slice]:
-    # half the margin vertically: partial paths are short in height (climb and descent limits)
-    m = np.array([margin, margin, max(2, (margin + 1) // 2)])
-    lo = np.maximum(np.floor(lo_pts.min(axis=0)).astype(int) - m, 0)
-    hi = np.minimum(np.ceil(lo_pts.max(axis=0)).astype(int) + m + 1, shape)
+def _window(lo_pts: np.ndarray, margin, shape: np.ndarray) -> tuple[slice, slice, slice]:
+    """The box around ``lo_pts`` (``(m, 3)`` index space) with ``margin`` cells beyond it, clipped to the map:
+    an int (half of it vertically: partial paths are short in height, climb and descent limits) or the
+    margins of each face, ``(2, 3)`` (low faces, high faces; axes i, j, k)."""
+    if np.ndim(margin) == 0:
+        margin = np.tile(initial_margins(int(margin)), (2, 1))
+    m = np.asarray(margin, dtype=int)
+    lo = np.maximum(np.floor(lo_pts.min(axis=0)).astype(int) - m[0], 0)
+    hi = np.minimum(np.ceil(lo_pts.max(axis=0)).astype(int) + m[1] + 1, shape)
     return tuple(slice(int(a), int(b)) for a, b in zip(lo, hi))  # type: ignore[return-value]
 
 
-def _touches_edge(pts_local: np.ndarray, lo: np.ndarray, win_shape, map_shape: np.ndarray) -> bool:
-    """True when a path comes within a cell of a window face that is not the map's own edge."""
+def initial_margins(margin: int) -> np.ndarray:
+    """The window's first margin on each axis (i, j, k): ``margin``, half of it vertically."""
+    return np.array([margin, margin, max(2, (margin + 1) // 2)])
+
+
+def _faces_touched(pts_local: np.ndarray, lo: np.ndarray, win_shape, map_shape: np.ndarray) -> np.ndarray:
+    """Bool ``(2, 3)`` (low faces, high faces; axes i, j, k): the window faces, not the map's own edge,
+    that a path comes within a cell of."""
     hi = np.array(win_shape) - 1
-    for axis in range(3):
-        if lo[axis] > 0 and pts_local[:, axis].min() <= 1.0:
-            return True
-        if lo[axis] + hi[axis] < map_shape[axis] - 1 and pts_local[:, axis].max() >= hi[axis] - 1.0:
+    low = (lo > 0) & (pts_local.min(axis=0) <= 1.0)
+    high = (lo + hi < map_shape - 1) & (pts_local.max(axis=0) >= hi - 1.0)
+    return np.vstack([low, high])
+
+
+def _walled_in(blocked: np.ndarray, ends_local: np.ndarray, lo: np.ndarray, map_shape: np.ndarray) -> bool:
+    """Of a start and its goal ``ends_local (2, 3)`` that the march did not join, one's free cells in the
+    window (face-connected, as the march spreads) touch no window face but the map's own edges: no wider
+    window joins them either (the window's cells are blocked as the map's are), so the window is not widened
+    to the whole map to find that out. A start inside the keep-out is left to the widening."""
+    cells = np.clip(np.rint(ends_local).astype(int), 0, np.array(blocked.shape) - 1)
+    if blocked[tuple(cells[0])]:
+        return False
+    labels, _ = ndimage.label(~blocked)
+    hi = lo + np.array(blocked.shape)
+    for c in cells:
+        mine = labels == labels[tuple(c)]
+        if not any((lo[axis] > 0 and np.take(mine, 0, axis=axis).any())
+                   or (hi[axis] < map_shape[axis] and np.take(mine, -1, axis=axis).any()) for axis in range(3)):
             return True
     return False
+
+
+#: Above this many (others x window cells), :func:`_nearest_other_sq` takes the others one by one, each within
+#: its reach only; below it, all at once (one broadcast is faster than a loop of small ones).
+BROADCAST_CELLS = 1 << 20
 
 
 def _nearest_other_sq(maps: CycleMaps, win, others: np.ndarray, reach_cells: float | None = None) -> np.ndarray:
     """Squared distance in cells from each cell of the window to the nearest other vehicle's cell
     (inf without others): exact, as the EDT of their cells gives it. With ``reach_cells``, exact where it is
-    below ``reach_cells`` squared and int32's largest beyond (each other's cells are only those of its box
-    of that half-width): ``W`` saturates closer (:func:`reach_cells`), so ``W`` and the keep-out are the same
-    to the bit, for a neighbour's cost that no longer grows with the window (a crowd's widen)."""
+    below ``reach_cells`` squared; beyond, exact or int32's largest (a large window takes each other's box of
+    that half-width only): ``W`` saturates closer (:func:`reach_cells`), so ``W`` and the keep-out are the
+    same to the bit, for a neighbour's cost that no longer grows with the window (a crowd's widen)."""
     lo = np.array([w.start for w in win])
     hi = np.array([w.stop for w in win])
     shape = tuple(int(v) for v in hi - lo)
     if not len(others):
         return np.full(shape, np.inf)
+    others = np.asarray(others, dtype=np.int32)
+    if len(others) * int(np.prod(shape)) <= BROADCAST_CELLS:
+        # a small window (the crowd's usual one): every other at once over the whole window, exact everywhere
+        dx, dy, dz = ((np.arange(u, v, dtype=np.int32)[None, :] - others[:, a, None]) ** 2
+                      for a, (u, v) in enumerate(zip(lo, hi)))
+        return (dx[:, :, None, None] + dy[:, None, :, None] + dz[:, None, None, :]).min(axis=0).astype(np.float64)
     best = np.full(shape, np.iinfo(np.int32).max, dtype=np.int32)
     half = None if reach_cells is None else int(np.ceil(reach_cells))
-    for o in np.asarray(others, dtype=np.int32):
+    for o in others:
         a, b = (lo, hi) if half is None else (np.maximum(o - half, lo), np.minimum(o + half + 1, hi))
         if np.any(a >= b):
             continue
@@ -186,11 +222,12 @@ def partial_path(maps: CycleMaps, me: int, cells: np.ndarray, start: np.ndarray,
     grid = maps.grid
     others = np.delete(cells, me, axis=0)
     full = tuple(slice(0, int(n)) for n in maps.shape)
+    margins = np.tile(initial_margins(margin), (2, 1))
     while True:
         if engine is Engine.FAITHFUL:
             win = full
         else:
-            win = _window(np.vstack([start, goal]), margin, maps.shape)
+            win = _window(np.vstack([start, goal]), margins, maps.shape)
         lo = np.array([s.start for s in win])
         hi = np.array([s.stop for s in win])
         occ = grid.occupied[win].copy()
@@ -211,18 +248,23 @@ def partial_path(maps: CycleMaps, me: int, cells: np.ndarray, start: np.ndarray,
             blocked[g_local] = False  # goals are chosen outside the keep-out; never mask the source
         t = travel_time(w, g_local, grid.cell_m, blocked, order=1)
         s_local = start - lo
+        widen = np.ones((2, 3), dtype=bool)  # the window cut the way off: widen it on every side
         if np.isfinite(t[tuple(np.rint(s_local).astype(int))]):
             try:
                 pts_local = descend(t, Grid(blocked, grid.cell_m), s_local, np.rint(goal) - lo)
-                if win == full or not _touches_edge(pts_local, lo, occ.shape, maps.shape):
+                if win == full:
                     return pts_local + lo
-                # the path runs along the window's edge: a better way may lie outside, widen
+                widen = _faces_touched(pts_local, lo, occ.shape, maps.shape)
+                if not widen.any():
+                    return pts_local + lo
+                # the path runs along a face of the window: a better way may lie beyond it, widen that side
+                # (a path held under the window's top is not widened sideways too)
             except DescentStuck:
                 if win == full:
                     raise
-        elif win == full:
+        elif win == full or _walled_in(blocked, np.vstack([s_local, g_local]), lo, maps.shape):
             raise Unreachable(f"at {fmt_point(start)} cannot reach its partial goal {fmt_point(np.rint(goal))}")
-        margin *= 2  # the window cut the way off: widen it
+        margins = np.where(widen, margins * 2, margins)
 
 
 def _segment_free(occupied: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
