@@ -13,7 +13,7 @@ from gcs.maps.exports import zone_ring_lonlat
 from gcs.maps.scenario import MapScenario
 from gcs.maps.zones import AltitudeRef, Zone, ZoneKind
 from gcs.report.map_report import map_figure
-from gcs.vehicles.tlog import read_tlog
+from gcs.vehicles.tlog_positions import tlog_positions
 
 
 @dataclass(frozen=True)
@@ -23,15 +23,6 @@ class FlownZones:
 
     tracks: dict[int, np.ndarray]
     inside: dict[str, int]
-
-
-def tlog_positions(tlog: FsPath) -> dict[int, np.ndarray]:
-    """GLOBAL_POSITION_INT of each system id in a tlog: ``(N, 3)`` lat_deg, lon_deg, alt_amsl_m."""
-    out: dict[int, list] = {}
-    for _, msg in read_tlog(tlog):
-        if msg.get_type() == "GLOBAL_POSITION_INT":
-            out.setdefault(msg.get_srcSystem(), []).append((msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0))
-    return {k: np.array(v) for k, v in sorted(out.items())}
 
 
 def _in_zone(ms: MapScenario, z: Zone, lla: np.ndarray) -> np.ndarray:
