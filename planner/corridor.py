@@ -12,7 +12,8 @@ cell whose own optimal way to the goal stays in the corridor, ``T`` is unchanged
 put the fine optimum inside the corridor with margin (the slack and the growth cover the coarse
 march's error). A path that comes within a cell of the corridor's wall (a cell only the corridor
 blocks) is planned again in a wider corridor, then on the whole map; so is a corridor that does not
-reach the start. ``fm2gcs bench planner`` measures the largest distance between the
+reach the start, and one whose time at the start is beyond the slack of the coarse best (the coarse
+grid no longer vouches that the best way is inside: :func:`corridor_time`). ``fm2gcs bench planner`` measures the largest distance between the
 corridor's path and the whole-map path on every grid it times.
 """
 
@@ -46,6 +47,13 @@ def corridor_mask(w: np.ndarray, start_ijk, goal_ijk, cell_m: float, factor: int
                   grow_cells: int = GROW_CELLS) -> np.ndarray | None:
     """Bool ``(nx, ny, nz)``: the fine cells of the near-optimal corridor from start to goal over speed
     ``w`` (0 at obstacles); None when the coarse grid finds no way (the caller marches the whole map)."""
+    found = _corridor(w, start_ijk, goal_ijk, cell_m, factor, slack, grow_cells)
+    return None if found is None else found[0]
+
+
+def _corridor(w: np.ndarray, start_ijk, goal_ijk, cell_m: float, factor: int, slack: float,
+              grow_cells: int) -> tuple[np.ndarray, float] | None:
+    """(the corridor's mask, the coarse best time ``T*`` in s), or None (see :func:`corridor_mask`)."""
     wc = _coarse(w, factor)
     blocked_c = wc <= 0
     s = tuple(int(v) // factor for v in start_ijk)
@@ -60,7 +68,7 @@ def corridor_mask(w: np.ndarray, start_ijk, goal_ijk, cell_m: float, factor: int
     near = tg + ts <= (1.0 + slack) * t_star
     near = ndimage.binary_dilation(near, iterations=grow_cells) if grow_cells else near
     fine = near.repeat(factor, 0).repeat(factor, 1).repeat(factor, 2)
-    return fine[: w.shape[0], : w.shape[1], : w.shape[2]]
+    return fine[: w.shape[0], : w.shape[1], : w.shape[2]], float(t_star)
 
 
 #: (slack, grow) of each try: a path that touches the first corridor's wall gets a wider one, then the map.
@@ -69,19 +77,29 @@ ATTEMPTS = ((SLACK, GROW_CELLS), (3 * SLACK, 2 * GROW_CELLS))
 
 def corridor_time(w: np.ndarray, occupied: np.ndarray, start_ijk, goal_ijk, cell_m: float, order: int = 2,
                   slack: float = SLACK, grow_cells: int = GROW_CELLS):
-    """``(T, blocked)``: the fine arrival time from the goal inside the corridor (inf outside) and the
-    cells the descent must keep out of; None when the corridor does not reach the start."""
+    """``(T, blocked, vouched)``: the fine arrival time from the goal inside the corridor (inf outside), the
+    cells the descent must keep out of, and whether the corridor is sure to hold the whole map's best path;
+    None when the corridor does not reach the start.
+
+    Vouched when the corridor's time at the start is within the slack of the coarse best time ``T*``: the
+    coarse grid is the faster (each block as fast as its fastest cell), so the whole map's best path, no
+    slower than the corridor's, is within the slack on the coarse grid too, and every cell of it is in the
+    near-optimal set. A corridor slower than that may have missed a better way elsewhere (a random hill
+    field had one 26 cells away and 3 % faster): the caller tries a wider one, then the whole map (but for
+    a flight level's plan: see :func:`planner.fm2.plan`)."""
     factor = FACTOR if min(w.shape) >= FACTOR_FROM_CELLS else 2
-    mask = corridor_mask(w, start_ijk, goal_ijk, cell_m, factor, slack, grow_cells)
-    if mask is None:
+    found = _corridor(w, start_ijk, goal_ijk, cell_m, factor, slack, grow_cells)
+    if found is None:
         return None
+    mask, t_star = found
     blocked = occupied | ~mask
     if blocked[tuple(int(v) for v in start_ijk)] or blocked[tuple(int(v) for v in goal_ijk)]:
         return None
     t = travel_time(w, tuple(int(v) for v in goal_ijk), cell_m, blocked, order=order)
-    if not np.isfinite(t[tuple(int(v) for v in start_ijk)]):
+    t_start = t[tuple(int(v) for v in start_ijk)]
+    if not np.isfinite(t_start):
         return None
-    return t, blocked
+    return t, blocked, bool(t_start <= (1.0 + slack) * t_star)
 
 
 def touches_wall(points_ijk: np.ndarray, blocked: np.ndarray, occupied: np.ndarray) -> bool:

@@ -164,8 +164,9 @@ _NEIGHBOURS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c 
 
 
 def _corner_directions(t: np.ndarray, base: np.ndarray) -> tuple | None:
-    """Unit central-difference gradients of ``t`` at the 8 corners of the cell at ``base``, each
-    ``(2, 2, 2)``, as ``(gx / n, gy / n, gz / n)``; None where the neighbourhood holds no finite value."""
+    """Unit central-difference gradients of ``t`` at the 8 corners of the cell at ``base``, as ``(gx / n,
+    gy / n, gz / n)``, each 8 floats (the corners' ``(2, 2, 2)`` in C order); None where the neighbourhood
+    holds no finite value."""
     b0, b1, b2 = int(base[0]), int(base[1]), int(base[2])
     if b0 >= 1 and b1 >= 1 and b2 >= 1 and b0 + 3 <= t.shape[0] and b1 + 3 <= t.shape[1] and b2 + 3 <= t.shape[2]:
         block = t[b0 - 1:b0 + 3, b1 - 1:b1 + 3, b2 - 1:b2 + 3]
@@ -186,7 +187,7 @@ def _corner_directions(t: np.ndarray, base: np.ndarray) -> tuple | None:
     # others and make the descent zig-zag across a narrow fast band.
     norm = np.sqrt(gx * gx + gy * gy + gz * gz)
     norm[norm == 0] = 1.0
-    return gx / norm, gy / norm, gz / norm
+    return tuple((g / norm).ravel().tolist() for g in (gx, gy, gz))
 
 
 def _local_gradient(t: np.ndarray, p: np.ndarray, cache: dict | None = None) -> np.ndarray | None:
@@ -203,11 +204,16 @@ def _local_gradient(t: np.ndarray, p: np.ndarray, cache: dict | None = None) -> 
             cache[key] = corners
     if corners is None:
         return None
-    ux, uy, uz = corners
-    f = p - base
-    wts = (np.array([1 - f[0], f[0]])[:, None, None] * np.array([1 - f[1], f[1]])[None, :, None]
-           * np.array([1 - f[2], f[2]])[None, None, :])
-    return np.array([(ux * wts).sum(), (uy * wts).sum(), (uz * wts).sum()])
+    f0, f1, f2 = (float(v) for v in p - base)
+    wa, wb, wc = (1 - f0, f0), (1 - f1, f1), (1 - f2, f2)
+    # the trilinear weights, products and sums in numpy's order (its pairwise sum of eight), in plain floats:
+    # the same bits as the array expression, without its small arrays' cost (the descent's inner loop)
+    w = [(wa[a] * wb[b]) * wc[c] for a in (0, 1) for b in (0, 1) for c in (0, 1)]
+    out = []
+    for u in corners:
+        q = [x * y for x, y in zip(u, w)]
+        out.append(((q[0] + q[1]) + (q[2] + q[3])) + ((q[4] + q[5]) + (q[6] + q[7])))
+    return np.array(out)
 
 
 def _discrete_step(t: np.ndarray, cell: np.ndarray) -> np.ndarray | None:
@@ -326,9 +332,14 @@ def plan(grid: Grid, start_ijk, goal_ijk, params: FM2Params = FM2Params()) -> FM
         found = corridor_time(w, grid.occupied, start_ijk, goal_ijk, grid.cell_m, params.order, slack, grow)
         if found is None:
             break
-        t, blocked = found
+        t, blocked, vouched = found
+        if not vouched and params.flight_level is None:
+            # slower than the coarse grid vouches for: a wider corridor, then the whole map. (Not with a flight
+            # level: its one-cell band makes each coarse block as fast as its band cell, 1.39x too fast on the
+            # paper's grid, and no corridor would ever be vouched for.)
+            continue
         try:
-            points = descend(t, _Blocked(blocked), start_ijk, goal_ijk)
+            points = descend(t, Blocked(blocked), start_ijk, goal_ijk)
         except DescentStuck:
             break  # the whole map below, with its own fall-back
         if not touches_wall(points, blocked, grid.occupied):
@@ -349,7 +360,8 @@ def plan(grid: Grid, start_ijk, goal_ijk, params: FM2Params = FM2Params()) -> FM
 
 
 @dataclass(frozen=True)
-class _Blocked:
-    """What :func:`descend` reads of a grid: the cells it must not enter (terrain and outside the corridor)."""
+class Blocked:
+    """What :func:`descend` reads of a grid: the cells it must not enter (terrain, outside the corridor, the
+    other vehicles and their keep-out)."""
 
     occupied: np.ndarray

@@ -10,7 +10,7 @@ import numpy as np
 from scipy import ndimage
 
 from planner.eikonal import distance_to_obstacles_m, travel_time
-from planner.fm2 import DescentStuck, FM2Params, descend, flight_level_mask, speed_from_distance
+from planner.fm2 import Blocked, DescentStuck, FM2Params, descend, flight_level_mask, speed_from_distance
 from planner.formation_model import Engine, FormationError, FormationParams
 from planner.grid import Grid
 from planner.route_geometry import arc_length, point_at
@@ -251,7 +251,7 @@ def partial_path(maps: CycleMaps, me: int, cells: np.ndarray, start: np.ndarray,
         widen = np.ones((2, 3), dtype=bool)  # the window cut the way off: widen it on every side
         if np.isfinite(t[tuple(np.rint(s_local).astype(int))]):
             try:
-                pts_local = descend(t, Grid(blocked, grid.cell_m), s_local, np.rint(goal) - lo)
+                pts_local = descend(t, Blocked(blocked), s_local, np.rint(goal) - lo)
                 if win == full:
                     return pts_local + lo
                 widen = _faces_touched(pts_local, lo, occ.shape, maps.shape)

@@ -41,6 +41,8 @@ def test_the_corridor_gives_the_whole_maps_path(paper, params):
 @given(st.integers(0, 10_000))
 @example(408)
 @example(3830)
+@example(1483)  # the corridor held a way 3 % slower, 26 cells from the best: now not vouched for, widened
+@example(619)   # the largest time gap of seeds 0 to 3099 (7.2e-4), under the grid's ceiling
 def test_random_endpoints_on_random_hills_give_the_same_path(seed):
     rng = np.random.default_rng(seed)
     x, y = np.meshgrid(np.arange(48), np.arange(40), indexing="ij")
@@ -53,9 +55,11 @@ def test_random_endpoints_on_random_hills_give_the_same_path(seed):
     g = (int(rng.integers(38, 47)), int(rng.integers(1, 39)), 18)
     fast = plan(grid, s, g)
     whole = plan(grid, s, g, FM2Params(corridor=False))
-    # The corridor's arrival times are the whole map's where its path runs (the corridor's job) ...
+    # The corridor's arrival times are the whole map's where its path runs (the corridor's job), to the
+    # second-order march's own differences at the corridor's walls: seeds 0 to 3099 (2026-12-21) differ by at
+    # most 7.2e-4 of the time (seed 619), 13 of them by more than 1e-4, all within a cell of the same path ...
     cells = tuple(np.rint(fast.path.points_ijk).astype(int).T)
-    assert np.allclose(fast.t[cells], whole.t[cells], rtol=1e-4, atol=0.0)
+    assert np.allclose(fast.t[cells], whole.t[cells], rtol=1e-3, atol=0.0)
     # ... and its path the whole map's within two cells: where two ways tie under the grid's ceiling the
     # descents on those equal times part (seeds 408 and 3830: times equal to 1e-5, paths 1.09 and 1.64 cells
     # apart; of seeds 0 to 499 only 408 parts by more than a cell)
