@@ -68,7 +68,7 @@ class ActiveFlight:
 
 def pick_vehicles(req: FlyRequest, links: dict[int, VehicleLink]) -> list[VehicleLink] | str:
     """The links a flight asks for (or the lowest connected system ids), or why it cannot have them."""
-    n = req.followers + 1
+    n = req.n_vehicles
     connected = sorted(sid for sid, link in links.items() if link.connected)
     if req.vehicles is None:
         free = [sid for sid in connected if not_on_the_ground(links[sid]) is None]

@@ -67,11 +67,12 @@ def formation_job(request: dict, ground: dict | None = None):
 
 
 def _to_a_place(request: dict, ground: dict) -> PlacedPlan:
-    """The cases' shape for the followers, at a flight level of the goal's height above the ground (in
+    """The request's shape (else the cases' for the followers), at a flight level of the goal's height above the ground (in
     cells, at least 2), at the paper's constant speed (Case 2's slow-down to hold the level took the
     Zurich flight from 513 s to 2084 s): FM² alone keeps as far from the ground as the grid lets it, a
     median 188 m up where the goal asked for 40 (``fm2gcs fly --goal`` does so unless given
     ``--flight-level``)."""
+    from gcs.files.shape_spec import parse_shape
     from gcs.maps.scenario import GeoEndpoint, MapOptions, explain_plan_failure, map_scenario
     from gcs.maps.zone_grid import fence_items
     from planner.fm2 import FlightLevel, FM2Params
@@ -87,12 +88,14 @@ def _to_a_place(request: dict, ground: dict) -> PlacedPlan:
         raise ValueError(f"goal_geo is {away_m / 1000:.1f} km from the leader's home (at most "
                          f"{MAX_PLACE_DISTANCE_M / 1000:g} km)")
     cell_m = ground["cell_m"]
+    size = request.get("size_m")
     opts = MapOptions(cell_m=cell_m, headroom_m=max(MapOptions.headroom_m, agl + 3 * cell_m),
-                      clearance_m=ground["clearance_m"])
+                      clearance_m=ground["clearance_m"], size_m=tuple(size) if size else None)
     ms = map_scenario(ground["dem"], GeoEndpoint(home_lat, home_lon, agl), GeoEndpoint(lat, lon, agl), opts,
                       list(ground["zones"]), flat_ground_amsl_m=None if ground["dem"] else home_alt)
     level = FlightLevel(max(2, int(round(agl / cell_m))))
-    params = FormationParams(shape_for(request["followers"]), fm2=FM2Params(flight_level=level),
+    shape = parse_shape(request["shape"], cell_m) if request.get("shape") else shape_for(request["followers"])
+    params = FormationParams(shape, fm2=FM2Params(flight_level=level),
                              level_slowdown_gain=0.0)
     try:
         plan = plan_formation(ms.zoned.grid, ms.start_ijk, ms.goal_ijk, params)

@@ -71,6 +71,15 @@ GeoGoal = tuple[Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)],
                 Annotated[float, Field(ge=5, le=500, allow_inf_nan=False)]]
 
 
+#: A formation's shape in a request: ``fm2gcs fly --shape``'s forms but a file's (no path from the bus).
+SHAPE = r"^(triangle|polygon|block|swarm)(:[0-9.eE+-]{1,16},[0-9.eE+-]{1,16})?$"
+#: The most vehicles one flight flies.
+MAX_FLIGHT_VEHICLES = 100
+#: A map's east and north extent (m) a request may ask for.
+SizeM = tuple[Annotated[float, Field(ge=200, le=20_000, allow_inf_nan=False)],
+              Annotated[float, Field(ge=200, le=20_000, allow_inf_nan=False)]]
+
+
 class FlyRequest(_Request):
     """Fly a formation, placed where the vehicles stand, on the vehicles ``vehicles`` (system ids; default
     the lowest ones heard), ``followers`` behind the leader: over the paper's terrain (Case 1 or 2, flight
@@ -78,7 +87,9 @@ class FlyRequest(_Request):
     (as ``fm2gcs fly --goal LAT,LON,AGL``, at a flight level of the goal's height above the ground): from
     over the leader's home, over the service's ``--dem`` (else flat ground at the leader's home, as PX4 SITL's), around its
     ``--zones``, which the vehicles are given as their fence. The answers: accepted, progress lines, then
-    the result (the flight's summary) or an error; one flight at a time."""
+    the result (the flight's summary) or an error; one flight at a time. To a place, ``shape`` (``block:99,60``:
+    as ``fly --shape``, distances in metres, up to 100 vehicles) takes the place of ``followers``, and
+    ``size_m`` (east, north) sets the map's extent about the middle of the way (as ``fly --size-m``)."""
 
     action: Literal["fly"]
     id: str = Field(pattern=FLIGHT_ID)  # it names the flight's topics and run folder
@@ -87,7 +98,10 @@ class FlyRequest(_Request):
     start: Cell = PAPER_START_IJK
     goal: Cell | None = None
     goal_geo: GeoGoal | None = None
-    vehicles: tuple[Annotated[int, Field(ge=1, le=255)], ...] | None = Field(None, min_length=2, max_length=9)
+    shape: str | None = Field(None, pattern=SHAPE)
+    size_m: SizeM | None = None
+    vehicles: tuple[Annotated[int, Field(ge=1, le=255)], ...] | None = Field(None, min_length=2,
+                                                                             max_length=MAX_FLIGHT_VEHICLES)
     abort_action: Literal["land", "return"] = "land"
     on_lost: Literal["abort", "reform"] = "abort"
 
@@ -97,7 +111,30 @@ class FlyRequest(_Request):
             raise ValueError("give goal (cells of the paper's terrain) or goal_geo ([lat, lon, height AGL m]), one of them")
         if self.goal_geo is not None and self.model_fields_set & {"case", "start"}:
             raise ValueError("goal_geo flies from over the leader's home, at the goal's height: no case or start with it")
+        if self.goal_geo is None and self.model_fields_set & {"shape", "size_m"}:
+            raise ValueError("shape and size_m are for a flight to a place (goal_geo); the paper's cases fly followers")
+        if self.shape is not None:
+            if "followers" in self.model_fields_set:
+                raise ValueError("give shape or followers, not both")
+            from gcs.files.shape_spec import parse_shape
+            from planner.errors import PlanningError
+
+            try:
+                n = parse_shape(self.shape, 1.0).n_vehicles
+            except PlanningError as e:
+                raise ValueError(str(e)) from None
+            if not 2 <= n <= MAX_FLIGHT_VEHICLES:
+                raise ValueError(f"shape {self.shape!r} has {n} vehicles: a flight flies 2 to {MAX_FLIGHT_VEHICLES}")
         return self
+
+    @property
+    def n_vehicles(self) -> int:
+        """The formation's vehicles: its shape's, or the leader and the followers."""
+        if self.shape is None:
+            return self.followers + 1
+        from gcs.files.shape_spec import parse_shape
+
+        return parse_shape(self.shape, 1.0).n_vehicles
 
 
 class ReplanRequest(_Request):

@@ -59,3 +59,47 @@ def test_a_goal_on_the_earth_is_checked_like_every_field(req, why):
     assert "Value error" not in str(e.value)
     ok = parse_request(json.dumps({"id": "a", "action": "fly", "goal_geo": [47.39, 8.55, 30]}).encode(), 65536)
     assert ok.goal_geo == (47.39, 8.55, 30.0) and ok.goal is None
+
+
+@pytest.mark.parametrize("extra, why", [
+    ({"shape": "offsets:/etc/passwd"}, "shape"),                   # no file from the bus
+    ({"shape": "block:200,60"}, "has 201 vehicles: a flight flies 2 to 100"),
+    ({"shape": "block:99,nan"}, "shape"),
+    ({"shape": "block:99,1e999"}, "expected finite numbers"),
+    ({"shape": "block:3"}, "shape"),
+    ({"shape": "block:3,60", "followers": 3}, "give shape or followers, not both"),
+    ({"shape": "swarm:1,30"}, "has 1 vehicles"),
+    ({"size_m": [100, 3000]}, "size_m.0"),
+    ({"size_m": [3000, 1e9]}, "size_m.1"),
+    ({"size_m": [3000]}, "size_m"),
+    ({"vehicles": list(range(1, 103))}, "vehicles"),
+])
+def test_a_shape_and_a_map_size_in_a_request_are_checked_like_every_field(extra, why):
+    req = {"id": "a", "action": "fly", "goal_geo": [47.39, 8.55, 30], **extra}
+    with pytest.raises(RequestRefused, match=why):
+        parse_request(json.dumps(req).encode(), 65536)
+    with pytest.raises(RequestRefused, match="for a flight to a place"):  # the paper's cases fly followers
+        parse_request(json.dumps({"id": "a", "action": "fly", "goal": [48, 40, 26], "shape": "block:3,60"}).encode(),
+                      65536)
+
+
+def test_a_hundred_in_a_block_is_asked_for_by_its_shape_and_planned_over_the_asked_extent(monkeypatch):
+    """The request of the README's hundred (``fly --shape block:99,60 --size-m 2400,3000`` over flat ground):
+    the shape sets the vehicles, the map has the extent asked; its first cycles are planned in the job."""
+    import planner.formation as formation
+    from gcs.maps.scenario import MapOptions
+
+    req = parse_request(json.dumps({"id": "h", "action": "fly", "goal_geo": [47.4067, 8.5456, 40],
+                                    "shape": "block:99,60", "size_m": [2400, 3000]}).encode(), 65536)
+    assert req.n_vehicles == 100
+    seen, real = {}, formation.plan_formation
+
+    def first_cycles(grid, start, goal, params, **kw):
+        seen["grid"], seen["n"] = grid, params.shape.n_vehicles
+        return real(grid, start, goal, params, only_cycles=2)
+
+    monkeypatch.setattr(formation, "plan_formation", first_cycles)
+    got = formation_job(req.model_dump(), {**ZURICH, "dem": None, "zones": [], "home": (47.397742, 8.545594, 488.0)})
+    assert isinstance(got, PlacedPlan) and seen["n"] == 100 and len(got.plan.cycles) == 2, got
+    g = seen["grid"]
+    assert (g.shape[0] * g.cell_m, g.shape[1] * g.cell_m) == pytest.approx((2400, 3000), abs=MapOptions.cell_m)

@@ -286,7 +286,8 @@ FIELDS = {"status": [], "hold": ["vehicle"], "land": ["vehicle"], "return": ["ve
 async def test_a_flight_to_a_place_flies_over_flat_ground_and_the_map_shows_the_fence_uploaded_before(flying_fleet):
     """A fence circle uploaded to vehicle 2 by a request, then ``fly`` with ``goal_geo`` (150 m north of the
     leader's home, 25 m up; the service has no --dem: flat ground at the leader's home, as PX4 SITL's): the
-    formation flies there and lands, and the flight's retained map carries the fence, named for vehicle 2."""
+    formation (a block of three, 45 m apart, the map 900 m by 1200 m) flies there and lands, and the flight's
+    retained map carries the fence, named for vehicle 2."""
     broker, svc, port, _ = flying_fleet
     async with _client(broker.port, "pilot") as c:
         await _all_heard(c)
@@ -303,7 +304,9 @@ async def test_a_flight_to_a_place_flies_over_flat_ground_and_the_map_shows_the_
         a = [_json(await _until(c, _answers(b"u5"), 30)) for _ in range(2)]
         assert a[1]["status"] == "result" and "fence: 1 items uploaded and verified" in a[1]["detail"], a
         await c.subscribe(f"fm2gcs/{FLEET}/map", qos=1)
-        await _ask(c, {"id": "p5", "action": "fly", "goal_geo": [lat + 150 / 111_180, lon, 25]}, b"p5", FLEET)
+        # the shape and the map's extent asked for, as fly --shape and --size-m (a hundred's flight asks the same)
+        await _ask(c, {"id": "p5", "action": "fly", "goal_geo": [lat + 150 / 111_180, lon, 25], "shape": "block:2,45",
+                       "size_m": [900, 1200]}, b"p5", FLEET)
         accepted = _json(await _until(c, _answers(b"p5"), 10))
         assert "over flat ground at the leader's home" in accepted["detail"], accepted
         seen = _json(await _until(c, lambda m: m.topic.matches(f"fm2gcs/{FLEET}/map"), 120))
@@ -313,6 +316,7 @@ async def test_a_flight_to_a_place_flies_over_flat_ground_and_the_map_shows_the_
     res = await _result(broker.port, "p5", 240)
     assert res["status"] == "result" and res["summary"]["aborted"] is None, res["detail"]
     assert res["summary"]["end_states"] == ["landed and disarmed"] * 3
+    assert res["summary"]["min_separation_m"] > 30.0, res["summary"]
 
 
 BAD_REPLANS = [({"goal": [999, 999, 999]}, "outside the grid"), ({"goal": [48, 40, 0]}, "inside terrain"),
