@@ -6,7 +6,9 @@ trajectory blended in from its setpoint and converted to its NED frame. Printed:
 the new setpoints are ready, of the switch as flown (the switch waits for the lead time estimated from
 the replan before, :mod:`gcs.flight.replanner`), side by side with a whole plan from the start, and how
 many new plans would enter their zone. A replan comes in two parts: its first cycles, flown at once, then
-the whole route, joined when it comes ("route" below)."""
+the whole route, joined when it comes ("route" below). With ``--vehicles N``, a third case: N vehicles in a
+block 60 m apart over the flat ground under PX4 SITL's vehicles (the plan of :mod:`gcs.cli.bench_swarm`), its
+first part shorter (:func:`gcs.flight.replanner.first_cycles`)."""
 
 from __future__ import annotations
 
@@ -16,7 +18,8 @@ from dataclasses import replace
 import numpy as np
 
 TARGET_S = 1.0
-EVENTS = 50
+#: Events a case; the large formation's (``--vehicles``) replans take seconds each.
+EVENTS, LARGE_EVENTS = 50, 15
 
 
 def _random_event(rng, plan, frame, k: int):
@@ -61,27 +64,27 @@ def _random_event(rng, plan, frame, k: int):
             return kind, t, here, drop, mask, goal, p2, None
 
 
-def _one_case(case: str, pool, rng, frame) -> dict:
+def _one_case(case: str, make_plan, events: int, pool, rng, frame) -> dict:
     from gcs.flight.frames import trajectory_to_vehicle_ned
-    from gcs.flight.replanner import FIRST_CYCLES, FIRST_LEAD_S, next_lead_s, replan_job
-    from gcs.jobs.flights import plan_case
+    from gcs.flight.replanner import FIRST_LEAD_S, first_cycles, next_lead_s, replan_job
     from gcs.protocol.geo import NedFrame
     from planner.formation_model import FormationNow
     from planner.replan import blend_into, sample
 
     t0 = time.perf_counter()
-    plan = plan_case(case)
+    plan = make_plan()
     whole_s = time.perf_counter() - t0
     ned = NedFrame(frame.origin)
     ready, switch, whole, failed, entered, lead = [], [], [], 0, 0, FIRST_LEAD_S
-    for k in range(EVENTS):
+    n_first = first_cycles(len(plan.trajectories))
+    for k in range(events):
         kind, t, here, drop, mask, goal, params, zone = _random_event(rng, plan, frame, k)
         vel = np.array([sample(tr, t)[1] for tr in plan.trajectories])
         if drop is not None:
             here, vel = np.delete(here, drop, axis=0), np.delete(vel, drop, axis=0)
         t_event = time.perf_counter()
         job = (replan_job, plan.grid, FormationNow(plan.grid.enu_to_index(here), vel), goal, params, mask)
-        first, rest = pool.submit(*job, FIRST_CYCLES), pool.submit(*job)
+        first, rest = pool.submit(*job, first_cycles(len(here))), pool.submit(*job)
         plans = [first.result()]
         if isinstance(plans[0], str):
             failed += 1
@@ -100,7 +103,8 @@ def _one_case(case: str, pool, rng, frame) -> dict:
             entered += int(any(np.linalg.norm(tr.position_enu_m[:, :2] - centre, axis=1).min() < radius
                                for pl in plans if not isinstance(pl, str) for tr in pl.trajectories))
     pct = lambda a, q: round(float(np.percentile(a, q)), 3) if a else None  # noqa: E731
-    return {"case": case, "events": EVENTS, "no_way": failed, "whole_plan_s": round(whole_s, 3),
+    return {"case": case, "vehicles": len(plan.trajectories), "events": events, "no_way": failed,
+            "first_part_flight_s": n_first * plan.params.cycle_s, "whole_plan_s": round(whole_s, 3),
             "ready_p50_s": pct(ready, 50), "ready_p99_s": pct(ready, 99),
             "switch_p50_s": pct(switch, 50), "switch_p99_s": pct(switch, 99),
             "whole_route_p50_s": pct(whole, 50), "whole_route_p99_s": pct(whole, 99),
@@ -118,16 +122,25 @@ def bench_replan(args) -> dict:
     quiet = getattr(args, "json", False)
     rng = np.random.default_rng(getattr(args, "seed", 0))
     frame = EnuFrame(DEFAULT_ORIGIN)
+    from gcs.jobs.flights import plan_case
+
+    runs = [("case1", lambda: plan_case("case1"), EVENTS), ("case2", lambda: plan_case("case2"), EVENTS)]
+    n = getattr(args, "vehicles", None)
+    if n:
+        from gcs.cli.bench_swarm import flat_ground_plan
+
+        runs.append((f"block{n}", lambda: flat_ground_plan(n, only_cycles=None), LARGE_EVENTS))
     with planning_pool(1) as pool:  # as in flight
         pool.submit(_warm).result()
-        cases = [_one_case(c, pool, rng, frame) for c in ("case1", "case2")]
+        cases = [_one_case(name, make, events, pool, rng, frame) for name, make, events in runs]
     if not quiet:
-        print(f"{'case':6} {'ready p50':>10} {'ready p99':>10} {'switch p50':>11} {'switch p99':>11} "
-              f"{'route p99':>10} {'whole plan':>11} {'no way':>7} {'in zone':>8}")
+        print(f"{'case':8} {'vehicles':>8} {'ready p50':>10} {'ready p99':>10} {'switch p50':>11} {'switch p99':>11} "
+              f"{'route p99':>10} {'1st part':>9} {'whole plan':>11} {'no way':>7} {'in zone':>8}")
         for c in cases:
-            print(f"{c['case']:6} {c['ready_p50_s']:9.3f}s {c['ready_p99_s']:9.3f}s {c['switch_p50_s']:10.3f}s "
-                  f"{c['switch_p99_s']:10.3f}s {c['whole_route_p99_s']:9.3f}s {c['whole_plan_s']:10.3f}s "
-                  f"{c['no_way']:7d} {c['new_plans_entering_their_zone']:8d}")
-        print(f"target: first new setpoint <= {TARGET_S:g} s (p99); {EVENTS} events a case "
-              "(zone ahead, new goal, follower lost, in turn)")
+            print(f"{c['case']:8} {c['vehicles']:8d} {c['ready_p50_s']:9.3f}s {c['ready_p99_s']:9.3f}s "
+                  f"{c['switch_p50_s']:10.3f}s {c['switch_p99_s']:10.3f}s {c['whole_route_p99_s']:9.3f}s "
+                  f"{c['first_part_flight_s']:8.0f}s {c['whole_plan_s']:10.3f}s {c['no_way']:4d}/{c['events']:<2d} "
+                  f"{c['new_plans_entering_their_zone']:8d}")
+        print(f"target: first new setpoint <= {TARGET_S:g} s (p99); events in turn: zone ahead, new goal, follower "
+              "lost; '1st part': the flight its first part covers (vehicles' s), to compare with the route's p99")
     return {"benchmark": "replan", "target_s": TARGET_S, "cases": cases}

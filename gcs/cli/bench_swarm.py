@@ -6,7 +6,8 @@ spread-out from a field of homes in rows of ten, 5 m apart, to that plan's start
 the vehicles' seconds, against the slowest vehicle alone); the landing from the formation's end (every
 vehicle at once, PX4's descent law); and one ground station process streaming 20 Hz setpoints to that
 many simulated vehicles (the simulator in another process) while it takes in all their telemetry: the
-setpoints' period jitter and the station's CPU.
+setpoints' period jitter and the station's CPU. Then a hundred's cycle over the paper's grid at twice its
+resolution and over the 9.6 M-cell DEM grid (:data:`GRIDS`).
 """
 
 from __future__ import annotations
@@ -38,6 +39,31 @@ def flat_ground_plan(n_vehicles: int, only_cycles: int | None = TIMED_CYCLES):
     params = FormationParams(parse_shape(f"block:{n_vehicles - 1},60", ms.zoned.grid.cell_m),
                              fm2=FM2Params(flight_level=FlightLevel(3)))
     return plan_formation(ms.zoned.grid, ms.start_ijk, ms.goal_ijk, params, only_cycles=only_cycles)
+
+
+#: The other grids a hundred is timed over (pt 1 of issue 25): the paper's at twice its resolution (7.5 m
+#: cells, the block 45 m apart: 6 cells) and the 9.6 M-cell DEM grid of ``bench planner`` (5 m cells, 20 m
+#: apart: 4 cells), corner to corner as there; the first TIMED_CYCLES cycles, Case 1's settings.
+GRIDS = (("paper x2", 45.0), ("DEM 9.6 M cells", 20.0))
+
+
+def grid_plan(name: str, n_vehicles: int = 100, only_cycles: int | None = TIMED_CYCLES):
+    """The first cycles of a block of ``n_vehicles`` over one of :data:`GRIDS`."""
+    from dataclasses import replace
+
+    from gcs.cli.bench_planner import dem_case
+    from gcs.files.shape_spec import parse_shape
+    from planner.formation import plan_formation
+    from planner.scenarios import case_params, paper_scenario
+
+    spacing_m = dict(GRIDS)[name]
+    if name == "paper x2":
+        sc = paper_scenario(2)
+        grid, start, goal = sc.grid, sc.start_ijk, sc.goal_ijk
+    else:
+        (_, grid, start, goal), _ = dem_case()
+    params = replace(case_params("case1"), shape=parse_shape(f"block:{n_vehicles - 1},{spacing_m:g}", grid.cell_m))
+    return plan_formation(grid, tuple(start), tuple(goal), params, only_cycles=only_cycles)
 
 
 def field_spread_out(starts_enu: np.ndarray, safe_m: float) -> dict:
@@ -94,8 +120,24 @@ def bench_swarm(args) -> dict:
                   f"{row['setpoint_rate_per_vehicle_hz']:.1f} Hz each, jitter p50 {row['jitter_p50_ms']:.2f} ms p99 "
                   f"{row['jitter_p99_ms']:.2f} ms, GCS CPU {row['gcs_cpu_share_of_one_core'] * 100:.0f}% of one core",
                   flush=True)
+    from planner.errors import PlanningError
+
+    out["grids"] = []
+    for name, _ in GRIDS:
+        try:
+            fp = grid_plan(name)
+            row = {"grid": name, "shape": list(fp.grid.shape), "vehicles": 100,
+                   "cycle_ms": round(fp.per_cycle_seconds * 1000, 1)}
+        except PlanningError as e:  # a block that does not fit that map: said, the other rows kept
+            row = {"grid": name, "vehicles": 100, "cycle_ms": None, "refused": str(e)}
+        out["grids"].append(row)
+        if not quiet:
+            print(f"100 vehicles over the {name} grid: " + (f"cycle {row['cycle_ms']:6.1f} ms" if row["cycle_ms"]
+                                                            else f"refused: {row['refused']}"), flush=True)
     rows = {r["vehicles"]: r for r in out["rows"]}
     out["targets"] = {"cycle_100_le_100ms": rows[100]["cycle_ms"] <= 100.0,
+                      **{f"cycle_100_{g['grid']}_le_100ms": g["cycle_ms"] is not None and g["cycle_ms"] <= 100.0
+                         for g in out["grids"]},
                       "per_vehicle_cost_100_over_4": round(rows[100]["ms_a_vehicle"] / rows[4]["ms_a_vehicle"], 2),
                       "jitter_p99_100_le_10ms": rows[100]["jitter_p99_ms"] <= 10.0}
     if not quiet:

@@ -355,6 +355,8 @@ def _add_bench(sub) -> None:
                              help="hostile frames into a link, and as many bus messages to the service")
     for name in ("fuzz", "replan"):
         own[name].add_argument("--seed", type=at.int_in(0, 2**31, "a seed"), default=0, help="the random inputs' seed")
+    own["replan"].add_argument("--vehicles", type=at.int_in(2, 100, "a number of vehicles"), default=None,
+                               help="also N vehicles in a block over flat ground (as bench swarm's), 15 events")
     own["web"].add_argument("--seconds", type=at.float_in(10, 3600, "a number of seconds"), default=300.0,
                             help="how long the page is watched")
     own["link"].add_argument("--uploads", type=at.int_in(1, 10000, "a number of uploads"), default=50,

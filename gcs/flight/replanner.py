@@ -59,8 +59,17 @@ def position_lost(link, now_s: float) -> bool:
 HOLD_MARGIN_S = 6.0
 
 
-#: Cycles of the first part of a replan, flown while the whole route is planned (4 s each: 80 s of flight).
-FIRST_CYCLES = 20
+#: Cycles of the first part of a replan, flown while the whole route is planned (4 s each: 80 s of flight), for
+#: a formation of up to FIRST_CYCLES_VEHICLES; a larger one's first part has fewer, never below MIN_FIRST_CYCLES.
+FIRST_CYCLES, FIRST_CYCLES_VEHICLES, MIN_FIRST_CYCLES = 20, 16, 3
+
+
+def first_cycles(n_vehicles: int) -> int:
+    """The cycles of the first part of a replan of ``n_vehicles``: a cycle's cost grows with the vehicles (each
+    one's ``W_i`` holds its neighbours), so a large formation's first part is shorter, to come within the
+    replan's target (:mod:`gcs.cli.bench_replan`); a hundred's is 3 cycles, 12 s of flight, while its whole
+    route is planned at about 0.2 s a cycle."""
+    return max(MIN_FIRST_CYCLES, min(FIRST_CYCLES, FIRST_CYCLES * FIRST_CYCLES_VEHICLES // max(1, n_vehicles)))
 
 
 def replan_job(grid, now: FormationNow, goal, params, obstacles, first_cycles: int | None = None) -> object:
@@ -88,6 +97,7 @@ class _Pending:
 
     first: Future
     whole: Future
+    first_cycles: int
     causes: list[str]
     t_event: float
     t_switch: float
@@ -273,9 +283,11 @@ class InFlightReplanner:
         t_switch = now + (0.0 if held else lead_wall)
         state = self._state_at(now, t_switch, held)
         job = (replan_job, self.plan.grid, state, self.goal, self._params(), self.obstacles.copy())
-        first = self.pool.submit(*job, FIRST_CYCLES)
+        n_first = first_cycles(len(self.active))
+        first = self.pool.submit(*job, n_first)
         whole = self.pool.submit(*job)
-        self.pending = _Pending(first, whole, causes, t_event, t_switch, held, before, outline, time.monotonic())
+        self.pending = _Pending(first, whole, n_first, causes, t_event, t_switch, held, before, outline,
+                                time.monotonic())
 
     def _params(self):
         """The plan's settings for the vehicles still in the formation (a lost follower's place dropped)."""
@@ -349,7 +361,7 @@ class InFlightReplanner:
             self.log.replans.append(rec)
             self.say(rec.line())
             self._tell(after, now)
-            if result.n_cycles < FIRST_CYCLES:  # the route was short: that was the whole plan
+            if result.n_cycles < pd.first_cycles:  # the route was short: that was the whole plan
                 self.pending = None
             return
         if pd.whole.done():

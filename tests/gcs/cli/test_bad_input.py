@@ -133,6 +133,7 @@ TABLE = [
     (["reproduce", "case2", "--out", "{t}/text.txt"], "is a file, not a folder"),
     (["bench", "planner", "--repeat", "0"], "argument --repeat: must be a number of runs from 1 to 100"),
     (["bench", "link", "--uploads", "-1"], "argument --uploads"),
+    (["bench", "replan", "--vehicles", "101"], "argument --vehicles: must be a number of vehicles from 2 to 100"),
     (["bench", "fuzz", "--dem", "{t}/text.txt"], "unrecognized arguments: --dem"),  # each bench its own options
     (["bench", "planner", "--json", "--frames", "5"], "unrecognized arguments: --frames 5"),
     (["signing", "setup", "--to", UDP, "--key-file", "{t}/none.key"], "argument --key-file: '{t}/none.key': no such file"),
