@@ -89,7 +89,7 @@ def test_fly_goes_around_the_zone_holds_the_level_and_leaves_the_fence_on_each_v
 
 
 def test_a_fence_the_plan_does_not_know_holds_the_vehicle_and_the_flight_ends_with_everyone_down(tmp_path):
-    """PX4's geofence as the last line: an inclusion fence of 500 m about the home uploaded to the vehicles
+    """PX4's geofence as the last line: an inclusion fence of 300 m about the home uploaded to the vehicles
     (fm2gcs mission upload) but not given to the plan, whose goal lies 1.4 km east: the first vehicle to
     leave it holds (GF_ACTION 2, PX4's default), the ground station sees it leave offboard, aborts, and
     lands everyone."""
@@ -97,7 +97,7 @@ def test_a_fence_the_plan_does_not_know_holds_the_vehicle_and_the_flight_ends_wi
     from gcs.maps.zone_grid import fence_items
     from gcs.maps.zones import Zone, ZoneKind
 
-    fence, _ = fence_items([Zone("home circle", ZoneKind.INCLUSION, centre=(47.397742, 8.545594), radius_m=500.0)])
+    fence, _ = fence_items([Zone("home circle", ZoneKind.INCLUSION, centre=(47.397742, 8.545594), radius_m=300.0)])
     save_plan(Plan([], fence, [], None), tmp_path / "fence.plan")
     gcs_port, sim = _zurich_sim()
     try:

@@ -11,8 +11,6 @@ import urllib.request
 
 from selenium.webdriver.common.by import By
 
-from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start
-from gcs.jobs.flights import plan_case
 from tests.gcs.conftest import sim_process
 from tests.gcs.service.conftest import free_tcp_port, free_udp_port, serve_process
 from tests.gcs.service.test_broker_security import USERS, secured  # noqa: F401 (a fixture)
@@ -23,6 +21,8 @@ from tests.sim.conftest import as_sim_args, fast_descent_args, offboard_loss_aft
 FLEET = "web"
 PASSWORD = "correct horse battery"
 SPEED = 10.0
+ZURICH_DEM, ZURICH_ZONES = "tests/data/zurich_srtm_1arcsec.tif", "tests/data/zurich_nofly.geojson"
+ZURICH_HOME, ZURICH_GOAL = (47.397742, 8.545594), [47.3977, 8.5640, 40]
 
 
 def _http(url: str, data: bytes | None = None, headers: dict | None = None) -> tuple[int, bytes, dict]:
@@ -52,16 +52,20 @@ def _snapshot(d) -> dict:
     return d.execute_script("return fetch('/api/snapshot').then(r => r.json())")
 
 
-def test_the_page_shows_the_fleet_moves_with_it_and_sends_its_commands(broker, browser, tmp_path):
-    home = homes_under_start(plan_case("case1", (48, 40, 26)), DEFAULT_ORIGIN)[0]
+def test_the_page_shows_the_fleet_its_ground_and_zones_moves_with_it_and_sends_its_commands(broker, browser, tmp_path):
+    """One service over Zurich (``fm2gcs serve --dem --zones``, the README's real-ground scenario): the login,
+    three vehicles, a plan's trajectory, the hold button; then a ``fly`` request with ``goal_geo``: the page
+    draws the SRTM's hillshade, the hospital's no-fly zone and the formation flying around it (the screenshot
+    ``zurich.png`` is the README's), a zone a replan brings; its abort button lands them, each trail the way
+    it moved."""
     port, web_port = free_udp_port(), free_tcp_port()
     sim = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
-                      "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
+                      "--home", f"{ZURICH_HOME[0]},{ZURICH_HOME[1]},0", "--spacing", "30", "--dem", ZURICH_DEM,
                       *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
                       "--gcs-port-base", "0", "--gcs-remote", str(port),
                       "--api-port-base", "0", "--api-remote-base", str(free_udp_port()))
     svc = serve_process(broker.port, port, FLEET, "--speed", str(SPEED), "--rate", "60", "--runs-dir",
-                        str(tmp_path / "runs"), "--endurance-s", "1500")
+                        str(tmp_path / "runs"), "--endurance-s", "1500", "--dem", ZURICH_DEM, "--zones", ZURICH_ZONES)
     (tmp_path / "web.pass").write_text(PASSWORD + "\n")
     web = fm2gcs("web", "--fleet", FLEET, "--listen", f"127.0.0.1:{web_port}", "--password-file",
                  str(tmp_path / "web.pass"), "--broker-port", str(broker.port))
@@ -95,26 +99,32 @@ def test_the_page_shows_the_fleet_moves_with_it_and_sends_its_commands(broker, b
         browser.switch_to.alert.accept()
         _until_text(browser, "answer", "hold vehicle 2: result", 30)
         browser.save_screenshot(str(shots / "3-hold.png"))
-        # a flight: the markers move with the simulator, its tracks drawn; then the page's abort button
-        asyncio.run(_ask_fly(broker.port))
+        # a flight to a place: under the tracks the ground it flies over (its hillshade) and the hospital's zone
+        asyncio.run(_ask_fly_to(broker.port, ZURICH_GOAL))
+        _until(browser, lambda s: s.get("groundsShown") == 1 and s.get("zones") == 1, 120, "Zurich's ground and its zone")
+        (zone,) = _snapshot(browser)["fleets"][FLEET]["map"]["zones"]
+        assert zone["name"] == "hospital (no-fly)" and zone["kind"] == "exclusion", zone
         start = {v["sysid"]: (v["lat_deg"], v["lon_deg"]) for v in _snapshot(browser)["fleets"][FLEET]["vehicles"]}
-        _until_moved(browser, start, 20.0, 120)
-        # under the tracks, the ground the flight flies over (its hillshade) and a no-fly zone a replan brings
-        _until(browser, lambda s: s.get("groundsShown") == 1, 30, "the flight's ground")
-        south, west, north, east = _snapshot(browser)["fleets"][FLEET]["map"]["bounds_deg"]
-        asyncio.run(_ask_zone(broker.port, south + 0.8 * (north - south), west + 0.8 * (east - west)))
-        _until(browser, lambda s: s.get("zones") == 1, 30, "the no-fly zone")
+        _until_moved(browser, start, 250.0, 300)  # well on its way, beside the hospital (bounded: a busy machine is slower)
+        browser.save_screenshot(str(shots / "zurich.png"))
+        snap = _snapshot(browser)["fleets"][FLEET]
+        east = [v["lon_deg"] for v in snap["vehicles"]]
+        assert min(east) > ZURICH_HOME[1] + 0.002, east  # they flew east, towards the goal
+        # a no-fly zone a replan brings, off the route (to the south of it)
+        south, west, north, east = snap["map"]["bounds_deg"]
+        asyncio.run(_ask_zone(broker.port, south + 0.15 * (north - south), west + 0.6 * (east - west)))
+        _until(browser, lambda s: s.get("zones") == 2, 30, "the replan's no-fly zone beside the hospital's")
         browser.save_screenshot(str(shots / "4-flying.png"))
         browser.find_element(By.XPATH, "//button[starts-with(text(), 'abort ')]").click()
         browser.switch_to.alert.accept()
         # taken at once; its result comes once everyone is down, which may be after the page's 15 s
         _until_text(browser, "answer", ("abort flight f1: result", "abort flight f1: accepted"), 30)
-        _until_text(browser, "progress", "f1 error", 180)  # the flight's result: aborted, everyone down
+        _until_text(browser, "progress", "f1 error", 240)  # the flight's result: aborted, everyone down
         browser.save_screenshot(str(shots / "5-aborted.png"))
         snap = _snapshot(browser)["fleets"][FLEET]
         assert all(v["armed"] is False for v in snap["vehicles"]), snap["vehicles"]
         spans = [max(abs(p[0] - t[0][0]) * 110540 + abs(p[1] - t[0][1]) * 75000 for p in t) for t in snap["trails"].values()]
-        assert len(spans) == 3 and min(spans) > 15.0, spans  # each trail holds the way it moved (20 m and more)
+        assert len(spans) == 3 and min(spans) > 200.0, spans  # each trail holds the way it moved
         assert all(p.stat().st_size > 5000 for p in shots.iterdir())
     finally:
         stop_all(web, svc, sim)
@@ -152,11 +162,6 @@ async def _ask_zone(port: int, lat: float, lon: float) -> None:
             "geometry": {"type": "Point", "coordinates": [lon, lat]}}
     async with _client(port, "pilot") as c:
         await _ask(c, {"id": "z1", "action": "replan", "flight": "f1", "zone": zone}, b"z1", FLEET)
-
-
-async def _ask_fly(port: int) -> None:
-    async with _client(port, "pilot") as c:
-        await _ask(c, {"id": "f1", "action": "fly", "case": "case1", "goal": [48, 40, 26]}, b"f1", FLEET)
 
 
 def test_every_field_a_browser_sends_is_checked():
@@ -207,49 +212,6 @@ def test_a_telemetry_only_login_sees_the_fleet_with_its_buttons_disabled(secured
         stop_all(web, svc, sim)
 
 
-ZURICH_DEM, ZURICH_ZONES = "tests/data/zurich_srtm_1arcsec.tif", "tests/data/zurich_nofly.geojson"
-ZURICH_HOME, ZURICH_GOAL = (47.397742, 8.545594), [47.3977, 8.5640, 40]
-
-
-def test_the_page_over_zurich_shows_its_ground_its_no_fly_zone_and_a_flight_to_a_place(broker, browser, tmp_path):
-    """The README's real-ground scenario as a service flight: ``fm2gcs serve --dem --zones`` and a ``fly``
-    request with ``goal_geo``; the page draws the SRTM's hillshade, the hospital's no-fly zone and the
-    formation flying around it (the screenshot ``zurich.png`` is the README's), then its abort lands them."""
-    port, web_port = free_udp_port(), free_tcp_port()
-    sim = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
-                      "--home", f"{ZURICH_HOME[0]},{ZURICH_HOME[1]},0", "--spacing", "30", "--dem", ZURICH_DEM,
-                      *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
-                      "--gcs-port-base", "0", "--gcs-remote", str(port),
-                      "--api-port-base", "0", "--api-remote-base", str(free_udp_port()))
-    svc = serve_process(broker.port, port, FLEET, "--speed", str(SPEED), "--rate", "60", "--runs-dir",
-                        str(tmp_path / "runs"), "--endurance-s", "1500", "--dem", ZURICH_DEM, "--zones", ZURICH_ZONES)
-    (tmp_path / "web.pass").write_text(PASSWORD + "\n")
-    web = fm2gcs("web", "--fleet", FLEET, "--listen", f"127.0.0.1:{web_port}", "--password-file",
-                 str(tmp_path / "web.pass"), "--broker-port", str(broker.port))
-    try:
-        web.started("the page is at", 30, "fm2gcs web")
-        browser.get(f"http://127.0.0.1:{web_port}/")
-        browser.find_element(By.ID, "password").send_keys(PASSWORD)
-        browser.find_element(By.CSS_SELECTOR, "#login-form button").click()
-        _until(browser, lambda s: s.get("vehicles") == 3 and s.get("ageS") is not None, 60, "three vehicles")
-        asyncio.run(_ask_fly_to(broker.port, ZURICH_GOAL))
-        _until(browser, lambda s: s.get("groundsShown") == 1 and s.get("zones") == 1, 120, "Zurich's ground and its zone")
-        (zone,) = _snapshot(browser)["fleets"][FLEET]["map"]["zones"]
-        assert zone["name"] == "hospital (no-fly)" and zone["kind"] == "exclusion", zone
-        start = {v["sysid"]: (v["lat_deg"], v["lon_deg"]) for v in _snapshot(browser)["fleets"][FLEET]["vehicles"]}
-        _until_moved(browser, start, 250.0, 180)  # well on its way, beside the hospital
-        browser.save_screenshot(str(tmp_path / "zurich.png"))
-        snap = _snapshot(browser)["fleets"][FLEET]
-        east = [v["lon_deg"] for v in snap["vehicles"]]
-        assert min(east) > ZURICH_HOME[1] + 0.002, east  # they flew east, towards the goal
-        browser.find_element(By.XPATH, "//button[starts-with(text(), 'abort ')]").click()
-        browser.switch_to.alert.accept()
-        _until_text(browser, "progress", "z1 error", 240)  # aborted, everyone down
-        assert all(v["armed"] is False for v in _snapshot(browser)["fleets"][FLEET]["vehicles"])
-    finally:
-        stop_all(web, svc, sim)
-
-
 async def _ask_fly_to(port: int, goal_geo: list) -> None:
     async with _client(port, "pilot") as c:
-        await _ask(c, {"id": "z1", "action": "fly", "goal_geo": goal_geo}, b"z1", FLEET)
+        await _ask(c, {"id": "f1", "action": "fly", "goal_geo": goal_geo}, b"f1", FLEET)
