@@ -323,11 +323,13 @@ class FM2Result:
     corridor_share: float = 1.0
 
 
-def plan(grid: Grid, start_ijk, goal_ijk, params: FM2Params = FM2Params()) -> FM2Result:
-    """Plan the FM² path from ``start_ijk`` to ``goal_ijk`` (integer cells) over ``grid``."""
+def plan(grid: Grid, start_ijk, goal_ijk, params: FM2Params = FM2Params(),
+         distance_m: np.ndarray | None = None) -> FM2Result:
+    """Plan the FM² path from ``start_ijk`` to ``goal_ijk`` (integer cells) over ``grid`` (``distance_m``: its
+    distance map, when the caller has it: :func:`velocity_map`)."""
     params.validate()
     check_endpoints(grid, start_ijk, goal_ijk)
-    w = velocity_map(grid, params)
+    w = velocity_map(grid, params, distance_m)
     for slack, grow in CORRIDOR_ATTEMPTS if params.corridor else ():
         found = corridor_time(w, grid.occupied, start_ijk, goal_ijk, grid.cell_m, params.order, slack, grow)
         if found is None:

@@ -34,6 +34,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from planner.eikonal import distance_to_obstacles_m
 from planner.fm2 import plan
 from planner.formation_model import (SETTLE_CYCLES, CycleRecord, Engine, FormationError, FormationNow,
                                      FormationParams, FormationPlan, VehicleLimits)
@@ -78,10 +79,10 @@ class _CycleLoop:
     its partial path within its limits; each cycle is checked and recorded."""
 
     def __init__(self, grid: Grid, terrain: Grid, route: np.ndarray, params: FormationParams,
-                 start_velocity_mps: np.ndarray | None = None) -> None:
+                 start_velocity_mps: np.ndarray | None = None, distance_m: np.ndarray | None = None) -> None:
         self.params, self.route, self.terrain, self.grid = params, route, terrain, grid
         shape = params.shape
-        self.maps = CycleMaps(grid, params, terrain)
+        self.maps = CycleMaps(grid, params, terrain, distance_m)
         self.s, self.sh = arc_length(route), horizontal_arc_length(route)
         cell, dt, lim = grid.cell_m, params.cycle_s, params.limits
         self.step_leader = params.leader_speed_mps * dt / cell
@@ -258,10 +259,11 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
             raise FormationError(f"{name} {tuple(p)} is closer to the terrain than the "
                                  f"{params.min_clearance_cells:g}-cell clearance")
     t0 = time.perf_counter()
-    route = plan(grid, start_ijk, goal_ijk, params.fm2).path.points_ijk
+    distance_m = distance_to_obstacles_m(grid.occupied, grid.cell_m)  # the route's W and every cycle's W_i
+    route = plan(grid, start_ijk, goal_ijk, params.fm2, distance_m).path.points_ijk
     route_s = time.perf_counter() - t0
     check_fits(grid, params.shape)
-    loop = _CycleLoop(grid, terrain, route, params, None if now is None else now.velocities_enu_mps)
+    loop = _CycleLoop(grid, terrain, route, params, None if now is None else now.velocities_enu_mps, distance_m)
     ends = [("at its goal", route[-1], _end_heading(route, loop.heading))]
     for where, lead, v in ([("where it starts", route[0], loop.heading)] if now is None else []) + ends:
         check_places_fit(grid, params.shape, loop.names, where, lead, *loop.goals.places(lead, v),

@@ -44,12 +44,13 @@ def w_params(params: FormationParams, leader: bool) -> FM2Params:
 class CycleMaps:
     """What every cycle reuses: the terrain distance map, the free-cell lookup, the level band."""
 
-    def __init__(self, grid: Grid, params: FormationParams, terrain: Grid) -> None:
+    def __init__(self, grid: Grid, params: FormationParams, terrain: Grid, distance_m: np.ndarray | None = None) -> None:
         self.grid = grid          # terrain plus the clearance layers: what the vehicles plan in
         self.terrain = terrain    # the terrain itself: heights above ground are measured on it
         self.params = params
         params.fm2.check_grid(grid)
-        self.terrain_d_m = distance_to_obstacles_m(grid.occupied, grid.cell_m)
+        # ``distance_m``: the map's distance map when the caller has it (the leader's route was planned on it)
+        self.terrain_d_m = distance_to_obstacles_m(grid.occupied, grid.cell_m) if distance_m is None else distance_m
         self.band = flight_level_mask(grid, params.fm2.flight_level) if params.fm2.flight_level is not None else None
         self.shape = np.array(grid.shape)
         self.saturation_cells = float(params.fm2.saturation_m) / grid.cell_m

@@ -26,6 +26,8 @@ logger = logging.getLogger(__name__)
 MAX_QUEUED = 10_000
 OFFLINE_PUBLISH_S = 2.0
 CLOSE_S = 2.0
+#: Pending publishes above which aiomqtt warns (a line each): a fleet of 255 vehicles' states and a flight's own.
+PENDING_PUBLISHES_WARN = 1000
 
 
 @dataclass(frozen=True)
@@ -114,9 +116,13 @@ class Bus:
     def _client(self) -> aiomqtt.Client:
         b = self.cfg.broker
         will = aiomqtt.Will(self.topics.service_status, status_payload(False), qos=1, retain=True)
-        return aiomqtt.Client(b.host, b.port, identifier=self.client_id, will=will,
-                              protocol=aiomqtt.ProtocolVersion.V5, timeout=5, socket_options=NO_DELAY,
-                              **b.client_options())
+        client = aiomqtt.Client(b.host, b.port, identifier=self.client_id, will=will,
+                                protocol=aiomqtt.ProtocolVersion.V5, timeout=5, socket_options=NO_DELAY,
+                                **b.client_options())
+        # a fleet's states go out together each state tick: aiomqtt logs a warning per publish above its default
+        # of 10 pending (a hundred vehicles: 11,000 lines in two minutes); each waits at most the 5 s timeout
+        client.pending_calls_threshold = PENDING_PUBLISHES_WARN
+        return client
 
     async def _send_queued(self, client) -> None:
         base = cancels_asked()
