@@ -138,8 +138,8 @@ def bench_swarm(args) -> dict:
                                                             else f"refused: {row['refused']}"), flush=True)
     rows = {r["vehicles"]: r for r in out["rows"]}
     out["targets"] = {"cycle_100_le_100ms": rows[100]["cycle_ms"] <= 100.0,
-                      **{f"cycle_100_{g['grid']}_le_100ms": g["cycle_ms"] is not None and g["cycle_ms"] <= 100.0
-                         for g in out["grids"]},
+                      **{f"cycle_100_{g['grid'].lower().replace(' ', '_').replace('.', '')}_le_100ms":
+                         g["cycle_ms"] is not None and g["cycle_ms"] <= 100.0 for g in out["grids"]},
                       "per_vehicle_cost_100_over_4": round(rows[100]["ms_a_vehicle"] / rows[4]["ms_a_vehicle"], 2),
                       "jitter_p99_100_le_10ms": rows[100]["jitter_p99_ms"] <= 10.0}
     if not quiet:
