@@ -23,6 +23,11 @@ _V1, _V2 = 0xFE, 0xFD
 _POSITION = M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 
 
+def _add(found: dict[int, list], m) -> None:
+    """One GLOBAL_POSITION_INT into its system's rows (lat_deg, lon_deg, alt_amsl_m)."""
+    found.setdefault(m.get_srcSystem(), []).append((m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0))
+
+
 class _Misaligned(Exception):
     """The records do not line up: the file is not a clean tlog."""
 
@@ -51,7 +56,7 @@ def _scan(data: bytes) -> dict[int, list]:
             except Exception:  # a bad CRC or a payload that does not unpack: dropped, as the full reader does
                 m = None
             if m is not None and m.get_type() == "GLOBAL_POSITION_INT":
-                out.setdefault(m.get_srcSystem(), []).append((m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0))
+                _add(out, m)
         i = f + length
     return out
 
@@ -68,5 +73,5 @@ def tlog_positions(tlog: Path) -> dict[int, np.ndarray]:
         found = {}
         for _, msg in read_tlog(p):
             if msg.get_type() == "GLOBAL_POSITION_INT":
-                found.setdefault(msg.get_srcSystem(), []).append((msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0))
+                _add(found, msg)
     return {k: np.array(v) for k, v in sorted(found.items())}
