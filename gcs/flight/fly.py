@@ -21,6 +21,7 @@ from gcs.flight.log import FlightLog
 from gcs.flight.mission_flight import fly_missions, takeoff_by_mission
 from gcs.flight.offboard_flight import fly_offboard
 from gcs.flight.options import AbortAction, FlightOptions, FlyMode
+from gcs.flight.spread import PlannedSpread
 from gcs.flight.stop import FlightStop
 from gcs.protocol.geo import EnuFrame, NedFrame
 from gcs.protocol.px4 import LandedState
@@ -109,7 +110,8 @@ async def _climbed(links: list[VehicleLink], opts: FlightOptions) -> None:
 
 async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_frame: EnuFrame,
                         opts: FlightOptions = FlightOptions(), progress=None, log: FlightLog | None = None,
-                        events=(), inbox=None, on_tracks=None, pool=None, stop: FlightStop | None = None) -> FlightLog:
+                        events=(), inbox=None, on_tracks=None, pool=None, stop: FlightStop | None = None,
+                        spread: PlannedSpread | None = None) -> FlightLog:
     """Fly ``plan`` with ``links[k]`` flying the plan's vehicle ``k``; returns what was flown.
 
     Every vehicle must be on the ground, ready, with its home and EKF origin known (the preflight's
@@ -121,6 +123,8 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
     ``on_tracks`` is told the formation's tracks as they are flown, replans run in ``pool`` when given
     (see :func:`gcs.flight.offboard_flight.fly_offboard`). ``stop`` (:class:`gcs.flight.stop.FlightStop`) is
     how signals and abort requests stop it; nothing cancels its safe end (a cancel then waits for it).
+    ``spread``: the preflight's spread-out (:func:`gcs.flight.run.prepare_flight`), flown offboard when the
+    vehicles hover where it planned them.
     """
     if len(links) != len(plan.trajectories):
         raise FlightError(f"the plan has {len(plan.trajectories)} vehicles but {len(links)} are connected")
@@ -143,7 +147,7 @@ async def fly_formation(links: list[VehicleLink], plan: FormationPlan, grid_fram
         if opts.mode is FlyMode.MISSION:
             await fly_missions(links, frames, plan, grid_frame, opts, log, say)
         else:
-            await fly_offboard(links, frames, plan, grid_frame, opts, log, say, events, inbox, on_tracks, pool)
+            await fly_offboard(links, frames, plan, grid_frame, opts, log, say, events, inbox, on_tracks, pool, spread)
         say("landing at the goal")
         action, hold_first = AbortAction.LAND, False
     except (Exception, asyncio.CancelledError) as e:

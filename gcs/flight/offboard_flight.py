@@ -5,6 +5,7 @@ formation trajectories so that all leave and arrive in step; the transfer spread
 from __future__ import annotations
 
 import asyncio
+import logging
 
 import numpy as np
 
@@ -15,12 +16,14 @@ from gcs.flight.plan_clock import BRAKE_S, HeldClock, LoopGaps, heading_to
 from gcs.flight.planning_pool import planning_pool
 from gcs.flight.replanner import InFlightReplanner
 from gcs.flight.frames import trajectory_to_vehicle_ned
-from gcs.flight.spread import NEAR_GROUND_M, SAFE_MARGIN_M, plan_transfers, spread_trajectories
+from gcs.flight.spread import NEAR_GROUND_M, SAFE_MARGIN_M, PlannedSpread, plan_transfers, settled_legs, spread_trajectories
 from gcs.flight.transfer import chain_trajectories
 from gcs.flight.watch import check_sample, flown_enu, flown_velocity_enu
 from gcs.vehicles.clock import VehicleClock
 from gcs.vehicles.offboard import Follow, OffboardStreamer, start_offboard
 from planner.metrics import closest_pair
+
+logger = logging.getLogger(__name__)
 
 
 def hover_points(links, frames, grid_frame) -> np.ndarray:
@@ -32,17 +35,26 @@ def hover_points(links, frames, grid_frame) -> np.ndarray:
 
 
 async def fly_offboard(links, frames, plan, grid_frame, opts, log, say, events=(), inbox=None, on_tracks=None,
-                       pool=None) -> None:
+                       pool=None, spread: PlannedSpread | None = None) -> None:
     """Stream every vehicle's transfer then its part of the formation, in step; watch every sample; act on
     ``events``, on those put in ``inbox`` while it flies, and (re-forming) on a lost follower, by replanning
     in flight (:mod:`gcs.flight.replanner`). ``on_tracks(tracks_enu_m (n, T, 3), t0_monotonic_s, step_wall_s)``
     is told the formation's tracks (grid ENU) when its phase begins and after every replan. Replans run in
-    ``pool`` (a process pool of the caller's), or in a worker process of the flight's own when needed."""
-    # the timed search takes seconds for tens of vehicles: off the event loop, which keeps the links
-    legs = await asyncio.to_thread(plan_transfers, plan, hover_points(links, frames, grid_frame))
+    ``pool`` (a process pool of the caller's), or in a worker process of the flight's own when needed. The
+    spread-out is the preflight's ``spread`` when the vehicles hover where it planned them
+    (:func:`gcs.flight.spread.settled_legs`), else searched again from where they hover."""
+    hovers = hover_points(links, frames, grid_frame)
+    legs = settled_legs(spread, hovers) if spread is not None else None
+    if legs is not None:
+        planned_legs = spread.legs
+        logger.info("the vehicles hover within %.1f m of where the preflight planned the spread-out from: "
+                    "flying its legs", float(np.linalg.norm(hovers - spread.ups_enu, axis=1).max()))
+    else:
+        # the timed search takes seconds for tens of vehicles: off the event loop, which keeps the links
+        legs = planned_legs = await asyncio.to_thread(plan_transfers, plan, hovers)
     transfers = spread_trajectories(legs)
-    how = "one after another as their ways clear" if any(l[0].t0_s > 0 for l in legs) else "all together"
-    low = sum(l[0].low for l in legs)
+    how = "one after another as their ways clear" if any(l[0].t0_s > 0 for l in planned_legs) else "all together"
+    low = sum(l[0].low for l in planned_legs)
     if low:
         how += f", {low} of {len(legs)} crossing low to under their starts"
     full = [chain_trajectories(trajectory_to_vehicle_ned(a, grid_frame, f), trajectory_to_vehicle_ned(b, grid_frame, f))

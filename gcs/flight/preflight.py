@@ -18,8 +18,9 @@ from gcs.flight.errors import PreflightRefused
 from gcs.flight.limits import VehicleParams, read_vehicle_params
 from gcs.vehicles.rates import check_rates
 from gcs.flight.placement import anchored_origin, ground_amsl_m
-from gcs.flight.spread import (NEAR_GROUND_M, crossings, least_separation_above_ground, plan_transfers, segment_points,
-                               spread_trajectories)
+from gcs.flight.spread import (NEAR_GROUND_M, PlannedSpread, crossings, least_separation_above_ground, plan_transfers,
+                               segment_points, spread_trajectories)
+from gcs.flight.transfer import TransferLimits
 from gcs.protocol.geo import EnuFrame, GeoPoint
 from gcs.protocol.px4 import LandedState
 from gcs.protocol.px4 import SystemStatus
@@ -148,12 +149,12 @@ async def streams_fast_enough(links: list[VehicleLink]) -> None:
 
 
 def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, takeoff_m: float,
-               opts: PreflightOptions, timed: bool = True) -> float:
+               opts: PreflightOptions, timed: bool = True) -> PlannedSpread:
     """Every home on the map and on its ground, within reach of its start; every crossing of the
     transfers and every trajectory sample inside the map and at least the planner's clearance above
     the ground (half a cell under its clearance in cells: cells are measured at their centres).
-    Returns how long the transfers take. ``timed``: the transfers of a flight that streams them on one
-    clock (offboard), else a mission flight's (:func:`gcs.flight.spread.plan_transfers`)."""
+    Returns the transfers, from each home the take-off height up. ``timed``: the transfers of a flight that
+    streams them on one clock (offboard), else a mission flight's (:func:`gcs.flight.spread.plan_transfers`)."""
     g, frame = plan.grid, place.frame
     tol = opts.ground_tolerance_m if opts.ground_tolerance_m is not None else g.cell_m
     clearance_m = (plan.params.min_clearance_cells - 0.5) * g.cell_m - 0.5
@@ -193,7 +194,7 @@ def check_plan(plan: FormationPlan, links: list[VehicleLink], place: Placement, 
     if sep < safe_m:  # the spread keeps them apart by construction: this would be our own fault
         raise PreflightRefused(f"the transfers bring two vehicles within {sep:.1f} m above {NEAR_GROUND_M:g} m "
                                f"(safe distance {safe_m:g} m)")
-    return max(legs[-1].end_s for legs in spread)
+    return PlannedSpread(ups_a, spread, TransferLimits.within(plan.params.limits))
 
 
 def _check_over_ground(g, pts_enu: np.ndarray, clearance_m: float, what: str) -> None:

@@ -13,6 +13,7 @@ from gcs.flight.fly import TAKEOFF_ALT_M
 from gcs.flight.limits import formation_limits
 from gcs.flight.options import FlightOptions, FlyMode
 from gcs.flight.preflight import Placement, PreflightOptions, check_plan, check_vehicle, place_plan, vehicles_ready
+from gcs.flight.spread import PlannedSpread
 from gcs.protocol.geo import GeoPoint
 from gcs.protocol.mission_item import MissionItem
 from gcs.protocol.px4 import OffboardLossAction
@@ -60,10 +61,11 @@ async def upload_fence(links: list[VehicleLink], fence: list[MissionItem]) -> No
 
 async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: GeoPoint | None, anchor: int | None,
                          opts: FlightOptions, checks: PreflightOptions,
-                         fence: list[MissionItem] = ()) -> tuple[FormationPlan, Placement]:
+                         fence: list[MissionItem] = ()) -> tuple[FormationPlan, Placement, PlannedSpread]:
     """Preflight: every vehicle ready with its frames and limits; the plan placed and checked, its
-    trajectories slowed (all alike) to the tightest of the vehicles' limits; the ``fence`` (when there is
-    one) on every vehicle. PreflightRefused names the vehicle and the reason; nothing has been armed."""
+    trajectories slowed (all alike) to the tightest of the vehicles' limits, its spread-out planned from
+    the homes; the ``fence`` (when there is one) on every vehicle. PreflightRefused names the vehicle and
+    the reason; nothing has been armed."""
     params = await vehicles_ready(links, checks)
     place = place_plan(plan, links, origin, anchor)
     logger.info("plan placed with %s: ENU frame origin %.6f, %.6f, %.1f m AMSL", place.how, place.origin.lat_deg,
@@ -78,10 +80,10 @@ async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: 
         plan = replace(plan, trajectories=trajectories, slowdown=plan.slowdown * slowdown,
                        params=replace(plan.params, limits=limits))
     # a timed spread-out of many vehicles takes seconds to search: off the event loop, which keeps the links
-    transfer_s = await asyncio.to_thread(check_plan, plan, links, place, TAKEOFF_ALT_M, checks,
-                                         opts.mode is FlyMode.OFFBOARD)
+    spread = await asyncio.to_thread(check_plan, plan, links, place, TAKEOFF_ALT_M, checks,
+                                     opts.mode is FlyMode.OFFBOARD)
     for link in links:
-        check_vehicle(link, transfer_s + plan.trajectories[0].duration_s, checks)
+        check_vehicle(link, spread.duration_s + plan.trajectories[0].duration_s, checks)
     if opts.mode is FlyMode.OFFBOARD:
         for p in params:
             if p.offboard_loss_action in (OffboardLossAction.TERMINATE, OffboardLossAction.DISARM):
@@ -95,4 +97,4 @@ async def prepare_flight(links: list[VehicleLink], plan: FormationPlan, origin: 
                                    f"{opts.time_scale:g}x (five within it): use --rate {needed:.0f} or more")
     if fence:
         await upload_fence(links, list(fence))
-    return plan, place
+    return plan, place, spread

@@ -19,7 +19,7 @@ the starts (:mod:`gcs.flight.spread_timed`), where the ground lets it (:func:`lo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -262,6 +262,47 @@ def plan_spread_out(ups_enu: np.ndarray, starts_enu: np.ndarray, floors_z_m: np.
         if legs is not None and least_separation_above_ground(spread_trajectories(legs), hover_z) >= safe_m:
             return legs
     return plan_spread(ups_enu, starts_enu, floors_z_m, safe_m, limits)
+
+
+#: How far (m) a vehicle may hover from where the preflight planned the spread-out from (its home, the take-off
+#: height up) for that spread-out to be flown as planned: more than the 1.5 m short of the take-off height at
+#: which the take-off counts as done, so that a vehicle still climbing the last metres qualifies.
+SETTLE_WITHIN_M = 2.0
+
+
+@dataclass(frozen=True)
+class PlannedSpread:
+    """The preflight's spread-out: ``legs`` (as :func:`plan_transfers`) from ``ups_enu (n, 3)``, where it
+    planned the vehicles to hover after take-off (grid ENU), within ``limits``."""
+
+    ups_enu: np.ndarray
+    legs: list[list[Leg]]
+    limits: TransferLimits
+
+    @property
+    def duration_s(self) -> float:
+        """How long the spread-out takes, with the longest settle :func:`settled_legs` may add."""
+        return max(l[-1].end_s for l in self.legs) + trapezoid_min_s(SETTLE_WITHIN_M, *_settle_profile(self.limits))
+
+
+def _settle_profile(limits: TransferLimits) -> tuple[float, float]:
+    """The slowest of the profiles across, up and down: a settle leg moves a little every way."""
+    return (min(limits.across[0], limits.up[0], limits.down[0]), min(limits.across[1], limits.up[1], limits.down[1]))
+
+
+def settled_legs(spread: PlannedSpread, hovers_enu: np.ndarray) -> list[list[Leg]] | None:
+    """The preflight's legs flown from where the vehicles hover, ``hovers_enu (n, 3)``: each first settles in
+    a straight leg to where the preflight planned it to hover, and every planned leg follows later by the
+    longest settle, all on one clock, so the legs keep the separation the preflight checked. While settling
+    each vehicle stays within its gap of its planned hover point, near the ground as it hovers. None when a
+    vehicle hovers farther than :data:`SETTLE_WITHIN_M` from its planned point (search the spread-out again
+    from where they are; a hundred's takes minutes, which the vehicles would hover through)."""
+    hovers = np.asarray(hovers_enu, dtype=float)
+    if hovers.shape != spread.ups_enu.shape or np.linalg.norm(hovers - spread.ups_enu, axis=1).max() > SETTLE_WITHIN_M:
+        return None
+    settle = [_leg(h, u, 0.0, _settle_profile(spread.limits)) for h, u in zip(hovers, spread.ups_enu)]
+    later = max(leg.end_s for leg in settle)
+    return [[first] + [replace(leg, t0_s=leg.t0_s + later) for leg in legs] for first, legs in zip(settle, spread.legs)]
 
 
 def least_separation_above_ground(trajs: list[Trajectory], homes_z_m: np.ndarray) -> float:

@@ -101,14 +101,15 @@ async def _fly_job(run: _Run, socks_urls: list[str] | None, socks: list[MavlinkS
             if socks is None:
                 socks = [await stack.enter_async_context(MavlinkSocket(u, tlog=tlog, signing=signing)) for u in socks_urls]
             links = await hear_vehicles(socks, len(run.plan.vehicle_names))
-            run.plan, place = await prepare_flight(links, run.plan, origin, anchor, opts, checks, fence)
+            run.plan, place, spread = await prepare_flight(links, run.plan, origin, anchor, opts, checks, fence)
             # the preflight passed: from here on there is a run folder, and a report whatever happens
             run.out = start_run_folder(out, run.plan, place)
             tlog.attach(run.out / "flight.tlog")
             with run_log(run.out, mode="w", held=run.held):
                 logger.info("preflight passed: plan placed with %s; %.0f s of formation flight", place.how,
                             run.plan.trajectories[0].duration_s)
-                await fly_formation(links, run.plan, place.frame, opts, progress, run.log, events, stop=run.stop)
+                await fly_formation(links, run.plan, place.frame, opts, progress, run.log, events, stop=run.stop,
+                                   spread=spread)
     finally:
         for sig in installed:
             asyncio.get_running_loop().remove_signal_handler(sig)

@@ -204,7 +204,7 @@ class FlightDesk:
             opts = FlightOptions(rate_hz=self.cfg.setpoint_rate_hz, time_scale=self.cfg.time_scale,
                                  abort_action=AbortAction(req.abort_action), on_lost=LostPolicy(req.on_lost),
                                  safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
-            plan, place = await prepare_flight(links, plan, origin, None, opts,
+            plan, place, spread = await prepare_flight(links, plan, origin, None, opts,
                                                PreflightOptions(endurance_s=self.cfg.endurance_s), fence=fence)
             if fence:  # the preflight gave the vehicles this fence in place of any uploaded before
                 for sid in sysids:
@@ -222,7 +222,7 @@ class FlightDesk:
             self._publish_map(flight)
             with run_log(out, mode="w"):
                 logger.info("flight %s: preflight passed on vehicles %s, plan placed with %s", req.id, sysids, place.how)
-                await self._fly_formation(target, req, links, plan, place, opts, flight.log)
+                await self._fly_formation(target, req, links, plan, place, spread, opts, flight.log)
                 summary, lines = await asyncio.to_thread(report_flight, out, flight.log, plan, opts)
             self.counters["flights_done" if summary.ok else "flights_aborted"] += 1
             status = AnswerStatus.RESULT if summary.ok else AnswerStatus.ERROR
@@ -293,7 +293,7 @@ class FlightDesk:
                            f"{self.cfg.safe_distance_m:g} m; no wait up to {self.cfg.max_delay_s:g} s clears it)")
         return delay
 
-    async def _fly_formation(self, target, req, links, plan, place, opts, log: FlightLog) -> None:
+    async def _fly_formation(self, target, req, links, plan, place, spread, opts, log: FlightLog) -> None:
         """fly_formation, its progress lines published; a cancel (abort, the service's end) has already held and
         brought every vehicle down when it returns here."""
         def say(text: str) -> None:
@@ -302,7 +302,7 @@ class FlightDesk:
 
         try:
             await fly_formation(links, plan, place.frame, opts, say, log, inbox=self.active.inbox, pool=self.pool(),
-                                stop=self.active.stop,
+                                stop=self.active.stop, spread=spread,
                                 on_tracks=lambda tr, t0, step: self._publish_tracks(req, links, place.frame, tr, t0, step))
         except asyncio.CancelledError:
             asyncio.current_task().uncancel()  # the safe end is done: report it

@@ -48,6 +48,8 @@ def test_demo_writes_the_run_folder(demo_run):
     from gcs.vehicles.tlog import read_tlog
     kinds = {m.get_type() for _, m in read_tlog(out / "flight.tlog")}
     assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG", "COMMAND_ACK"} <= kinds
+    # the preflight's spread-out is flown, not searched again from the hover points
+    assert "where the preflight planned the spread-out from: flying its legs" in (out / "run.log").read_text()
 
 
 @pytest.mark.parametrize("fault, why", [("cut", "link to vehicle 3 lost"), ("hold", "vehicle 2 left offboard"),

@@ -5,7 +5,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs.flight.spread import NEAR_GROUND_M, least_separation_above_ground, plan_spread, spread_trajectories
+from gcs.flight.spread import NEAR_GROUND_M, leg_states, least_separation_above_ground, plan_spread, spread_trajectories
 from gcs.flight.transfer import TRANSFER_ACROSS, TRANSFER_DOWN, TRANSFER_UP
 
 SAFE_M = 30.0
@@ -341,3 +341,39 @@ def test_where_no_low_way_is_allowed_some_cross_under_the_formations_starts():
     assert trajs[0].t_s[-1] < 0.9 * over[0].t_s[-1]
     assert any(l[1].a[2] == 15.0 and l[1].b[2] == 15.0 and not l[1].low for l in legs)
     assert least_separation_above_ground(trajs, ups[:, 2] + 0.5 - NEAR_GROUND_M) >= SAFE_M + 4.0
+
+
+def test_the_preflights_spread_out_is_flown_from_where_the_vehicles_hover_after_a_settle():
+    """The preflight plans the spread-out from each home 10 m up; the vehicles hover a little off it (one still
+    1.5 m short of its take-off height): each settles straight to its planned point, then the planned legs
+    follow as planned, later by the longest settle, so the separation the preflight checked holds; while
+    settling no two come closer than their planned points less both gaps. A vehicle farther off than
+    SETTLE_WITHIN_M: no legs (the spread-out is searched again from where they are)."""
+    from gcs.flight.spread import SETTLE_WITHIN_M, PlannedSpread, settled_legs
+    from gcs.flight.transfer import TransferLimits
+
+    ups, _, _, legs = _field_spread_out(10)
+    spread = PlannedSpread(ups, legs, TransferLimits())
+    rng = np.random.default_rng(7)
+    off = rng.normal(size=(10, 3))
+    off *= rng.uniform(0.2, 1.0, size=(10, 1)) * SETTLE_WITHIN_M / np.linalg.norm(off, axis=1, keepdims=True)
+    off[3] = [0.0, 0.0, -1.5]
+    hovers = ups + off
+    settled = settled_legs(spread, hovers)
+    planned, flown = spread_trajectories(legs), spread_trajectories(settled)
+    later = max(l[0].end_s for l in settled)
+    assert 0.0 < later <= spread.duration_s - max(l[-1].end_s for l in legs) + 1e-9
+    t = planned[0].t_s
+    for k, (p, f, h) in enumerate(zip(planned, flown, hovers)):
+        assert np.allclose(f.position_enu_m[0], h) and np.allclose(f.position_enu_m[-1], p.position_enu_m[-1])
+        # after the settle: the planned trajectory, later by the settle
+        assert np.allclose(np.hstack(leg_states(settled[k], t + later)), np.hstack(leg_states(legs[k], t)), atol=1e-9)
+    assert least_separation_above_ground(flown, ups[:, 2] + 0.5 - NEAR_GROUND_M) >= SAFE_M + 4.0
+    during = flown[0].t_s <= later
+    p = np.stack([tr.position_enu_m[during] for tr in flown], axis=1)  # (T, n, 3)
+    d = np.linalg.norm(p[:, :, None] - p[:, None], axis=3)
+    bound = np.linalg.norm(ups[:, None] - ups[None], axis=2) - 2 * SETTLE_WITHIN_M
+    assert np.all(d.min(axis=0) >= bound - 1e-9)
+    farther = hovers.copy()
+    farther[5, 0] += 2.5
+    assert settled_legs(spread, farther) is None
