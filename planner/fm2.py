@@ -1,4 +1,5 @@
-"""Fast Marching Square (FM²): velocity map, adjustment exponent, flight level, arrival time, descent.
+"""Fast Marching Square (FM²): velocity map, adjustment exponent, flight level, arrival time, the plan
+(its path: :mod:`planner.descent`).
 
 Paper-notes, "FM²": ``W`` is the distance to the nearest obstacle, saturated at a distance in
 metres and rescaled into ``[0, 1]``, raised to ``alpha``; ``T`` is the arrival time of a wave
@@ -20,6 +21,7 @@ import numpy as np
 
 from planner.corridor import ATTEMPTS as CORRIDOR_ATTEMPTS
 from planner.corridor import corridor_time, touches_wall
+from planner.descent import Blocked, DescentStuck, descend
 from planner.eikonal import distance_to_obstacles_m, travel_time
 from planner.errors import PlanningError
 from planner.grid import Grid
@@ -160,133 +162,6 @@ def arrival_time(w: np.ndarray, grid: Grid, goal_ijk, order: int = 2) -> np.ndar
     return travel_time(w, tuple(int(v) for v in goal_ijk), grid.cell_m, w <= 0, order=order)
 
 
-_NEIGHBOURS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) != (0, 0, 0)])
-
-
-def _corner_directions(t: np.ndarray, base: np.ndarray) -> tuple | None:
-    """Unit central-difference gradients of ``t`` at the 8 corners of the cell at ``base``, as ``(gx / n,
-    gy / n, gz / n)``, each 8 floats (the corners' ``(2, 2, 2)`` in C order); None where the neighbourhood
-    holds no finite value."""
-    b0, b1, b2 = int(base[0]), int(base[1]), int(base[2])
-    if b0 >= 1 and b1 >= 1 and b2 >= 1 and b0 + 3 <= t.shape[0] and b1 + 3 <= t.shape[1] and b2 + 3 <= t.shape[2]:
-        block = t[b0 - 1:b0 + 3, b1 - 1:b1 + 3, b2 - 1:b2 + 3]
-    else:
-        idx = [np.clip(np.arange(b - 1, b + 3), 0, n - 1) for b, n in zip((b0, b1, b2), t.shape)]
-        block = t[np.ix_(*idx)]
-    finite = np.isfinite(block)
-    if not finite.all():
-        if not finite.any():
-            return None
-        # Obstacles and unreached cells read as the block's highest time: they repel, never attract.
-        block = np.where(finite, block, block[finite].max())
-    gx = (block[2:4, 1:3, 1:3] - block[0:2, 1:3, 1:3]) * 0.5
-    gy = (block[1:3, 2:4, 1:3] - block[1:3, 0:2, 1:3]) * 0.5
-    gz = (block[1:3, 1:3, 2:4] - block[1:3, 1:3, 0:2]) * 0.5
-    # Interpolate directions, not raw gradients: |grad T| = 1 / W, so one slow corner (a darkened
-    # cell next to the flight level, or one next to rock) would otherwise outweigh the seven
-    # others and make the descent zig-zag across a narrow fast band.
-    norm = np.sqrt(gx * gx + gy * gy + gz * gz)
-    norm[norm == 0] = 1.0
-    return tuple((g / norm).ravel().tolist() for g in (gx, gy, gz))
-
-
-def _local_gradient(t: np.ndarray, p: np.ndarray, cache: dict | None = None) -> np.ndarray | None:
-    """Descent direction (up to scale) of ``t`` at index-space point ``p``: unit central-difference
-    gradients at the 8 corners of the cell around ``p``, trilinearly interpolated. None where the
-    neighbourhood holds no finite value. ``cache`` keeps each cell's corners for the next steps."""
-    base = np.floor(p).astype(int)
-    key = (int(base[0]), int(base[1]), int(base[2]))
-    if cache is not None and key in cache:
-        corners = cache[key]
-    else:
-        corners = _corner_directions(t, base)
-        if cache is not None:
-            cache[key] = corners
-    if corners is None:
-        return None
-    f0, f1, f2 = (float(v) for v in p - base)
-    wa, wb, wc = (1 - f0, f0), (1 - f1, f1), (1 - f2, f2)
-    # the trilinear weights, products and sums in numpy's order (its pairwise sum of eight), in plain floats:
-    # the same bits as the array expression, without its small arrays' cost (the descent's inner loop)
-    w = [(wa[a] * wb[b]) * wc[c] for a in (0, 1) for b in (0, 1) for c in (0, 1)]
-    out = []
-    for u in corners:
-        q = [x * y for x, y in zip(u, w)]
-        out.append(((q[0] + q[1]) + (q[2] + q[3])) + ((q[4] + q[5]) + (q[6] + q[7])))
-    return np.array(out)
-
-
-def _discrete_step(t: np.ndarray, cell: np.ndarray) -> np.ndarray | None:
-    """The 26-neighbour of ``cell`` with the lowest arrival time, if lower than the cell's own."""
-    nb = cell + _NEIGHBOURS
-    ok = np.all((nb >= 0) & (nb < np.array(t.shape)), axis=1)
-    nb = nb[ok]
-    vals = t[nb[:, 0], nb[:, 1], nb[:, 2]]
-    best = int(np.argmin(vals))
-    if not vals[best] < t[tuple(cell)]:
-        return None
-    return nb[best]
-
-
-class DescentStuck(PlanningError):
-    """The descent found no way down: the time map is not monotone (a second-order march can do that)."""
-
-
-def descend(t: np.ndarray, grid: Grid, start_ijk, goal_ijk, step_cells: float = 0.5) -> np.ndarray:
-    """Gradient descent on ``t`` from the start to the goal; float ``(N, 3)`` index-space points.
-
-    Sub-cell steps of ``step_cells`` (<= 0.5) along the trilinearly interpolated gradient. Guards:
-    a step that would enter an obstacle or leave the grid, or a run of steps that does not lower
-    the arrival time of the cell, is replaced by a discrete step to the lowest 26-neighbour, which
-    always exists on a fast-marching time map and so always reaches the goal.
-    """
-    if not 0 < step_cells <= 0.5:
-        raise PlanningError(f"descent step must lie in (0, 0.5] cells, got {step_cells}")
-    goal = np.asarray(goal_ijk, dtype=float)
-    p = np.asarray(start_ijk, dtype=float)
-    points = [p.copy()]
-    shape = np.array(t.shape)
-    best_t = t[tuple(np.rint(p).astype(int))]
-    stalled = 0
-    cache: dict = {}
-    max_steps = int(20 * t.size ** (1 / 3) / step_cells) + 10 * int(shape.sum())
-    for _ in range(max_steps):
-        if np.linalg.norm(p - goal) <= 1.0:
-            break
-        g = _local_gradient(t, p, cache)
-        nxt = None
-        if g is not None and stalled < 8:
-            norm = np.linalg.norm(g)
-            if norm > 0 and np.isfinite(norm):
-                cand = p - step_cells * g / norm
-                cell = np.rint(cand).astype(int)
-                if np.all(cell >= 0) and np.all(cell < shape) and not grid.occupied[tuple(cell)] and np.isfinite(t[tuple(cell)]):
-                    nxt = cand
-        if nxt is None:
-            here = np.rint(p)
-            if not np.array_equal(here, p):
-                points.append(here.copy())  # to the cell's centre first: every step stays short
-                p = here
-            if np.abs(here - goal).max() <= 1:
-                break  # beside the goal (whose face neighbours share its start-up time)
-            cell = _discrete_step(t, here.astype(int))
-            if cell is None:
-                raise DescentStuck(f"gradient descent stuck at cell {tuple(np.rint(p).astype(int))}: no lower neighbour")
-            nxt = cell.astype(float)
-        p = nxt
-        points.append(p.copy())
-        tc = t[tuple(np.rint(p).astype(int))]
-        if tc < best_t:
-            best_t, stalled = tc, 0
-        else:
-            stalled += 1
-    else:
-        raise DescentStuck(f"gradient descent did not reach the goal in {max_steps} steps")
-    if not np.array_equal(points[-1], goal):
-        points.append(goal.copy())
-    return np.array(points)
-
-
 def check_endpoints(grid: Grid, start_ijk, goal_ijk) -> None:
     """Raise :class:`PlanningError` unless start and goal are distinct free cells inside the grid."""
     for name, ijk in (("start", start_ijk), ("goal", goal_ijk)):
@@ -359,11 +234,3 @@ def plan(grid: Grid, start_ijk, goal_ijk, params: FM2Params = FM2Params(),
         t = arrival_time(w, grid, goal_ijk, order=1)
         points = descend(t, grid, start_ijk, goal_ijk)
     return FM2Result(Path(points, grid), w, t, params)
-
-
-@dataclass(frozen=True)
-class Blocked:
-    """What :func:`descend` reads of a grid: the cells it must not enter (terrain, outside the corridor, the
-    other vehicles and their keep-out)."""
-
-    occupied: np.ndarray

@@ -30,10 +30,12 @@ descend turns back to where the band is near, and the formation falls apart).
 from __future__ import annotations
 
 import time
+from contextlib import ExitStack
 from dataclasses import replace
 
 import numpy as np
 
+from planner.cycle_workers import MIN_VEHICLES, CycleWorkers
 from planner.eikonal import distance_to_obstacles_m
 from planner.fm2 import plan
 from planner.formation_model import (SETTLE_CYCLES, CycleRecord, Engine, FormationError, FormationNow,
@@ -117,6 +119,7 @@ class _CycleLoop:
         self.settle_b: np.ndarray | None = None  # B held from FREE_B_SETTLE_CYCLES into the settling on
         self.blocked_since: dict[int, int] = {}  # vehicle -> the first cycle of the cycles it has held, walled in
         self.step_fraction = 1.0  # of the route step this cycle; below 1 when vehicles lag their level
+        self.workers: CycleWorkers | None = None  # processes advancing the vehicles side by side, when given
 
     def initial_positions(self) -> np.ndarray:
         """Leader at its start, followers at their nominal places (snapped to free cells), checked."""
@@ -160,7 +163,10 @@ class _CycleLoop:
         goals[fol] = self.goals.for_followers(route_goal if lead is None else positions[lead], self.heading, b, taken,
                                               cells)
         steps = self.last_step.copy()
-        new = np.array([self._advance(c, i, cells, positions[i], goals[i]) for i in range(self.n)])
+        if self.workers is not None:
+            new = self.workers.advance_all(c, cells, positions, goals)
+        else:
+            new = np.array([self.advance(c, i, cells, positions[i], goals[i]) for i in range(self.n)])
         new = self._kept_apart(c, cells, positions, goals, new, steps)
         rec = cycle_record(self.maps, self.params, c, new, goals, b, route_goal, self.heading, fol, lead,
                            time.perf_counter() - tc, self.names)
@@ -187,7 +193,7 @@ class _CycleLoop:
                 others = ends.copy()
                 others[j] = cells[j]
                 self.last_step[j] = steps[j]
-                moved = self._advance(c, j, others, positions[j], goals[j])
+                moved = self.advance(c, j, others, positions[j], goals[j])
                 if _nearest(new, j, moved) < safe <= _nearest(new, j, positions[j]):
                     moved = positions[j].copy()  # its climb limit kept it beside another (the path went under): it holds
                     self.last_step[j] = 0.0
@@ -206,7 +212,10 @@ class _CycleLoop:
         excess = max(0.0, float(lag.max()) - 0.5)
         self.step_fraction = float(np.clip(1.0 / (1.0 + p.level_slowdown_gain * excess), p.min_step_fraction, 1.0))
 
-    def _advance(self, c: int, i: int, cells: np.ndarray, here: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    def advance(self, c: int, i: int, cells: np.ndarray, here: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Vehicle ``i``'s new position in cycle ``c``: from ``here`` along its partial path to ``goal``, with
+        the others at ``cells (n, 3)``, within its limits (its ``last_step`` and ``blocked_since`` updated);
+        it holds where the others wall it in, up to HELD_CYCLES (then FormationError)."""
         if np.linalg.norm(goal - here) < 0.5:
             self.last_step[i] = 0.0
             return goal
@@ -241,14 +250,16 @@ class _CycleLoop:
 
 
 def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, progress=None,
-                   only_cycles: int | None = None, now: FormationNow | None = None) -> FormationPlan:
+                   only_cycles: int | None = None, now: FormationNow | None = None, workers: int = 1) -> FormationPlan:
     """Plan the whole formation flight from the leader's start to its goal.
 
     The followers start at their nominal places about the leader's start (snapped to free cells); or,
     for a formation in flight (``now``), every vehicle where it is with its velocity, the trajectories
     starting at that velocity (the leader's route from ``start_ijk``, the cell it is in).
     ``progress(cycle, fraction_done)`` is called after each cycle when given. ``only_cycles`` stops
-    after that many cycles (to time them) and returns the plan so far, without trajectories.
+    after that many cycles (to time them) and returns the plan so far, without trajectories. ``workers`` > 1
+    splits each cycle's vehicles over that many forked processes (:mod:`planner.cycle_workers`; from
+    MIN_VEHICLES on): the same plan, sooner on as many cores.
     Raises FormationError (when, where, which vehicles) instead of returning an unsafe plan.
     """
     params.validate()
@@ -269,10 +280,20 @@ def plan_formation(grid: Grid, start_ijk, goal_ijk, params: FormationParams, pro
         check_places_fit(grid, params.shape, loop.names, where, lead, *loop.goals.places(lead, v),
                          params.safe_distance_cells)
     if now is None:
-        positions = initial = loop.initial_positions()
+        initial = loop.initial_positions()
     else:
-        positions = initial = np.asarray(now.positions_ijk, dtype=float)
-        check_separation(positions, loop.names, 0, 0.0, params.safe_distance_cells)
+        initial = np.asarray(now.positions_ijk, dtype=float)
+        check_separation(initial, loop.names, 0, 0.0, params.safe_distance_cells)
+    with ExitStack() as stack:
+        if workers > 1 and loop.n >= MIN_VEHICLES:
+            loop.workers = stack.enter_context(CycleWorkers(loop, workers))
+        return _cycles(loop, terrain, params, route, route_s, initial, progress, only_cycles, now)
+
+
+def _cycles(loop: _CycleLoop, terrain: Grid, params: FormationParams, route: np.ndarray, route_s: float,
+            initial: np.ndarray, progress, only_cycles: int | None, now: FormationNow | None) -> FormationPlan:
+    """The loop of cycles from ``initial`` positions to the goal (see :func:`plan_formation`)."""
+    positions = initial
     cycles: list[CycleRecord] = []
     settle = 0  # cycles since the leader's partial goal reached the route's end
     for c in range(1, params.max_cycles + 1):

@@ -10,7 +10,8 @@ import numpy as np
 from scipy import ndimage
 
 from planner.eikonal import distance_to_obstacles_m, travel_time
-from planner.fm2 import Blocked, DescentStuck, FM2Params, descend, flight_level_mask, speed_from_distance
+from planner.descent import Blocked, DescentStuck, descend
+from planner.fm2 import FM2Params, flight_level_mask, speed_from_distance
 from planner.formation_model import Engine, FormationError, FormationParams
 from planner.grid import Grid
 from planner.route_geometry import arc_length, point_at

@@ -26,9 +26,10 @@ STREAM_S = 10.0
 RATE_HZ = 20.0
 
 
-def flat_ground_plan(n_vehicles: int, only_cycles: int | None = TIMED_CYCLES):
+def flat_ground_plan(n_vehicles: int, only_cycles: int | None = TIMED_CYCLES, workers: int = 1):
     """The plan `fly --goal 47.4067,8.5456,40 --shape block:N-1,60 --flight-level 3 --size-m 2400,3000` makes
-    from the simulator's home over flat ground (``only_cycles``: its first cycles only)."""
+    from the simulator's home over flat ground (``only_cycles``: its first cycles only; ``workers``: the
+    processes a cycle's vehicles are split over)."""
     from gcs.files.shape_spec import parse_shape
     from gcs.maps.scenario import GeoEndpoint, MapOptions, map_scenario
     from planner.fm2 import FlightLevel, FM2Params
@@ -38,7 +39,7 @@ def flat_ground_plan(n_vehicles: int, only_cycles: int | None = TIMED_CYCLES):
                       MapOptions(headroom_m=200.0, size_m=(2400.0, 3000.0)), flat_ground_amsl_m=488.0)
     params = FormationParams(parse_shape(f"block:{n_vehicles - 1},60", ms.zoned.grid.cell_m),
                              fm2=FM2Params(flight_level=FlightLevel(3)))
-    return plan_formation(ms.zoned.grid, ms.start_ijk, ms.goal_ijk, params, only_cycles=only_cycles)
+    return plan_formation(ms.zoned.grid, ms.start_ijk, ms.goal_ijk, params, only_cycles=only_cycles, workers=workers)
 
 
 #: The other grids a hundred is timed over (pt 1 of issue 25): the paper's at twice its resolution (7.5 m
@@ -47,8 +48,8 @@ def flat_ground_plan(n_vehicles: int, only_cycles: int | None = TIMED_CYCLES):
 GRIDS = (("paper x2", 45.0), ("DEM 9.6 M cells", 20.0))
 
 
-def grid_plan(name: str, n_vehicles: int = 100, only_cycles: int | None = TIMED_CYCLES):
-    """The first cycles of a block of ``n_vehicles`` over one of :data:`GRIDS`."""
+def grid_plan(name: str, n_vehicles: int = 100, only_cycles: int | None = TIMED_CYCLES, workers: int = 1):
+    """The first cycles of a block of ``n_vehicles`` over one of :data:`GRIDS` (on ``workers`` processes)."""
     from dataclasses import replace
 
     from gcs.cli.bench_planner import dem_case
@@ -63,7 +64,7 @@ def grid_plan(name: str, n_vehicles: int = 100, only_cycles: int | None = TIMED_
     else:
         (_, grid, start, goal), _ = dem_case()
     params = replace(case_params("case1"), shape=parse_shape(f"block:{n_vehicles - 1},{spacing_m:g}", grid.cell_m))
-    return plan_formation(grid, tuple(start), tuple(goal), params, only_cycles=only_cycles)
+    return plan_formation(grid, tuple(start), tuple(goal), params, only_cycles=only_cycles, workers=workers)
 
 
 def field_spread_out(starts_enu: np.ndarray, safe_m: float) -> dict:
@@ -94,11 +95,14 @@ def bench_swarm(args) -> dict:
     """Every size of :data:`VEHICLES`, side by side (see the module)."""
     from gcs.cli.bench import _stream_to_fleet
     from gcs.cli.bench_transfer import landing_params, landing_s
+    from gcs.flight.planning_pool import plan_processes
+    from planner.cycle_workers import MIN_VEHICLES
 
     quiet = getattr(args, "json", False)
     land = landing_params()
+    processes = plan_processes()
     out: dict = {"benchmark": "swarm", "timed_cycles": TIMED_CYCLES, "rate_hz": RATE_HZ, "stream_s": STREAM_S,
-                 "rows": []}
+                 "plan_processes": processes, "rows": []}
     for n in VEHICLES:
         # the small sizes' cycles take milliseconds: the best of a few runs (a first run paid 2x its warm-up)
         runs = [flat_ground_plan(n) for _ in range(3 if n <= 16 else 1)]
@@ -107,8 +111,10 @@ def bench_swarm(args) -> dict:
         ground = float(g.ground_top_m(np.rint(fp.initial_positions[:1]))[0])  # flat
         starts = g.index_to_enu(fp.initial_positions) - np.array([0.0, 0.0, ground])  # above the ground
         ends_agl = g.index_to_enu(fp.cycles[-1].positions)[:, 2] - ground
+        split = flat_ground_plan(n, workers=processes) if processes > 1 and n >= MIN_VEHICLES else fp
         row = {"vehicles": n, "cycle_ms": round(fp.per_cycle_seconds * 1000, 1),
                "ms_a_vehicle": round(fp.per_cycle_seconds * 1000 / n, 2),
+               "cycle_ms_split": round(split.per_cycle_seconds * 1000, 1),
                **field_spread_out(starts, fp.params.safe_distance_cells * g.cell_m),
                "landing_s": round(landing_s(float(ends_agl.max()), land), 1)}
         stream = asyncio.run(_stream_to_fleet(n, STREAM_S, RATE_HZ))
@@ -116,7 +122,8 @@ def bench_swarm(args) -> dict:
                                        "setpoint_rate_per_vehicle_hz", "telemetry_received_per_s")}
         out["rows"].append(row)
         if not quiet:
-            print(f"{n:>3} vehicles: cycle {row['cycle_ms']:6.1f} ms ({row['ms_a_vehicle']:.2f} ms a vehicle), "
+            print(f"{n:>3} vehicles: cycle {row['cycle_ms']:6.1f} ms ({row['ms_a_vehicle']:.2f} ms a vehicle; "
+                  f"{row['cycle_ms_split']:.1f} ms on {processes if n >= MIN_VEHICLES else 1} processes), "
                   f"spread-out {row['spread_out_s']:6.1f} s ({row['spread_over_alone']:.2f}x alone, planned in "
                   f"{row['spread_plan_s']:.1f} s), landing {row['landing_s']:.0f} s, setpoints "
                   f"{row['setpoint_rate_per_vehicle_hz']:.1f} Hz each, jitter p50 {row['jitter_p50_ms']:.2f} ms p99 "
@@ -127,19 +134,22 @@ def bench_swarm(args) -> dict:
     out["grids"] = []
     for name, _ in GRIDS:
         try:
-            fp = grid_plan(name)
+            fp, split = grid_plan(name), grid_plan(name, workers=processes)
             row = {"grid": name, "shape": list(fp.grid.shape), "vehicles": 100,
-                   "cycle_ms": round(fp.per_cycle_seconds * 1000, 1)}
+                   "cycle_ms": round(fp.per_cycle_seconds * 1000, 1),
+                   "cycle_ms_split": round(split.per_cycle_seconds * 1000, 1)}
         except PlanningError as e:  # a block that does not fit that map: said, the other rows kept
-            row = {"grid": name, "vehicles": 100, "cycle_ms": None, "refused": str(e)}
+            row = {"grid": name, "vehicles": 100, "cycle_ms": None, "cycle_ms_split": None, "refused": str(e)}
         out["grids"].append(row)
         if not quiet:
-            print(f"100 vehicles over the {name} grid: " + (f"cycle {row['cycle_ms']:6.1f} ms" if row["cycle_ms"]
-                                                            else f"refused: {row['refused']}"), flush=True)
+            print(f"100 vehicles over the {name} grid: " + (
+                f"cycle {row['cycle_ms']:6.1f} ms ({row['cycle_ms_split']:.1f} ms on {processes} processes)"
+                if row["cycle_ms"] else f"refused: {row['refused']}"), flush=True)
     rows = {r["vehicles"]: r for r in out["rows"]}
-    out["targets"] = {"cycle_100_le_100ms": rows[100]["cycle_ms"] <= 100.0,
+    # the targets: as `fly` and `serve` plan on the ground, on every core (cycle_ms_split)
+    out["targets"] = {"cycle_100_le_100ms": rows[100]["cycle_ms_split"] <= 100.0,
                       **{f"cycle_100_{g['grid'].lower().replace(' ', '_').replace('.', '')}_le_100ms":
-                         g["cycle_ms"] is not None and g["cycle_ms"] <= 100.0 for g in out["grids"]},
+                         g["cycle_ms_split"] is not None and g["cycle_ms_split"] <= 100.0 for g in out["grids"]},
                       "per_vehicle_cost_100_over_4": round(rows[100]["ms_a_vehicle"] / rows[4]["ms_a_vehicle"], 2),
                       "jitter_p99_100_le_10ms": rows[100]["jitter_p99_ms"] <= 10.0}
     if not quiet:

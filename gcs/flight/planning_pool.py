@@ -31,3 +31,12 @@ def planning_pool(processes: int = 1) -> ProcessPoolExecutor:
     for _ in range(processes):
         pool.submit(_warm)
     return pool
+
+
+def plan_processes() -> int:
+    """How many processes a plan made on the ground splits its cycles over (``plan_formation``'s ``workers``):
+    every core this process may run on. (A replan in flight keeps to one: the stream needs the rest.)"""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # no affinity call on this system
+        return max(1, os.cpu_count() or 1)

@@ -22,6 +22,7 @@ from gcs.flight.fly import cancelled, fly_formation
 from gcs.flight.log import FlightLog
 from gcs.flight.options import FlightOptions
 from gcs.flight.placement import DEFAULT_ORIGIN, homes_under_start, terrain_function
+from gcs.flight.planning_pool import plan_processes
 from gcs.flight.preflight import Placement, PreflightOptions
 from gcs.flight.stop import FlightStop
 from gcs.flight.run import hear_vehicles, prepare_flight
@@ -144,7 +145,8 @@ def run_fly(urls: list[str], out: FsPath, grid: Grid, start_ijk, goal_ijk, param
     say = progress or logger.info
     with held_log() as held:
         say(f"planning {params.shape.name} ({params.shape.n_vehicles} vehicles) from {tuple(start_ijk)} to {tuple(goal_ijk)}")
-        plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params)  # a plan refused writes nothing
+        # on every core (nothing flies yet); a plan refused writes nothing
+        plan = plan_formation(grid, tuple(start_ijk), tuple(goal_ijk), params, workers=plan_processes())
         say(f"planned {len(plan.cycles)} cycles, {plan.trajectories[0].duration_s:.0f} s of flight, in {plan.total_seconds:.1f} s")
         opts = replace(opts, safe_distance_m=plan.params.safe_distance_cells * plan.grid.cell_m)
         run = _Run(plan, held)

@@ -13,6 +13,7 @@ import numpy as np
 
 from gcs.files.atomic import write_text
 from gcs.files.plan_output import path_of_points, write_path_files
+from gcs.flight.planning_pool import plan_processes
 from gcs.maps.exports import write_exports, zone_ring_lonlat
 from gcs.maps.scenario import MapScenario, explain_plan_failure
 from gcs.maps.zone_grid import zone_mask
@@ -66,7 +67,7 @@ def _plan_tracks(ms: MapScenario, fm2: FM2Params, formation: FormationParams | N
         if formation is None:
             r = plan(grid, ms.start_ijk, ms.goal_ijk, fm2)
             return {"FM² path": r.path.points_ijk}, r.path.points_ijk, None
-        fp = plan_formation(grid, ms.start_ijk, ms.goal_ijk, formation, progress=_tenths(say))
+        fp = plan_formation(grid, ms.start_ijk, ms.goal_ijk, formation, progress=_tenths(say), workers=plan_processes())
     except PlanningError as e:
         raise explain_plan_failure(ms, e) from None
     tracks = {n: grid.enu_to_index(t.position_enu_m) for n, t in zip(fp.vehicle_names, fp.trajectories)}

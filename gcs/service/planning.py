@@ -53,6 +53,7 @@ def formation_job(request: dict, ground: dict | None = None):
     the leader's ``(lat, lon, alt AMSL)``), a :class:`PlacedPlan` from over the leader's home; or ``{"error":
     ...}`` when it cannot be made."""
     from gcs.errors import GcsError
+    from gcs.flight.planning_pool import plan_processes
     from planner.formation import plan_formation
     from planner.scenarios import case_params, paper_scenario
 
@@ -60,7 +61,8 @@ def formation_job(request: dict, ground: dict | None = None):
         if request.get("goal_geo") is None:
             sc = paper_scenario()
             params = case_params(request["case"], followers=request["followers"])
-            return plan_formation(sc.grid, tuple(request["start"]), tuple(request["goal"]), params)
+            return plan_formation(sc.grid, tuple(request["start"]), tuple(request["goal"]), params,
+                                  workers=plan_processes())
         return _to_a_place(request, ground)
     except (PlanningError, ValueError, GcsError) as e:
         return {"error": str(e)}
@@ -73,6 +75,7 @@ def _to_a_place(request: dict, ground: dict) -> PlacedPlan:
     median 188 m up where the goal asked for 40 (``fm2gcs fly --goal`` does so unless given
     ``--flight-level``)."""
     from gcs.files.shape_spec import parse_shape
+    from gcs.flight.planning_pool import plan_processes
     from gcs.maps.scenario import GeoEndpoint, MapOptions, explain_plan_failure, map_scenario
     from gcs.maps.zone_grid import fence_items
     from planner.fm2 import FlightLevel, FM2Params
@@ -98,7 +101,7 @@ def _to_a_place(request: dict, ground: dict) -> PlacedPlan:
     params = FormationParams(shape, fm2=FM2Params(flight_level=level),
                              level_slowdown_gain=0.0)
     try:
-        plan = plan_formation(ms.zoned.grid, ms.start_ijk, ms.goal_ijk, params)
+        plan = plan_formation(ms.zoned.grid, ms.start_ijk, ms.goal_ijk, params, workers=plan_processes())
     except PlanningError as e:
         raise explain_plan_failure(ms, e) from None
     fence, _ = fence_items(list(ms.zones))
