@@ -16,13 +16,13 @@ def terrain_function(plan: FormationPlan, origin: GeoPoint):
     """``(lat, lon) -> ground AMSL m`` of the plan's grid placed at ``origin`` (for the simulator)."""
     frame = EnuFrame(origin)
     g = plan.grid
-    top = g.origin_enu_m[2] + (g.surface.astype(float) + 1.0) * g.cell_m  # (nx, ny): top of the ground cell
+    top = (g.origin_enu_m[2] + (g.surface.astype(float) + 1.0) * g.cell_m).tolist()  # [i][j]: top of the ground cell
+    e0, n0, cell = float(g.origin_enu_m[0]), float(g.origin_enu_m[1]), float(g.cell_m)
+    ni, nj = g.shape[0] - 1, g.shape[1] - 1
 
-    def ground(lat_deg: float, lon_deg: float) -> float:
-        e, n, _ = frame.from_geodetic([lat_deg, lon_deg, 0.0])
-        i = int(np.clip((e - g.origin_enu_m[0]) // g.cell_m, 0, g.shape[0] - 1))
-        j = int(np.clip((n - g.origin_enu_m[1]) // g.cell_m, 0, g.shape[1] - 1))
-        return float(top[i, j])
+    def ground(lat_deg: float, lon_deg: float) -> float:  # the simulator asks every tick, for every vehicle
+        e, n, _ = frame.from_geodetic([lat_deg, lon_deg, 0.0]).tolist()
+        return top[min(max(int((e - e0) // cell), 0), ni)][min(max(int((n - n0) // cell), 0), nj)]
 
     return ground
 

@@ -27,6 +27,10 @@ from pyproj import Transformer
 _TO_ECEF = Transformer.from_crs("EPSG:4979", "EPSG:4978", always_xy=True)
 _FROM_ECEF = Transformer.from_crs("EPSG:4978", "EPSG:4979", always_xy=True)
 
+#: The WGS84 ellipsoid: semi-major axis and first eccentricity squared (from its flattening 1 / 298.257223563).
+_WGS84_A_M = 6378137.0
+_WGS84_E2 = (1.0 / 298.257223563) * (2.0 - 1.0 / 298.257223563)
+
 #: PX4's CONSTANTS_RADIUS_OF_EARTH, the sphere of its local projection.
 PX4_EARTH_RADIUS_M = 6371000.0
 
@@ -76,9 +80,21 @@ class EnuFrame:
     def from_geodetic(self, lla) -> np.ndarray:
         """(lat_deg, lon_deg, alt_amsl_m) ``(..., 3)`` -> ENU metres ``(..., 3)``."""
         p = np.asarray(lla, dtype=float)
+        if p.shape == (3,):  # one point (the simulator's ground under a vehicle, every tick): pyproj's formula
+            d = np.array(geodetic_to_ecef(float(p[0]), float(p[1]), float(p[2]))) - self._ecef0
+            return d @ self._rot.T
         x, y, z = _TO_ECEF.transform(p[..., 1], p[..., 0], p[..., 2])
         d = np.stack([np.asarray(x), np.asarray(y), np.asarray(z)], axis=-1) - self._ecef0
         return d @ self._rot.T
+
+
+def geodetic_to_ecef(lat_deg: float, lon_deg: float, h_m: float) -> tuple[float, float, float]:
+    """One WGS84 point to ECEF metres in plain floats: the closed form PROJ evaluates for EPSG:4979 -> 4978
+    (the same bits as ``_TO_ECEF``, at a fraction of a call's cost)."""
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    s, c = math.sin(lat), math.cos(lat)
+    n = _WGS84_A_M / math.sqrt(1.0 - _WGS84_E2 * s * s)
+    return (n + h_m) * c * math.cos(lon), (n + h_m) * c * math.sin(lon), (n * (1.0 - _WGS84_E2) + h_m) * s
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,23 @@ def test_enu_geodetic_round_trip_below_a_millimetre(origin, pts):
     assert np.abs(back - p).max() < 1e-3
 
 
+@settings(max_examples=300)
+@given(st.floats(-90, 90), st.floats(-180, 180), st.floats(-500, 9000))
+def test_one_point_to_ecef_in_plain_floats_is_pyprojs_to_the_bit(lat, lon, alt):
+    from gcs.protocol.geo import _TO_ECEF, geodetic_to_ecef
+
+    assert geodetic_to_ecef(lat, lon, alt) == tuple(float(v) for v in _TO_ECEF.transform(lon, lat, alt))
+
+
+@settings(max_examples=100)
+@given(origins, st.lists(offsets, min_size=1, max_size=10))
+def test_one_point_from_geodetic_is_the_arrays_within_a_nanometre(origin, pts):
+    f = EnuFrame(origin)
+    lla = f.to_geodetic(np.array(pts))
+    one_by_one = np.array([f.from_geodetic(p) for p in lla])
+    assert np.abs(one_by_one - f.from_geodetic(lla)).max() < 1e-9
+
+
 @settings(max_examples=200)
 @given(origins, st.lists(offsets, min_size=1, max_size=30))
 def test_ned_geodetic_round_trip_below_a_millimetre(origin, pts):
