@@ -21,7 +21,7 @@ def terrain_function(plan: FormationPlan, origin: GeoPoint):
     ni, nj = g.shape[0] - 1, g.shape[1] - 1
 
     def ground(lat_deg: float, lon_deg: float) -> float:  # the simulator asks every tick, for every vehicle
-        e, n, _ = frame.from_geodetic([lat_deg, lon_deg, 0.0]).tolist()
+        e, n = frame.east_north_of(lat_deg, lon_deg)
         return top[min(max(int((e - e0) // cell), 0), ni)][min(max(int((n - n0) // cell), 0), nj)]
 
     return ground

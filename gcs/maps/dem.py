@@ -220,10 +220,28 @@ def flat_dem(bounds_lonlat: tuple[float, float, float, float], alt_amsl_m: float
 
 
 def terrain_of(dem: Dem, beyond_m: float):
-    """``(lat_deg, lon_deg) -> ground AMSL m`` of the DEM (for a simulator's world); ``beyond_m`` outside
-    the window read."""
+    """``(lat_deg, lon_deg) -> ground AMSL m`` of the DEM (for a simulator's world, which asks every tick for
+    every vehicle); ``beyond_m`` outside the window read. :meth:`Dem.sample_amsl_m`'s bilinear ground, in
+    plain floats with its own transformer (one call took 0.5 ms: a transformer built each time)."""
+    from pyproj import CRS, Transformer
+
+    tr = Transformer.from_crs(CRS.from_epsg(4326), CRS.from_wkt(dem.crs_wkt), always_xy=True)
+    inverse = ~dem.transform
+    h = dem.heights_m.tolist()
+    rows, cols = dem.heights_m.shape
+
+    def post(r: int, c: int) -> float:  # mode "nearest": the edge beyond the edge
+        return h[min(max(r, 0), rows - 1)][min(max(c, 0), cols - 1)]
+
     def ground(lat_deg: float, lon_deg: float) -> float:
-        h = float(dem.sample_amsl_m(np.array(lat_deg), np.array(lon_deg)))
-        return h if math.isfinite(h) else beyond_m
+        x, y = tr.transform(lon_deg, lat_deg)
+        col, row = inverse @ (x, y)
+        r, c = row - 0.5, col - 0.5  # pixel centres sit at half-integers of (col, row)
+        if not (-0.5 <= r <= rows - 0.5 and -0.5 <= c <= cols - 0.5):  # off the window (or NaN)
+            return beyond_m
+        r0, c0 = math.floor(r), math.floor(c)
+        fr, fc = r - r0, c - c0
+        return ((1 - fr) * ((1 - fc) * post(r0, c0) + fc * post(r0, c0 + 1))
+                + fr * ((1 - fc) * post(r0 + 1, c0) + fc * post(r0 + 1, c0 + 1)))
 
     return ground

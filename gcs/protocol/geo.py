@@ -70,6 +70,15 @@ class EnuFrame:
         object.__setattr__(self, "_rot", rot)
         object.__setattr__(self, "_ecef0", np.array(_TO_ECEF.transform(self.origin.lon_deg, self.origin.lat_deg, self.origin.alt_amsl_m)))
 
+    def east_north_of(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        """East and north (m) of one point on the ellipsoid, in plain floats (the simulator's ground under each
+        vehicle, every tick: a few microseconds; within picometres of :meth:`from_geodetic`'s)."""
+        x, y, z = geodetic_to_ecef(lat_deg, lon_deg, 0.0)
+        x0, y0, z0 = self._ecef0.tolist()
+        (r00, r01, r02), (r10, r11, r12) = self._rot[:2].tolist()
+        dx, dy, dz = x - x0, y - y0, z - z0
+        return r00 * dx + r01 * dy + r02 * dz, r10 * dx + r11 * dy + r12 * dz
+
     def to_geodetic(self, enu_m) -> np.ndarray:
         """ENU metres ``(..., 3)`` -> ``(..., 3)`` of (lat_deg, lon_deg, alt_amsl_m)."""
         enu = np.asarray(enu_m, dtype=float)
@@ -80,7 +89,7 @@ class EnuFrame:
     def from_geodetic(self, lla) -> np.ndarray:
         """(lat_deg, lon_deg, alt_amsl_m) ``(..., 3)`` -> ENU metres ``(..., 3)``."""
         p = np.asarray(lla, dtype=float)
-        if p.shape == (3,):  # one point (the simulator's ground under a vehicle, every tick): pyproj's formula
+        if p.shape == (3,):  # one point: pyproj's formula in plain floats
             d = np.array(geodetic_to_ecef(float(p[0]), float(p[1]), float(p[2]))) - self._ecef0
             return d @ self._rot.T
         x, y, z = _TO_ECEF.transform(p[..., 1], p[..., 0], p[..., 2])

@@ -81,6 +81,24 @@ def test_a_plain_hgt_reads_as_its_zip(tmp_path):
     assert np.array_equal(plain.ground_amsl_m, zipped.ground_amsl_m)
 
 
+def test_the_simulators_ground_is_the_dems_bilinear_ground_and_beyond_it_the_homes():
+    """``terrain_of`` (the simulator's world, asked every tick) in plain floats: the same ground as
+    ``sample_amsl_m`` within a nanometre over the window and at its edges, ``beyond_m`` off it."""
+    from gcs.maps.dem import terrain_of
+
+    dem = read_dem(ZURICH, bounds_lonlat(SPEC))
+    ground = terrain_of(dem, beyond_m=-1.0)
+    rng = np.random.default_rng(5)
+    lat = rng.uniform(SITL_HOME[0] - 0.006, SITL_HOME[0] + 0.006, 400)
+    lon = rng.uniform(SITL_HOME[1] - 0.009, SITL_HOME[1] + 0.009, 400)
+    want = dem.sample_amsl_m(lat, lon)
+    got = np.array([ground(a, b) for a, b in zip(lat, lon)])
+    inside = np.isfinite(want)
+    assert inside.sum() > 100 and (~inside).sum() > 10  # both the window and beyond it
+    assert np.abs(got[inside] - want[inside]).max() < 1e-9
+    assert np.all(got[~inside] == -1.0)
+
+
 def test_another_crs_gives_the_same_ground(tmp_path):
     """The Zurich DEM warped into Swiss LV95 (EPSG:2056) by rasterio: the same ground within a few metres."""
     from rasterio.warp import Resampling, calculate_default_transform, reproject

@@ -33,6 +33,8 @@ def test_one_point_from_geodetic_is_the_arrays_within_a_nanometre(origin, pts):
     lla = f.to_geodetic(np.array(pts))
     one_by_one = np.array([f.from_geodetic(p) for p in lla])
     assert np.abs(one_by_one - f.from_geodetic(lla)).max() < 1e-9
+    east_north = np.array([f.east_north_of(lat, lon) for lat, lon, _ in lla])
+    assert np.abs(east_north - f.from_geodetic(np.column_stack([lla[:, :2], np.zeros(len(lla))]))[:, :2]).max() < 1e-9
 
 
 @settings(max_examples=200)
