@@ -192,6 +192,9 @@ def _add_sim(sub) -> None:
     s.add_argument("--api-port-base", type=at.port, default=None,
                    help="API link listen port of vehicle 0 (default 14580; 0: free ports the OS chooses, printed)")
     s.add_argument("--api-remote-base", type=at.port, default=0, help="API link destination port of vehicle 0 (default 14540)")
+    s.add_argument("--no-api-link", action="store_true",
+                   help="no API link (PX4 SITL's second one, for MAVSDK): a ground station alone needs only the GCS "
+                        "link, and the API link's streams are most of a simulator's CPU")
     s.add_argument("--fault", action="append", metavar="I:LINK:k=v,...", help="inject faults, e.g. 0:gcs:loss=0.2,delay_s=0.1")
     _signing_option(s, "every vehicle holds this key from boot (as PX4 with a key on its SD card)")
     s.add_argument("--param", action="append", metavar="NAME=VALUE",

@@ -24,8 +24,8 @@ def cmd_sim(a: argparse.Namespace) -> int:
     for i in range(a.vehicles):
         p = sitl_ports(i)
         ports.append(VehiclePorts(_nth_port(a.gcs_port_base, i, p.gcs_local), a.gcs_remote or p.gcs_remote,
-                                  _nth_port(a.api_port_base, i, p.api_local),
-                                  a.api_remote_base + i if a.api_remote_base else p.api_remote))
+                                  None if a.no_api_link else _nth_port(a.api_port_base, i, p.api_local),
+                                  None if a.no_api_link else a.api_remote_base + i if a.api_remote_base else p.api_remote))
     from gcs.protocol.signing import key_from_options
 
     homes, terrain = line_of_homes(a.vehicles, home, a.spacing, a.per_row), None
@@ -51,9 +51,9 @@ def cmd_sim(a: argparse.Namespace) -> int:
                 except ValueError as e:
                     raise GcsError(f"bad --fault {spec!r}: {e}") from None
             for v, p in zip(sim.vehicles, cfg.ports):
-                print(f"vehicle {v.ap.system_id}: GCS link udp {v.local_port('gcs')} -> {p.gcs_remote}, API link udp "
-                      f"{v.local_port('api')} -> {p.api_remote}, home {v.ap.home.lat_deg:.6f},{v.ap.home.lon_deg:.6f},"
-                      f"{v.ap.home.alt_amsl_m:.1f}", flush=True)
+                api = "none" if p.api_remote is None else f"udp {v.local_port('api')} -> {p.api_remote}"
+                print(f"vehicle {v.ap.system_id}: GCS link udp {v.local_port('gcs')} -> {p.gcs_remote}, API link {api}, "
+                      f"home {v.ap.home.lat_deg:.6f},{v.ap.home.lon_deg:.6f},{v.ap.home.alt_amsl_m:.1f}", flush=True)
             print(f"{len(sim.vehicles)} vehicles running at {a.speed:g}x; Ctrl-C stops", flush=True)
             await asyncio.Event().wait()
 

@@ -89,8 +89,7 @@ async def test_the_ground_station_flies_with_the_key_and_hears_nothing_unsigned(
 
 def test_signing_setup_sets_and_the_key_is_then_required(tmp_path):
     proc = sim_process("--vehicles", "1", "--preflight-s", "0.3", "--gcs-port-base", "0",
-                       "--gcs-remote", str(free_udp_port()), "--api-port-base", "0", "--api-remote-base",
-                       str(free_udp_port()))
+                       "--gcs-remote", str(free_udp_port()), "--no-api-link")
     ports = sim_listen_ports(proc)
     url = f"udpout://127.0.0.1:{ports[0]}"
     key = tmp_path / "fleet.key"

@@ -28,7 +28,7 @@ def _start_sim_three(*extra: str):
                        *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
                        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
                        "--gcs-port-base", "0", "--gcs-remote", str(gcs_port),
-                       "--api-port-base", "0", "--api-remote-base", str(free_udp_port()), *extra)
+                       "--no-api-link", *extra)
     return proc, f"udpin://127.0.0.1:{gcs_port}"
 
 
@@ -110,7 +110,7 @@ def test_fly_to_a_place_from_where_the_vehicles_stand_all_at_one_home(tmp_path):
     sim = sim_process("--vehicles", "3", "--spacing", "0", "--speed", str(SPEED), "--preflight-s", "0.5",
                       *fast_descent_args(), *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
                       "--gcs-port-base", "0", "--gcs-remote", str(gcs_port),
-                      "--api-port-base", "0", "--api-remote-base", str(free_udp_port()))
+                      "--no-api-link")
     out = tmp_path / "place"
     try:
         run = subprocess.run([sys.executable, "-m", "gcs.cli.main", "fly", "--connect", f"udpin://127.0.0.1:{gcs_port}",

@@ -27,7 +27,7 @@ def _sim(*faults: str, spacing: float = 5.0, home=None, params=()):
     proc = sim_process("--vehicles", "3", "--speed", str(SPEED), "--preflight-s", "0.5", *fast_descent_args(),
                        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", str(spacing),
                        "--gcs-port-base", "0", "--gcs-remote", str(gcs_port),
-                       "--api-port-base", "0", "--api-remote-base", str(free_udp_port()), *extra)
+                       "--no-api-link", *extra)
     return proc, f"udpin://127.0.0.1:{gcs_port}"
 
 

@@ -38,8 +38,7 @@ def _zurich_sim():
     gcs_port = free_udp_port()
     return gcs_port, sim_process("--vehicles", "3", "--home", "47.397742,8.545594,0", "--spacing", "30", "--dem",
                                  str(ZURICH), "--speed", str(SPEED), "--preflight-s", "0.5", "--gcs-port-base",
-                                 "0", "--gcs-remote", str(gcs_port), "--api-port-base",
-                                 "0", "--api-remote-base", str(free_udp_port()))
+                                 "0", "--gcs-remote", str(gcs_port), "--no-api-link")
 
 
 def test_plan_goes_around_the_zone_over_the_real_ground(tmp_path):

@@ -97,3 +97,18 @@ def test_sim_given_port_base_0_listens_on_ports_the_os_chose_and_says_which():
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_sim_without_the_api_link_opens_only_the_gcs_link_and_says_so():
+    """``--no-api-link``: each vehicle binds only its GCS link (the API link's streams would go to a port no
+    one reads) and says "API link none"; the GCS link answers."""
+    proc = sim_process("--vehicles", "2", "--preflight-s", "0.3", "--gcs-port-base", "0",
+                       "--gcs-remote", str(free_udp_port()), "--no-api-link")
+    try:
+        gcs, api = sim_listen_ports(proc, "GCS"), sim_listen_ports(proc, "API")
+        assert len(gcs) == 2 and api == [] and proc.stdout_text.count("API link none") == 2, proc.tail()
+        out = _fm2gcs("status", f"udpout://127.0.0.1:{gcs[0]}", "--duration", "0.5")
+        assert out.returncode == 0 and f"vehicle 1 on udpout://127.0.0.1:{gcs[0]}" in out.stdout, out.stderr
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)

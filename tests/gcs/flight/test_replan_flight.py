@@ -38,7 +38,7 @@ def _sim(plan, *faults):
                        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
                        *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
                        "--gcs-port-base", "0", "--gcs-remote", str(port),
-                       "--api-port-base", "0", "--api-remote-base", str(free_udp_port()),
+                       "--no-api-link",
                        *[x for f in faults for x in ("--fault", f)])
     return proc, f"udpin://127.0.0.1:{port}"
 

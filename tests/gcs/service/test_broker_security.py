@@ -51,8 +51,7 @@ async def test_a_telemetry_only_user_reads_but_its_commands_never_arrive(secured
     broker, tmp = secured
     port = free_udp_port()
     sim = sim_process("--vehicles", "1", "--speed", "4", "--preflight-s", "0.5", "--gcs-port-base", "0",
-                      "--gcs-remote", str(port), "--api-port-base", "0",
-                      "--api-remote-base", str(free_udp_port()))
+                      "--gcs-remote", str(port), "--no-api-link")
     svc = serve_process(broker.port, port, FLEET, "--broker-username", "gcs", "--broker-password-file",
                         str(tmp / "gcs.pass"))
     try:

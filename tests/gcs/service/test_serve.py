@@ -23,8 +23,7 @@ def fleet(broker):
     """(broker, serve process) with two simulated vehicles sending to the service."""
     port = free_udp_port()
     sim = sim_process("--vehicles", "2", "--speed", "4", "--preflight-s", "0.5", "--gcs-port-base", "0",
-                      "--gcs-remote", str(port), "--api-port-base", "0",
-                      "--api-remote-base", str(free_udp_port()))
+                      "--gcs-remote", str(port), "--no-api-link")
     svc = serve_process(broker.port, port, FLEET)
     yield broker, svc
     stop_all(svc, sim)
@@ -144,7 +143,7 @@ async def test_sigterm_ends_the_service_when_the_broker_has_stopped_answering(br
 async def test_a_telemetry_only_service_refuses_commands(broker):
     port = free_udp_port()
     sim = sim_process("--vehicles", "1", "--gcs-port-base", "0", "--gcs-remote", str(port),
-                      "--api-port-base", "0", "--api-remote-base", str(free_udp_port()))
+                      "--no-api-link")
     svc = serve_process(broker.port, port, FLEET, "--telemetry-only")
     try:
         async with _client(broker.port, "watcher") as c:
@@ -248,8 +247,7 @@ async def test_system_ids_named_by_a_packet_or_two_are_not_listed_as_the_fleet(b
 
     port = free_udp_port()
     sim = sim_process("--vehicles", "1", "--speed", "4", "--preflight-s", "0.5", "--gcs-port-base", "0",
-                      "--gcs-remote", str(port), "--api-port-base", "0",
-                      "--api-remote-base", str(free_udp_port()))
+                      "--gcs-remote", str(port), "--no-api-link")
     svc = serve_process(broker.port, port, FLEET)
     peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:

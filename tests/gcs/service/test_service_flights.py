@@ -39,7 +39,7 @@ def flying_fleet(broker, tmp_path):
                       "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_amsl_m}", "--spacing", "5",
                       *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
                       "--gcs-port-base", "0", "--gcs-remote", str(port),
-                      "--api-port-base", "0", "--api-remote-base", str(free_udp_port()))
+                      "--no-api-link")
     runs = tmp_path / "runs"
     svc = serve_process(broker.port, port, FLEET, "--speed", str(SPEED), "--rate", "60", "--runs-dir", str(runs),
                         "--endurance-s", "1500")  # the simulator's battery

@@ -63,7 +63,7 @@ def test_the_page_shows_the_fleet_its_ground_and_zones_moves_with_it_and_sends_i
                       "--home", f"{ZURICH_HOME[0]},{ZURICH_HOME[1]},0", "--spacing", "30", "--dem", ZURICH_DEM,
                       *as_sim_args(offboard_loss_after_a_wall_second(SPEED)),
                       "--gcs-port-base", "0", "--gcs-remote", str(port),
-                      "--api-port-base", "0", "--api-remote-base", str(free_udp_port()))
+                      "--no-api-link")
     svc = serve_process(broker.port, port, FLEET, "--speed", str(SPEED), "--rate", "60", "--runs-dir",
                         str(tmp_path / "runs"), "--endurance-s", "1500", "--dem", ZURICH_DEM, "--zones", ZURICH_ZONES)
     (tmp_path / "web.pass").write_text(PASSWORD + "\n")
@@ -189,8 +189,7 @@ def test_a_telemetry_only_login_sees_the_fleet_with_its_buttons_disabled(secured
     b, folder = secured
     port, web_port = free_udp_port(), free_tcp_port()
     sim = sim_process("--vehicles", "2", "--speed", "4", "--preflight-s", "0.5", "--gcs-port-base", "0",
-                      "--gcs-remote", str(port), "--api-port-base", "0",
-                      "--api-remote-base", str(free_udp_port()))
+                      "--gcs-remote", str(port), "--no-api-link")
     svc = serve_process(b.port, port, "secure", "--broker-username", "gcs", "--broker-password-file",
                         str(folder / "gcs.pass"))
     (folder / "viewer.pass").write_text(USERS["viewer"])
