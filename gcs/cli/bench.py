@@ -274,11 +274,17 @@ def _bench_swarm(args) -> dict:
     return bench_swarm(args)
 
 
+def _bench_fleet_flight(args) -> dict:
+    from gcs.cli.bench_fleet_flight import bench_fleet_flight
+
+    return bench_fleet_flight(args)
+
+
 def _bench_transfer(args) -> dict:
     from gcs.cli.bench_transfer import bench_transfer
 
     return bench_transfer(args)
 
 
-BENCHES = {"swarm": _bench_swarm, "transfer": _bench_transfer, "serve": _bench_serve, "workers": _bench_workers, "mqtt": _bench_mqtt, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
+BENCHES = {"swarm": _bench_swarm, "fleet-flight": _bench_fleet_flight, "transfer": _bench_transfer, "serve": _bench_serve, "workers": _bench_workers, "mqtt": _bench_mqtt, "planner": bench_planner_run, "sim": bench_sim, "link": bench_link, "formation": bench_formation,
            "fuzz": _bench_fuzz, "replan": _bench_replan, "web": _bench_web}

@@ -21,6 +21,14 @@ def _triple(text: str) -> tuple[int, int, int]:
         raise argparse.ArgumentTypeError(f"expected i,j,k (three integers), got {text!r}") from None
 
 
+def _place(text: str) -> str:
+    """``LAT,LON,HEIGHT_AGL_M`` checked as ``--goal``'s place (grid indices refused), as fly's text."""
+    got = _endpoint(text)
+    if isinstance(got, tuple):
+        raise argparse.ArgumentTypeError(f"expected a place LAT,LON,HEIGHT_AGL_M, got grid indices {text!r}")
+    return f"{got.lat_deg!r},{got.lon_deg!r},{got.height_agl_m!r}"
+
+
 def _endpoint(text: str):
     """``I,J,K`` (three integers: grid indices) or ``LAT,LON,HEIGHT_AGL_M`` (with a decimal point)."""
     from gcs.maps.scenario import GeoEndpoint
@@ -325,6 +333,8 @@ def _signing_option(p, what: str = "sign every packet and hear only packets sign
 #: What each benchmark measures, in a line.
 BENCH_HELP = {
     "swarm": "4 to 100 vehicles: per-cycle plan time, spread-out, landing, setpoint jitter and GCS CPU",
+    "fleet-flight": "a whole flight of 100 (--vehicles) simulated vehicles by fly: phases, tracking, separation, "
+                    "the tlog's end states, the station's CPU and memory",
     "transfer": "spread-out and landing times for 3, 10 and 30 vehicles at three layouts",
     "serve": "setpoint jitter to 10 vehicles while the service plans",
     "workers": "plans per minute with 1 and 2 planning workers on the bus",
@@ -360,6 +370,14 @@ def _add_bench(sub) -> None:
         own[name].add_argument("--seed", type=at.int_in(0, 2**31, "a seed"), default=0, help="the random inputs' seed")
     own["replan"].add_argument("--vehicles", type=at.int_in(2, 100, "a number of vehicles"), default=None,
                                help="also N vehicles in a block over flat ground (as bench swarm's), 15 events")
+    ff = own["fleet-flight"]
+    ff.add_argument("--vehicles", type=at.int_in(2, 100, "a number of vehicles"), default=100,
+                    help="vehicles in the simulator (homes in rows of ten, 5 m apart) and the block")
+    ff.add_argument("--speed", type=at.float_in(0.5, 20, "a time scale"), default=2.0,
+                    help="the simulator's and the station's time scale (a hundred keep 2x on two cores)")
+    ff.add_argument("--goal", type=_place, default="47.4067,8.5456,40", metavar="LAT,LON,AGL",
+                    help="fly's --goal (default a kilometre north of the simulator's home, 40 m up)")
+    ff.add_argument("--out", type=at.out_dir, default=None, metavar="DIR", help="the run folder (default a new temporary one)")
     own["web"].add_argument("--seconds", type=at.float_in(10, 3600, "a number of seconds"), default=300.0,
                             help="how long the page is watched")
     own["link"].add_argument("--uploads", type=at.int_in(1, 10000, "a number of uploads"), default=50,
