@@ -1,18 +1,19 @@
 """``fm2gcs bench fleet-flight``: a whole flight of N simulated vehicles from one ground station, as a user runs it.
 
 ``fm2gcs sim --vehicles N --per-row 10 --spacing 5`` (homes on a field 5 m apart, in its own process, GCS link
-only) and ``fm2gcs fly --goal ... --shape block:N-1,60 --flight-level 3 --rate 20`` against it (its own
-process, 20 Hz setpoints or as many as a faster time scale needs): the plan, the preflight (the spread-out searched from the homes), the take-off, the hover until the
-spread-out begins, the spread-out and the formation at 20 Hz setpoints to every vehicle, the landing; then the
-run folder's report and the tlog read back (every vehicle's last heartbeat and landed state). Prints the
-phases' wall and vehicle seconds, the tracking and the separation, how many vehicles the tlog leaves
-disarmed on the ground, and the station's CPU and peak memory.
+only; PX4's offboard loss timeout COM_OF_LOSS_T one second of wall time, as a real link at 1x: its 1 s of
+the vehicles' time would be 1/X s at X times, less than any ground station's link gives) and ``fm2gcs fly
+--goal ... --shape block:N-1,60 --flight-level 3 --rate 20`` against it (its own process): the plan, the
+preflight (the spread-out searched from the homes), the take-off, the hover until the spread-out begins, the
+spread-out and the formation at 20 Hz setpoints to every vehicle, the landing; then the run folder's report
+and the tlog read back (every vehicle's last heartbeat and landed state). Prints the phases' wall and vehicle
+seconds, the tracking and the separation, how many vehicles the tlog leaves disarmed on the ground, and the
+station's CPU and peak memory.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 import subprocess
@@ -44,23 +45,18 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "gcs.cli.main", *args]
 
 
-def setpoint_rate_hz(speed: float) -> float:
-    """20 Hz of wall time, or more where five setpoints would not fit in PX4's COM_OF_LOSS_T (1 s of the
-    vehicles' time) at ``speed`` (fly's preflight refuses that)."""
-    return float(max(20, math.ceil(5 * speed)))
-
-
 def fly_fleet(n: int, speed: float, goal: str, out: Path, say=print) -> dict:
     """Fly ``n`` vehicles (see the module) into run folder ``out``; the measures as a dict."""
     port = _free_udp_port()
     sim = subprocess.Popen(_cli("sim", "--vehicles", str(n), "--per-row", "10", "--spacing", "5", "--speed", f"{speed:g}",
-                                "--battery-s", "3000", "--gcs-port-base", "0", "--gcs-remote", str(port), "--no-api-link"),
+                                "--battery-s", "3000", "--gcs-port-base", "0", "--gcs-remote", str(port), "--no-api-link",
+                                "--param", f"COM_OF_LOSS_T={speed:g}"),
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         t0 = time.monotonic()
         fly = subprocess.Popen(_cli("fly", "--connect", f"udpin://127.0.0.1:{port}", "--speed", f"{speed:g}", "--goal",
                                     goal, "--shape", f"block:{n - 1},60", "--flight-level", "3", "--size-m", "2400,3000",
-                                    "--rate", f"{setpoint_rate_hz(speed):g}", "--endurance-s", "3000", "--out", str(out)),
+                                    "--rate", "20", "--endurance-s", "3000", "--out", str(out)),
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         at: dict[str, float] = {}
         lines: list[str] = []
@@ -80,7 +76,7 @@ def fly_fleet(n: int, speed: float, goal: str, out: Path, say=print) -> dict:
     finally:
         sim.terminate()
         sim.wait(30)
-    row = {"vehicles": n, "speed": speed, "rate_hz": setpoint_rate_hz(speed), "fly_exit": fly.returncode, "wall_s": round(wall_s, 1),
+    row = {"vehicles": n, "speed": speed, "fly_exit": fly.returncode, "wall_s": round(wall_s, 1),
            "station_cpu_s": round(usage.ru_utime + usage.ru_stime, 1),
            "station_cpu_share_of_one_core": round((usage.ru_utime + usage.ru_stime) / wall_s, 2),
            "station_peak_rss_mb": round(usage.ru_maxrss / 1024)}

@@ -76,6 +76,7 @@ def _one_case(case: str, make_plan, events: int, pool, rng, frame) -> dict:
     whole_s = time.perf_counter() - t0
     ned = NedFrame(frame.origin)
     ready, switch, whole, failed, entered, lead = [], [], [], 0, 0, FIRST_LEAD_S
+    why_not: list[str] = []  # each event that found no way: its kind and the planner's words
     n_first = first_cycles(len(plan.trajectories))
     for k in range(events):
         kind, t, here, drop, mask, goal, params, zone = _random_event(rng, plan, frame, k)
@@ -88,6 +89,7 @@ def _one_case(case: str, make_plan, events: int, pool, rng, frame) -> dict:
         plans = [first.result()]
         if isinstance(plans[0], str):
             failed += 1
+            why_not.append(f"{kind} at {t:.0f} s: {plans[0]}")
             rest.result()
             continue
         for j in range(len(here)):  # the first new setpoints: blended in, in each vehicle's frame
@@ -110,7 +112,7 @@ def _one_case(case: str, make_plan, events: int, pool, rng, frame) -> dict:
             "whole_route_p50_s": pct(whole, 50), "whole_route_p99_s": pct(whole, 99),
             "ratio_p99_to_target": round(pct(switch, 99) / TARGET_S, 2) if switch else None,
             "ratio_p50_to_whole_plan": round(pct(ready, 50) / whole_s, 2) if ready else None,
-            "new_plans_entering_their_zone": entered}
+            "new_plans_entering_their_zone": entered, "no_way_why": why_not}
 
 
 def bench_replan(args) -> dict:
@@ -141,6 +143,9 @@ def bench_replan(args) -> dict:
                   f"{c['switch_p50_s']:10.3f}s {c['switch_p99_s']:10.3f}s {c['whole_route_p99_s']:9.3f}s "
                   f"{c['first_part_flight_s']:8.0f}s {c['whole_plan_s']:10.3f}s {c['no_way']:4d}/{c['events']:<2d} "
                   f"{c['new_plans_entering_their_zone']:8d}")
+        for c in cases:
+            for why in c["no_way_why"]:
+                print(f"{c['case']}: no way: {why}")
         print(f"target: first new setpoint <= {TARGET_S:g} s (p99); events in turn: zone ahead, new goal, follower "
               "lost; '1st part': the flight its first part covers (vehicles' s), to compare with the route's p99")
     return {"benchmark": "replan", "target_s": TARGET_S, "cases": cases}

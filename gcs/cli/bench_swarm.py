@@ -7,7 +7,9 @@ the vehicles' seconds, against the slowest vehicle alone); the landing from the 
 vehicle at once, PX4's descent law); and one ground station process streaming 20 Hz setpoints to that
 many simulated vehicles (the simulator in another process) while it takes in all their telemetry: the
 setpoints' period jitter and the station's CPU. Then a hundred's cycle over the paper's grid at twice its
-resolution and over the 9.6 M-cell DEM grid (:data:`GRIDS`).
+resolution and over the 9.6 M-cell DEM grid (:data:`GRIDS`). The cycle is timed over the first TIMED_CYCLES
+cycles (the widest windows), on one process and on every core (``plan_processes``, as ``fly`` plans); for a
+hundred also over its whole plan, on every core.
 """
 
 from __future__ import annotations
@@ -67,6 +69,16 @@ def grid_plan(name: str, n_vehicles: int = 100, only_cycles: int | None = TIMED_
     return plan_formation(grid, tuple(start), tuple(goal), params, only_cycles=only_cycles, workers=workers)
 
 
+def _whole_plan(fp) -> dict:
+    """The whole plan's cycles and its mean cycle (every cycle, the first included) on the processes it had."""
+    return {"whole_plan_cycles": len(fp.cycles),
+            "whole_plan_cycle_ms_split": round(1000 * sum(c.seconds for c in fp.cycles) / len(fp.cycles), 1)}
+
+
+def _whole_line(row: dict) -> str:
+    return f"the whole plan {row['whole_plan_cycles']} cycles, {row['whole_plan_cycle_ms_split']:.1f} ms a cycle"
+
+
 def field_spread_out(starts_enu: np.ndarray, safe_m: float) -> dict:
     """The offboard spread-out from homes in rows of ten, 5 m apart, south and east of the leader's, to
     ``starts_enu (n, 3)`` (z above the ground), ``safe_m`` apart: its seconds, against the slowest alone, and
@@ -112,11 +124,14 @@ def bench_swarm(args) -> dict:
         starts = g.index_to_enu(fp.initial_positions) - np.array([0.0, 0.0, ground])  # above the ground
         ends_agl = g.index_to_enu(fp.cycles[-1].positions)[:, 2] - ground
         split = flat_ground_plan(n, workers=processes) if processes > 1 and n >= MIN_VEHICLES else fp
+        whole = flat_ground_plan(n, only_cycles=None, workers=processes) if n == max(VEHICLES) else None
         row = {"vehicles": n, "cycle_ms": round(fp.per_cycle_seconds * 1000, 1),
                "ms_a_vehicle": round(fp.per_cycle_seconds * 1000 / n, 2),
                "cycle_ms_split": round(split.per_cycle_seconds * 1000, 1),
                **field_spread_out(starts, fp.params.safe_distance_cells * g.cell_m),
                "landing_s": round(landing_s(float(ends_agl.max()), land), 1)}
+        if whole is not None:
+            row |= _whole_plan(whole)
         stream = asyncio.run(_stream_to_fleet(n, STREAM_S, RATE_HZ))
         row |= {k: stream[k] for k in ("jitter_p50_ms", "jitter_p99_ms", "gcs_cpu_share_of_one_core",
                                        "setpoint_rate_per_vehicle_hz", "telemetry_received_per_s")}
@@ -127,8 +142,8 @@ def bench_swarm(args) -> dict:
                   f"spread-out {row['spread_out_s']:6.1f} s ({row['spread_over_alone']:.2f}x alone, planned in "
                   f"{row['spread_plan_s']:.1f} s), landing {row['landing_s']:.0f} s, setpoints "
                   f"{row['setpoint_rate_per_vehicle_hz']:.1f} Hz each, jitter p50 {row['jitter_p50_ms']:.2f} ms p99 "
-                  f"{row['jitter_p99_ms']:.2f} ms, GCS CPU {row['gcs_cpu_share_of_one_core'] * 100:.0f}% of one core",
-                  flush=True)
+                  f"{row['jitter_p99_ms']:.2f} ms, GCS CPU {row['gcs_cpu_share_of_one_core'] * 100:.0f}% of one core"
+                  + (f"; {_whole_line(row)}" if "whole_plan_cycles" in row else ""), flush=True)
     from planner.errors import PlanningError
 
     out["grids"] = []
@@ -137,14 +152,15 @@ def bench_swarm(args) -> dict:
             fp, split = grid_plan(name), grid_plan(name, workers=processes)
             row = {"grid": name, "shape": list(fp.grid.shape), "vehicles": 100,
                    "cycle_ms": round(fp.per_cycle_seconds * 1000, 1),
-                   "cycle_ms_split": round(split.per_cycle_seconds * 1000, 1)}
+                   "cycle_ms_split": round(split.per_cycle_seconds * 1000, 1),
+                   **_whole_plan(grid_plan(name, only_cycles=None, workers=processes))}
         except PlanningError as e:  # a block that does not fit that map: said, the other rows kept
             row = {"grid": name, "vehicles": 100, "cycle_ms": None, "cycle_ms_split": None, "refused": str(e)}
         out["grids"].append(row)
         if not quiet:
             print(f"100 vehicles over the {name} grid: " + (
-                f"cycle {row['cycle_ms']:6.1f} ms ({row['cycle_ms_split']:.1f} ms on {processes} processes)"
-                if row["cycle_ms"] else f"refused: {row['refused']}"), flush=True)
+                f"cycle {row['cycle_ms']:6.1f} ms ({row['cycle_ms_split']:.1f} ms on {processes} processes); "
+                f"{_whole_line(row)}" if row["cycle_ms"] else f"refused: {row['refused']}"), flush=True)
     rows = {r["vehicles"]: r for r in out["rows"]}
     # the targets: as `fly` and `serve` plan on the ground, on every core (cycle_ms_split)
     out["targets"] = {"cycle_100_le_100ms": rows[100]["cycle_ms_split"] <= 100.0,

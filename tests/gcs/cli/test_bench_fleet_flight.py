@@ -14,7 +14,6 @@ def test_a_field_of_twelve_flies_the_preflights_spread_out_and_the_tlog_leaves_a
     assert run.returncode == 0, run.stderr[-3000:]
     row = json.loads(run.stdout)
     assert row["fly_exit"] == 0 and row["aborted"] is None, row
-    assert row["rate_hz"] == 40.0  # five setpoints within PX4's 1 s of offboard loss, at 8x
     assert row["all_landed_disarmed"] and row["tlog_disarmed_on_the_ground"] == 12, row
     assert row["reused_preflight_spread_out"], row  # flown from the hover points, not searched again
     assert row["min_separation_m"] >= 30.0 and row["max_tracking_error_m"] <= 15.0, row
