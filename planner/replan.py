@@ -51,11 +51,16 @@ def replan_formation(grid: Grid, now: FormationNow, goal_ijk, params: FormationP
     if obstacles is not None and obstacles.any():
         # a vehicle already inside the new cells (a zone's clearance dropped over it) must be able to leave
         obstacles = obstacles & ~_around(grid.shape, now.positions_ijk, FREE_AROUND_CELLS)
+    goal = tuple(int(v) for v in goal_ijk)
+    if obstacles is not None and grid.contains(goal) and obstacles[goal] and grid.is_free(goal):
+        # said as it is: a zone over the goal (the merged grid would call it terrain)
+        raise FormationError(f"the goal {goal} lies inside the new obstacle (a zone, or a lost vehicle's reach): "
+                             f"give a goal outside it")
     g = grid.with_obstacles(obstacles) if obstacles is not None and obstacles.any() else grid
     lead = 0 if params.shape.has_leader else None
     here = now.positions_ijk[lead] if lead is not None else now.positions_ijk.mean(axis=0)
     start = nearest_free_cell(clearance_grid(g, params.min_clearance_cells), here)
-    return plan_formation(g, start, tuple(int(v) for v in goal_ijk), params, only_cycles=first_cycles, now=now)
+    return plan_formation(g, start, goal, params, only_cycles=first_cycles, now=now)
 
 
 def _around(shape, points_ijk: np.ndarray, radius: float) -> np.ndarray:

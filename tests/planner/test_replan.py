@@ -76,6 +76,20 @@ def test_a_replan_starts_where_the_formation_is_and_avoids_a_new_obstacle(mid_fl
     assert wall[tuple(old_cells.T)].any()  # the old plan went through it
 
 
+def test_a_zone_over_the_goal_is_refused_naming_the_zone_not_the_terrain(mid_flight):
+    """bench replan's random zones fell over the goal twice in 65 events, refused as "goal ... is inside terrain"
+    (the zone merged into the grid): the refusal now says the goal lies inside the new obstacle."""
+    from planner.formation_model import FormationError
+
+    plan, now, _ = mid_flight
+    g = plan.grid
+    goal = (60, 40, 26)
+    ij = np.indices(g.shape[:2]).transpose(1, 2, 0)
+    zone = (np.linalg.norm(ij - np.array(goal[:2]), axis=2) <= 3.0)[:, :, None] & np.ones(g.shape, bool)
+    with pytest.raises(FormationError, match=r"the goal \(60, 40, 26\) lies inside the new obstacle"):
+        replan_formation(g, now, goal, plan.params, zone)
+
+
 def test_the_first_part_of_a_replan_is_the_whole_ones_beginning(mid_flight):
     plan, now, _ = mid_flight
     whole = replan_formation(plan.grid, now, (58, 30, 28), plan.params)
