@@ -12,7 +12,10 @@ back as its error, raised for the first such vehicle in the vehicles' order, as 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import signal
+import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,9 +42,25 @@ class _Chunk:
     blocked_since: dict
 
 
-def _ignore_interrupts() -> None:
-    """A worker leaves Ctrl-C to the plan's process, which ends the workers (no traceback of theirs)."""
+def end_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """In a worker process started by ``parent_pid`` (its pid, taken there: a parent killed while the worker
+    was still importing is gone before this runs): a daemon thread that ends the process once that parent has
+    gone. A parent killed outright (SIGKILL) leaves its pool's workers behind otherwise: each holds the write
+    end of its own task pipe (fork copies it, and a spawned executor's worker keeps both), so no end of file
+    ever reaches it."""
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="end-with-parent", daemon=True).start()
+
+
+def _worker_setup(parent_pid: int) -> None:
+    """A worker leaves Ctrl-C to the plan's process, which ends the workers (no traceback of theirs), and
+    ends with that process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    end_with_parent(parent_pid)
 
 
 def _advance_chunk(chunk: _Chunk):
@@ -71,7 +90,8 @@ class CycleWorkers:
         self.processes = processes
         _LOOP = loop
         try:
-            self.pool = mp.get_context("fork").Pool(processes, initializer=_ignore_interrupts)
+            self.pool = mp.get_context("fork").Pool(processes, initializer=_worker_setup,
+                                                      initargs=(os.getpid(),))
         finally:
             _LOOP = None
 

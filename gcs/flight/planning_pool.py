@@ -14,7 +14,12 @@ from concurrent.futures import ProcessPoolExecutor
 NICE = 5
 
 
-def _lower_priority() -> None:
+def _lower_priority(parent_pid: int) -> None:
+    """A worker's set-up: the lower priority, and its end with the process that started it (a service killed
+    outright left its planning worker behind, idle for good: seen after the suite's killed-service test)."""
+    from planner.cycle_workers import end_with_parent
+
+    end_with_parent(parent_pid)
     try:
         os.nice(NICE)
     except OSError:  # not allowed here: plan at the same priority
@@ -27,7 +32,8 @@ def _warm() -> None:
 
 def planning_pool(processes: int = 1) -> ProcessPoolExecutor:
     """A pool of ``processes`` planning workers (see the module), warming up in the background."""
-    pool = ProcessPoolExecutor(processes, mp_context=mp.get_context("spawn"), initializer=_lower_priority)
+    pool = ProcessPoolExecutor(processes, mp_context=mp.get_context("spawn"), initializer=_lower_priority,
+                               initargs=(os.getpid(),))
     for _ in range(processes):
         pool.submit(_warm)
     return pool

@@ -23,6 +23,7 @@ import aiomqtt
 from gcs.service.config import BrokerConfig
 from gcs.service.planning import plan_job
 from gcs.service.topics import Topics
+from planner.cycle_workers import end_with_parent
 from gcs.protocol.tasks import cancels_asked, kept_cancel, raise_if_cancelled_since
 
 logger = logging.getLogger(__name__)
@@ -62,7 +63,9 @@ async def run_worker(cfg: WorkerConfig) -> None:
     """Take jobs until cancelled; reconnect with back-off through broker outages."""
     topics = Topics(cfg.fleet)
     name = cfg.worker_name()
-    pool = ProcessPoolExecutor(cfg.processes, mp_context=mp.get_context("spawn"))
+    # the planners end with this process, even killed outright (planner.cycle_workers.end_with_parent)
+    pool = ProcessPoolExecutor(cfg.processes, mp_context=mp.get_context("spawn"), initializer=end_with_parent,
+                               initargs=(os.getpid(),))
     slots = asyncio.Semaphore(cfg.processes)
     delay = 0.5
     try:

@@ -104,15 +104,48 @@ async def test_the_service_publishes_the_fleet_and_answers_requests(fleet):
         assert _json(m)["status"] == "offline" and _json(m)["counters"]["requests_refused"] == 5
 
 
-async def test_a_killed_service_is_announced_offline_by_its_last_will(broker):
+def _descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` now (Linux: each thread's ``children`` in /proc)."""
+    from pathlib import Path
+
+    found, todo = set(), [pid]
+    while todo:
+        for children in Path(f"/proc/{todo.pop()}/task").glob("*/children"):
+            try:
+                kids = {int(k) for k in children.read_text().split()}
+            except OSError:  # gone meanwhile
+                continue
+            todo += list(kids - found)
+            found |= kids
+    return found
+
+
+def _alive(pid: int) -> bool:
+    from pathlib import Path
+
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+async def test_a_killed_service_is_announced_offline_by_its_last_will_and_leaves_no_process(broker):
+    """SIGKILL (a machine's OOM killer, kill -9): the broker announces the service offline by its will, and its
+    planning worker ends with it (it was left behind, idle for good, before it watched its parent)."""
     svc = serve_process(broker.port, free_udp_port(), FLEET)
     try:
         async with _client(broker.port, "watcher") as c:
             await c.subscribe(f"fm2gcs/{FLEET}/service/status", qos=1)
             await _until(c, lambda m: _json(m)["status"] == "online")
+            below = _descendants(svc.pid)
+            assert below, "the service's planning worker is up once it is online"
             svc.kill()
             m = await _until(c, lambda m: _json(m)["status"] == "offline", 20)
             assert "counters" not in _json(m)  # the broker's will, not the service's own goodbye
+        async with asyncio.timeout(15):
+            while left := {p for p in below if _alive(p)}:
+                await asyncio.sleep(0.2)
+        assert not left
     finally:
         svc.kill()
         svc.wait(timeout=10)
