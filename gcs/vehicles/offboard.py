@@ -17,6 +17,7 @@ import numpy as np
 from gcs.vehicles.commands import set_mode
 from gcs.vehicles.errors import CommandRefused, VehicleError
 from gcs.vehicles.link import VehicleLink
+from gcs.vehicles.quiet_gc import stream_ended, stream_started
 from gcs.protocol.px4 import MAVLINK as M
 from gcs.protocol.px4 import FlightMode, TypeMask
 from gcs.protocol.tasks import cancel_and_wait
@@ -125,6 +126,7 @@ class OffboardStreamer:
         self.late = 0
         self._t0 = time.monotonic()
         self._task: asyncio.Task | None = None
+        self._quiet = False  # this stream holds the collector off (gcs.vehicles.quiet_gc) until it stops
 
     def set_source(self, link: VehicleLink, source: Hold | Follow) -> None:
         """What ``link``'s vehicle is sent from now on (it joins the stream if new)."""
@@ -136,6 +138,8 @@ class OffboardStreamer:
 
     async def __aenter__(self) -> "OffboardStreamer":
         self._task = asyncio.create_task(self._run(), name="offboard-stream")
+        stream_started()  # no full collection pauses the stream (gcs.vehicles.quiet_gc)
+        self._quiet = True
         return self
 
     async def __aexit__(self, *exc) -> None:
@@ -153,8 +157,13 @@ class OffboardStreamer:
 
     async def stop(self) -> None:
         """Stop the stream (the vehicles' offboard-loss failsafe takes over if they are still in OFFBOARD)."""
-        await cancel_and_wait(self._task)
-        self._task = None
+        try:
+            await cancel_and_wait(self._task)
+        finally:
+            self._task = None
+            if self._quiet:
+                self._quiet = False
+                stream_ended()
 
     def send_all(self, now_s: float) -> None:
         """Send one setpoint to every vehicle (one tick of the stream)."""

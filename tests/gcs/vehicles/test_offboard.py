@@ -97,3 +97,25 @@ async def test_a_stream_that_dies_is_seen_at_the_next_check_with_its_own_error()
         with pytest.raises(ZeroDivisionError, match="a source's bug"):
             s.check()
     # seen once: stopping it does not raise the same error a second time
+
+
+async def test_while_streams_run_the_objects_alive_when_the_first_began_are_out_of_the_collectors_sight():
+    """gc.freeze for the objects a stream's flight holds (its plan: a full collection of a hundred vehicles'
+    held the loop 132 ms); still frozen while a second stream runs, handed back when the last one ends, on
+    every way out (here a stop after an explicit stop, and an exception)."""
+    import gc
+
+    from gcs.vehicles.offboard import OffboardStreamer
+
+    assert gc.get_freeze_count() == 0
+    plan_like = [[k] for k in range(1000)]  # alive before the streams
+    async with OffboardStreamer(rate_hz=20) as first:
+        assert gc.get_freeze_count() >= len(plan_like)
+        try:
+            async with OffboardStreamer(rate_hz=20):
+                raise RuntimeError("a flight's own error")
+        except RuntimeError:
+            pass
+        assert gc.get_freeze_count() >= len(plan_like)  # the first stream still runs: still frozen
+        await first.stop()
+    assert gc.get_freeze_count() == 0
