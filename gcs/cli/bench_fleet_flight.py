@@ -22,8 +22,6 @@ import tempfile
 import time
 from pathlib import Path
 
-#: The goal of bench swarm's flat-ground plan: a kilometre north of the simulator's default home, 40 m up.
-GOAL = "47.4067,8.5456,40"
 #: Lines of ``fm2gcs fly`` whose wall times the phases are measured between (the first line holding each).
 MARKS = {"planned": "planned ", "preflight": "preflight passed", "take_off": "arming and taking off",
          "streaming": "streaming, switching to offboard", "landing": "landing at the goal"}
@@ -51,7 +49,7 @@ def fly_fleet(n: int, speed: float, goal: str, out: Path, say=print) -> dict:
     sim = subprocess.Popen(_cli("sim", "--vehicles", str(n), "--per-row", "10", "--spacing", "5", "--speed", f"{speed:g}",
                                 "--battery-s", "3000", "--gcs-port-base", "0", "--gcs-remote", str(port), "--no-api-link",
                                 "--param", f"COM_OF_LOSS_T={speed:g}"),
-                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # a pipe never read would fill
     try:
         t0 = time.monotonic()
         fly = subprocess.Popen(_cli("fly", "--connect", f"udpin://127.0.0.1:{port}", "--speed", f"{speed:g}", "--goal",
