@@ -151,14 +151,17 @@ def _discrete_step(t: np.ndarray, cell: np.ndarray) -> np.ndarray | None:
     return nb[best]
 
 
-def descend(t: np.ndarray, grid, start_ijk, goal_ijk, step_cells: float = 0.5) -> np.ndarray:
+def descend(t: np.ndarray, grid, start_ijk, goal_ijk, step_cells: float = 0.5,
+            until_xy_cells: float | None = None) -> np.ndarray:
     """Gradient descent on ``t`` from the start to the goal; float ``(N, 3)`` index-space points.
 
     Sub-cell steps of ``step_cells`` (<= 0.5) along the trilinearly interpolated gradient. Guards:
     a step that would enter an obstacle or leave the grid, or a run of steps that does not lower
     the arrival time of the cell, is replaced by a discrete step to the lowest 26-neighbour, which
     always exists on a fast-marching time map and so always reaches the goal. ``grid``: anything with
-    ``occupied`` (a :class:`planner.grid.Grid`, a :class:`Blocked`).
+    ``occupied`` (a :class:`planner.grid.Grid`, a :class:`Blocked`). With ``until_xy_cells``, the descent
+    ends at its first point farther than that from the start horizontally (a cycle's partial path is
+    flown that far only): the points up to there are the whole descent's.
     """
     if not 0 < step_cells <= 0.5:
         raise PlanningError(f"descent step must lie in (0, 0.5] cells, got {step_cells}")
@@ -167,6 +170,7 @@ def descend(t: np.ndarray, grid, start_ijk, goal_ijk, step_cells: float = 0.5) -
     g0, g1, g2 = (float(v) for v in goal_ijk)
     p0, p1, p2 = (float(v) for v in start_ijk)
     points = [(p0, p1, p2)]
+    s0, s1 = p0, p1
     best_t = t[round(p0), round(p1), round(p2)]  # round: half to even, as np.rint
     stalled = 0
     corners = _Corners(t)
@@ -197,6 +201,8 @@ def descend(t: np.ndarray, grid, start_ijk, goal_ijk, step_cells: float = 0.5) -
                 raise DescentStuck(f"gradient descent stuck at cell {(int(h0), int(h1), int(h2))}: no lower neighbour")
             p0, p1, p2 = float(cell[0]), float(cell[1]), float(cell[2])
         points.append((p0, p1, p2))
+        if until_xy_cells is not None and math.sqrt((p0 - s0) * (p0 - s0) + (p1 - s1) * (p1 - s1)) > until_xy_cells:
+            return np.array(points)
         tc = t[round(p0), round(p1), round(p2)]
         if tc < best_t:
             best_t, stalled = tc, 0

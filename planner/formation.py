@@ -220,9 +220,10 @@ class _CycleLoop:
             self.last_step[i] = 0.0
             return goal
         p = self.params
+        step = min(self.max_step, self.last_step[i] + self.max_dstep)
         try:
             path = partial_path(self.maps, i, cells, here, goal, p.engine, p.window_margin_cells, self.keep_radius,
-                                leader=i == self.lead)
+                                leader=i == self.lead, until_xy_cells=step)
         except Unreachable as e:
             # the others' keep-out may wall a vehicle in for a cycle or two in a dense formation: it holds
             first = self.blocked_since.setdefault(i, c)
@@ -233,7 +234,6 @@ class _CycleLoop:
             self.last_step[i] = 0.0
             return np.array(here, dtype=float)
         self.blocked_since.pop(i, None)
-        step = min(self.max_step, self.last_step[i] + self.max_dstep)
         new = advance_along(path, step, self.max_climb, self.max_descent, self.grid.occupied)
         self.last_step[i] = float(np.linalg.norm(new - here))
         return new

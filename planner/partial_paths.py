@@ -80,12 +80,16 @@ class CycleMaps:
         for r in range(int(self.shape.max())):
             lo, hi = np.maximum(c - r, 0), np.minimum(c + r + 1, self.shape)
             box = occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]].copy()
-            for p in taken[np.all((taken >= lo) & (taken < hi), axis=1)]:
-                box[tuple(p - lo)] = True
-            # balls whose cells can fall in the box: centre within radius of it
+            inside = taken[np.all((taken >= lo) & (taken < hi), axis=1)] - lo
+            box[inside[:, 0], inside[:, 1], inside[:, 2]] = True
+            # balls whose cells can fall in the box (centre within radius of it), all at once
             gap = np.maximum(np.maximum(lo - keep_from, keep_from - (hi - 1)), 0)
-            for p in keep_from[np.sum(gap * gap, axis=1) < radius * radius]:
-                _block_ball(box, p - lo, radius)
+            near = keep_from[np.sum(gap * gap, axis=1) < radius * radius]
+            if len(near):
+                di, dj, dk = ((np.arange(a, b)[None, :] - near[:, axis, None]) ** 2
+                              for axis, (a, b) in enumerate(zip(lo, hi)))
+                d2 = di[:, :, None, None] + dj[:, None, :, None] + dk[:, None, None, :]
+                box |= (d2 < radius * radius).any(axis=0)
             if r == 0 and not box[0, 0, 0]:
                 return c
             free = np.argwhere(~box)
@@ -93,18 +97,6 @@ class CycleMaps:
                 cand = free + lo
                 return cand[np.argmin(np.linalg.norm(cand - c, axis=1))]
         raise FormationError(f"no free cell near {tuple(c)}")
-
-
-def _block_ball(mask: np.ndarray, centre: np.ndarray, radius: float) -> None:
-    """Set the cells of ``mask`` closer than ``radius`` to ``centre`` (in place; the centre may lie
-    outside the mask)."""
-    c = np.asarray(centre, dtype=int)
-    r = int(np.ceil(radius))
-    lo, hi = np.maximum(c - r, 0), np.minimum(c + r + 1, mask.shape)
-    if np.any(lo >= hi):
-        return
-    ii, jj, kk = np.ogrid[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
-    mask[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] |= (ii - c[0]) ** 2 + (jj - c[1]) ** 2 + (kk - c[2]) ** 2 < radius ** 2
 
 
 def _window(lo_pts: np.ndarray, margin, shape: np.ndarray) -> tuple[slice, slice, slice]:
@@ -217,10 +209,16 @@ def _keep_out(maps: CycleMaps, win, near_sq: np.ndarray, start: np.ndarray, radi
 
 
 def partial_path(maps: CycleMaps, me: int, cells: np.ndarray, start: np.ndarray, goal: np.ndarray,
-                  engine: Engine, margin: int, keep_out_cells: float = 0.0, leader: bool = True) -> np.ndarray:
+                  engine: Engine, margin: int, keep_out_cells: float = 0.0, leader: bool = True,
+                  until_xy_cells: float | None = None) -> np.ndarray:
     """Gradient descent from ``start`` to ``goal`` (index space) on ``T_me``: ``W_me`` has the other
     vehicles as point obstacles (as the paper), and the march and the descent also keep out of the
-    cells closer than ``keep_out_cells`` to them (the safe distance, kept by construction)."""
+    cells closer than ``keep_out_cells`` to them (the safe distance, kept by construction).
+
+    With ``until_xy_cells`` (the cycle's advance), the path ends at its first point that far from the start
+    horizontally: what the vehicle flies this cycle (:func:`advance_along`). The window is then widened
+    only where that part of the path runs along a face: the way beyond it is planned again next cycle,
+    from where the vehicle is (a crowd to pass over half a window away no longer widens every window)."""
     grid = maps.grid
     others = np.delete(cells, me, axis=0)
     full = tuple(slice(0, int(n)) for n in maps.shape)
@@ -253,7 +251,7 @@ def partial_path(maps: CycleMaps, me: int, cells: np.ndarray, start: np.ndarray,
         widen = np.ones((2, 3), dtype=bool)  # the window cut the way off: widen it on every side
         if np.isfinite(t[tuple(np.rint(s_local).astype(int))]):
             try:
-                pts_local = descend(t, Blocked(blocked), s_local, np.rint(goal) - lo)
+                pts_local = descend(t, Blocked(blocked), s_local, np.rint(goal) - lo, until_xy_cells=until_xy_cells)
                 if win == full:
                     return pts_local + lo
                 widen = _faces_touched(pts_local, lo, occ.shape, maps.shape)

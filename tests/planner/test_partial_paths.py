@@ -61,3 +61,23 @@ def test_a_path_held_under_the_windows_top_widens_the_window_upwards_only(marche
     assert {s[:2] for s in marches} == {marches[0][:2]} and marches[-1][2] > marches[0][2]
     whole = pp.partial_path(maps, 0, cells, start, goal, Engine.FAST, 1000, keep, leader=False)
     assert len(whole) == len(path) and np.abs(whole - path).max() < 1e-3
+
+
+def test_a_crowd_half_a_window_away_does_not_widen_a_cycles_window(marches):
+    """A row of vehicles across the way, fourteen cells ahead, and their keep-out close every way at the
+    vehicles' height: the whole path passes over or under them along a face of the window, which widens. A
+    cycle's path ends where the vehicle's flight of the cycle does (``until_xy_cells``): the crowd is
+    passed over in later cycles, from nearer; that flight is planned in the first window, one march."""
+    maps, params = _flat_maps(nz=30)  # the vehicles high above the ground: W is full but near the others
+    start, goal = np.array([30.0, 40.0, 14.0]), np.array([52.0, 40.0, 14.0])
+    row = [[44, y, 14] for y in range(26, 55, 2)]
+    cells = np.rint(np.vstack([start, row])).astype(int)
+    keep = params.safe_distance_cells + 1.0
+    whole = pp.partial_path(maps, 0, cells, start, goal, Engine.FAST, params.window_margin_cells, keep, leader=False)
+    assert len(marches) > 1 and np.abs(whole[:, 2] - 14.0).max() >= 3.0  # past the crowd, a widened window
+    marches.clear()
+    cycle = pp.partial_path(maps, 0, cells, start, goal, Engine.FAST, params.window_margin_cells, keep, leader=False,
+                            until_xy_cells=2.0)
+    assert len(marches) == 1
+    horizontal = np.linalg.norm(cycle[:, :2] - start[:2], axis=1)
+    assert horizontal[-1] > 2.0 and np.all(horizontal[:-1] <= 2.0)
