@@ -4,7 +4,8 @@ asyncio's own datagram transport reads one datagram per pass of the event loop. 
 starved (a simulator ticking late beside a CPU-bound process, a ground station with many vehicles on one
 socket) then falls behind its peer for good: the queue in the kernel grows, and what it reads is ever older
 (measured: a simulated vehicle 2-3 s behind its setpoints at 0.6x of its pace). This transport reads up to
-``MAX_DATAGRAMS_PER_PASS`` at each readiness, so a pass catches up with what has come in; sends that would
+``MAX_DATAGRAMS_PER_PASS`` at each readiness (for ``READ_BUDGET_S`` at most, so that the timers due run
+between passes), so a pass catches up with what has come in; sends that would
 block are dropped and counted, as the network drops a datagram, never queued behind the peer's back.
 """
 
@@ -13,12 +14,17 @@ from __future__ import annotations
 import asyncio
 import logging
 import socket
+import time
 
 logger = logging.getLogger(__name__)
 
 #: Datagrams read at one readiness, at most: enough to drain a full default receive buffer (about 170 small
 #: MAVLink frames), bounded so that one flooding peer cannot hold the event loop.
 MAX_DATAGRAMS_PER_PASS = 512
+#: Seconds of the event loop one readiness may take, at most: what is left waits for the next pass (the
+#: socket is still readable), after the timers due. A hundred vehicles' telemetry read 512 at a time held
+#: a 20 Hz setpoint tick up to 49 ms (asyncio's slow-callback log, 2026-12-22).
+READ_BUDGET_S = 0.002
 #: Receive buffer asked of the OS (it caps this at net.core.rmem_max): a second of 100 vehicles' streams.
 RECEIVE_BUFFER_BYTES = 4 << 20
 MAX_DATAGRAM_BYTES = 65535
@@ -37,8 +43,9 @@ class DrainingDatagramTransport(asyncio.DatagramTransport):
         loop.add_reader(sock.fileno(), self._read_ready)
 
     def _read_ready(self) -> None:
+        until = time.monotonic() + READ_BUDGET_S
         for _ in range(MAX_DATAGRAMS_PER_PASS):
-            if self._closing:
+            if self._closing or time.monotonic() > until:
                 return
             try:
                 data, addr = self._sock.recvfrom(MAX_DATAGRAM_BYTES)

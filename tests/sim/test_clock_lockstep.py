@@ -56,5 +56,7 @@ async def test_setpoints_that_queued_while_the_simulator_stalled_are_all_read_at
         while vehicle.ap.setpoint is None or vehicle.ap.setpoint.position_ned_m[0] != 99.0:
             assert time.monotonic() < deadline, f"newest setpoint not flown: {vehicle.ap.setpoint}"
             await asyncio.sleep(0)
-        assert sim.ticks - ticks <= 3  # the ticks are late (1000x): one event-loop pass each
+        # the ticks are late (1000x): one an event-loop pass; a pass reads for READ_BUDGET_S (about 50 setpoints
+        # here, 4 ticks quiet), asyncio's own transport one datagram (100 ticks)
+        assert sim.ticks - ticks <= 20
         assert vehicle.links["gcs"].counters.rx_packets == 100

@@ -2,8 +2,9 @@
 
 import asyncio
 import socket
+import time
 
-from gcs.protocol.udp import MAX_DATAGRAMS_PER_PASS, open_datagram_endpoint
+from gcs.protocol.udp import READ_BUDGET_S, open_datagram_endpoint
 
 
 class _Recorder(asyncio.DatagramProtocol):
@@ -26,16 +27,46 @@ def _burst(port: int, count: int) -> None:
             s.sendto(b"%d" % i, ("127.0.0.1", port))
 
 
-async def test_one_readiness_reads_what_waits_in_order_up_to_its_bound():
+async def test_one_readiness_reads_what_waits_in_order():
     transport, rec = await open_datagram_endpoint(_Recorder, ("127.0.0.1", 0))
     try:
         port = transport.get_extra_info("sockname")[1]
         _burst(port, 120)
-        await asyncio.sleep(0)
-        await asyncio.sleep(0)
+        transport._read_ready()  # the readiness the loop would give it: 120 short datagrams fit one pass
         assert [d for d, _ in rec.got] == [b"%d" % i for i in range(120)]
         transport._read_ready()  # nothing left: returns at once
-        assert len(rec.got) == 120 and MAX_DATAGRAMS_PER_PASS >= 120
+        assert len(rec.got) == 120
+    finally:
+        transport.close()
+
+
+class _Slow(_Recorder):
+    """Half a millisecond of work a datagram (a busy ground station parsing a hundred vehicles' telemetry)."""
+
+    def datagram_received(self, data, addr):
+        until = time.monotonic() + 0.0005
+        while time.monotonic() < until:
+            pass
+        super().datagram_received(data, addr)
+
+
+async def test_a_pass_ends_at_its_time_budget_and_the_timers_due_run_before_the_rest_is_read():
+    """A 20 Hz setpoint tick must not wait for a whole burst to be parsed: a pass stops once its time
+    budget is spent, the loop runs what is due (a timer here), and later passes read the rest, in order."""
+    transport, rec = await open_datagram_endpoint(_Slow, ("127.0.0.1", 0))
+    try:
+        port = transport.get_extra_info("sockname")[1]
+        _burst(port, 40)  # 20 ms of work waiting
+        transport._read_ready()
+        assert 0 < len(rec.got) <= READ_BUDGET_S / 0.0005 + 1
+        seen_by_timer = []
+        asyncio.get_running_loop().call_later(0, lambda: seen_by_timer.append(len(rec.got)))
+        for _ in range(400):
+            if len(rec.got) == 40:
+                break
+            await asyncio.sleep(0.001)
+        assert [d for d, _ in rec.got] == [b"%d" % i for i in range(40)]
+        assert seen_by_timer and seen_by_timer[0] < 40
     finally:
         transport.close()
 

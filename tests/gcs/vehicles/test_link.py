@@ -133,13 +133,16 @@ async def test_a_second_source_claiming_a_vehicles_id_is_dropped_and_counted(gcs
 
 async def test_a_burst_that_queued_while_the_loop_was_busy_is_read_in_one_pass():
     # asyncio's datagram transport reads one datagram a pass of the event loop: a busy ground station with many
-    # vehicles on one socket read ever older packets. Here 150 wait in the socket; a pass or two reads them all.
+    # vehicles on one socket read ever older packets. Here 150 wait in the socket; a few passes read them all
+    # (each pass reads for gcs.protocol.udp.READ_BUDGET_S, then lets the timers due run), not 150.
     async with MavlinkSocket("udpin://127.0.0.1:0") as sock:
         mav = new_parser(1, 1)
         heartbeat = mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, M.MAV_STATE_STANDBY)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             for _ in range(150):
                 s.sendto(encode(mav, heartbeat), ("127.0.0.1", sock.local_port))
-        for _ in range(3):
+        passes = 0
+        while sock.counters.rx_packets < 150 and passes < 40:
             await asyncio.sleep(0)
-        assert sock.counters.rx_packets == 150
+            passes += 1
+        assert sock.counters.rx_packets == 150 and passes <= 15
