@@ -23,7 +23,7 @@ logger = logging.getLogger("gcs.cli")
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``fm2gcs`` console script."""
-    ap = build_parser()
+    ap = build_parser(sys.argv[1:] if argv is None else argv)
     try:
         a = ap.parse_args(argv)
     except SystemExit as e:  # --help, or a usage error already printed on one line

@@ -401,8 +401,37 @@ def _version() -> str:
         return "(not installed)"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every sub-command."""
+def _add_serve(sub) -> None:
+    from gcs.cli.serve_command import add_serve
+
+    add_serve(sub, _sub, _broker_login)
+
+
+def _add_web(sub) -> None:
+    from gcs.cli.web_command import add_web
+
+    add_web(sub, _sub, _broker_login, at.in_file, at.float_in)
+
+
+#: Each sub-command's name and what adds it (``_add_vehicle_commands`` adds three, ``_add_serve`` two).
+COMMANDS = {"plan": _add_plan, "sim": _add_sim, "replay": _add_replay, "demo": _add_demo, "fly": _add_fly,
+            "reproduce": _add_reproduce, "status": _add_vehicle_commands, "mission": _add_vehicle_commands,
+            "signing": _add_vehicle_commands, "bench": _add_bench, "serve": _add_serve, "worker": _add_serve,
+            "web": _add_web}
+
+
+def _command_in(argv) -> str | None:
+    """The sub-command ``argv`` names (its first word that is not an option), or None."""
+    for word in argv or ():
+        if not word.startswith("-"):
+            return word
+    return None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser of every sub-command; given the command line ``argv``, of the sub-command it
+    names only, when it names one (the others' options import what their defaults come from: the maps'
+    rasterio and scipy cost a simulator's process 0.8 s of CPU at every start)."""
     ap = _OneLineParser(prog="fm2gcs", description="FM² formation planning and a PX4 ground station.",
                         epilog=_examples("fm2gcs demo", "fm2gcs fly --connect udpin://0.0.0.0:14550", "fm2gcs fly --help"),
                         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -410,11 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("-v", "--verbose", action="count", default=0, help="more detail (debug, with logger names)")
     ap.add_argument("-q", "--quiet", action="count", default=0, help="only warnings and errors")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
-    for add in (_add_plan, _add_sim, _add_replay, _add_demo, _add_fly, _add_reproduce, _add_vehicle_commands, _add_bench):
+    named = COMMANDS.get(_command_in(argv))
+    for add in dict.fromkeys(COMMANDS.values()) if named is None else (named,):
         add(sub)
-    from gcs.cli.serve_command import add_serve
-    from gcs.cli.web_command import add_web
-
-    add_serve(sub, _sub, _broker_login)
-    add_web(sub, _sub, _broker_login, at.in_file, at.float_in)
     return ap
