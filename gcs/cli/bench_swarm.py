@@ -79,6 +79,35 @@ def _whole_line(row: dict) -> str:
     return f"the whole plan {row['whole_plan_cycles']} cycles, {row['whole_plan_cycle_ms_split']:.1f} ms a cycle"
 
 
+def machine_reference(reps: int = 5) -> dict:
+    """This machine's speed now, for reading the planner's figures across runs (its speed moved by up to 2x
+    within an hour on 2026-12-22): the best of ``reps`` of a first-order march over a fixed 20 x 20 x 10
+    window (what each vehicle's cycle does, :func:`planner.eikonal.travel_time`) and of 10^6 additions in
+    a Python loop (what the descent's loop is made of), in milliseconds."""
+    from planner.eikonal import travel_time
+
+    speed = np.random.default_rng(0).uniform(0.3, 1.0, (20, 20, 10))
+    blocked = np.zeros(speed.shape, dtype=bool)
+    marches, loops = [], []
+    for rep in range(reps + 3):  # the first three warm the machine up (from idle, it ran 1.6x slower at first)
+        t0 = time.perf_counter()
+        travel_time(speed, (10, 10, 2), 15.0, blocked, order=1)
+        march_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        total = 0
+        for i in range(1_000_000):
+            total += i
+        if rep >= 3:
+            marches.append(march_s)
+            loops.append(time.perf_counter() - t0)
+    return {"march_4000_cells_ms": round(1000 * min(marches), 3), "python_loop_ms": round(1000 * min(loops), 1)}
+
+
+def _reference_line(when: str, ref: dict) -> str:
+    return (f"this machine {when}: a 4000-cell march {ref['march_4000_cells_ms']:.2f} ms, 10^6 Python additions "
+            f"{ref['python_loop_ms']:.0f} ms (read the planner's figures of two runs against these)")
+
+
 def field_spread_out(starts_enu: np.ndarray, safe_m: float) -> dict:
     """The offboard spread-out from homes in rows of ten, 5 m apart, south and east of the leader's, to
     ``starts_enu (n, 3)`` (z above the ground), ``safe_m`` apart: its seconds, against the slowest alone, and
@@ -114,7 +143,9 @@ def bench_swarm(args) -> dict:
     land = landing_params()
     processes = plan_processes()
     out: dict = {"benchmark": "swarm", "timed_cycles": TIMED_CYCLES, "rate_hz": RATE_HZ, "stream_s": STREAM_S,
-                 "plan_processes": processes, "rows": []}
+                 "plan_processes": processes, "machine_at_start": machine_reference(), "rows": []}
+    if not quiet:
+        print(_reference_line("at the start", out["machine_at_start"]), flush=True)
     for n in VEHICLES:
         # the small sizes' cycles take milliseconds: the best of a few runs (a first run paid 2x its warm-up)
         runs = [flat_ground_plan(n) for _ in range(3 if n <= 16 else 1)]
@@ -161,6 +192,9 @@ def bench_swarm(args) -> dict:
             print(f"100 vehicles over the {name} grid: " + (
                 f"cycle {row['cycle_ms']:6.1f} ms ({row['cycle_ms_split']:.1f} ms on {processes} processes); "
                 f"{_whole_line(row)}" if row["cycle_ms"] else f"refused: {row['refused']}"), flush=True)
+    out["machine_at_end"] = machine_reference()
+    if not quiet:
+        print(_reference_line("at the end", out["machine_at_end"]), flush=True)
     rows = {r["vehicles"]: r for r in out["rows"]}
     # the targets: as `fly` and `serve` plan on the ground, on every core (cycle_ms_split)
     out["targets"] = {"cycle_100_le_100ms": rows[100]["cycle_ms_split"] <= 100.0,
