@@ -45,7 +45,7 @@ class DrainingDatagramTransport(asyncio.DatagramTransport):
     def _read_ready(self) -> None:
         until = time.monotonic() + READ_BUDGET_S
         for _ in range(MAX_DATAGRAMS_PER_PASS):
-            if self._closing or time.monotonic() > until:
+            if self._closing:
                 return
             try:
                 data, addr = self._sock.recvfrom(MAX_DATAGRAM_BYTES)
@@ -55,6 +55,8 @@ class DrainingDatagramTransport(asyncio.DatagramTransport):
                 self._protocol.error_received(e)
                 return
             self._protocol.datagram_received(data, addr)
+            if time.monotonic() > until:  # checked after a read: a pass descheduled before it still reads one
+                return
 
     def sendto(self, data, addr=None) -> None:
         """Send one datagram to ``addr`` now; dropped (and counted) when the OS buffer is full."""

@@ -27,13 +27,17 @@ def _burst(port: int, count: int) -> None:
             s.sendto(b"%d" % i, ("127.0.0.1", port))
 
 
-async def test_one_readiness_reads_what_waits_in_order():
+async def test_the_readinesses_read_what_waits_in_order_many_a_pass():
     transport, rec = await open_datagram_endpoint(_Recorder, ("127.0.0.1", 0))
     try:
         port = transport.get_extra_info("sockname")[1]
         _burst(port, 120)
-        transport._read_ready()  # the readiness the loop would give it: 120 short datagrams fit one pass
+        passes = 0
+        while len(rec.got) < 120 and passes < 120:  # the readinesses the loop would give it
+            transport._read_ready()
+            passes += 1
         assert [d for d, _ in rec.got] == [b"%d" % i for i in range(120)]
+        assert passes < 120  # many a pass, not one a datagram (one pass quiet; 57 a pass beside stress-ng)
         transport._read_ready()  # nothing left: returns at once
         assert len(rec.got) == 120
     finally:
