@@ -1,10 +1,13 @@
-"""The one place that solves Eikonal equations: scipy's exact distance transform and scikit-fmm."""
+"""The one place that solves Eikonal equations: scipy's exact distance transform, scikit-fmm's second-order
+march and its first-order one compiled here (:mod:`planner.first_order_march`, the same times)."""
 
 from __future__ import annotations
 
 import numpy as np
 import skfmm
 from scipy import ndimage
+
+from planner.first_order_march import travel_time_first_order
 
 
 def distance_to_obstacles_m(occupied: np.ndarray, cell_m: float) -> np.ndarray:
@@ -39,6 +42,8 @@ def travel_time(
         t = np.full(speed.shape, np.inf)
         t[source_ijk] = 0.0
         return t
+    if order == 1:
+        return travel_time_first_order(speed, source_ijk, cell_m, blocked, narrow_s)
     phi = np.ones(speed.shape)
     phi[source_ijk] = -1.0
     masked = np.ma.MaskedArray(phi, mask=blocked)

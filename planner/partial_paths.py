@@ -13,6 +13,8 @@ from planner.eikonal import distance_to_obstacles_m, travel_time
 from planner.descent import Blocked, DescentStuck, descend
 from planner.fm2 import FM2Params, flight_level_mask, speed_from_distance
 from planner.formation_model import Engine, FormationError, FormationParams
+from planner.free_cells import nearest_free_cell
+from planner.nearest_vehicle import nearest_other_sq
 from planner.grid import Grid
 from planner.route_geometry import arc_length, point_at
 
@@ -69,34 +71,17 @@ class CycleMaps:
         band = self.band[window] if fm2.flight_level is not None else None
         return speed_from_distance(d_m, occupied, fm2, float(fm2.saturation_m), band)
 
-    def nearest_free(self, cell: np.ndarray, taken: np.ndarray, keep_from: np.ndarray, radius: float) -> np.ndarray:
+    def nearest_free(self, cell: np.ndarray, taken: np.ndarray, keep_from: np.ndarray, radius: float,
+                     skip: int = -1) -> np.ndarray:
         """``cell`` clamped into the map, then moved to the nearest cell that is free, not ``taken``
-        (cells ``(m, 3)``) and not closer than ``radius`` to any of ``keep_from`` (cells ``(k, 3)``).
-        Only the boxes searched are built, so the cost does not grow with the map."""
-        occupied = self.grid.occupied
-        c = np.clip(np.rint(cell).astype(int), 0, self.shape - 1)
-        taken = np.asarray(taken, dtype=int).reshape(-1, 3)
-        keep_from = np.asarray(keep_from, dtype=int).reshape(-1, 3)
-        for r in range(int(self.shape.max())):
-            lo, hi = np.maximum(c - r, 0), np.minimum(c + r + 1, self.shape)
-            box = occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]].copy()
-            inside = taken[np.all((taken >= lo) & (taken < hi), axis=1)] - lo
-            box[inside[:, 0], inside[:, 1], inside[:, 2]] = True
-            # balls whose cells can fall in the box (centre within radius of it), all at once
-            gap = np.maximum(np.maximum(lo - keep_from, keep_from - (hi - 1)), 0)
-            near = keep_from[np.sum(gap * gap, axis=1) < radius * radius]
-            if len(near):
-                di, dj, dk = ((np.arange(a, b)[None, :] - near[:, axis, None]) ** 2
-                              for axis, (a, b) in enumerate(zip(lo, hi)))
-                d2 = di[:, :, None, None] + dj[:, None, :, None] + dk[:, None, None, :]
-                box |= (d2 < radius * radius).any(axis=0)
-            if r == 0 and not box[0, 0, 0]:
-                return c
-            free = np.argwhere(~box)
-            if len(free):
-                cand = free + lo
-                return cand[np.argmin(np.linalg.norm(cand - c, axis=1))]
-        raise FormationError(f"no free cell near {tuple(c)}")
+        (cells ``(m, 3)``) and not closer than ``radius`` to any of ``keep_from`` (cells ``(k, 3)``) but
+        its row ``skip`` (:func:`planner.free_cells.nearest_free_cell`). Only the boxes searched are read,
+        so the cost does not grow with the map."""
+        got = nearest_free_cell(self.grid.occupied, cell, taken, keep_from, radius, skip)
+        if got is None:
+            c = np.clip(np.rint(cell).astype(int), 0, self.shape - 1)
+            raise FormationError(f"no free cell near {tuple(int(v) for v in c)}")
+        return got
 
 
 def _window(lo_pts: np.ndarray, margin, shape: np.ndarray) -> tuple[slice, slice, slice]:
@@ -143,39 +128,15 @@ def _walled_in(blocked: np.ndarray, ends_local: np.ndarray, lo: np.ndarray, map_
     return False
 
 
-#: Above this many (others x window cells), :func:`_nearest_other_sq` takes the others one by one, each within
-#: its reach only; below it, all at once (one broadcast is faster than a loop of small ones).
-BROADCAST_CELLS = 1 << 20
-
-
 def _nearest_other_sq(maps: CycleMaps, win, others: np.ndarray, reach_cells: float | None = None) -> np.ndarray:
     """Squared distance in cells from each cell of the window to the nearest other vehicle's cell
-    (inf without others): exact, as the EDT of their cells gives it. With ``reach_cells``, exact where it is
-    below ``reach_cells`` squared; beyond, exact or int32's largest (a large window takes each other's box of
-    that half-width only): ``W`` saturates closer (:func:`reach_cells`), so ``W`` and the keep-out are the
-    same to the bit, for a neighbour's cost that no longer grows with the window (a crowd's widen)."""
+    (inf without others): exact, as the EDT of their cells gives it. With ``reach_cells``, exact up to it
+    (rounded up), int32's largest beyond (each other is taken within that distance only): ``W`` saturates
+    closer (:func:`reach_cells`), so ``W`` and the keep-out are the same to the bit, for a neighbour's cost
+    that does not grow with the window."""
     lo = np.array([w.start for w in win])
     hi = np.array([w.stop for w in win])
-    shape = tuple(int(v) for v in hi - lo)
-    if not len(others):
-        return np.full(shape, np.inf)
-    others = np.asarray(others, dtype=np.int32)
-    if len(others) * int(np.prod(shape)) <= BROADCAST_CELLS:
-        # a small window (the crowd's usual one): every other at once over the whole window, exact everywhere
-        dx, dy, dz = ((np.arange(u, v, dtype=np.int32)[None, :] - others[:, a, None]) ** 2
-                      for a, (u, v) in enumerate(zip(lo, hi)))
-        return (dx[:, :, None, None] + dy[:, None, :, None] + dz[:, None, None, :]).min(axis=0).astype(np.float64)
-    best = np.full(shape, np.iinfo(np.int32).max, dtype=np.int32)
-    half = None if reach_cells is None else int(np.ceil(reach_cells))
-    for o in others:
-        a, b = (lo, hi) if half is None else (np.maximum(o - half, lo), np.minimum(o + half + 1, hi))
-        if np.any(a >= b):
-            continue
-        # separable: three short squares broadcast into one sum (integers: exact, as the EDT's)
-        dx, dy, dz = ((np.arange(u, v, dtype=np.int32) - c) ** 2 for u, v, c in zip(a, b, o))
-        box = best[a[0] - lo[0]:b[0] - lo[0], a[1] - lo[1]:b[1] - lo[1], a[2] - lo[2]:b[2] - lo[2]]
-        np.minimum(box, dx[:, None, None] + dy[None, :, None] + dz[None, None, :], out=box)
-    return best.astype(np.float64)
+    return nearest_other_sq(lo, hi, others, None if reach_cells is None else int(np.ceil(reach_cells)))
 
 
 def reach_cells(maps: CycleMaps, keep_out_cells: float) -> float:
