@@ -82,8 +82,9 @@ def _whole_line(row: dict) -> str:
 def machine_reference(reps: int = 5) -> dict:
     """This machine's speed now, for reading the planner's figures across runs (its speed moved by up to 2x
     within an hour on 2026-12-22): the best of ``reps`` of a first-order march over a fixed 20 x 20 x 10
-    window (what each vehicle's cycle does, :func:`planner.eikonal.travel_time`) and of 10^6 additions in
-    a Python loop (what the descent's loop is made of), in milliseconds."""
+    window (what each vehicle's cycle does, :func:`planner.eikonal.travel_time`; compiled by numba from
+    fe29ce3 on, scikit-fmm's before) and of 10^6 additions in a Python loop (what the glue of a cycle is
+    made of), in milliseconds."""
     from planner.eikonal import travel_time
 
     speed = np.random.default_rng(0).uniform(0.3, 1.0, (20, 20, 10))
