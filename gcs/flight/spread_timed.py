@@ -10,7 +10,7 @@ first, at its hover height (below NEAR_GROUND_M, where separation is not asked),
 then climb there: vehicles at one spot fan out low and climb at once in their own columns, as far apart
 as the formation's starts. While either of two vehicles is low they keep LOW_SEPARATION_M (or their
 homes' own distance, when they stand closer), checked within every step of the search as both fly
-straight (:func:`closest_in_steps`), a vehicle waiting at its hover point too; a low way may first
+straight (:func:`gcs.flight.spread_clearance.closest_in_steps`), a vehicle waiting at its hover point too; a low way may first
 step SIDESTEP_M aside, off a line of homes it would run along; a low way that passes another's home is
 placed after that one (:func:`low_order`): two vehicles low are never planned into each other. A
 vehicle may also cross at the plan's clearance under the others' starts, then climb.
@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from gcs.flight.spread_clearance import closest_in_steps, first_clear_step
 from gcs.flight.spread import Leg, _leg, leg_states, vertical_profile
 from gcs.flight.transfer import TransferLimits
 from planner.route_geometry import segment_distance_2d
@@ -228,14 +229,6 @@ def _meets_statics(shape: list[Leg], up: np.ndarray, statics: Statics, low_m: np
     return bool(np.any(low & (closest_in_steps(rel) < low_m[None, :])))
 
 
-def closest_in_steps(rel_enu: np.ndarray) -> np.ndarray:
-    """``(S - 1, m)`` the least distance within each step, of relative positions ``(S, m, 3)`` at its
-    ends, both vehicles moving straight between samples."""
-    r0, dr = rel_enu[:-1], np.diff(rel_enu, axis=0)
-    w = np.clip(-np.sum(r0 * dr, axis=2) / np.maximum(np.sum(dr * dr, axis=2), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(r0 + w[..., None] * dr, axis=2)
-
-
 def _earliest_start(k: int, shape: list[Leg], ups: np.ndarray, placed: list[int],
                     others: tuple[np.ndarray, np.ndarray, np.ndarray] | None, placed_end: float,
                     need_m: float) -> float | None:
@@ -256,23 +249,6 @@ def _earliest_start(k: int, shape: list[Leg], ups: np.ndarray, placed: list[int]
     rest_rel = positions - own[:1][:, None, :]
     rest_hits = np.any(closest_in_steps(rest_rel) < low_m[None, :], axis=1) if checks_low else np.zeros(horizon - 1, bool)
     rest_clear_to = int(np.argmax(rest_hits)) if rest_hits.any() else horizon  # the steps before it are clear
-    for j0 in range(0, int(np.ceil(placed_end / STEP_S)) + 2):
-        if j0 > rest_clear_to:
-            return None  # it would meet one while it waits: a later start only waits longer
-        # its positions from its start to the end of everyone's transfer
-        hi = max(j0 + len(own), int(np.ceil(placed_end / STEP_S)) + 1)
-        if hi > horizon:
-            return None
-        rest = max(0, hi - j0 - len(own))
-        mine = np.concatenate([own, np.repeat(own[-1:], rest, axis=0)])[: hi - j0]
-        mine_high = np.concatenate([high_own, np.repeat(high_own[-1:], rest)])[: hi - j0]
-        both_high = high_others[j0:hi] & mine_high[:, None]
-        rel = positions[j0:hi] - mine[:, None, :]
-        if np.any(both_high & (np.linalg.norm(rel, axis=2) < need_m)):
-            continue
-        if checks_low:
-            low = ~(both_high[:-1] & both_high[1:])
-            if np.any(low & (closest_in_steps(rel) < low_m[None, :])):
-                continue
-        return j0 * STEP_S
-    return None
+    j0 = first_clear_step(own, high_own, positions, high_others, low_m, need_m, rest_clear_to,
+                          int(np.ceil(placed_end / STEP_S)))
+    return None if j0 is None else j0 * STEP_S

@@ -5,7 +5,7 @@ vehicles, kept from the vehicles at rest meanwhile (those of the waves before at
 waves after hovering over their homes). A wave then leaves as early as its ways, flown on its own clock,
 keep every vehicle of the waves before it (flying or at rest) at the safe distance while both are above
 their hover heights and at their low distance while either is low, checked at every step of the search
-(:func:`gcs.flight.spread_timed.closest_in_steps`); it may always leave once they are at rest, which is
+(:func:`gcs.flight.spread_clearance.wave_clear`); it may always leave once they are at rest, which is
 what its placement assumed.
 """
 
@@ -16,14 +16,12 @@ from dataclasses import replace
 import numpy as np
 
 from gcs.flight.spread import Leg, leg_states
-from gcs.flight.spread_timed import (BETWEEN_SAMPLES_M, MAX_VEHICLES, STEP_S, Statics, closest_in_steps, low_need_m,
-                                     placed_timed)
+from gcs.flight.spread_clearance import wave_clear
+from gcs.flight.spread_timed import BETWEEN_SAMPLES_M, MAX_VEHICLES, STEP_S, Statics, low_need_m, placed_timed
 from gcs.flight.transfer import TransferLimits
 
 #: Steps of the search between the starts tried for a wave (5 s).
 SHIFT_STEPS = 10
-#: Samples compared at once (bounds the memory: samples x wave x before x 3 floats).
-CHUNK_SAMPLES = 64
 
 
 def in_waves(ups, starts, floors, under, safe_m: float, limits: TransferLimits, allowed: np.ndarray
@@ -67,31 +65,19 @@ def earliest_shift_s(before: list[list[Leg]], wave: list[list[Leg]], ups_before:
     rest_s = max(l[-1].end_s for l in before)
     last = int(np.ceil(rest_s / STEP_S))
     wave_end_s = max(l[-1].end_s for l in wave)
+    shifts = list(range(0, last, SHIFT_STEPS))
+    # the steps each shift checks: up to the later of their rest and the wave's end
+    n_steps = [int(np.ceil(max(rest_s, j * STEP_S + wave_end_s) / STEP_S)) + 2 for j in shifts]
     # theirs do not move with the shift: sampled once, up to the latest end any shift reaches
     t_all = np.arange(int(np.ceil(max(rest_s, last * STEP_S + wave_end_s) / STEP_S)) + 2) * STEP_S
-    theirs_all = np.stack([leg_states(l, t_all)[0] for l in before], axis=1)  # (S, m, 3)
-    for j in list(range(0, last, SHIFT_STEPS)):
-        if _clear(theirs_all, wave, ups_before, ups_wave, low_m, need_m, j * STEP_S, rest_s, wave_end_s):
+    theirs = np.stack([leg_states(l, t_all)[0] for l in before], axis=1)  # (S, m, 3)
+    theirs_high = theirs[:, :, 2] > ups_before[None, :, 2] + 0.5
+    # the wave's at each step s from the latest shift before its start (s < 0: at rest) to its last end
+    first = shifts[-1] if shifts else 0
+    steps = np.arange(-first, max((n - j for n, j in zip(n_steps, shifts)), default=0)) * STEP_S
+    mine = np.stack([leg_states(l, steps)[0] for l in wave], axis=1)  # (S', k, 3)
+    mine_high = mine[:, :, 2] > ups_wave[None, :, 2] + 0.5
+    for j, n in zip(shifts, n_steps):
+        if wave_clear(theirs, theirs_high, mine, mine_high, first - j, n, low_m, need_m):
             return j * STEP_S
     return last * STEP_S
-
-
-def _clear(theirs_all: np.ndarray, wave, ups_before, ups_wave, low_m: np.ndarray, need_m: float, shift_s: float,
-           rest_s: float, wave_end_s: float) -> bool:
-    end_s = max(rest_s, shift_s + wave_end_s)
-    t = np.arange(int(np.ceil(end_s / STEP_S)) + 2) * STEP_S
-    for lo in range(0, len(t) - 1, CHUNK_SAMPLES - 1):  # chunks share their last sample: every step is checked
-        ts = t[lo:lo + CHUNK_SAMPLES]
-        theirs = theirs_all[lo:lo + len(ts)]  # (S, m, 3)
-        mine = np.stack([leg_states(l, ts - shift_s)[0] for l in wave], axis=1)  # (S, k, 3)
-        rel = theirs[:, None, :, :] - mine[:, :, None, :]  # (S, k, m, 3)
-        both_high = ((mine[:, :, 2] > ups_wave[None, :, 2] + 0.5)[:, :, None]
-                     & (theirs[:, :, 2] > ups_before[None, :, 2] + 0.5)[:, None, :])
-        if np.any(both_high & (np.linalg.norm(rel, axis=3) < need_m)):
-            return False
-        low = ~(both_high[:-1] & both_high[1:])
-        k, m = rel.shape[1:3]
-        closest = closest_in_steps(rel.reshape(len(ts), k * m, 3)).reshape(len(ts) - 1, k, m)
-        if np.any(low & (closest < low_m[None, :, :])):
-            return False
-    return True
