@@ -14,7 +14,7 @@ from pymavlink import mavutil
 from gcs.maps.zones import load_zones
 from tests.gcs.conftest import sim_process
 from tests.gcs.maps.test_dem import DATA, ZURICH
-from tests.sim.conftest import free_udp_port
+from tests.sim.conftest import as_sim_args, free_udp_port, offboard_loss_after_a_wall_second
 
 NOFLY = DATA / "zurich_nofly.geojson"
 ROUTE = ["--dem", str(ZURICH), "--zones", str(NOFLY), "--start", "47.3977,8.5456,40", "--goal", "47.3977,8.5640,40",
@@ -34,11 +34,14 @@ def _fm2gcs(*args, timeout=300):
 
 
 def _zurich_sim():
-    """(the GCS port, ``fm2gcs sim``): three vehicles 30 m apart from PX4 SITL's home, on the DEM's ground."""
+    """(the GCS port, ``fm2gcs sim``): three vehicles 30 m apart from PX4 SITL's home, on the DEM's ground, their
+    offboard loss after a wall second (1 s of the vehicles' time was 83 ms of wall time at 12x: beside
+    stress-ng one setpoint gap passed it, and the flight ended in vehicle 1's RETURN)."""
     gcs_port = free_udp_port()
     return gcs_port, sim_process("--vehicles", "3", "--home", "47.397742,8.545594,0", "--spacing", "30", "--dem",
                                  str(ZURICH), "--speed", str(SPEED), "--preflight-s", "0.5", "--gcs-port-base",
-                                 "0", "--gcs-remote", str(gcs_port), "--no-api-link")
+                                 "0", "--gcs-remote", str(gcs_port), "--no-api-link",
+                                 *as_sim_args(offboard_loss_after_a_wall_second(SPEED)))
 
 
 def test_plan_goes_around_the_zone_over_the_real_ground(tmp_path):
