@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: A cell no other vehicle's box reached (int32's largest, as the array it replaced held).
+#: A cell farther than ``half`` from every other vehicle (int32's largest, as the array it replaced held).
 FAR_SQ = int(np.iinfo(np.int32).max)
 
 

@@ -53,14 +53,14 @@ class PartialGoals:
         shape = self.params.shape
         xy = shape.partial_goals_xy(leader_pos[:2], v, b)
         out = np.empty((len(self.fol), 3))
-        cells = np.empty((len(taken) + len(self.fol), 3), dtype=np.int64)  # taken so far, then each goal's
-        cells[:len(taken)] = np.reshape(taken, (-1, 3))
+        first = len(taken)
+        cells = np.empty((first + len(self.fol), 3), dtype=np.int64)  # taken so far, then each goal's
+        cells[:first] = np.reshape(taken, (-1, 3))
         for k in range(len(self.fol)):
             x, y, z = self._height(float(xy[k][0]), float(xy[k][1]), float(leader_pos[2]))
             z += shape.offsets_cells[k, 2]
-            n = len(taken)
-            out[k] = self.maps.nearest_free(np.array([x, y, z]), cells[:n], current, self.keep_radius,
+            out[k] = self.maps.nearest_free(np.array([x, y, z]), cells[:first + k], current, self.keep_radius,
                                             skip=int(self.fol[k]) if len(current) else -1)
-            cells[n] = out[k]
-            taken.append(cells[n].copy())
+            cells[first + k] = out[k]
+        taken.extend(cells[first:])
         return out
